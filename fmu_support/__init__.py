@@ -1,1 +1,11 @@
-"""fmu_support."""
+"""fmu_support: common infrastructure of this project's FMUs.
+
+- `fmu_support.shell`: `ShellSlave`, the base class of every FMU script
+  (imported as ``Fmi2Slave``), `ModelError`, JSON/RNG state helpers and
+  resource readers. Runs inside FMUs: needs only numpy and the bundled pythonfmu.
+- `fmu_support.build`: `build_fmu`, which builds, injects the fmi2Error status
+  shim (``status_shim.c``) and validates. Build time only (pythonfmu, fmpy).
+
+Nothing is imported here, so that ``import fmu_support.shell`` inside an FMU
+never pulls in build-time dependencies.
+"""

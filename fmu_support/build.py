@@ -1,0 +1,212 @@
+"""Build an FMU from a ShellSlave script: pythonfmu + resources + status shim + validation.
+
+Build-time only (imports pythonfmu's builder and fmpy); never imported inside an FMU.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import warnings
+import zipfile
+from pathlib import Path
+from typing import Iterable, Mapping, Optional, Union
+from xml.etree import ElementTree
+
+__all__ = ["build_fmu", "FmuBuildError", "ShimUnavailableWarning", "compile_shim", "SHIM_SOURCE"]
+
+PACKAGE_DIR = Path(__file__).resolve().parent
+SHIM_SOURCE = PACKAGE_DIR / "status_shim.c"
+
+
+class FmuBuildError(RuntimeError):
+    """An FMU could not be built, or the built FMU is invalid (message lists every problem)."""
+
+
+class ShimUnavailableWarning(UserWarning):
+    """No C compiler: the FMU is built without the fmi2Error status shim."""
+
+
+def _cache_dir() -> Path:
+    env = os.environ.get("FMU_SUPPORT_CACHE")
+    if env:
+        return Path(env)
+    base = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache"))
+    return base / "fmu_support"
+
+
+def compile_shim(cache_dir: Optional[Path] = None, cc: Optional[str] = None) -> Optional[Path]:
+    """Compile ``status_shim.c`` (once per source and compiler) and return the ``.so`` path.
+
+    Returns None if no C compiler is found or compilation fails (with a
+    `ShimUnavailableWarning` saying why).
+    """
+    cc = cc or os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
+    if not cc:
+        warnings.warn("no C compiler (cc/gcc/clang) found: FMUs are built without the status shim; "
+                      "rejected inputs and model errors then return fmi2Discard/fmi2OK plus an error log, "
+                      "not fmi2Error", ShimUnavailableWarning, stacklevel=3)
+        return None
+    source = SHIM_SOURCE.read_bytes()
+    key = hashlib.sha256(source + cc.encode()).hexdigest()[:16]
+    cache_dir = Path(cache_dir) if cache_dir is not None else _cache_dir()
+    out = cache_dir / f"status_shim_{key}.so"
+    if out.is_file():
+        return out
+    cache_dir.mkdir(parents=True, exist_ok=True)
+    tmp = cache_dir / f".status_shim_{key}.{os.getpid()}.so"
+    cmd = [cc, "-shared", "-fPIC", "-O2", "-fvisibility=hidden", "-o", str(tmp), str(SHIM_SOURCE), "-ldl",
+           "-lpthread"]
+    try:
+        res = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    except (OSError, subprocess.SubprocessError) as e:
+        warnings.warn(f"cannot run the C compiler ({' '.join(cmd)}): {e}; FMUs are built without the "
+                      "status shim", ShimUnavailableWarning, stacklevel=3)
+        return None
+    if res.returncode != 0:
+        warnings.warn(f"compiling the status shim failed ({' '.join(cmd)}):\n{res.stderr}\nFMUs are built "
+                      "without the status shim", ShimUnavailableWarning, stacklevel=3)
+        return None
+    os.replace(tmp, out)  # atomic: concurrent builds never see a half-written file
+    return out
+
+
+def _linux_platform() -> bool:
+    return sys.platform.startswith("linux") and sys.maxsize > 2**32
+
+
+def build_fmu(
+    script: Path,
+    dest_dir: Path,
+    project_dirs: Iterable[Path] = (),
+    resource_files: Mapping[str, Union[Path, bytes]] = {},
+    *,
+    shim: bool = True,
+    cache_dir: Optional[Path] = None,
+) -> Path:
+    """Build ``<modelIdentifier>.fmu`` from a ShellSlave script into ``dest_dir``.
+
+    Parameters
+    ----------
+    script
+        The FMU script (``from fmu_support.shell import ShellSlave as Fmi2Slave``
+        then ``class MyFmu(Fmi2Slave):``). Its file name is the Python module
+        name inside the FMU: make it unique across FMUs (sys.modules is shared).
+    dest_dir
+        Output folder (created if needed).
+    project_dirs
+        Packages copied next to the script in ``resources/`` (``fmu_support``
+        is always added).
+    resource_files
+        Extra files: ``{"relative/name.json": Path or bytes}`` put under
+        ``resources/``; read at run time with `fmu_support.shell.read_resource_json`
+        (``self.resources`` is that folder).
+    shim
+        Inject the fmi2Error status shim into ``binaries/linux64`` (needs a C
+        compiler; without one a `ShimUnavailableWarning` is issued).
+
+    Returns
+    -------
+    Path of the FMU.
+
+    Raises
+    ------
+    FmuBuildError
+        If pythonfmu fails, a resource name clashes, or
+        ``fmpy.validation.validate_fmu`` finds problems (all listed).
+    """
+    from pythonfmu.builder import FmuBuilder
+    from fmpy.validation import validate_fmu
+
+    script = Path(script).resolve()
+    dest_dir = Path(dest_dir).resolve()
+    dest_dir.mkdir(parents=True, exist_ok=True)
+    dirs = [Path(d).resolve() for d in project_dirs]
+    if PACKAGE_DIR not in dirs:
+        dirs.append(PACKAGE_DIR)
+    for d in dirs:
+        if not d.is_dir():
+            raise FmuBuildError(f"building {script.name}: project dir {d} is not a directory")
+
+    _forget_stale_module(script)
+    with tempfile.TemporaryDirectory(prefix="fmu_support_") as tmp:
+        tmp = Path(tmp)
+        try:
+            raw = Path(FmuBuilder.build_FMU(script, dest=tmp, project_files=dirs,
+                                            canGetAndSetFMUstate=True, canSerializeFMUstate=True))
+        except Exception as e:
+            raise FmuBuildError(f"pythonfmu could not build {script}: {type(e).__name__}: {e}") from e
+        model_identifier = raw.stem
+        shim_so = compile_shim(cache_dir) if (shim and _linux_platform()) else None
+        out = dest_dir / raw.name
+        tmp_out = tmp / ("final_" + raw.name)
+        _rewrite(raw, tmp_out, model_identifier, shim_so, resource_files)
+        problems = validate_fmu(str(tmp_out))
+        if problems:
+            listing = "\n  - ".join(problems)
+            raise FmuBuildError(f"{raw.name} (from {script}) fails fmpy validation:\n  - {listing}")
+        shutil.move(str(tmp_out), out)
+    return out
+
+
+def _forget_stale_module(script: Path) -> None:
+    """Let pythonfmu import the script afresh.
+
+    pythonfmu imports the script by its file stem, so a module of that name
+    already in ``sys.modules`` would be used instead. The same script built
+    before is forgotten (edits are picked up); any other module of that name
+    is an error, because inside a process hosting several FMUs the names would
+    collide too.
+    """
+    name = script.stem
+    if name in ("fmu_support", "pythonfmu"):
+        raise FmuBuildError(f"script {script}: its name {name!r} clashes with a bundled package")
+    mod = sys.modules.get(name)
+    if mod is None:
+        return
+    file = getattr(mod, "__file__", None)
+    if file is None or Path(file).resolve() != script:
+        raise FmuBuildError(f"script {script}: module name {name!r} is already taken by {file or mod!r}; "
+                            "FMU scripts need unique module names")
+    del sys.modules[name]
+
+
+def _rewrite(src: Path, dst: Path, model_identifier: str, shim_so: Optional[Path],
+             resource_files: Mapping[str, Union[Path, bytes]]) -> None:
+    linux_lib = f"binaries/linux64/{model_identifier}.so"
+    extra = {}
+    for name, content in resource_files.items():
+        rel = name.replace("\\", "/").lstrip("/")
+        if ".." in rel.split("/") or not rel:
+            raise FmuBuildError(f"{model_identifier}: resource name {name!r} is not a relative path")
+        extra["resources/" + rel] = content if isinstance(content, bytes) else Path(content).read_bytes()
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
+        names = set(zin.namelist())
+        clash = sorted(set(extra) & names)
+        if clash:
+            raise FmuBuildError(f"{model_identifier}: resource files clash with files of the FMU: {clash}")
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename == "modelDescription.xml":
+                data = _fix_model_description(data)
+            if item.filename == linux_lib and shim_so is not None:
+                zout.writestr(f"binaries/linux64/{model_identifier}_pythonfmu.so", data)
+                zout.write(shim_so, linux_lib)
+                continue
+            zout.writestr(item.filename, data)
+        for name, data in extra.items():
+            zout.writestr(name, data)
+
+
+def _fix_model_description(data: bytes) -> bytes:
+    """Make sure the state capabilities are declared (also when a script's to_xml forgot)."""
+    root = ElementTree.fromstring(data)
+    cs = root.find("CoSimulation")
+    if cs is not None:
+        cs.set("canGetAndSetFMUstate", "true")
+        cs.set("canSerializeFMUstate", "true")
+    return ElementTree.tostring(root, encoding="UTF-8", xml_declaration=True)
