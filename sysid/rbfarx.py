@@ -1,0 +1,561 @@
+"""MIMO RBF-ARX model (Wu et al. 2013, eq. 24-28) and its SNPOM estimator.
+
+Model (eq. 24), model index ``w = w(t-1) = [pitch(t-1), roll(t-1)]``::
+
+    Y(t) = C(w) + sum_{k=1..ny} A_k(w) Y(t-k)
+                + sum_{i=0..nu-1} B_i(w) U(t-nk-i) + e(t)
+
+Every entry of ``C``, ``A_k`` (centres ``Z_Y``) and of ``B_i`` (centres
+``Z_U``) is an RBF network::
+
+    c0 + sum_{m=1..h} c_m exp(-||w - Z_m||^2_{lambda_m}),
+    ||v||^2_lambda = sum_d lambda_d v_d^2       (lambda_{m,d} > 0)
+
+The centres and scalings are shared by all entries of one group (Y group:
+C and A; U group: B), the weights ``c0..c_h`` are per entry. Note the sign:
+eq. (24) has ``+A_k`` on the right, eq. (16) has ``+A_k`` on the left.
+
+Evaluation (``local``, ``predict``, ``steady_state``) needs numpy only;
+estimation (:func:`fit_rbfarx`) uses ``scipy.optimize.least_squares``.
+
+SNPOM
+-----
+The model is linear in the weights once the centres and scalings are fixed.
+The estimator therefore runs Levenberg-Marquardt (MINPACK, ``method="lm"``)
+over the nonlinear parameters only, with the weights eliminated by linear
+least squares at every residual evaluation (variable projection). The
+nonlinear parameters are optimised in normalised coordinates: ``w`` mapped to
+[-1, 1] over the data range, ``lambda`` as ``log`` of the normalised scaling
+(which keeps it positive without bounds). Several seeded random starts; the
+best final cost wins.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from ._regress import first_sample, lag_rows, lag_rows_multi, solve_steady_input
+from .data import INPUT_NAMES, OUTPUT_NAMES, TS, IdData, IdDataError
+
+__all__ = [
+    "LocalArx",
+    "RbfArxFit",
+    "RbfArxModel",
+    "StartResult",
+    "fit_rbfarx",
+    "rbf_basis",
+]
+
+P_OUT = len(OUTPUT_NAMES)
+M_IN = len(INPUT_NAMES)
+_LOG_LAM_CLIP = 30.0
+_PENALTY = 1e3
+
+
+def _ridge_lstsq(Phi: np.ndarray, Y: np.ndarray, ridge: float) -> np.ndarray:
+    """Least squares by the normal equations of the column-normalised regressor.
+
+    ``ridge`` is added to the diagonal of the normalised Gram matrix (whose
+    diagonal is 1): it caps the condition number at about ``1/ridge`` and is
+    far below the noise for well-posed problems. Normal equations on a
+    (p x p) Gram matrix cost a fraction of an SVD/QR of the (M x p) regressor,
+    which matters because SNPOM solves this at every residual evaluation.
+    """
+    s = np.sqrt(np.einsum("ij,ij->j", Phi, Phi))
+    s[s == 0.0] = 1.0
+    Ps = Phi / s
+    G = Ps.T @ Ps
+    G.flat[::G.shape[0] + 1] += ridge
+    return np.linalg.solve(G, Ps.T @ Y) / s[:, None]
+
+
+def rbf_basis(w: np.ndarray, Z: np.ndarray, lam: np.ndarray) -> np.ndarray:
+    """``[1, exp(-||w - Z_1||^2_lam_1), ..., exp(-||w - Z_h||^2_lam_h)]``.
+
+    Parameters
+    ----------
+    w : (..., d)
+    Z, lam : (h, d)
+
+    Returns
+    -------
+    (..., 1 + h)
+    """
+    w = np.asarray(w, dtype=float)
+    d2 = ((w[..., None, :] - Z) ** 2 * lam).sum(axis=-1)
+    g = np.empty(d2.shape[:-1] + (Z.shape[0] + 1,))
+    g[..., 0] = 1.0
+    np.exp(-d2, out=g[..., 1:])
+    return g
+
+
+def _design(gY: np.ndarray, gU: np.ndarray, Ylags: np.ndarray, Ulags: np.ndarray
+            ) -> np.ndarray:
+    """Regressor ``[gY | gY (x) Ylags | gU (x) Ulags]`` (M, (1+h)(1 + 3ny + 4nu)).
+
+    Column layout: C block ``m``; A block ``m*3ny + (k-1)*3 + j``; B block
+    ``m*4nu + i*4 + j`` (m = RBF index 0..h, 0 the constant).
+    """
+    M = gY.shape[0]
+    return np.hstack([gY, (gY[:, :, None] * Ylags[:, None, :]).reshape(M, -1),
+                      (gU[:, :, None] * Ulags[:, None, :]).reshape(M, -1)])
+
+
+@dataclass
+class LocalArx:
+    """The RBF-ARX model frozen at one model index w (eq. 24 signs).
+
+    ``Y(t) = C + sum A[k-1] Y(t-k) + sum B[i] U(t-nk-i)``.
+    """
+
+    C: np.ndarray        # (3,)
+    A: np.ndarray        # (ny, 3, 3)
+    B: np.ndarray        # (nu, 3, 4)
+    nk: int
+    w: np.ndarray        # (d,)
+
+    def steady_state(self, Ys: np.ndarray, Us_ref: np.ndarray | None = None,
+                     atol: float = 1e-9) -> np.ndarray:
+        """Us with ``Ys = C + (sum A_k) Ys + (sum B_i) Us`` nearest to Us_ref."""
+        Ys = np.asarray(Ys, dtype=float).reshape(P_OUT)
+        rhs = (np.eye(P_OUT) - self.A.sum(axis=0)) @ Ys - self.C
+        return solve_steady_input(self.B.sum(axis=0), rhs, Us_ref, atol)
+
+    def state_space(self):
+        """Incremental state space with integral states (eq. 26-27)."""
+        from .statespace import incremental_state_space
+
+        return incremental_state_space(self.A, self.B, self.nk)
+
+
+@dataclass
+class RbfArxModel:
+    """A MIMO RBF-ARX model (eq. 24).
+
+    Attributes
+    ----------
+    ny, nu, nk, h : int
+        Orders and number of RBF centres per group.
+    Z_Y, lam_Y : (h, d)
+        Centres and scalings of the C and A coefficients.
+    Z_U, lam_U : (h, d)
+        Centres and scalings of the B coefficients.
+    Cw : (1 + h, 3)
+        ``C(w) = sum_m g_m(w) Cw[m]`` with ``g = [1, phi_1, .., phi_h]``.
+    Aw : (1 + h, ny, 3, 3)
+        ``A_k(w) = sum_m g_m(w) Aw[m, k-1]``.
+    Bw : (1 + h, nu, 3, 4)
+        ``B_i(w) = sum_m g_m(w) Bw[m, i]``, multiplying ``U(t - nk - i)``.
+    Sigma : (3, 3)
+        Residual covariance ``E'E/N`` on the identification data.
+    N : int
+        Number of residuals in the fit.
+    w_index : tuple of int
+        Which outputs at t-1 form w (default (0, 1): pitch, roll).
+    """
+
+    ny: int
+    nu: int
+    nk: int
+    h: int
+    Z_Y: np.ndarray
+    lam_Y: np.ndarray
+    Z_U: np.ndarray
+    lam_U: np.ndarray
+    Cw: np.ndarray
+    Aw: np.ndarray
+    Bw: np.ndarray
+    Sigma: np.ndarray = field(default_factory=lambda: np.full((P_OUT, P_OUT), np.nan))
+    N: int = 0
+    w_index: tuple[int, ...] = (0, 1)
+    Ts: float = TS
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        d = len(self.w_index)
+        self.w_index = tuple(int(i) for i in self.w_index)
+        self.Z_Y = np.asarray(self.Z_Y, dtype=float).reshape(self.h, d)
+        self.lam_Y = np.asarray(self.lam_Y, dtype=float).reshape(self.h, d)
+        self.Z_U = np.asarray(self.Z_U, dtype=float).reshape(self.h, d)
+        self.lam_U = np.asarray(self.lam_U, dtype=float).reshape(self.h, d)
+        self.Cw = np.asarray(self.Cw, dtype=float).reshape(1 + self.h, P_OUT)
+        self.Aw = np.asarray(self.Aw, dtype=float).reshape(1 + self.h, self.ny, P_OUT, P_OUT)
+        self.Bw = np.asarray(self.Bw, dtype=float).reshape(1 + self.h, self.nu, P_OUT, M_IN)
+        self.Sigma = np.asarray(self.Sigma, dtype=float).reshape(P_OUT, P_OUT)
+        if np.any(self.lam_Y <= 0) or np.any(self.lam_U <= 0):
+            raise ValueError("scaling factors lambda must be positive")
+
+    # --------------------------------------------------------------- structure
+    @property
+    def dim_w(self) -> int:
+        return len(self.w_index)
+
+    @property
+    def n(self) -> int:
+        """State dimension per output, ``max(ny, nu + nk - 1)``."""
+        return max(self.ny, self.nu + self.nk - 1)
+
+    @property
+    def t0(self) -> int:
+        return first_sample(self.ny, self.nu, self.nk)
+
+    @property
+    def n_linear(self) -> int:
+        """Linear weights: ``(1 + h)(3 + 9 ny + 12 nu)``."""
+        return (1 + self.h) * (P_OUT + P_OUT * P_OUT * self.ny + P_OUT * M_IN * self.nu)
+
+    def n_params(self, formula: Literal["count", "paper"] = "count") -> int:
+        """Number of parameters for the AIC.
+
+        ``"count"`` (what this model has): linear weights + centres ``Z_Y,
+        Z_U`` (``2 h dim(w)``) + scalings ``lam_Y, lam_U`` (``2 h dim(w)``).
+        ``"paper"`` is eq. (28) as printed: ``(1 + h)(3 + 9 ny + 12 nu) +
+        2 h dim(w) + ny``.
+        """
+        if formula == "count":
+            return self.n_linear + 4 * self.h * self.dim_w
+        if formula == "paper":
+            return self.n_linear + 2 * self.h * self.dim_w + self.ny
+        raise ValueError(f"formula must be 'count' or 'paper', got {formula!r}")
+
+    def weights(self) -> np.ndarray:
+        """Weights in the regressor layout of :func:`_design`, shape (p, 3)."""
+        hp = 1 + self.h
+        WA = self.Aw.transpose(0, 1, 3, 2).reshape(hp * P_OUT * self.ny, P_OUT)
+        WB = self.Bw.transpose(0, 1, 3, 2).reshape(hp * M_IN * self.nu, P_OUT)
+        return np.vstack([self.Cw, WA, WB])
+
+    @staticmethod
+    def _split_weights(W: np.ndarray, ny: int, nu: int, h: int):
+        hp = 1 + h
+        Cw = W[:hp]
+        nA = hp * P_OUT * ny
+        Aw = W[hp:hp + nA].reshape(hp, ny, P_OUT, P_OUT).transpose(0, 1, 3, 2)
+        Bw = W[hp + nA:].reshape(hp, nu, M_IN, P_OUT).transpose(0, 1, 3, 2)
+        return Cw.copy(), Aw.copy(), Bw.copy()
+
+    # -------------------------------------------------------------- evaluation
+    def local(self, w: np.ndarray) -> LocalArx:
+        """Local ARX coefficients ``C(w), A_k(w), B_i(w)`` at one model index w."""
+        w = np.asarray(w, dtype=float).reshape(self.dim_w)
+        gY = rbf_basis(w, self.Z_Y, self.lam_Y)
+        gU = rbf_basis(w, self.Z_U, self.lam_U)
+        C = gY @ self.Cw
+        A = np.tensordot(gY, self.Aw, axes=1)
+        B = np.tensordot(gU, self.Bw, axes=1)
+        return LocalArx(C, A, B, self.nk, w)
+
+    def predict(self, y: np.ndarray | IdData, u: np.ndarray | None = None) -> np.ndarray:
+        """One-step-ahead prediction (N, 3); the first ``t0`` rows are NaN."""
+        y, u = _yu(y, u)
+        lag = lag_rows(y, u, self.ny, self.nu, self.nk, self.t0)
+        out = np.full(y.shape, np.nan)
+        out[self.t0:] = self._design_from_lag(lag) @ self.weights()
+        return out
+
+    def residuals(self, y: np.ndarray | IdData, u: np.ndarray | None = None) -> np.ndarray:
+        """``Y - Yhat`` (N, 3), NaN in the first ``t0`` rows."""
+        y, u = _yu(y, u)
+        return y - self.predict(y, u)
+
+    def _design_from_lag(self, lag) -> np.ndarray:
+        w = lag.Ylags[:, list(self.w_index)]
+        return _design(rbf_basis(w, self.Z_Y, self.lam_Y), rbf_basis(w, self.Z_U, self.lam_U),
+                       lag.Ylags, lag.Ulags)
+
+    def simulate(self, u: np.ndarray, y_past: np.ndarray | None = None,
+                 u_past: np.ndarray | None = None, e: np.ndarray | None = None) -> np.ndarray:
+        """Free-run simulation from t = 0 (past values default to zero).
+
+        ``y_past``/``u_past`` are the ``n`` samples before t = 0, oldest
+        first; ``e`` (N, 3) is added as e(t). Returns Y(0..N-1).
+        """
+        u = np.asarray(u, dtype=float)
+        N, p = u.shape[0], self.n
+        y = np.zeros((p + N, P_OUT))
+        uu = np.zeros((p + N, M_IN))
+        if y_past is not None:
+            y[:p] = np.asarray(y_past, dtype=float).reshape(p, P_OUT)
+        if u_past is not None:
+            uu[:p] = np.asarray(u_past, dtype=float).reshape(p, M_IN)
+        uu[p:] = u
+        wi = list(self.w_index)
+        for t in range(p, p + N):
+            loc = self.local(y[t - 1, wi])
+            acc = loc.C.copy()
+            for k in range(self.ny):
+                acc += loc.A[k] @ y[t - 1 - k]
+            for i in range(self.nu):
+                acc += loc.B[i] @ uu[t - self.nk - i]
+            if e is not None:
+                acc += e[t - p]
+            y[t] = acc
+        return y[p:]
+
+    def steady_state(self, Ys: np.ndarray, Us_ref: np.ndarray | None = None,
+                     atol: float = 1e-9) -> tuple[np.ndarray, np.ndarray, LocalArx]:
+        """Steady state of eq. (25) at ``w_s = Ys[w_index]`` (= [ps, rs]).
+
+        Solves ``Ys = C(w_s) + sum A_k(w_s) Ys + sum B_i(w_s) Us`` for Us, the
+        solution nearest to ``Us_ref`` (default 0: minimum norm).
+
+        Returns
+        -------
+        Us : (4,), Ys : (3,), local : LocalArx at w_s
+        """
+        Ys = np.asarray(Ys, dtype=float).reshape(P_OUT)
+        loc = self.local(Ys[list(self.w_index)])
+        return loc.steady_state(Ys, Us_ref, atol), Ys, loc
+
+    # ---------------------------------------------------------------- criteria
+    def aic(self, formula: Literal["count", "paper"] = "count") -> float:
+        """``N log det(Sigma) + 2 n_params(formula)`` (eq. 28)."""
+        sign, logdet = np.linalg.slogdet(self.Sigma)
+        if sign <= 0:
+            return float("-inf")
+        return float(self.N * logdet + 2 * self.n_params(formula))
+
+    # ----------------------------------------------------------------- storage
+    def to_dict(self) -> dict[str, Any]:
+        return {"kind": "RbfArxModel", "ny": self.ny, "nu": self.nu, "nk": self.nk,
+                "h": self.h, "w_index": list(self.w_index),
+                "Z_Y": self.Z_Y.tolist(), "lam_Y": self.lam_Y.tolist(),
+                "Z_U": self.Z_U.tolist(), "lam_U": self.lam_U.tolist(),
+                "Cw": self.Cw.tolist(), "Aw": self.Aw.tolist(), "Bw": self.Bw.tolist(),
+                "Sigma": self.Sigma.tolist(), "N": int(self.N), "Ts": self.Ts,
+                "metadata": self.metadata}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "RbfArxModel":
+        if d.get("kind") != "RbfArxModel":
+            raise ValueError(f"not an RbfArxModel dictionary (kind={d.get('kind')!r})")
+        keys = ("Z_Y", "lam_Y", "Z_U", "lam_U", "Cw", "Aw", "Bw", "Sigma")
+        return cls(ny=int(d["ny"]), nu=int(d["nu"]), nk=int(d["nk"]), h=int(d["h"]),
+                   w_index=tuple(d["w_index"]), N=int(d["N"]), Ts=float(d.get("Ts", TS)),
+                   metadata=dict(d.get("metadata", {})), **{k: d[k] for k in keys})
+
+    def save(self, path: str | Path) -> Path:
+        """Write JSON (floats written with full precision by ``repr``)."""
+        path = Path(path)
+        path.write_text(json.dumps(self.to_dict(), indent=1))
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> "RbfArxModel":
+        return cls.from_dict(json.loads(Path(path).read_text()))
+
+
+def _yu(y, u):
+    if isinstance(y, IdData):
+        return y.y, y.u
+    if u is None:
+        raise TypeError("give an IdData or both y and u")
+    return np.asarray(y, dtype=float), np.asarray(u, dtype=float)
+
+
+# ---------------------------------------------------------------------- SNPOM
+@dataclass
+class StartResult:
+    """One SNPOM start.
+
+    Attributes
+    ----------
+    theta0, theta : ndarray
+        Normalised nonlinear parameters at start and end
+        (``[Z_Y, log lam_Y, Z_U, log lam_U]`` in normalised w units).
+    cost : float
+        Final ``0.5 * sum(r**2)``.
+    history : ndarray
+        Cost at every residual evaluation (finite-difference Jacobian
+        evaluations included), in call order.
+    nfev : int
+    status : int
+        ``least_squares`` status; ``message`` its text.
+    """
+
+    theta0: np.ndarray
+    theta: np.ndarray
+    cost: float
+    history: np.ndarray
+    nfev: int
+    status: int
+    message: str
+
+    @property
+    def best_so_far(self) -> np.ndarray:
+        """Running minimum of :attr:`history` (the convergence curve)."""
+        return np.minimum.accumulate(self.history)
+
+
+@dataclass
+class RbfArxFit:
+    """Result of :func:`fit_rbfarx`: the best model and every start."""
+
+    model: RbfArxModel
+    starts: list[StartResult]
+    best: int
+    elapsed: float
+
+    def summary(self) -> str:
+        lines = [f"SNPOM: {len(self.starts)} starts, {self.elapsed:.2f} s, best start {self.best}"]
+        for i, s in enumerate(self.starts):
+            lines.append(f"  start {i}: cost {s.cost:.6g}, nfev {s.nfev}, status {s.status}")
+        return "\n".join(lines)
+
+
+class _Problem:
+    """Variable-projection residual for SNPOM (normalised coordinates)."""
+
+    def __init__(self, lag, ny, nu, h, w_index, weights, ridge):
+        self.ridge = ridge
+        self.Yt = lag.Yt
+        self.Ylags, self.Ulags = lag.Ylags, lag.Ulags
+        self.h, self.d = h, len(w_index)
+        w = lag.Ylags[:, list(w_index)]
+        lo, hi = w.min(axis=0), w.max(axis=0)
+        self.center = 0.5 * (lo + hi)
+        self.scale = np.where(hi > lo, 0.5 * (hi - lo), 1.0)
+        self.wn = (w - self.center) / self.scale
+        self.weights = np.ones(P_OUT) if weights is None else np.asarray(weights, float)
+        self.Yw = self.Yt * self.weights
+        self.history: list[float] = []
+
+    def unpack(self, theta):
+        h, d = self.h, self.d
+        k = h * d
+        Z_Y = theta[:k].reshape(h, d)
+        lam_Y = np.exp(np.clip(theta[k:2 * k], -_LOG_LAM_CLIP, _LOG_LAM_CLIP)).reshape(h, d)
+        Z_U = theta[2 * k:3 * k].reshape(h, d)
+        lam_U = np.exp(np.clip(theta[3 * k:], -_LOG_LAM_CLIP, _LOG_LAM_CLIP)).reshape(h, d)
+        return Z_Y, lam_Y, Z_U, lam_U
+
+    def design(self, theta):
+        Z_Y, lam_Y, Z_U, lam_U = self.unpack(theta)
+        return _design(rbf_basis(self.wn, Z_Y, lam_Y), rbf_basis(self.wn, Z_U, lam_U),
+                       self.Ylags, self.Ulags)
+
+    def linear(self, theta, Y=None):
+        Phi = self.design(theta)
+        return Phi, _ridge_lstsq(Phi, self.Yt if Y is None else Y, self.ridge)
+
+    def residual(self, theta):
+        # the output weights scale whole columns of Y, so the weighted problem
+        # has the same regressor and per-output least-squares weights
+        Phi, W = self.linear(theta, self.Yw)
+        r = (self.Yw - Phi @ W).ravel()
+        if not np.all(np.isfinite(r)):
+            r = np.full_like(r, 1e6)
+        r = np.concatenate([r, self.penalty(theta)])
+        self.history.append(0.5 * float(r @ r))
+        return r
+
+    def penalty(self, theta):
+        """Soft box: normalised centres in [-2, 2], normalised scalings in [0.02, 200].
+
+        Zero inside the box, so it does not bias an interior optimum; outside
+        it stops LM from drifting into the degenerate region (a wide Gaussian
+        far away is nearly linear in w and trades off against c0 with huge,
+        cancelling weights).
+        """
+        k = self.h * self.d
+        Z = np.concatenate([theta[:k], theta[2 * k:3 * k]])
+        ll = np.concatenate([theta[k:2 * k], theta[3 * k:]])
+        return _PENALTY * np.concatenate([
+            np.maximum(0.0, np.abs(Z) - 2.0),
+            np.maximum(0.0, ll - np.log(200.0)),
+            np.maximum(0.0, np.log(0.02) - ll)])
+
+    def to_physical(self, theta):
+        """Centres and scalings in the units of w."""
+        Z_Y, lam_Y, Z_U, lam_U = self.unpack(theta)
+        s2 = self.scale ** 2
+        return (Z_Y * self.scale + self.center, lam_Y / s2,
+                Z_U * self.scale + self.center, lam_U / s2)
+
+    def random_start(self, rng: np.random.Generator) -> np.ndarray:
+        """Centres at random data points, normalised scalings log-uniform in [0.5, 5]."""
+        h, d = self.h, self.d
+        idx = rng.integers(0, self.wn.shape[0], size=2 * h)
+        Z_Y, Z_U = self.wn[idx[:h]], self.wn[idx[h:]]
+        ll = rng.uniform(np.log(0.5), np.log(5.0), size=(2, h, d))
+        return np.concatenate([Z_Y.ravel(), ll[0].ravel(), Z_U.ravel(), ll[1].ravel()])
+
+
+def fit_rbfarx(data: IdData | Sequence[IdData], ny: int = 3, nu: int = 1, nk: int = 2,
+               h: int = 1, *, n_starts: int = 3, seed: int = 0,
+               w_index: tuple[int, ...] = (0, 1), output_weights: np.ndarray | None = None,
+               max_nfev: int | None = None, ftol: float = 1e-10, xtol: float = 1e-10,
+               theta0: Sequence[np.ndarray] | None = None, ridge: float = 1e-10) -> RbfArxFit:
+    """Estimate a MIMO RBF-ARX model by SNPOM.
+
+    Parameters
+    ----------
+    data : IdData or sequence of IdData
+    ny, nu, nk, h : int
+        Orders (paper: 3, 1, 2, 1).
+    n_starts : int
+        Random starts (seeded by ``seed``); the lowest final cost is kept.
+    w_index : tuple of int
+        Outputs at t-1 that form w (pitch, roll).
+    output_weights : (3,), optional
+        Per-output weights of the residual (default 1: all in degrees).
+    max_nfev : int, optional
+        Residual evaluations per start (default ``300 * (n_theta + 1)``).
+    theta0 : sequence of arrays, optional
+        Explicit normalised starts (replace the random ones).
+    ridge : float
+        Relative Tikhonov term of the linear least squares (see
+        :func:`_ridge_lstsq`).
+
+    Returns
+    -------
+    RbfArxFit
+        ``.model`` with weights fitted by unweighted least squares at the
+        best centres (identical to the LM optimum when ``output_weights`` is
+        None), ``Sigma`` and ``N`` of the identification data.
+    """
+    if min(ny, nu, nk, h) < 1:
+        raise ValueError(f"need ny, nu, nk, h >= 1, got {ny}, {nu}, {nk}, {h}")
+    datas = [data] if isinstance(data, IdData) else list(data)
+    n_lin_out = (1 + h) * (1 + P_OUT * ny + M_IN * nu)
+    for d in datas:
+        d.validate(ny, nu, nk, n_min=first_sample(ny, nu, nk) + n_lin_out + 1)
+    from scipy.optimize import least_squares
+
+    t_start = time.perf_counter()
+    lag = lag_rows_multi(datas, ny, nu, nk)
+    if lag.Yt.shape[0] <= n_lin_out + 4 * h * len(w_index):
+        raise IdDataError([f"{lag.Yt.shape[0]} rows for {n_lin_out} weights per output"])
+    prob = _Problem(lag, ny, nu, h, w_index, output_weights, ridge)
+    rng = np.random.default_rng(seed)
+    starts0 = ([np.asarray(t, dtype=float) for t in theta0] if theta0 is not None
+               else [prob.random_start(rng) for _ in range(n_starts)])
+    n_theta = starts0[0].size
+    if max_nfev is None:
+        max_nfev = 300 * (n_theta + 1)
+    results: list[StartResult] = []
+    for th0 in starts0:
+        prob.history = []
+        sol = least_squares(prob.residual, th0, method="lm", ftol=ftol, xtol=xtol,
+                            gtol=1e-12, max_nfev=max_nfev)
+        results.append(StartResult(th0, sol.x, float(sol.cost), np.array(prob.history),
+                                   int(sol.nfev), int(sol.status), str(sol.message)))
+    best = int(np.argmin([r.cost for r in results]))
+    theta = results[best].theta
+    Phi, W = prob.linear(theta)
+    E = lag.Yt - Phi @ W
+    Z_Y, lam_Y, Z_U, lam_U = prob.to_physical(theta)
+    Cw, Aw, Bw = RbfArxModel._split_weights(W, ny, nu, h)
+    model = RbfArxModel(ny, nu, nk, h, Z_Y, lam_Y, Z_U, lam_U, Cw, Aw, Bw,
+                        Sigma=E.T @ E / E.shape[0], N=E.shape[0], w_index=tuple(w_index),
+                        Ts=datas[0].Ts,
+                        metadata={"estimator": "SNPOM", "seed": seed, "n_starts": len(starts0),
+                                  "data": [d.metadata for d in datas]})
+    return RbfArxFit(model, results, best, time.perf_counter() - t_start)

@@ -1,0 +1,153 @@
+"""RBF-ARX (eq. 24-28) and SNPOM on a synthetic system with known coefficients."""
+
+import time
+
+import numpy as np
+import pytest
+
+from sysid.arx import fit_arx
+from sysid.rbfarx import RbfArxModel, fit_rbfarx, rbf_basis
+from sysid.synthetic import example_data, example_model, max_spectral_radius
+
+
+@pytest.fixture(scope="module")
+def case():
+    true = example_model(ny=2, nu=1, nk=1, h=1, seed=0)
+    data, e = example_data(true, N=800, seed=1, noise_std=0.01)
+    fit = fit_rbfarx(data, 2, 1, 1, 1, n_starts=3, seed=0)
+    return true, data, e, fit
+
+
+def test_example_is_stable_and_exciting():
+    true = example_model(2, 1, 1, 1)
+    assert max_spectral_radius(true) < 0.9
+    data, _ = example_data(true, 800)
+    # w sweeps well past the centres
+    assert np.all(data.y[:, :2].min(0) < true.Z_Y.min(0) - 1)
+    assert np.all(data.y[:, :2].max(0) > true.Z_Y.max(0) + 1)
+
+
+def test_basis_definition():
+    Z = np.array([[1.0, 2.0]])
+    lam = np.array([[0.5, 2.0]])
+    g = rbf_basis(np.array([2.0, 1.0]), Z, lam)
+    np.testing.assert_allclose(g, [1.0, np.exp(-(0.5 * 1 + 2.0 * 1))])
+
+
+def test_true_model_residual_is_the_noise(case):
+    true, data, e, _ = case
+    np.testing.assert_allclose(true.residuals(data)[true.t0:], e[true.t0:], atol=1e-12)
+
+
+def test_snpom_recovers_coefficients(case):
+    """Tolerances (noise 0.01, N = 800): local coefficients over the visited w:
+    C within 0.02, A within 0.1, B within 0.015; centres within 0.1 (w spans
+    about 6 units), scalings within 30 %."""
+    true, data, _, fit = case
+    est = fit.model
+    W = data.y[:-1:4, :2]
+    for w in W:
+        a, b = true.local(w), est.local(w)
+        assert np.abs(a.C - b.C).max() < 0.02
+        assert np.abs(a.A - b.A).max() < 0.1
+        assert np.abs(a.B - b.B).max() < 0.015
+    np.testing.assert_allclose(est.Z_Y, true.Z_Y, atol=0.1)
+    np.testing.assert_allclose(est.Z_U, true.Z_U, atol=0.1)
+    np.testing.assert_allclose(est.lam_Y, true.lam_Y, rtol=0.3)
+    np.testing.assert_allclose(est.lam_U, true.lam_U, rtol=0.3)
+
+
+def test_snpom_residual_std_is_noise_std_and_beats_arx(case):
+    true, data, _, fit = case
+    r = fit.model.residuals(data)[fit.model.t0:]
+    np.testing.assert_allclose(r.std(0), 0.01, rtol=0.05)
+    arx = fit_arx(data, 2, 1, 1)
+    assert np.nanvar(arx.residuals(data), axis=0).sum() > 2 * r.var(0).sum()
+    # independent test data: still at the noise level
+    test, _ = example_data(true, 600, seed=9, noise_std=0.01)
+    rt = fit.model.residuals(test)[fit.model.t0:]
+    np.testing.assert_allclose(rt.std(0), 0.01, rtol=0.1)
+
+
+def test_history_and_starts(case):
+    _, _, _, fit = case
+    assert len(fit.starts) == 3
+    assert fit.best == int(np.argmin([s.cost for s in fit.starts]))
+    for s in fit.starts:
+        assert s.history.size >= s.nfev      # history also holds FD-Jacobian calls
+        assert s.best_so_far[-1] <= s.history[0]
+        assert s.best_so_far[-1] == pytest.approx(s.cost, rel=1e-9)
+
+
+def test_noise_free_recovery_is_tight():
+    true = example_model(2, 1, 1, 1)
+    data, _ = example_data(true, 500, seed=4, noise_std=1e-6)
+    est = fit_rbfarx(data, 2, 1, 1, 1, n_starts=3, seed=0).model
+    np.testing.assert_allclose(est.Z_Y, true.Z_Y, atol=1e-3)
+    np.testing.assert_allclose(est.lam_U, true.lam_U, rtol=1e-3)
+    for w in data.y[:-1:25, :2]:
+        np.testing.assert_allclose(est.local(w).A, true.local(w).A, atol=1e-3)
+
+
+def test_paper_orders_fit(case):
+    true = example_model(3, 1, 2, 1, seed=0)
+    data, _ = example_data(true, 800, seed=2)
+    fit = fit_rbfarx(data, 3, 1, 2, 1, n_starts=2, seed=0)
+    r = fit.model.residuals(data)[fit.model.t0:]
+    np.testing.assert_allclose(r.std(0), 0.01, rtol=0.05)
+    assert fit.model.n == 3
+
+
+def test_steady_state_eq25_is_a_fixed_point():
+    true = example_model(3, 1, 2, 1)
+    Ys = np.array([0.4, -0.3, 0.2])
+    Us, Ys_, loc = true.steady_state(Ys)
+    np.testing.assert_allclose(loc.w, Ys[:2])
+    y = true.simulate(np.tile(Us, (100, 1)), y_past=np.tile(Ys, (true.n, 1)),
+                      u_past=np.tile(Us, (true.n, 1)))
+    np.testing.assert_allclose(y, np.tile(Ys, (100, 1)), atol=1e-12)
+
+
+def test_local_state_space_matches_frozen_model():
+    true = example_model(3, 1, 2, 1)
+    loc = true.local([0.2, 0.1])
+    ss = loc.state_space()
+    dU = np.random.default_rng(0).standard_normal((50, 4))
+    # frozen-w incremental model simulated directly
+    n, y = ss.n, np.zeros((50 + 3, 3))
+    uu = np.vstack([np.zeros((3, 4)), dU])
+    for t in range(3, 53):
+        y[t] = sum(loc.A[k] @ y[t - 1 - k] for k in range(3)) + loc.B[0] @ uu[t - 2]
+    np.testing.assert_allclose(ss.simulate(dU)[0], y[3:], atol=1e-12)
+
+
+def test_aic_formulas(case):
+    _, _, _, fit = case
+    m = fit.model
+    lin = (1 + 1) * (3 + 9 * 2 + 12 * 1)
+    assert m.n_linear == lin
+    assert m.n_params("paper") == lin + 2 * 1 * 2 + 2
+    assert m.n_params("count") == lin + 4 * 1 * 2
+    logdet = np.linalg.slogdet(m.Sigma)[1]
+    assert m.aic() == pytest.approx(m.N * logdet + 2 * m.n_params("count"))
+    with pytest.raises(ValueError, match="formula"):
+        m.n_params("other")
+
+
+def test_json_round_trip_and_fast_local(case, tmp_path):
+    _, data, _, fit = case
+    m = fit.model
+    m2 = RbfArxModel.load(m.save(tmp_path / "rbfarx.json"))
+    np.testing.assert_array_equal(m2.predict(data), m.predict(data))
+    t = time.perf_counter()
+    for w in data.y[:200, :2]:
+        m2.local(w)
+    assert (time.perf_counter() - t) / 200 < 5e-4
+
+
+def test_lambda_must_be_positive():
+    m = example_model(2, 1, 1, 1)
+    d = m.to_dict()
+    d["lam_Y"] = [[-1.0, 1.0]]
+    with pytest.raises(ValueError, match="positive"):
+        RbfArxModel.from_dict(d)
