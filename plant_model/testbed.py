@@ -297,6 +297,17 @@ def motor_voltages(V: Sequence[float], dV: Sequence[float], turb: Sequence[float
     return out
 
 
+def turbulence_step(turb: Sequence[float], h: float, p: TestbedParams,
+                    rng: np.random.Generator) -> list[float]:
+    """Exact discretisation over ``h`` of first-order filtered white noise
+    (Ornstein-Uhlenbeck) with stationary rms ``turbulence_rms`` and time
+    constant ``turbulence_tau``; one value per motor, held over the step."""
+    a = math.exp(-h / p.turbulence_tau) if p.turbulence_tau > 0 else 0.0
+    s = p.turbulence_rms * math.sqrt(1.0 - a * a)
+    e = rng.normal(0.0, 1.0, 4)
+    return [a * tb + s * float(ei) for tb, ei in zip(turb, e)]
+
+
 class TestbedPlant:
     """Stateful truth model of the testbed: the core the QuadrotorTestbed FMU runs.
 
@@ -393,10 +404,7 @@ class TestbedPlant:
                 raise PlantDivergedError(f"state {name} = {v!r} is not finite at t = {self.t + h:.6g} s")
         self.x = x
         if p.turbulence_rms > 0.0:
-            a = math.exp(-h / p.turbulence_tau) if p.turbulence_tau > 0 else 0.0
-            s = p.turbulence_rms * math.sqrt(1.0 - a * a)
-            e = self.rng.normal(0.0, 1.0, 4)
-            self.turb = [a * tb + s * float(ei) for tb, ei in zip(self.turb, e)]
+            self.turb = turbulence_step(self.turb, h, p, self.rng)
         self.t += h
         self.y_meas = self._measure()
         return self.y_meas

@@ -1,0 +1,208 @@
+"""Truth model of the testbed: eq. (5) recovery, integrator accuracy, effects, determinism."""
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from controller_fmu.physical_model import eq5_accelerations
+from plant_model.params import ENCODER_ZERO_DEG, NominalParams, TestbedParams
+from plant_model.testbed import (DEG, TestbedPlant, derive, motor_voltages, rhs, rk4,
+                                 thrust_command, trim, turbulence_step)
+
+
+def test_ideal_parameters_recover_eq5_exactly():
+    """With every effect off, the truth model's accelerations are eq. (5) (1e-12 relative)."""
+    n = NominalParams()
+    p = TestbedParams.ideal(n)
+    d = derive(p)
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        V = rng.uniform(-20, 20, 4)
+        x = list(rng.uniform(-0.3, 0.3, 6)) + [0.0] * 4
+        F = thrust_command(motor_voltages(V, [0] * 4, [0] * 4, p), p, d)
+        f = rhs(x, F, p, d)
+        expect = eq5_accelerations(V, n)
+        assert f[3:6] == pytest.approx(expect, rel=1e-12, abs=1e-12)
+        assert f[0:3] == pytest.approx(x[3:6], rel=0, abs=0)
+
+
+def _pd_excitation(p, N=200, amp=2.0, seed=0):
+    """Random voltages around the horizontal trim plus a stabilising PD on the reference state,
+    so a 20 s excitation keeps the rig inside the envelope (no stop contact)."""
+    Vt, _ = trim(p, 22, 20)
+    E = np.random.default_rng(seed).normal(0.0, amp, (N, 4))
+
+    def law(x, k):
+        th, ph, ps, thd, phd, psd = x[:6]
+        tp, tr, ty = -(8 * th + 3 * thd), -(8 * ph + 3 * phd), -(6 * ps + 4 * psd)
+        return [Vt[0] - tp / 1.5 + E[k, 0], Vt[1] + tr / 2 + tp / 3 + E[k, 1],
+                Vt[2] - tr / 2 + tp / 3 + E[k, 2], Vt[3] + ty + E[k, 3]]
+    return law
+
+
+def test_rk4_matches_solve_ivp_within_1e_3_deg_over_20_s():
+    """Integrator choice: RK4, 8 substeps per 0.1 s, rotor lag solved exactly.
+
+    Reference: the full 10-state ODE by DOP853 at rtol 1e-10, same held inputs.
+    Noise, quantization and turbulence off. Bound from the issue: 1e-3 deg.
+    """
+    p = TestbedParams().noiseless()
+    d = derive(p)
+    law = _pd_excitation(p)
+    x = np.array(TestbedPlant(p).x)
+    xr = list(x)
+    worst = 0.0
+    for k in range(200):
+        F = thrust_command(motor_voltages(law(x, k), [0] * 4, [0] * 4, p), p, d)
+        sol = solve_ivp(lambda t, y: rhs(list(y), F, p, d), (0.0, 0.1), x, method="DOP853",
+                        rtol=1e-10, atol=1e-12)
+        x = sol.y[:, -1]
+        xr = rk4(xr, F, 0.1, 8, p, d)
+        worst = max(worst, float(np.max(np.abs(np.array(xr[:3]) - x[:3]))) / DEG)
+        assert np.max(np.abs(x[:2])) / DEG < 15.0  # stayed inside the envelope
+    print(f"max angle error RK4(8) vs DOP853: {worst:.2e} deg")
+    assert worst < 1e-3
+
+
+def test_plant_step_uses_the_same_integrator():
+    p = TestbedParams().noiseless()
+    pl = TestbedPlant(p)
+    d = derive(p)
+    x = list(pl.x)
+    V = [1.0, -2.0, 0.5, 4.0]
+    pl.step(V, [0.0] * 4, 0.1)
+    F = thrust_command(motor_voltages(V, [0] * 4, [0] * 4, p), p, d)
+    assert pl.x == rk4(x, F, 0.1, 8, p, d)
+
+
+def test_saturation_at_vmax():
+    p = TestbedParams().noiseless()
+    a, b = TestbedPlant(p), TestbedPlant(p)
+    for _ in range(5):
+        a.step([24.0, -24.0, 24.0, 24.0], [0.0] * 4, 0.1)
+        b.step([30.0, -100.0, 10.0, 14.0], [0.0] * 4, 0.1)  # V + dV is saturated
+    c = TestbedPlant(p)
+    for _ in range(5):
+        c.step([30.0, -100.0, 10.0, 4.0], [0.0, 0.0, 20.0, 20.0], 0.1)
+    assert a.x == c.x
+    assert a.x != b.x
+
+
+def test_stops_hold_under_full_voltage_without_blow_up():
+    """Full voltage for 20 s drives each axis into its stop: finite, small penetration."""
+    p = TestbedParams().noiseless()
+    for V in ([24, -24, -24, 24], [-24, 24, 24, -24], [0, 24, -24, 0], [0, -24, 24, 0]):
+        pl = TestbedPlant(p)
+        for _ in range(200):
+            pl.step(V, [0.0] * 4, 0.1)
+        pitch, roll, yaw = pl.angles_deg
+        assert all(math.isfinite(v) for v in pl.x)
+        assert p.pitch_stops_deg[0] - 2.0 < pitch < p.pitch_stops_deg[1] + 2.0
+        assert p.roll_stops_deg[0] - 2.0 < roll < p.roll_stops_deg[1] + 2.0
+        assert p.yaw_stops_deg[0] - 2.0 < yaw < p.yaw_stops_deg[1] + 2.0
+        assert pl.stop_contact()
+
+
+def test_gravity_makes_trim_depend_on_posture():
+    p = TestbedParams()
+    V0, r0 = trim(p, 22, 20)
+    V1, r1 = trim(p, 42, 35)
+    V2, r2 = trim(p, 2, 5)
+    assert max(r0, r1, r2) < 1e-9
+    assert np.linalg.norm(np.subtract(V1, V0)[:3]) > 2.0
+    assert np.linalg.norm(np.subtract(V2, V0)[:3]) > 2.0
+    # the yaw rotor trims against the three rotors' net reaction torque
+    assert 3.0 < V0[3] < 7.0
+    # and without gravity, pivot offset and reaction torque the trim vanishes
+    q = p.with_(cg_x=0.0, cg_y=0.0, cg_z=0.0, kappa=0.0, kappa_yaw=0.0, Lf=0.185, Lc=0.0925)
+    Vq, rq = trim(q, 30, 25)
+    assert rq < 1e-9
+    assert np.abs(Vq[:3]).max() < 1e-6
+    assert abs(Vq[3]) < 0.05  # inside the yaw rotor's soft dead zone: no thrust
+
+
+def test_same_seed_same_run_and_state_restore():
+    p = TestbedParams()
+    V = [1.0, -0.5, 0.3, 4.9]
+    a, b = TestbedPlant(p, seed=7), TestbedPlant(p, seed=7)
+    ya = [a.step(V, [0.0] * 4, 0.1) for _ in range(30)]
+    yb = [b.step(V, [0.0] * 4, 0.1) for _ in range(30)]
+    assert ya == yb
+    s = a.get_state()
+    cont1 = [a.step(V, [0.0] * 4, 0.1) for _ in range(30)]
+    a.set_state(s)
+    cont2 = [a.step(V, [0.0] * 4, 0.1) for _ in range(30)]
+    assert cont1 == cont2
+    c = TestbedPlant(p, seed=8)
+    assert [c.step(V, [0.0] * 4, 0.1) for _ in range(30)] != ya
+
+
+def test_sensor_noise_std_and_quantization_grid():
+    Vt, _ = trim(TestbedParams(), 22, 20)
+    p = TestbedParams().with_(turbulence_rms=0.0, quantization_deg=0.0)
+    pl = TestbedPlant(p, seed=11)
+    err = np.array([np.subtract(pl.step(Vt, [0.0] * 4, 0.1), pl.angles_deg) for _ in range(3000)])
+    # 3000 seeded samples: the std is within 5 % of the parameter
+    assert err.std(axis=0) == pytest.approx([p.noise_std_deg] * 3, rel=0.05)
+    assert np.abs(err.mean(axis=0)).max() < 3 * p.noise_std_deg / math.sqrt(3000) * 2
+    q = TestbedParams().quantization_deg
+    pq = p.with_(quantization_deg=q)
+    pl = TestbedPlant(pq, seed=11)
+    for _ in range(300):
+        y = pl.step(Vt, [0.0] * 4, 0.1)
+        for v, a in zip(y, pl.angles_deg):
+            assert abs(v / q - round(v / q)) < 1e-9  # on the encoder grid
+            assert abs(v - a) < q / 2 + 6 * p.noise_std_deg
+
+
+def test_turbulence_is_first_order_with_the_stated_rms():
+    p = TestbedParams()
+    rng = np.random.default_rng(5)
+    tb, x = [], [0.0] * 4
+    for _ in range(40000):
+        x = turbulence_step(x, 0.1, p, rng)
+        tb.append(x)
+    tb = np.array(tb)
+    # 40000 samples with correlation time 5 samples: about 1 % standard error
+    assert tb.std(axis=0) == pytest.approx([p.turbulence_rms] * 4, rel=0.05)
+    lag1 = np.mean([np.corrcoef(tb[:-1, i], tb[1:, i])[0, 1] for i in range(4)])
+    assert lag1 == pytest.approx(math.exp(-0.1 / p.turbulence_tau), abs=0.01)
+
+
+def test_turbulence_reaches_the_plant():
+    p = TestbedParams().noiseless()
+    a = TestbedPlant(p, seed=2)
+    b = TestbedPlant(p.with_(turbulence_rms=0.3), seed=2)
+    for _ in range(20):
+        a.step([0.0] * 4, [0.0] * 4, 0.1)
+        b.step([0.0] * 4, [0.0] * 4, 0.1)
+    assert b.turb != [0.0] * 4
+    assert abs(a.angles_deg[0] - b.angles_deg[0]) > 1e-3
+
+
+def test_initial_posture_and_encoder_zero():
+    p = TestbedParams().noiseless()
+    pl = TestbedPlant(p)
+    assert pl.y_meas == pytest.approx(list(ENCODER_ZERO_DEG), abs=1e-12)
+    pl2 = TestbedPlant(p, initial_deg=(30.0, 25.0, 10.0))
+    assert pl2.angles_deg == pytest.approx((30.0, 25.0, 10.0), abs=1e-12)
+
+
+def test_bad_parameters_and_inputs_are_named():
+    with pytest.raises(ValueError, match="Jp must be positive"):
+        TestbedParams(Jp=-1.0)
+    with pytest.raises(ValueError, match="thrust_law"):
+        TestbedParams(thrust_law="cubic")
+    with pytest.raises(ValueError, match="unknown TestbedParams fields: bogus"):
+        TestbedParams.from_dict({"bogus": 1.0})
+    pl = TestbedPlant(TestbedParams())
+    with pytest.raises(ValueError, match=r"input Vr = nan is not finite at t = 0"):
+        pl.step([0.0, float("nan"), 0.0, 0.0], [0.0] * 4, 0.1)
+    with pytest.raises(ValueError, match="step size"):
+        pl.step([0.0] * 4, [0.0] * 4, 0.0)
+
+
+def test_params_dict_round_trip():
+    p = TestbedParams().with_(tau_motor=0.05)
+    assert TestbedParams.from_dict(p.to_dict()) == p
