@@ -1,0 +1,375 @@
+"""Discrete-time LQG servo controller with MATLAB ``lqg(sys, QXU, QWV, QI, dof)`` semantics.
+
+Runtime code (:class:`LQGController`, :class:`LQGDesign`) depends only on numpy;
+design functions use scipy (``solve_continuous_are``, ``solve_discrete_are``,
+``expm``).
+
+What is implemented (MATLAB ``lqg``/``lqi``/``kalman``/``lqgtrack``, discrete time)
+----------------------------------------------------------------------------------
+Plant (deviations from an operating point ``u_op``, ``y_op``)::
+
+    x[n+1] = Ad x[n] + Bd u[n] + w[n],     y[n] = C x[n] + D u[n] + v[n]
+    E [w; v][w; v]' = QWV = blkdiag(Qn, Rn)          (process noise enters every state)
+
+Cost (``lqi``, forward-Euler integrator ``xi[n+1] = xi[n] + Ts (r[n] - Cr y[n])``)::
+
+    J = sum [x; u]' QXU [x; u] + xi' QI xi
+
+giving ``u[n] = -Kx xhat[n] - Ki xi[n]``.  ``Cr`` selects the ``nr`` tracked outputs from
+the ``ny`` measured ones.  (MATLAB requires ``nr == ny``; this is the generalisation
+needed when more outputs are measured than inputs exist, e.g. the quadrotor measures
+12 states but can track only 4.  With ``Cr = I`` it is MATLAB's case exactly.)
+
+Kalman estimator (``kalman``): ``P`` from the filter DARE, predictor gain
+``L = Ad P C' (C P C' + Rn)^-1`` and innovation gain ``M = P C' (C P C' + Rn)^-1``.
+``estimator="delayed"`` (MATLAB's default) uses ``xhat[n|n-1]``;
+``estimator="current"`` (MATLAB's ``'current'`` option) uses ``xhat[n|n]``.
+
+Degrees of freedom (``lqgtrack``):
+
+* ``dof=2``: inputs ``r`` and ``y`` separately.  The estimator sees only ``u`` and ``y``;
+  ``r`` enters only through the integrator.
+* ``dof=1``: the single input is ``e = r_full - y`` with ``r_full = Cr' r`` (reference
+  zero for the untracked outputs).  The estimator is fed ``-e`` in place of ``y``, so it
+  estimates the state *error*, and a reference step acts on the control through the
+  estimator gain at once (the 1-DOF "kick").
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+
+Estimator = Literal["delayed", "current"]
+
+
+class LQGDesignError(ValueError):
+    """Inconsistent dimensions or weights, or a Riccati equation without a stabilising solution."""
+
+
+# --------------------------------------------------------------------------- design time
+def _as2d(a: Any, name: str) -> np.ndarray:
+    arr = np.atleast_2d(np.asarray(a, dtype=float))
+    if arr.ndim != 2:
+        raise LQGDesignError(f"{name} must be a matrix, got shape {arr.shape}")
+    return arr
+
+
+def c2d_zoh(A: np.ndarray, B: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray]:
+    """Zero-order-hold discretisation ``Ad = e^{A Ts}``, ``Bd = int_0^Ts e^{A s} ds B``."""
+    from scipy.linalg import expm
+
+    A, B = _as2d(A, "A"), _as2d(B, "B")
+    n, m = B.shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n], M[:n, n:] = A, B
+    E = expm(M * Ts)
+    return E[:n, :n], E[:n, n:]
+
+
+def lqr(A, B, Q, R, N=None) -> tuple[np.ndarray, np.ndarray]:
+    """Continuous LQR: ``K = R^-1 (B' S + N')``, ``S`` from the CARE.  Returns ``(K, S)``."""
+    from scipy.linalg import solve_continuous_are
+
+    A, B, Q, R = (_as2d(v, k) for v, k in ((A, "A"), (B, "B"), (Q, "Q"), (R, "R")))
+    N = np.zeros((A.shape[0], B.shape[1])) if N is None else _as2d(N, "N")
+    try:
+        S = solve_continuous_are(A, B, Q, R, s=N)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise LQGDesignError(f"continuous LQR Riccati equation failed: {exc}") from exc
+    K = np.linalg.solve(R, B.T @ S + N.T)
+    return K, S
+
+
+def dlqr(A, B, Q, R, N=None) -> tuple[np.ndarray, np.ndarray]:
+    """Discrete LQR: ``K = (R + B' S B)^-1 (B' S A + N')``, ``S`` from the DARE."""
+    from scipy.linalg import solve_discrete_are
+
+    A, B, Q, R = (_as2d(v, k) for v, k in ((A, "A"), (B, "B"), (Q, "Q"), (R, "R")))
+    N = np.zeros((A.shape[0], B.shape[1])) if N is None else _as2d(N, "N")
+    try:
+        S = solve_discrete_are(A, B, Q, R, s=N)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise LQGDesignError(f"discrete LQR Riccati equation failed: {exc}") from exc
+    K = np.linalg.solve(R + B.T @ S @ B, B.T @ S @ A + N.T)
+    return K, S
+
+
+def lqe(A, C, Qn, Rn) -> tuple[np.ndarray, np.ndarray]:
+    """Continuous Kalman-Bucy gain ``L = P C' Rn^-1`` (process noise on every state)."""
+    K, P = lqr(_as2d(A, "A").T, _as2d(C, "C").T, Qn, Rn)
+    return K.T, P
+
+
+def dlqe(Ad, C, Qn, Rn) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Discrete Kalman filter gains (MATLAB ``kalman`` on a discrete model, ``G = I``).
+
+    Returns
+    -------
+    L : ndarray (nx, ny)
+        Predictor gain, ``xhat[n+1|n] = Ad xhat[n|n-1] + Bd u + L (y - C xhat[n|n-1] - D u)``.
+    M : ndarray (nx, ny)
+        Innovation gain, ``xhat[n|n] = xhat[n|n-1] + M (y - C xhat[n|n-1] - D u)``.
+    P : ndarray (nx, nx)
+        Steady prediction-error covariance ``P = Ad P Ad' - L (C P C' + Rn) L' + Qn``.
+    """
+    from scipy.linalg import solve_discrete_are
+
+    Ad, C, Qn, Rn = (_as2d(v, k) for v, k in ((Ad, "Ad"), (C, "C"), (Qn, "Qn"), (Rn, "Rn")))
+    try:
+        P = solve_discrete_are(Ad.T, C.T, Qn, Rn)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise LQGDesignError(f"Kalman filter Riccati equation failed: {exc}") from exc
+    M = np.linalg.solve(C @ P @ C.T + Rn, C @ P).T  # M = P C' (C P C' + Rn)^-1
+    return Ad @ M, M, P
+
+
+@dataclass
+class LQGDesign:
+    """Gains and model of a discrete LQG servo controller (JSON-able via :meth:`to_dict`).
+
+    Attributes
+    ----------
+    Ts : float
+        Sample time [s].
+    Ad, Bd, C, D : ndarray
+        Discrete model used by the estimator (deviation coordinates).
+    Kx : ndarray (nu, nx)
+        State-feedback gain.
+    Ki : ndarray (nu, nr)
+        Integrator gain.
+    L, M : ndarray (nx, ny)
+        Kalman predictor and innovation gains (:func:`dlqe`).
+    Cr : ndarray (nr, ny)
+        Selection of the tracked outputs from the measured ones.
+    dof : int
+        1 or 2 (see module docstring).
+    estimator : str
+        ``"delayed"`` or ``"current"``.
+    u_op, y_op : ndarray
+        Operating point: the controller outputs ``u_op + du`` and works on ``y - y_op``.
+    """
+
+    Ts: float
+    Ad: np.ndarray
+    Bd: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    Kx: np.ndarray
+    Ki: np.ndarray
+    L: np.ndarray
+    M: np.ndarray
+    Cr: np.ndarray
+    dof: int = 2
+    estimator: str = "delayed"
+    u_op: np.ndarray | None = None
+    y_op: np.ndarray | None = None
+
+    _ARRAYS = ("Ad", "Bd", "C", "D", "Kx", "Ki", "L", "M", "Cr", "u_op", "y_op")
+
+    def __post_init__(self) -> None:
+        for k in self._ARRAYS[:9]:
+            setattr(self, k, _as2d(getattr(self, k), k))
+        nx, nu = self.Bd.shape
+        ny = self.C.shape[0]
+        self.u_op = np.zeros(nu) if self.u_op is None else np.asarray(self.u_op, float).reshape(nu)
+        self.y_op = np.zeros(ny) if self.y_op is None else np.asarray(self.y_op, float).reshape(ny)
+        if self.dof not in (1, 2):
+            raise LQGDesignError(f"dof must be 1 or 2, got {self.dof!r}")
+        if self.estimator not in ("delayed", "current"):
+            raise LQGDesignError(f"estimator must be 'delayed' or 'current', got {self.estimator!r}")
+        if self.estimator == "current" and np.any(self.D != 0.0):
+            raise LQGDesignError("estimator='current' needs D = 0 (no algebraic loop)")
+        if self.Ts <= 0.0:
+            raise LQGDesignError(f"Ts must be positive, got {self.Ts}")
+
+    @property
+    def nx(self) -> int:
+        return self.Ad.shape[0]
+
+    @property
+    def nu(self) -> int:
+        return self.Bd.shape[1]
+
+    @property
+    def ny(self) -> int:
+        return self.C.shape[0]
+
+    @property
+    def nr(self) -> int:
+        return self.Cr.shape[0]
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able dict (arrays as nested lists)."""
+        d: dict[str, Any] = {"Ts": float(self.Ts), "dof": int(self.dof), "estimator": self.estimator}
+        for k in self._ARRAYS:
+            d[k] = np.asarray(getattr(self, k)).tolist()
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "LQGDesign":
+        kw = {k: np.asarray(d[k], dtype=float) for k in cls._ARRAYS}
+        return cls(Ts=float(d["Ts"]), dof=int(d["dof"]), estimator=str(d["estimator"]), **kw)
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict())
+
+    @classmethod
+    def from_json(cls, text: str) -> "LQGDesign":
+        return cls.from_dict(json.loads(text))
+
+
+def design_lqg(A, B, C, D, QXU, QWV, QI, Ts: float, *, dof: int = 2,
+               tracked: list[int] | None = None, estimator: Estimator = "delayed",
+               continuous: bool = True, continuous_weights: bool = False,
+               u_op=None, y_op=None) -> LQGDesign:
+    """Design a discrete LQG servo controller like MATLAB ``lqg(sysd, QXU, QWV, QI, dof)``.
+
+    Parameters
+    ----------
+    A, B, C, D : array_like
+        Plant model.  If ``continuous`` it is discretised with a zero-order hold at ``Ts``
+        first (``sysd = c2d(sys, Ts)``); the weights are then used with MATLAB's
+        discrete-time meaning (sums over samples, discrete covariances).
+    QXU : array_like (nx+nu, nx+nu)
+        ``[[Q, N], [N', R]]`` weight on ``[x; u]``.
+    QWV : array_like (nx+ny, nx+ny)
+        Covariance of ``[w; v]``; the cross block must be zero.
+    QI : array_like (nr, nr)
+        Weight on the integrator states.
+    Ts : float
+        Sample time [s].
+    dof : {1, 2}
+    tracked : list of int, optional
+        Indices of the tracked outputs (default: all, MATLAB's case).
+    estimator : {"delayed", "current"}
+    continuous_weights : bool
+        If True, read ``QXU``, ``QI`` and ``QWV`` as *continuous-time* weights and
+        intensities (a continuous ``lqg`` design such as a Simulink model uses) and
+        convert them to their sampled equivalents to first order in ``Ts``:
+        ``QXU_d = QXU Ts``, ``QI_d = QI Ts``, ``Qn_d = Qn Ts``, ``Rn_d = Rn / Ts``.
+        (The common factor on ``QXU``/``QI`` does not change the LQR gains; the noise
+        conversion changes the Kalman bandwidth by the factor ``Ts^2`` in ``Qn/Rn``.)
+        Default False: MATLAB's discrete semantics, weights used as given.
+    u_op, y_op : array_like, optional
+        Operating point of the (linearised) plant.
+    """
+    A, B, C = _as2d(A, "A"), _as2d(B, "B"), _as2d(C, "C")
+    nx, nu = B.shape
+    ny = C.shape[0]
+    D = np.zeros((ny, nu)) if D is None else _as2d(D, "D")
+    QXU, QWV, QI = _as2d(QXU, "QXU"), _as2d(QWV, "QWV"), _as2d(QI, "QI")
+    idx = list(range(ny)) if tracked is None else [int(i) for i in tracked]
+    nr = len(idx)
+    problems = []
+    if A.shape != (nx, nx):
+        problems.append(f"A is {A.shape}, expected {(nx, nx)}")
+    if C.shape[1] != nx:
+        problems.append(f"C has {C.shape[1]} columns, expected {nx}")
+    if D.shape != (ny, nu):
+        problems.append(f"D is {D.shape}, expected {(ny, nu)}")
+    if QXU.shape != (nx + nu, nx + nu):
+        problems.append(f"QXU is {QXU.shape}, expected {(nx + nu, nx + nu)}")
+    if QWV.shape != (nx + ny, nx + ny):
+        problems.append(f"QWV is {QWV.shape}, expected {(nx + ny, nx + ny)}")
+    if QI.shape != (nr, nr):
+        problems.append(f"QI is {QI.shape}, expected {(nr, nr)} for {nr} tracked outputs")
+    if any(i < 0 or i >= ny for i in idx):
+        problems.append(f"tracked indices {idx} out of range 0..{ny - 1}")
+    if problems:
+        raise LQGDesignError("; ".join(problems))
+    if np.any(QWV[:nx, nx:] != 0.0):
+        raise LQGDesignError("QWV cross-covariance Nn must be zero (not implemented)")
+
+    Ad, Bd = c2d_zoh(A, B, Ts) if continuous else (A, B)
+    if continuous_weights:
+        QXU, QI = QXU * Ts, QI * Ts
+        QWV = QWV.copy()
+        QWV[:nx, :nx] *= Ts
+        QWV[nx:, nx:] /= Ts
+    Cr = np.zeros((nr, ny))
+    Cr[np.arange(nr), idx] = 1.0
+
+    # Augmented plant z = [x; xi], xi[n+1] = xi[n] + Ts (r - Cr (C x + D u)) with r = 0.
+    Aa = np.block([[Ad, np.zeros((nx, nr))], [-Ts * Cr @ C, np.eye(nr)]])
+    Ba = np.vstack([Bd, -Ts * Cr @ D])
+    Qa = np.zeros((nx + nr, nx + nr))
+    Qa[:nx, :nx], Qa[nx:, nx:] = QXU[:nx, :nx], QI
+    Na = np.vstack([QXU[:nx, nx:], np.zeros((nr, nu))])
+    K, _ = dlqr(Aa, Ba, Qa, QXU[nx:, nx:], Na)
+    L, M, _ = dlqe(Ad, C, QWV[:nx, :nx], QWV[nx:, nx:])
+    return LQGDesign(Ts=Ts, Ad=Ad, Bd=Bd, C=C, D=D, Kx=K[:, :nx], Ki=K[:, nx:], L=L, M=M,
+                     Cr=Cr, dof=dof, estimator=estimator, u_op=u_op, y_op=y_op)
+
+
+# --------------------------------------------------------------------------- runtime
+class LQGController:
+    """Discrete LQG servo controller; one :meth:`step` per sample ``Ts``.
+
+    Per sample ``n`` (delayed estimator; ``ym`` is ``y - y_op`` for 2-DOF and
+    ``-(Cr' r - (y - y_op))`` for 1-DOF)::
+
+        u  = u_op - Kx xhat - Ki xi                       # u[n] = -K [xhat[n|n-1]; xi[n]]
+        xhat <- Ad xhat + Bd du + L (ym - C xhat - D du)  # xhat[n+1|n]
+        xi   <- xi + Ts (r - Cr (y - y_op))               # forward Euler (MATLAB lqi)
+
+    The current estimator first corrects ``xhat <- xhat + M (ym - C xhat)`` and then uses
+    it for ``u`` and the prediction ``xhat <- Ad xhat + Bd du``.
+    """
+
+    def __init__(self, design: LQGDesign, xhat0=None, xi0=None):
+        self.design = design
+        self.reset(xhat0, xi0)
+
+    def reset(self, xhat0=None, xi0=None) -> None:
+        d = self.design
+        self.xhat = np.zeros(d.nx) if xhat0 is None else np.asarray(xhat0, float).reshape(d.nx).copy()
+        self.xi = np.zeros(d.nr) if xi0 is None else np.asarray(xi0, float).reshape(d.nr).copy()
+
+    def step(self, y, r) -> np.ndarray:
+        """Control for this sample.
+
+        Parameters
+        ----------
+        y : array (ny,)
+            Measurement.
+        r : array (nr,) or (ny,)
+            Reference of the tracked outputs, or a reference for every measured output
+            (MATLAB's ``e = r - y`` with ``r`` as long as ``y``; the integrators still act
+            on the tracked ones, ``Cr r``).  A length-``nr`` reference is embedded as
+            ``Cr' r`` (zero reference for the untracked outputs).
+        """
+        d = self.design
+        dy = np.asarray(y, dtype=float).reshape(d.ny) - d.y_op
+        r = np.asarray(r, dtype=float).ravel()
+        if r.size == d.nr:
+            r_full = d.Cr.T @ (r - d.Cr @ d.y_op)
+        elif r.size == d.ny:
+            r_full = r - d.y_op
+        else:
+            raise ValueError(f"reference has {r.size} entries, expected nr = {d.nr} or ny = {d.ny}")
+        if d.dof == 2:
+            ym = dy
+        else:
+            e = r_full - dy  # the 1-DOF controller's only input
+            ym = -e
+        track_err = d.Cr @ (r_full - dy)  # r - Cr y
+        if d.estimator == "current":
+            xh = self.xhat + d.M @ (ym - d.C @ self.xhat)  # xhat[n|n]
+            du = -d.Kx @ xh - d.Ki @ self.xi
+            self.xhat = d.Ad @ xh + d.Bd @ du
+        else:
+            du = -d.Kx @ self.xhat - d.Ki @ self.xi
+            self.xhat = d.Ad @ self.xhat + d.Bd @ du + d.L @ (ym - d.C @ self.xhat - d.D @ du)
+        self.xi = self.xi + d.Ts * track_err
+        return d.u_op + du
+
+    def get_state(self) -> dict[str, Any]:
+        """JSON-able controller state."""
+        return {"xhat": self.xhat.tolist(), "xi": self.xi.tolist()}
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        self.reset(state["xhat"], state["xi"])

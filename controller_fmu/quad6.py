@@ -1,0 +1,481 @@
+"""Islam et al.'s LQR and 1-DOF / 2-DOF LQG for the 6-DOF quadrotor, and the closed-loop study.
+
+Runtime classes (:class:`Quad6LQR`, :class:`Quad6LQG`) depend only on numpy; the
+design functions use scipy; the study runner uses the plant core
+:mod:`plant_model.quadrotor6dof`.
+
+Readings of the garbled tables (state order ``[x, y, z, xdot, ydot, zdot, phi, theta,
+psi, p, q, r]``, the paper's ``xs``):
+
+* Table 2 (LQR): ``Q = diag(10, 20, 80, 5, 5, 15, 10, 20, 100, 8, 5, 1)``,
+  ``R = diag(1, 0.1, 0.1, 0.1)``.  The 12 rows of the extracted matrix carry exactly
+  these diagonal entries in this order; ``R`` is the 4x4 block ``1, 0.1, 0.1, 0.1``
+  (the text's "12x4" for R is a typo for 4x4).
+* Table 3: ``Qn = 5 I12``, ``Rn = I12`` (so all 12 states are measured).
+* Table 4: ``QXU = 1e5 I16``, ``QWV = blkdiag(5 I12, I12)``, ``QI = 1e5 I``.  The
+  extraction drops minus signs in exponents (Table 1's ``7.5 10 3`` is ``7.5e-3``),
+  so ``1e5`` could be ``1e-5``; as long as QXU and QI carry the same exponent only
+  their ratio (1) matters.  MATLAB's ``lqg`` integrates every output, and the table's
+  ``QI`` block is printed 12x12, but 12 integrators on 4 inputs are not stabilisable:
+  here the integrators act on the four tracked outputs ``x, y, z, psi`` (``QI = 1e5 I4``).
+* The paper's ``u2, u3`` are forces multiplied by ``l`` in eq. (8)-(9); the contract's
+  ``U2, U3`` are moments, so the paper's input weights are mapped by
+  ``R_U = diag(R11, R22 / l^2, R33 / l^2, R44)`` (same cost, other units).
+
+Reference: the contract gives the controllers ``x_ref, y_ref, z_ref, psi_ref`` only;
+the desired 12-state (``x_d`` of eq. (16), ``u = u_ss - K (x - x_d)``) embeds them,
+with desired velocities from their backward differences (:class:`ReferenceFeedforward`,
+switchable) and zero desired tilt and body rates.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from dataclasses import dataclass, field
+from typing import Any, Literal, Sequence
+
+import numpy as np
+
+from controller_fmu.lqg import LQGController, LQGDesign, c2d_zoh, design_lqg, dlqr, lqr
+from plant_model import quadrotor6dof as qp
+
+#: Indices of the tracked outputs ``x, y, z, psi`` in the state/measurement vector.
+TRACKED = (qp.IX, qp.IY, qp.IZ, qp.IPSI)
+REF_NAMES = ("x_ref", "y_ref", "z_ref", "psi_ref")
+
+ISLAM_Q_DIAG = (10.0, 20.0, 80.0, 5.0, 5.0, 15.0, 10.0, 20.0, 100.0, 8.0, 5.0, 1.0)
+ISLAM_R_DIAG = (1.0, 0.1, 0.1, 0.1)
+ISLAM_QN = 5.0
+ISLAM_RN = 1.0
+ISLAM_QXU = 1e5
+ISLAM_QI = 1e5
+
+
+def input_weight_to_moments(R_paper: Sequence[float], params: qp.QuadrotorParams) -> np.ndarray:
+    """Map a diagonal weight on the paper's ``[u1 N, u2 N, u3 N, u4 N m]`` to ``[U1..U4]``."""
+    r = np.asarray(R_paper, dtype=float).copy()
+    r[1] /= params.l ** 2
+    r[2] /= params.l ** 2
+    return np.diag(r)
+
+
+def embed_reference(r: np.ndarray) -> np.ndarray:
+    """Desired 12-state ``x_ref`` from ``[x_ref, y_ref, z_ref, psi_ref]`` (other entries 0)."""
+    xr = np.zeros(12)
+    xr[list(TRACKED)] = np.asarray(r, dtype=float).reshape(4)
+    return xr
+
+
+class ReferenceFeedforward:
+    """Desired 12-state from ``[x_ref, y_ref, z_ref, psi_ref]`` with differentiated rates.
+
+    Islam's LQR acts on ``Delta x = x_d - x_a`` (eq. (16)), the error to a *desired
+    state*; the contract delivers only positions and heading, so the desired
+    velocities (and yaw rate) are the backward differences ``(r[n] - r[n-1]) / Ts``
+    (zero at the first sample).  Desired tilt and roll/pitch rates are zero.
+    With ``enabled=False`` every desired rate is zero (:func:`embed_reference`).
+    """
+
+    def __init__(self, Ts: float, enabled: bool = True):
+        self.Ts = float(Ts)
+        self.enabled = bool(enabled)
+        self.prev: np.ndarray | None = None
+
+    def __call__(self, r: np.ndarray) -> np.ndarray:
+        r = np.asarray(r, dtype=float).reshape(4)
+        xr = embed_reference(r)
+        if self.enabled and self.prev is not None:
+            rate = (r - self.prev) / self.Ts
+            xr[[qp.IXD, qp.IYD, qp.IZD]] = rate[:3]
+            xr[qp.IR] = rate[3]
+        self.prev = r.copy()
+        return xr
+
+    def get_state(self) -> dict[str, Any]:
+        return {"prev": None if self.prev is None else self.prev.tolist()}
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        p = state.get("prev")
+        self.prev = None if p is None else np.asarray(p, dtype=float)
+
+
+# --------------------------------------------------------------------------- LQR
+@dataclass
+class Quad6LQRDesign:
+    """Gain of Islam's LQR (JSON-able): ``u = u_ss - K (x - x_ref)``.
+
+    Attributes
+    ----------
+    K : ndarray (4, 12)
+    u_ss : ndarray (4,)
+    Ts : float
+        Sample time of the discrete implementation [s] (zero-order hold on ``u``).
+    """
+
+    K: np.ndarray
+    u_ss: np.ndarray
+    Ts: float = 0.01
+
+    def __post_init__(self) -> None:
+        self.K = np.asarray(self.K, dtype=float).reshape(4, 12)
+        self.u_ss = np.asarray(self.u_ss, dtype=float).reshape(4)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"K": self.K.tolist(), "u_ss": self.u_ss.tolist(), "Ts": float(self.Ts)}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "Quad6LQRDesign":
+        return cls(K=np.asarray(d["K"]), u_ss=np.asarray(d["u_ss"]), Ts=float(d["Ts"]))
+
+
+def design_quad6_lqr(params: qp.QuadrotorParams | None = None, *, Ts: float = 0.01,
+                     Q_diag: Sequence[float] = ISLAM_Q_DIAG,
+                     R_diag: Sequence[float] = ISLAM_R_DIAG, psi_ss: float = 0.0,
+                     discrete: bool = True) -> Quad6LQRDesign:
+    """LQR on the hover linearisation with Table 2 weights.
+
+    ``discrete=False`` (default): the paper's continuous gain (CARE), applied at ``Ts``
+    with a sample hold.  ``discrete=True``: DARE on the ZOH model.
+    """
+    P = params if params is not None else qp.QuadrotorParams()
+    A, B = qp.linearize_hover(P, psi_ss)
+    Q = np.diag(np.asarray(Q_diag, dtype=float))
+    R = input_weight_to_moments(R_diag, P)
+    if discrete:
+        Ad, Bd = c2d_zoh(A, B, Ts)
+        K, _ = dlqr(Ad, Bd, Q * Ts, R * Ts)
+    else:
+        K, _ = lqr(A, B, Q, R)
+    return Quad6LQRDesign(K=K, u_ss=P.u_hover, Ts=Ts)
+
+
+class Quad6LQR:
+    """State feedback ``u = u_ss - K (y - x_ref)`` on the (noisy) 12-state measurement.
+
+    ``x_ref`` comes from :class:`ReferenceFeedforward` (its only state is the previous
+    reference).
+    """
+
+    def __init__(self, design: Quad6LQRDesign, feedforward: bool = True):
+        self.design = design
+        self.ref = ReferenceFeedforward(design.Ts, feedforward)
+
+    def step(self, y: np.ndarray, r: np.ndarray) -> np.ndarray:
+        """Control from the 12-state measurement ``y`` and ``r = [x_ref, y_ref, z_ref, psi_ref]``."""
+        d = self.design
+        return d.u_ss - d.K @ (np.asarray(y, dtype=float) - self.ref(r))
+
+    def bumpless_start(self, y0: np.ndarray, r0: np.ndarray) -> None:
+        """Nothing to initialise (no integrator)."""
+
+    def get_state(self) -> dict[str, Any]:
+        return {"ref": self.ref.get_state()}
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        self.ref.set_state(state["ref"])
+
+
+# --------------------------------------------------------------------------- LQG
+def design_quad6_lqg(params: qp.QuadrotorParams | None = None, *, dof: int = 2,
+                     Ts: float = 0.01, qxu: float = ISLAM_QXU, qi: float = ISLAM_QI,
+                     Qn: float = ISLAM_QN, Rn: float = ISLAM_RN,
+                     R_paper_units: bool = True, estimator: str = "delayed",
+                     continuous_weights: bool = True, psi_ss: float = 0.0) -> LQGDesign:
+    """Islam's LQG (Tables 3-4) on the hover linearisation, measuring all 12 states.
+
+    Parameters
+    ----------
+    dof : {1, 2}
+    qxu, qi : float
+        ``QXU = qxu I16`` (input block mapped to moment units if ``R_paper_units``),
+        ``QI = qi I4`` on the integrals of the ``x, y, z, psi`` errors.
+    Qn, Rn : float
+        ``QWV = blkdiag(Qn I12, Rn I12)``.
+    continuous_weights : bool
+        Read the weights as continuous-time (Islam used a continuous Simulink design);
+        see :func:`controller_fmu.lqg.design_lqg`.
+    """
+    P = params if params is not None else qp.QuadrotorParams()
+    A, B = qp.linearize_hover(P, psi_ss)
+    C, D = np.eye(12), np.zeros((12, 4))
+    Ru = input_weight_to_moments([1.0] * 4, P) if R_paper_units else np.eye(4)
+    QXU = qxu * np.block([[np.eye(12), np.zeros((12, 4))], [np.zeros((4, 12)), Ru]])
+    QWV = np.diag([Qn] * 12 + [Rn] * 12)
+    QI = qi * np.eye(4)
+    y_op = qp.hover_state(0.0, 0.0, 0.0, psi_ss)
+    return design_lqg(A, B, C, D, QXU, QWV, QI, Ts, dof=dof, tracked=list(TRACKED),
+                      estimator=estimator, continuous=True,
+                      continuous_weights=continuous_weights, u_op=P.u_hover, y_op=y_op)
+
+
+class Quad6LQG(LQGController):
+    """:class:`~controller_fmu.lqg.LQGController` for the quadrotor.
+
+    ``step(y, r)`` takes the 12-state measurement and ``[x_ref, y_ref, z_ref, psi_ref]``
+    and hands the core the full 12-output reference of :class:`ReferenceFeedforward`
+    (MATLAB's 1-DOF ``e = r - y`` with ``r`` as long as ``y``).  The 2-DOF form only
+    uses the tracked part of it, so feedforward changes nothing there.
+    """
+
+    def __init__(self, design: LQGDesign, feedforward: bool = True, xhat0=None, xi0=None):
+        self.ref = ReferenceFeedforward(design.Ts, feedforward)
+        super().__init__(design, xhat0, xi0)
+
+    def step(self, y, r) -> np.ndarray:
+        return super().step(y, self.ref(r))
+
+    def get_state(self) -> dict[str, Any]:
+        s = super().get_state()
+        s["ref"] = self.ref.get_state()
+        return s
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        super().set_state(state)
+        self.ref.set_state(state["ref"])
+
+    def bumpless_start(self, y0: np.ndarray, r0: np.ndarray) -> None:
+        """Start the estimator at the first measurement and the integrators at trim.
+
+        The estimate is what the estimator would see (``y0 - y_op`` for 2-DOF, the
+        negated error for 1-DOF, pseudo-inverse of ``C``); the integrators are chosen
+        (least squares) so that the first control equals ``u_op``.  This is the
+        "start integrators at trim" rule; MATLAB/Simulink would start both at zero.
+        """
+        d = self.design
+        dy = np.asarray(y0, dtype=float) - d.y_op
+        r_dev = np.asarray(r0, dtype=float) - d.Cr @ d.y_op
+        ym = dy if d.dof == 2 else dy - embed_reference(r_dev)
+        self.xhat = np.linalg.lstsq(d.C, ym, rcond=None)[0]
+        self.xi = np.linalg.lstsq(d.Ki, -d.Kx @ self.xhat, rcond=None)[0]
+
+
+# --------------------------------------------------------------------------- study
+@dataclass(frozen=True)
+class Trajectory:
+    """Circle or helix about the z axis, heading ``psi`` constant.
+
+    ``x = R cos(w t)``, ``y = R sin(w t)``, ``z = z0 + climb_rate t`` (helix) or ``z0``
+    (circle), ``w = 2 pi / period``.
+    """
+
+    kind: Literal["circle", "helix"] = "circle"
+    radius: float = 1.0
+    period: float = 20.0
+    z0: float = 1.0
+    climb_rate: float = 0.1
+    psi: float = 0.0
+
+    def reference(self, t: float) -> np.ndarray:
+        """``[x_ref, y_ref, z_ref, psi_ref]`` at time ``t``."""
+        w = 2.0 * math.pi / self.period
+        z = self.z0 + (self.climb_rate * t if self.kind == "helix" else 0.0)
+        return np.array([self.radius * math.cos(w * t), self.radius * math.sin(w * t), z, self.psi])
+
+    def scales(self, t_end: float) -> np.ndarray:
+        """Normaliser per axis x, y, z for the RMSE in percent.
+
+        ``x, y``: the circle's amplitude ``radius``.  ``z`` (constant or a ramp, no
+        amplitude): the peak ``|z_ref|`` over the run (``z0`` for the circle).
+        """
+        zmax = abs(self.z0) + (abs(self.climb_rate) * t_end if self.kind == "helix" else 0.0)
+        return np.array([self.radius, self.radius, zmax])
+
+
+@dataclass(frozen=True)
+class StudyCase:
+    """One uncertainty condition.
+
+    Attributes
+    ----------
+    name : str
+    disturbance : tuple of 4 floats
+        Constant additive input disturbance on ``[U1, U2, U3, U4]`` [N, N m, N m, N m].
+    noise_std : tuple of 12 floats
+        Measurement-noise std per state.
+    """
+
+    name: str
+    disturbance: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
+    noise_std: tuple[float, ...] = (0.0,) * 12
+
+
+def islam_cases(params: qp.QuadrotorParams | None = None, *, disturbance_scale: float = 0.01,
+                noise_std_position: float = 0.01) -> dict[str, StudyCase]:
+    """The three conditions of Tables 5-6.
+
+    Islam: disturbance ``[4; 4; 4; 4]`` at the control input, noise ``[1, 1, 1]`` along
+    X, Y, Z.  Taken literally (4 N m on ``Jx = 7.5e-3`` is 530 rad/s^2; 1 m noise on a
+    1 m circle) no controller survives, so they are read as *shapes* with a scale:
+    the disturbance is ``disturbance_scale * 4`` in the paper's input units
+    ``[u1 N, u2 N, u3 N, u4 N m]``, mapped to moments (``U2 = l u2``, ``U3 = l u3``);
+    the noise is white Gaussian with std ``noise_std_position * [1, 1, 1]`` m on the
+    measured x, y, z (other states clean).
+    """
+    P = params if params is not None else qp.QuadrotorParams()
+    d = disturbance_scale * 4.0 * np.array([1.0, P.l, P.l, 1.0])
+    n = np.zeros(12)
+    n[[qp.IX, qp.IY, qp.IZ]] = noise_std_position
+    return {
+        "clean": StudyCase("clean"),
+        "disturbance": StudyCase("disturbance", tuple(d.tolist())),
+        "disturbance+noise": StudyCase("disturbance+noise", tuple(d.tolist()), tuple(n.tolist())),
+    }
+
+
+@dataclass
+class RunResult:
+    """One closed-loop run.
+
+    Attributes
+    ----------
+    time : ndarray (N+1,)
+    x : ndarray (N+1, 12)
+        True plant state.
+    u : ndarray (N, 4)
+        Commanded inputs (held over each sample).
+    ref : ndarray (N+1, 4)
+    rmse_pct : ndarray (3,)
+        RMSE of x, y, z in percent of :meth:`Trajectory.scales`.
+    rmse_psi : float
+        RMSE of psi [rad].
+    effort_rms : ndarray (4,)
+        RMS of ``u - u_ss`` per channel.
+    effort_peak : ndarray (4,)
+        Peak ``|u - u_ss|`` per channel.
+    crashed : str or None
+        The crash message if the plant left its envelope (the run stops there).
+    """
+
+    time: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    ref: np.ndarray
+    rmse_pct: np.ndarray
+    rmse_psi: float
+    effort_rms: np.ndarray
+    effort_peak: np.ndarray
+    crashed: str | None = None
+
+
+CONTROLLERS = ("LQR", "LQG-1DOF", "LQG-2DOF")
+
+
+def make_controller(kind: str, params: qp.QuadrotorParams | None = None, *, Ts: float = 0.01,
+                    feedforward: bool = True, **lqg_options: Any):
+    """``"LQR"``, ``"LQG-1DOF"`` or ``"LQG-2DOF"`` with Islam's weights.
+
+    ``lqg_options`` go to :func:`design_quad6_lqg` (ignored for the LQR).
+    """
+    if kind == "LQR":
+        return Quad6LQR(design_quad6_lqr(params, Ts=Ts), feedforward)
+    if kind in ("LQG-1DOF", "LQG-2DOF"):
+        return Quad6LQG(design_quad6_lqg(params, dof=1 if kind == "LQG-1DOF" else 2, Ts=Ts,
+                                         **lqg_options), feedforward)
+    raise ValueError(f"unknown controller kind {kind!r}; expected one of {CONTROLLERS}")
+
+
+def simulate(controller, trajectory: Trajectory, case: StudyCase, duration: float, *,
+             params: qp.QuadrotorParams | None = None, Ts: float = 0.01, seed: int = 0,
+             substeps: int = qp.DEFAULT_SUBSTEPS, settle: float = 0.0) -> RunResult:
+    """Closed loop plant + controller sampled at ``Ts``, in process (no FMUs).
+
+    The craft starts hovering at rest at the trajectory's first point.  At each sample
+    ``t_k = k Ts`` the sensor measures, the controller computes ``u_k``, and the plant
+    integrates over ``[t_k, t_k + Ts]`` with ``u_k + d`` held.  ``settle`` [s] excludes an
+    initial interval from the RMSE (default 0: the whole run counts).
+    """
+    P = params if params is not None else qp.QuadrotorParams()
+    n = int(round(duration / Ts))
+    sensor = qp.QuadSensor(np.asarray(case.noise_std), seed=seed)
+    dist = np.asarray(case.disturbance, dtype=float)
+    r0 = trajectory.reference(0.0)
+    x = qp.hover_state(r0[0], r0[1], r0[2], r0[3])
+    X = np.empty((n + 1, 12)); U = np.empty((n, 4)); Rf = np.empty((n + 1, 4))
+    T = Ts * np.arange(n + 1)
+    X[0], Rf[0] = x, r0
+    if hasattr(controller, "bumpless_start"):
+        controller.bumpless_start(sensor.measure(x), r0)
+        sensor = qp.QuadSensor(np.asarray(case.noise_std), seed=seed)  # restart the draws
+    crashed = None
+    k_end = n
+    for k in range(n):
+        r = trajectory.reference(T[k])
+        Rf[k] = r
+        u = controller.step(sensor.measure(x), r)
+        U[k] = u
+        try:
+            x = qp.step(x, u, Ts, P, d=dist, t=T[k], substeps=substeps)
+        except qp.QuadrotorCrash as exc:
+            crashed = str(exc)
+            k_end = k
+            break
+        X[k + 1] = x
+    if crashed is not None:
+        X, U, Rf, T = X[:k_end + 1], U[:k_end + 1], Rf[:k_end + 1], T[:k_end + 1]
+    else:
+        Rf[n] = trajectory.reference(T[n])
+    mask = T >= settle
+    err = X[mask][:, [qp.IX, qp.IY, qp.IZ]] - Rf[mask][:, :3]
+    rmse = np.sqrt(np.mean(err ** 2, axis=0))
+    rmse_psi = float(np.sqrt(np.mean((X[mask][:, qp.IPSI] - Rf[mask][:, 3]) ** 2)))
+    du = U - P.u_hover
+    scale = trajectory.scales(T[-1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rmse_pct = np.where(scale > 0.0, 100.0 * rmse / scale, np.nan)  # nan: no amplitude
+    return RunResult(time=T, x=X, u=U, ref=Rf, rmse_pct=rmse_pct, rmse_psi=rmse_psi,
+                     effort_rms=np.sqrt(np.mean(du ** 2, axis=0)),
+                     effort_peak=np.max(np.abs(du), axis=0), crashed=crashed)
+
+
+@dataclass
+class StudyResult:
+    """All runs, keyed ``(trajectory kind, case name, controller kind)``."""
+
+    runs: dict[tuple[str, str, str], RunResult] = field(default_factory=dict)
+
+    def table(self) -> str:
+        """Plain-text table of RMSE [%] (x, y, z) and RMS effort per run."""
+        lines = [f"{'trajectory':9s} {'case':18s} {'controller':9s} "
+                 f"{'x%':>6s} {'y%':>6s} {'z%':>6s} {'psi[rad]':>9s} "
+                 f"{'dU1rms':>7s} {'dU2rms':>8s} {'dU3rms':>8s} {'dU4rms':>8s} "
+                 f"{'dU1pk':>7s} {'dU2pk':>7s} {'dU3pk':>7s} {'dU4pk':>7s}"]
+        for (tk, cn, ck), rr in self.runs.items():
+            e, p = rr.effort_rms, rr.effort_peak
+            tail = "" if rr.crashed is None else f"  CRASH: {rr.crashed}"
+            lines.append(f"{tk:9s} {cn:18s} {ck:9s} {rr.rmse_pct[0]:6.2f} {rr.rmse_pct[1]:6.2f} "
+                         f"{rr.rmse_pct[2]:6.2f} {rr.rmse_psi:9.2e} {e[0]:7.3f} {e[1]:8.4f} "
+                         f"{e[2]:8.4f} {e[3]:8.4f} {p[0]:7.3f} {p[1]:7.4f} {p[2]:7.4f} "
+                         f"{p[3]:7.4f}{tail}")
+        return "\n".join(lines)
+
+
+def run_study(duration: float = 40.0, *, trajectories: Sequence[Trajectory] | None = None,
+              cases: dict[str, StudyCase] | None = None,
+              controllers: Sequence[str] = CONTROLLERS,
+              params: qp.QuadrotorParams | None = None, Ts: float = 0.01, seed: int = 0,
+              lqg_options: dict[str, Any] | None = None, settle: float = 0.0,
+              feedforward: bool = True) -> StudyResult:
+    """Islam's study: {circle, helix} x {clean, disturbance, disturbance+noise} x controllers.
+
+    Every run uses the same noise seed, so the controllers see the same noise draws.
+    """
+    P = params if params is not None else qp.QuadrotorParams()
+    trajs = trajectories if trajectories is not None else (Trajectory("circle"), Trajectory("helix"))
+    cs = cases if cases is not None else islam_cases(P)
+    out = StudyResult()
+    for tr in trajs:
+        for cname, case in cs.items():
+            for ck in controllers:
+                ctrl = make_controller(ck, P, Ts=Ts, feedforward=feedforward,
+                                       **((lqg_options or {}) if ck != "LQR" else {}))
+                out.runs[(tr.kind, cname, ck)] = simulate(ctrl, tr, case, duration, params=P,
+                                                          Ts=Ts, seed=seed, settle=settle)
+    return out
+
+
+if __name__ == "__main__":  # pragma: no cover - manual study
+    t0 = _time.perf_counter()
+    res = run_study()
+    print(res.table())
+    print(f"({_time.perf_counter() - t0:.1f} s)")
