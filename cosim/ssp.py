@@ -1,0 +1,457 @@
+"""Read and write SSP 1.0 system files (``.ssd`` and ``.ssp``).
+
+What is read: ``ssd:Elements/ssd:Component`` (source relative to the ssd
+file, ``resources/...`` inside an ssp), their connectors, ``ssd:Connections``,
+``ssd:ParameterBindings`` with an inline ``ssv:ParameterSet`` or an external
+``.ssv`` file (``source``), ``ssd:DefaultExperiment`` (startTime, stopTime)
+and the step size of an ``osp:FixedStepAlgorithm`` annotation.
+
+What is written is what libcosim's SSP parser needs (DESIGN.md, pitfalls):
+the literal prefixes ``ssd:``, ``ssc:``, ``ssv:``, ``osp:``, every connector
+declared with ``kind`` and a type child (``<ssc:Real/>`` ...), parameters
+inline with their FMI type, and an ``osp:FixedStepAlgorithm baseStepSize``
+annotation.
+"""
+from __future__ import annotations
+
+import atexit
+import math
+import os
+import shutil
+import tempfile
+import xml.etree.ElementTree as ET
+import zipfile
+from pathlib import Path
+from urllib.parse import unquote, urlparse
+
+from .errors import SystemValidationError
+from .fmuinfo import fmu_info
+from .system import Component, Connection, ParameterValue, System
+
+__all__ = ["read_ssd", "read_ssp", "read_system", "write_ssd", "write_ssp", "NAMESPACES"]
+
+SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
+SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
+SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
+OSP = "http://opensimulationplatform.com/SSP/OSPAnnotations"
+NAMESPACES = {"ssd": SSD, "ssc": SSC, "ssv": SSV, "osp": OSP}
+OSP_ANNOTATION = "com.opensimulationplatform"
+SSP_ENTRY = "SystemStructure.ssd"
+
+_TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration")
+
+
+def _q(prefix: str, tag: str) -> str:
+    return f"{{{NAMESPACES[prefix]}}}{tag}"
+
+
+# ----------------------------------------------------------------------------- reading
+
+
+def _parse_xml(path: Path, problems: list[str]) -> ET.Element | None:
+    try:
+        return ET.parse(path).getroot()
+    except ET.ParseError as exc:
+        problems.append(f"{path}: malformed XML: {exc}")
+    except OSError as exc:
+        problems.append(f"{path}: cannot read: {exc}")
+    return None
+
+
+def _parse_value(vtype: str, text: str | None, where: str, problems: list[str]) -> ParameterValue | None:
+    if text is None:
+        problems.append(f"{where}: ssv:{vtype} has no 'value' attribute")
+        return None
+    try:
+        if vtype == "Real":
+            return float(text)
+        if vtype in ("Integer", "Enumeration"):
+            return int(text)
+        if vtype == "Boolean":
+            t = text.strip().lower()
+            if t in ("true", "1"):
+                return True
+            if t in ("false", "0"):
+                return False
+            raise ValueError(text)
+        return text
+    except ValueError:
+        problems.append(f"{where}: value {text!r} is not a valid {vtype}")
+        return None
+
+
+def _parse_parameter_set(pset: ET.Element, where: str, problems: list[str]) -> dict[str, ParameterValue]:
+    values: dict[str, ParameterValue] = {}
+    params = pset.find(_q("ssv", "Parameters"))
+    if params is None:
+        return values
+    for p in params.findall(_q("ssv", "Parameter")):
+        name = p.get("name")
+        if not name:
+            problems.append(f"{where}: ssv:Parameter without a name")
+            continue
+        pwhere = f"{where}, parameter '{name}'"
+        for vtype in _TYPES:
+            child = p.find(_q("ssv", vtype))
+            if child is not None:
+                value = _parse_value(vtype, child.get("value"), pwhere, problems)
+                if value is not None:
+                    values[name] = value
+                break
+        else:
+            problems.append(f"{pwhere}: no ssv:Real/Integer/Boolean/String value")
+    return values
+
+
+def _read_bindings(comp: ET.Element, ssd_dir: Path, where: str, problems: list[str]) -> dict[str, ParameterValue]:
+    values: dict[str, ParameterValue] = {}
+    bindings = comp.find(_q("ssd", "ParameterBindings"))
+    if bindings is None:
+        return values
+    for binding in bindings.findall(_q("ssd", "ParameterBinding")):
+        prefix = binding.get("prefix", "")
+        found: dict[str, ParameterValue] = {}
+        source = binding.get("source")
+        if source:
+            ssv_path = _source_path(source, ssd_dir)
+            root = _parse_xml(ssv_path, problems) if ssv_path.is_file() else None
+            if not ssv_path.is_file():
+                problems.append(f"{where}: parameter file {ssv_path} not found")
+            elif root is not None:
+                pset = root if root.tag == _q("ssv", "ParameterSet") else root.find(_q("ssv", "ParameterSet"))
+                if pset is None:
+                    problems.append(f"{ssv_path}: no ssv:ParameterSet")
+                else:
+                    found.update(_parse_parameter_set(pset, f"{where} ({ssv_path.name})", problems))
+        inline = binding.find(_q("ssd", "ParameterValues"))
+        if inline is not None:
+            for pset in inline.findall(_q("ssv", "ParameterSet")):
+                found.update(_parse_parameter_set(pset, where, problems))
+        for name, value in found.items():
+            if prefix and name.startswith(prefix):
+                name = name[len(prefix):]
+            values[name] = value
+    return values
+
+
+def _source_path(source: str, base: Path) -> Path:
+    if source.startswith("file:"):
+        return Path(unquote(urlparse(source).path))
+    p = Path(source)
+    return p if p.is_absolute() else base / p
+
+
+def _float_attr(el: ET.Element, attr: str, where: str, problems: list[str]) -> float | None:
+    text = el.get(attr)
+    if text is None:
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        problems.append(f"{where}: {attr}={text!r} is not a number")
+        return None
+
+
+def read_ssd(path: str | Path, *, base_dir: Path | None = None, label: Path | None = None) -> System:
+    """Read an SSP 1.0 SystemStructureDescription file.
+
+    Parameters
+    ----------
+    path : path-like
+        The ``.ssd`` file.
+    base_dir : Path, optional
+        Directory component sources and ``.ssv`` files are relative to
+        (default: the directory of ``path``).
+    label : Path, optional
+        File name to use in messages and ``System.source_file``.
+
+    Raises
+    ------
+    SystemValidationError
+        On malformed XML or elements that cannot be understood (all listed).
+        Problems with the FMUs themselves are left to :func:`validate_system`.
+    """
+    path = Path(path)
+    base = Path(base_dir) if base_dir is not None else path.resolve().parent
+    shown = label if label is not None else path
+    problems: list[str] = []
+    root = _parse_xml(path, problems)
+    if root is None:
+        if label is not None:
+            problems = [p.replace(str(path), f"{label}!{path.name}") for p in problems]
+        raise SystemValidationError(problems)
+    if root.tag != _q("ssd", "SystemStructureDescription"):
+        raise SystemValidationError([f"{shown}: root element is {root.tag}, not ssd:SystemStructureDescription"])
+    system_el = root.find(_q("ssd", "System"))
+    if system_el is None:
+        raise SystemValidationError([f"{shown}: no ssd:System element"])
+    name = system_el.get("name") or root.get("name") or path.stem
+
+    components: list[Component] = []
+    elements = system_el.find(_q("ssd", "Elements"))
+    for el in list(elements) if elements is not None else []:
+        if el.tag != _q("ssd", "Component"):
+            problems.append(f"{shown}: element {el.tag.split('}')[-1]} '{el.get('name')}' is not supported (only ssd:Component)")
+            continue
+        cname, source = el.get("name"), el.get("source")
+        if not cname:
+            problems.append(f"{shown}: ssd:Component without a name (source {source!r})")
+            continue
+        where = f"{shown}: component '{cname}'"
+        if not source:
+            problems.append(f"{where}: no source attribute")
+            continue
+        ctype = el.get("type", "application/x-fmu-sharedlibrary")
+        if ctype != "application/x-fmu-sharedlibrary":
+            problems.append(f"{where}: type {ctype!r} is not an FMU")
+        params = _read_bindings(el, base, where, problems)
+        src = _source_path(source, base)
+        try:
+            src = src.relative_to(base) if src.is_absolute() else Path(source)
+        except ValueError:
+            pass
+        components.append(Component(cname, src, params))
+
+    connections: list[Connection] = []
+    conns = system_el.find(_q("ssd", "Connections"))
+    for el in conns.findall(_q("ssd", "Connection")) if conns is not None else []:
+        attrs = [el.get(a) for a in ("startElement", "startConnector", "endElement", "endConnector")]
+        if not all(attrs):
+            missing = [a for a, v in zip(("startElement", "startConnector", "endElement", "endConnector"), attrs) if not v]
+            problems.append(
+                f"{shown}: connection {el.get('startElement')}.{el.get('startConnector')} -> "
+                f"{el.get('endElement')}.{el.get('endConnector')}: missing {', '.join(missing)} "
+                "(connections to system connectors are not supported)"
+            )
+            continue
+        connections.append(Connection(*attrs))
+
+    start_time, stop_time, step = 0.0, None, None
+    de = root.find(_q("ssd", "DefaultExperiment"))
+    if de is not None:
+        where = f"{shown}: ssd:DefaultExperiment"
+        t0 = _float_attr(de, "startTime", where, problems)
+        start_time = 0.0 if t0 is None else t0
+        stop_time = _float_attr(de, "stopTime", where, problems)
+        for fixed in de.iter(_q("osp", "FixedStepAlgorithm")):
+            attr = "baseStepSize" if fixed.get("baseStepSize") is not None else "stepSize"
+            step = _float_attr(fixed, attr, f"{where}: osp:FixedStepAlgorithm", problems)
+            break
+    if problems:
+        raise SystemValidationError(problems)
+    return System(
+        name=name,
+        components=components,
+        connections=connections,
+        start_time=start_time,
+        stop_time=stop_time,
+        step_size=step,
+        base_dir=base,
+        source_file=Path(shown),
+    )
+
+
+_extracted: list[Path] = []
+
+
+def _cleanup() -> None:
+    for d in _extracted:
+        shutil.rmtree(d, ignore_errors=True)
+
+
+atexit.register(_cleanup)
+
+
+def read_ssp(path: str | Path, *, unzipdir: str | Path | None = None) -> System:
+    """Read an ``.ssp`` archive: extract it and read its ``SystemStructure.ssd``.
+
+    Parameters
+    ----------
+    path : path-like
+    unzipdir : path-like, optional
+        Where to extract; default a temporary directory removed at exit.
+    """
+    path = Path(path)
+    if not zipfile.is_zipfile(path):
+        raise SystemValidationError([f"{path}: not an SSP file (not a zip archive)" if path.exists() else f"{path}: file not found"])
+    with zipfile.ZipFile(path) as z:
+        if SSP_ENTRY not in z.namelist():
+            raise SystemValidationError([f"{path}: no {SSP_ENTRY} in the archive"])
+        if unzipdir is None:
+            target = Path(tempfile.mkdtemp(prefix=path.stem + "_ssp_"))
+            _extracted.append(target)
+        else:
+            target = Path(unzipdir)
+            target.mkdir(parents=True, exist_ok=True)
+        z.extractall(target)
+    return read_ssd(target / SSP_ENTRY, base_dir=target, label=path)
+
+
+def read_system(path: str | Path) -> System:
+    """Read a ``.ssd`` or ``.ssp`` file (by extension)."""
+    path = Path(path)
+    if path.suffix.lower() == ".ssp":
+        return read_ssp(path)
+    if path.suffix.lower() == ".ssd":
+        if not path.is_file():
+            raise SystemValidationError([f"{path}: file not found"])
+        return read_ssd(path)
+    raise SystemValidationError([f"{path}: unknown system file type (expected .ssd or .ssp)"])
+
+
+# ----------------------------------------------------------------------------- writing
+
+
+def _fmt_value(vtype: str, value: ParameterValue) -> str:
+    if vtype == "Real":
+        v = float(value)
+        if math.isnan(v):
+            return "NaN"
+        if math.isinf(v):
+            return "INF" if v > 0 else "-INF"
+        return repr(v)
+    if vtype in ("Integer", "Enumeration"):
+        return str(int(value))
+    if vtype == "Boolean":
+        return "true" if value else "false"
+    return str(value)
+
+
+def _python_type(value: ParameterValue) -> str:
+    if isinstance(value, bool):
+        return "Boolean"
+    if isinstance(value, int):
+        return "Integer"
+    if isinstance(value, float):
+        return "Real"
+    return "String"
+
+
+def _build_tree(system: System, sources: dict[str, str]) -> ET.ElementTree:
+    for prefix, uri in NAMESPACES.items():
+        ET.register_namespace(prefix, uri)
+    root = ET.Element(_q("ssd", "SystemStructureDescription"), {"name": system.name, "version": "1.0"})
+    sys_el = ET.SubElement(root, _q("ssd", "System"), {"name": system.name})
+    elements = ET.SubElement(sys_el, _q("ssd", "Elements"))
+    problems: list[str] = []
+    for c in system.components:
+        try:
+            info = fmu_info(system.resolve(c))
+        except (OSError, ValueError) as exc:
+            problems.append(f"component '{c.name}': {exc}")
+            continue
+        comp = ET.SubElement(
+            elements,
+            _q("ssd", "Component"),
+            {"name": c.name, "source": sources[c.name], "type": "application/x-fmu-sharedlibrary"},
+        )
+        connectors = ET.SubElement(comp, _q("ssd", "Connectors"))
+        declared = [n for n in info.variables if info.variables[n].causality in ("input", "output")]
+        declared += [n for n in c.parameters if n not in declared]
+        for vname in declared:
+            var = info.variables.get(vname)
+            if var is None:
+                problems.append(f"component '{c.name}': FMU {info.path.name} has no variable '{vname}'")
+                continue
+            kind = var.causality if var.causality in ("input", "output", "parameter", "calculatedParameter") else "parameter"
+            conn_el = ET.SubElement(connectors, _q("ssd", "Connector"), {"name": vname, "kind": kind})
+            ctype = "Integer" if var.type == "Enumeration" else var.type
+            ET.SubElement(conn_el, _q("ssc", ctype))
+        if c.parameters:
+            bindings = ET.SubElement(comp, _q("ssd", "ParameterBindings"))
+            binding = ET.SubElement(bindings, _q("ssd", "ParameterBinding"))
+            values = ET.SubElement(binding, _q("ssd", "ParameterValues"))
+            pset = ET.SubElement(values, _q("ssv", "ParameterSet"), {"version": "1.0", "name": f"{c.name}_parameters"})
+            params = ET.SubElement(pset, _q("ssv", "Parameters"))
+            for pname, value in c.parameters.items():
+                var = info.variables.get(pname)
+                vtype = var.type if var is not None else _python_type(value)
+                if vtype == "Enumeration":
+                    vtype = "Integer"
+                p = ET.SubElement(params, _q("ssv", "Parameter"), {"name": pname})
+                ET.SubElement(p, _q("ssv", vtype), {"value": _fmt_value(vtype, value)})
+    if problems:
+        raise SystemValidationError(problems)
+    if system.connections:
+        conns = ET.SubElement(sys_el, _q("ssd", "Connections"))
+        for k in system.connections:
+            ET.SubElement(
+                conns,
+                _q("ssd", "Connection"),
+                {
+                    "startElement": k.start_element,
+                    "startConnector": k.start_connector,
+                    "endElement": k.end_element,
+                    "endConnector": k.end_connector,
+                },
+            )
+    de_attrs = {"startTime": repr(float(system.start_time))}
+    if system.stop_time is not None:
+        de_attrs["stopTime"] = repr(float(system.stop_time))
+    de = ET.SubElement(root, _q("ssd", "DefaultExperiment"), de_attrs)
+    if system.step_size is not None:
+        ann = ET.SubElement(ET.SubElement(de, _q("ssd", "Annotations")), _q("ssc", "Annotation"), {"type": OSP_ANNOTATION})
+        alg = ET.SubElement(ann, _q("osp", "Algorithm"))
+        ET.SubElement(alg, _q("osp", "FixedStepAlgorithm"), {"baseStepSize": repr(float(system.step_size))})
+    ET.indent(root, space="  ")
+    return ET.ElementTree(root)
+
+
+def _write_tree(tree: ET.ElementTree, path: Path) -> None:
+    # ElementTree declares only the namespaces it uses; libcosim looks for the
+    # literal prefixes, which register_namespace guarantees.
+    tree.write(path, encoding="UTF-8", xml_declaration=True)
+
+
+def write_ssd(system: System, path: str | Path) -> Path:
+    """Write ``system`` as an ``.ssd`` file; sources are written relative to it.
+
+    Returns
+    -------
+    Path
+        The file written.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    ssd_dir = path.resolve().parent
+    sources = {}
+    for c in system.components:
+        src = system.resolve(c)
+        try:
+            sources[c.name] = Path(os.path.relpath(src, ssd_dir)).as_posix()
+        except ValueError:  # different drive on Windows
+            sources[c.name] = src.as_uri()
+    _write_tree(_build_tree(system, sources), path)
+    return path
+
+
+def write_ssp(system: System, path: str | Path) -> Path:
+    """Write ``system`` as an ``.ssp`` archive with its FMUs in ``resources/``.
+
+    FMU files used by several components are stored once; different files
+    with the same name are stored under distinct names.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    stored: dict[Path, str] = {}
+    used: set[str] = set()
+    sources: dict[str, str] = {}
+    for c in system.components:
+        src = system.resolve(c)
+        if src not in stored:
+            name, k = src.name, 1
+            while name in used:
+                name = f"{src.stem}_{k}{src.suffix}"
+                k += 1
+            used.add(name)
+            stored[src] = f"resources/{name}"
+        sources[c.name] = stored[src]
+    tree = _build_tree(system, sources)
+    with tempfile.TemporaryDirectory() as tmp:
+        ssd = Path(tmp) / SSP_ENTRY
+        _write_tree(tree, ssd)
+        with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:
+            z.write(ssd, SSP_ENTRY)
+            for src, arc in stored.items():
+                z.write(src, arc)
+    return path

@@ -1,0 +1,202 @@
+"""Typed model of a co-simulation system: components, connections, experiment."""
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Union
+
+from .errors import SystemValidationError
+
+__all__ = [
+    "ParameterValue",
+    "Component",
+    "Connection",
+    "System",
+    "connect_by_name",
+]
+
+ParameterValue = Union[float, int, bool, str]
+
+
+@dataclass
+class Component:
+    """One FMU instance in a system.
+
+    Parameters
+    ----------
+    name : str
+        Instance name (unique in the system); used in result field names
+        ``"name.variable"``.
+    source : Path
+        FMU file; a relative path is relative to the system's ``base_dir``.
+    parameters : dict
+        Start values set before initialization, by variable name.  The
+        Python type selects the SSP type when written (bool -> Boolean,
+        int -> Integer, float -> Real, str -> String).
+    """
+
+    name: str
+    source: Path
+    parameters: dict[str, ParameterValue] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.source = Path(self.source)
+
+
+@dataclass(frozen=True)
+class Connection:
+    """A signal from output ``start_element.start_connector`` to input
+    ``end_element.end_connector`` (SSP names)."""
+
+    start_element: str
+    start_connector: str
+    end_element: str
+    end_connector: str
+
+    def __str__(self) -> str:
+        return (
+            f"{self.start_element}.{self.start_connector} -> "
+            f"{self.end_element}.{self.end_connector}"
+        )
+
+
+@dataclass
+class System:
+    """A system: components, connections and a default experiment.
+
+    Parameters
+    ----------
+    name : str
+    components : list of Component
+        In file order; the order breaks Gauss-Seidel cycles (see
+        :mod:`cosim.master`).
+    connections : list of Connection
+    start_time : float
+    stop_time : float or None
+        From the SSP DefaultExperiment; may be given at run time instead.
+    step_size : float or None
+        Communication step (SSP: ``osp:FixedStepAlgorithm baseStepSize``).
+    base_dir : Path or None
+        Directory relative component sources are resolved against (the
+        directory of the system file); None means the working directory.
+    source_file : Path or None
+        The system file this was read from, for messages only (not compared).
+    """
+
+    name: str
+    components: list[Component]
+    connections: list[Connection] = field(default_factory=list)
+    start_time: float = 0.0
+    stop_time: float | None = None
+    step_size: float | None = None
+    base_dir: Path | None = None
+    source_file: Path | None = field(default=None, compare=False)
+
+    def __post_init__(self) -> None:
+        self.components = list(self.components)
+        self.connections = list(self.connections)
+        if self.base_dir is not None:
+            self.base_dir = Path(self.base_dir)
+        if self.source_file is not None:
+            self.source_file = Path(self.source_file)
+
+    @property
+    def label(self) -> str:
+        """How messages name this system: its file, else its name."""
+        return str(self.source_file) if self.source_file is not None else f"system '{self.name}'"
+
+    def component(self, name: str) -> Component:
+        """The component called ``name``."""
+        for c in self.components:
+            if c.name == name:
+                return c
+        raise KeyError(f"{self.label} has no component '{name}'")
+
+    def resolve(self, component: Component) -> Path:
+        """Absolute path of a component's FMU file."""
+        src = component.source
+        if not src.is_absolute():
+            src = (self.base_dir or Path.cwd()) / src
+        return src.resolve()
+
+    def resolved(self) -> "System":
+        """A copy with absolute component sources (for comparing systems
+        read from different places)."""
+        return replace(
+            self,
+            components=[replace(c, source=self.resolve(c), parameters=dict(c.parameters)) for c in self.components],
+            base_dir=None,
+        )
+
+    def with_connections_by_name(self) -> "System":
+        """A copy whose connections are :func:`connect_by_name` of its components."""
+        return replace(
+            self,
+            connections=connect_by_name(self.components, base_dir=self.base_dir),
+        )
+
+
+def connect_by_name(
+    components: Sequence[Component],
+    *,
+    base_dir: Path | None = None,
+    exclude: Iterable[str] = (),
+) -> list[Connection]:
+    """Connect every output to every input of the same name in another component.
+
+    Parameters
+    ----------
+    components : sequence of Component
+    base_dir : Path, optional
+        Directory relative sources resolve against (default: working directory).
+    exclude : iterable of str
+        Input names ("element.connector" or bare "connector") to leave unconnected.
+
+    Returns
+    -------
+    list of Connection
+        In component order, then input order.
+
+    Raises
+    ------
+    SystemValidationError
+        Listing every input that two or more components could feed, and
+        every FMU that cannot be read.
+    """
+    from .fmuinfo import fmu_info
+
+    excluded = set(exclude)
+    base = Path(base_dir) if base_dir is not None else Path.cwd()
+    infos = {}
+    problems: list[str] = []
+    for c in components:
+        path = c.source if c.source.is_absolute() else base / c.source
+        try:
+            infos[c.name] = fmu_info(path)
+        except (OSError, ValueError) as exc:
+            problems.append(f"component '{c.name}': {exc}")
+    if problems:
+        raise SystemValidationError(problems)
+
+    sources: dict[str, list[str]] = {}
+    for c in components:
+        for out in infos[c.name].outputs:
+            sources.setdefault(out, []).append(c.name)
+
+    connections: list[Connection] = []
+    for c in components:
+        for inp in infos[c.name].inputs:
+            if inp in excluded or f"{c.name}.{inp}" in excluded:
+                continue
+            feeders = [s for s in sources.get(inp, []) if s != c.name]
+            if len(feeders) > 1:
+                problems.append(
+                    f"input {c.name}.{inp} could be fed by several components: "
+                    + ", ".join(f"{s}.{inp}" for s in feeders)
+                )
+            elif feeders:
+                connections.append(Connection(feeders[0], inp, c.name, inp))
+    if problems:
+        raise SystemValidationError(problems)
+    return connections

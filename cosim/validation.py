@@ -1,0 +1,181 @@
+"""Checks of a System before it runs; like fmpy's validators they return a
+list of problems instead of raising on the first."""
+from __future__ import annotations
+
+import math
+
+from .errors import SystemValidationError
+from .fmuinfo import FmuInfo, fmu_info
+from .system import System
+
+__all__ = ["validate_system", "check_system", "SUPPORTED_TYPES"]
+
+#: FMI types the master can connect and record.
+SUPPORTED_TYPES = ("Real", "Integer", "Boolean", "Enumeration")
+_SETTABLE = ("parameter", "input")
+
+
+def _load_infos(system: System, problems: list[str]) -> dict[str, FmuInfo]:
+    infos: dict[str, FmuInfo] = {}
+    seen: set[str] = set()
+    for c in system.components:
+        where = f"{system.label}: component '{c.name}'"
+        if c.name in seen:
+            problems.append(f"{where}: duplicate component name")
+            continue
+        seen.add(c.name)
+        path = system.resolve(c)
+        if not path.is_file():
+            problems.append(f"{where}: FMU file {path} not found")
+            continue
+        try:
+            info = fmu_info(path)
+        except (OSError, ValueError) as exc:
+            problems.append(f"{where}: {exc}")
+            continue
+        md = info.model_description
+        if md.fmiVersion != "2.0":
+            problems.append(
+                f"{where}: FMU {path.name} is FMI {md.fmiVersion}, the master needs FMI 2.0"
+            )
+            continue
+        if md.coSimulation is None:
+            problems.append(
+                f"{where}: FMU {path.name} does not support co-simulation (no <CoSimulation> element)"
+            )
+            continue
+        infos[c.name] = info
+    return infos
+
+
+def _check_value(vtype: str, value: object) -> bool:
+    if vtype == "Real":
+        return isinstance(value, (int, float))
+    if vtype in ("Integer", "Enumeration"):
+        return isinstance(value, int) or (isinstance(value, float) and value.is_integer())
+    if vtype == "Boolean":
+        return isinstance(value, bool) or value in (0, 1)
+    if vtype == "String":
+        return isinstance(value, str)
+    return False
+
+
+def validate_system(
+    system: System,
+    *,
+    start_time: float | None = None,
+    stop_time: float | None = None,
+    step: float | None = None,
+) -> list[str]:
+    """Every problem that would stop ``system`` from running.
+
+    Parameters
+    ----------
+    system : System
+    start_time, stop_time, step : float, optional
+        Run-time overrides of the system's experiment.
+
+    Returns
+    -------
+    list of str
+        Empty when the system can run.  Each entry names the system file,
+        the element and the connector concerned.
+    """
+    problems: list[str] = []
+    label = system.label
+    t0 = system.start_time if start_time is None else start_time
+    t1 = system.stop_time if stop_time is None else stop_time
+    h = system.step_size if step is None else step
+
+    if t1 is None:
+        problems.append(f"{label}: no stop time (none in the system file and none given)")
+    elif not math.isfinite(t1) or not math.isfinite(t0) or t1 < t0:
+        problems.append(f"{label}: stop time {t1} is before start time {t0}")
+    if h is None:
+        problems.append(f"{label}: no step size (none in the system file and none given)")
+    elif not (math.isfinite(h) and h > 0):
+        problems.append(f"{label}: step size {h} is not positive")
+    if not system.components:
+        problems.append(f"{label}: the system has no components")
+
+    infos = _load_infos(system, problems)
+    names = {c.name for c in system.components}
+
+    for c in system.components:
+        info = infos.get(c.name)
+        if info is None:
+            continue
+        for pname, value in c.parameters.items():
+            where = f"{label}: parameter binding of component '{c.name}', parameter '{pname}'"
+            var = info.variables.get(pname)
+            if var is None:
+                problems.append(f"{where}: FMU {info.path.name} has no variable '{pname}'")
+                continue
+            if var.causality not in _SETTABLE:
+                problems.append(
+                    f"{where}: variable has causality '{var.causality}', only parameters and inputs can be set"
+                )
+            elif var.variability == "constant":
+                problems.append(f"{where}: variable is a constant")
+            elif not _check_value(var.type, value):
+                problems.append(
+                    f"{where}: value {value!r} ({type(value).__name__}) does not fit type {var.type}"
+                )
+
+    fed: dict[tuple[str, str], list[str]] = {}
+    for conn in system.connections:
+        where = f"{label}: connection {conn}"
+        ok = True
+        ends = (
+            (conn.start_element, conn.start_connector, "output", "startElement"),
+            (conn.end_element, conn.end_connector, "input", "endElement"),
+        )
+        vars_ = []
+        for element, connector, causality, attr in ends:
+            if element not in names:
+                problems.append(f"{where}: {attr} '{element}' is not a component of the system")
+                ok = False
+                continue
+            info = infos.get(element)
+            if info is None:
+                ok = False  # FMU problem already reported
+                continue
+            var = info.variables.get(connector)
+            if var is None:
+                problems.append(
+                    f"{where}: element '{element}' has no connector '{connector}' (FMU {info.path.name})"
+                )
+                ok = False
+                continue
+            if var.causality != causality:
+                problems.append(
+                    f"{where}: causality mismatch, {element}.{connector} is "
+                    f"'{var.causality}' but the {('start' if causality == 'output' else 'end')} "
+                    f"of a connection must be an {causality}"
+                )
+                ok = False
+            if var.type not in SUPPORTED_TYPES:
+                problems.append(f"{where}: {element}.{connector} has type {var.type}, which cannot be connected")
+                ok = False
+            vars_.append(var)
+        if ok and len(vars_) == 2:
+            a, b = vars_
+            numeric = ("Integer", "Enumeration")
+            if a.type != b.type and not (a.type in numeric and b.type in numeric):
+                problems.append(f"{where}: type mismatch, {a.type} output to {b.type} input")
+        fed.setdefault((conn.end_element, conn.end_connector), []).append(
+            f"{conn.start_element}.{conn.start_connector}"
+        )
+    for (element, connector), srcs in fed.items():
+        if len(srcs) > 1:
+            problems.append(
+                f"{label}: input {element}.{connector} is fed by {len(srcs)} sources: " + ", ".join(srcs)
+            )
+    return problems
+
+
+def check_system(system: System, **overrides: float | None) -> None:
+    """Raise :class:`SystemValidationError` listing every problem of ``system``."""
+    problems = validate_system(system, **overrides)
+    if problems:
+        raise SystemValidationError(problems)
