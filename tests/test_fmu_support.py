@@ -32,6 +32,8 @@ from fmpy.fmi2 import (
 )
 from fmpy.validation import validate_fmu
 
+from conftest import LOG_SINKS, fmi_callbacks
+
 from fmu_support.build import FmuBuildError, build_fmu
 from fmu_support.shell import (
     DeclarationError,
@@ -58,38 +60,11 @@ def fmus(tmp_path_factory) -> dict[str, Path]:
     }
 
 
-def _record(env, instance_name, status, category, message):
-    probe = _PROBES.get(instance_name.decode("utf-8"))
-    if probe is not None:
-        probe.messages.append((status, message.decode("utf-8")))
-
-
-# fmpy's addLoggerProxy (which formats the printf-style message) keeps ONE
-# Python logger per process, the last one added: share one callback structure
-# and dispatch by instance name.
-_PROBES: dict[str, "Probe"] = {}
-_CALLBACKS = fmi2CallbackFunctions()
-_CALLBACKS.logger = fmi2CallbackLoggerTYPE(_record)
-_CALLBACKS.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-_CALLBACKS.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-_PROXY_ADDED = False
-
-
-def _callbacks() -> fmi2CallbackFunctions:
-    global _PROXY_ADDED
-    if not _PROXY_ADDED:
-        from fmpy.logging import addLoggerProxy
-
-        addLoggerProxy(ctypes.byref(_CALLBACKS))
-        _PROXY_ADDED = True
-    return _CALLBACKS
-
-
 class Probe:
     """An instantiated, initialised FMU whose log messages are recorded."""
 
     def __init__(self, filename: Path, instance_name: str, logging_on: bool = False):
-        assert instance_name not in _PROBES, "instance names must be unique while alive"
+        assert instance_name not in LOG_SINKS, "instance names must be unique while alive"
         self.md = read_model_description(str(filename))
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
         self.messages: list[tuple[int, str]] = []
@@ -97,8 +72,8 @@ class Probe:
         self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=extract(str(filename)),
                              modelIdentifier=self.md.coSimulation.modelIdentifier,
                              instanceName=instance_name)
-        _PROBES[instance_name] = self
-        self.fmu.instantiate(callbacks=_callbacks(), loggingOn=logging_on)
+        LOG_SINKS[instance_name] = self.messages
+        self.fmu.instantiate(callbacks=fmi_callbacks(instance_name), loggingOn=logging_on)
         self.fmu.setupExperiment(startTime=0.0)
         self.fmu.enterInitializationMode()
         self.fmu.exitInitializationMode()
@@ -122,7 +97,7 @@ class Probe:
             self.fmu.terminate()
             self.fmu.freeInstance()
         finally:
-            _PROBES.pop(self.instance_name, None)
+            LOG_SINKS.pop(self.instance_name, None)
 
 
 @pytest.fixture
@@ -302,17 +277,10 @@ def test_subprocess_runs_and_exits_cleanly(fmus, tmp_path):
     assert out["replay_noise"] == out["noise"][15:]
 
 
-def test_fmu_runs_in_fresh_venv_with_only_fmpy_numpy_scipy(fmus, tmp_path):
+def test_fmu_runs_in_fresh_venv_with_only_fmpy_numpy_scipy(fmus, tmp_path, fresh_python):
     """Self-contained: the project is neither installed nor on the path."""
-    venv = tmp_path / "venv"
-    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=120)
-    py = venv / "bin" / "python"
+    py = fresh_python
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV", "PYTHONHOME")}
-    pip = subprocess.run([str(py), "-m", "pip", "install", "-q", "fmpy", "numpy", "scipy"],
-                         capture_output=True, text=True, timeout=600, env=env)
-    assert pip.returncode == 0, f"pip install in the fresh venv failed:\n{pip.stdout}\n{pip.stderr}"
-    check = subprocess.run([str(py), "-c", "import pythonfmu"], capture_output=True, env=env, cwd=tmp_path)
-    assert check.returncode != 0, "the fresh venv must not have pythonfmu"
     work = tmp_path / "work"
     work.mkdir()
     shutil.copy(FIXTURES / "run_probe.py", work)

@@ -1,0 +1,65 @@
+"""Shared fixtures: the project's FMUs built once per session, and a fresh venv."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="session")
+def fmu_dir(tmp_path_factory) -> Path:
+    """Every FMU of build_fmus.py, built into a temporary folder (validated by build_fmu)."""
+    import build_fmus
+
+    out = tmp_path_factory.mktemp("build") / "fmus"  # named fmus/, as in the repository
+    build_fmus.build(out, quiet=True)
+    return out
+
+
+def clean_env() -> dict[str, str]:
+    return {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV", "PYTHONHOME")}
+
+
+@pytest.fixture(scope="session")
+def fresh_python(tmp_path_factory) -> Path:
+    """Interpreter of a new venv with only fmpy, numpy and scipy (the project not installed)."""
+    venv = tmp_path_factory.mktemp("fresh") / "venv"
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=120)
+    py = venv / "bin" / "python"
+    pip = subprocess.run([str(py), "-m", "pip", "install", "-q", "fmpy", "numpy", "scipy"],
+                         capture_output=True, text=True, timeout=900, env=clean_env())
+    assert pip.returncode == 0, f"pip install in the fresh venv failed:\n{pip.stdout}\n{pip.stderr}"
+    for mod in ("pythonfmu", "control", "plant_model", "fmu_support", "cosim"):
+        r = subprocess.run([str(py), "-c", f"import {mod}"], capture_output=True, env=clean_env(),
+                           cwd=venv.parent)
+        assert r.returncode != 0, f"the fresh venv must not have {mod}"
+    return py
+
+
+def system_with_fmus(path: Path, fmu_dir: Path):
+    """Load a shipped system file with its FMU sources pointed at ``fmu_dir``."""
+    import cosim
+
+    system = cosim.load_system(path)
+    for c in system.components:
+        c.source = fmu_dir / c.source.name
+    return system
+
+
+# One process-wide logger routes FMU messages by instance (cosim.fmilog);
+# tests register a list per instance name here.
+LOG_SINKS: dict[str, list] = {}
+
+
+def fmi_callbacks(instance_name: str):
+    """Callbacks for one instance whose (status, message) pairs go to LOG_SINKS[instance_name]."""
+    from cosim.fmilog import make_callbacks
+
+    sink = LOG_SINKS.setdefault(instance_name, [])
+    cb, _ = make_callbacks(lambda status, inst, cat, msg: sink.append((status, msg)))
+    return cb
