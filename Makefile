@@ -4,11 +4,10 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test bench fmus clean
+.PHONY: demo test bench fmus systems clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
-	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q -e '.[dev]'
 	touch $(STAMP)
 
@@ -17,7 +16,7 @@ fmus: $(STAMP)
 
 demo: $(STAMP)
 	$(BIN)/python build_fmus.py
-	$(BIN)/python -m cosim run systems/testbed_physical_lqr.ssd --stop-time 50 --step 0.1 --out out/testbed_physical_lqr.csv --plot out/testbed_physical_lqr.png
+	$(BIN)/python -m experiments --out out --fmus fmus
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
@@ -25,6 +24,10 @@ test: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python build_fmus.py
 	$(BIN)/python -m benchmarks
+
+systems: $(STAMP)
+	$(BIN)/python build_fmus.py
+	$(BIN)/python -m experiments.systems
 
 clean:
 	rm -rf fmus out build

@@ -1,0 +1,124 @@
+"""Benchmark: a 60 s closed-loop flight of the testbed (plant + PhysicalLQR + signals).
+
+Three ways, same experiment (``systems/testbed_physical_lqr.ssd``):
+
+* pure cores in process (``experiments.inprocess.run_loop``);
+* a minimal hand-written fmpy loop over the four FMUs (the floor for any
+  master built on fmpy);
+* the ``cosim`` master (Gauss-Seidel and Jacobi).
+
+Prints wall time, microseconds per macro step and the real-time factor,
+best of ``repeat`` runs. Target (issue 2): the FMU flight at least 200x
+faster than real time (under 0.3 s for 60 s).
+"""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+
+ROOT = Path(__file__).resolve().parent.parent
+STOP = 60.0
+H = 0.1
+
+
+def _experiment():
+    from experiments.systems import PHYSICAL_LQR_STEPS
+
+    return PHYSICAL_LQR_STEPS
+
+
+def run_cores() -> None:
+    from controller_fmu.physical_lqr import PhysicalLQRController, design_physical_lqr
+    from experiments.inprocess import run_loop
+    from plant_model.params import TestbedParams
+    from plant_model.testbed import TestbedPlant
+    from signals.schedule import PulseSchedule, SetpointSchedule
+
+    e = _experiment()
+    u0 = [e.system().component("controller").parameters[f"u_start_{v}"] for v in ("Vf", "Vr", "Vl", "Vb")]
+    design = design_physical_lqr()
+    t0 = time.perf_counter()
+    run_loop(TestbedPlant(TestbedParams(), seed=e.seed), PhysicalLQRController(design, u0),
+             SetpointSchedule.parse(e.schedule), PulseSchedule.parse(e.pulses), STOP)
+    return time.perf_counter() - t0
+
+
+def run_minimal_fmpy(fmu_dir: Path) -> float:
+    """Minimal Gauss-Seidel loop: no recording beyond reading the values it passes on."""
+    e = _experiment()
+    params = {c.name: c.parameters for c in e.system().components}
+    names = {"setpoints": "Setpoints", "disturbance": "Disturbance", "plant": "QuadrotorTestbed",
+             "controller": "PhysicalLQR"}
+    f, vr = {}, {}
+    for inst, fmu in names.items():
+        path = str(fmu_dir / f"{fmu}.fmu")
+        md = read_model_description(path)
+        f[inst] = FMU2Slave(guid=md.guid, unzipDirectory=extract(path),
+                            modelIdentifier=md.coSimulation.modelIdentifier, instanceName=inst)
+        vr[inst] = {v.name: v.valueReference for v in md.modelVariables}
+    t0 = time.perf_counter()
+    for s in f.values():
+        s.instantiate()
+        s.setupExperiment(startTime=0.0)
+        s.enterInitializationMode()
+    f["setpoints"].setString([vr["setpoints"]["schedule"]], [e.schedule])
+    f["disturbance"].setString([vr["disturbance"]["pulses"]], [e.pulses])
+    f["plant"].setInteger([vr["plant"]["seed"]], [e.seed])
+    cu = [vr["controller"][f"u_start_{v}"] for v in ("Vf", "Vr", "Vl", "Vb")]
+    f["controller"].setReal(cu, [params["controller"][f"u_start_{v}"] for v in ("Vf", "Vr", "Vl", "Vb")])
+    for s in f.values():
+        s.exitInitializationMode()
+    V, A, R = ("Vf", "Vr", "Vl", "Vb"), ("pitch", "roll", "yaw"), ("pitch_ref", "roll_ref", "yaw_ref")
+    c_u, p_u = [vr["controller"][v] for v in V], [vr["plant"][v] for v in V]
+    d_o, p_d = [vr["disturbance"]["d" + v] for v in V], [vr["plant"]["d" + v] for v in V]
+    p_y, c_y = [vr["plant"][a] for a in A], [vr["controller"][a] for a in A]
+    s_r, c_r = [vr["setpoints"][r] for r in R], [vr["controller"][r] for r in R]
+    S, D, P, C = f["setpoints"], f["disturbance"], f["plant"], f["controller"]
+    for k in range(int(round(STOP / H))):
+        t = k * H
+        S.doStep(t, H)
+        D.doStep(t, H)
+        P.setReal(p_u, C.getReal(c_u))
+        P.setReal(p_d, D.getReal(d_o))
+        P.doStep(t, H)
+        C.setReal(c_y, P.getReal(p_y))
+        C.setReal(c_r, S.getReal(s_r))
+        C.doStep(t, H)
+    el = time.perf_counter() - t0
+    for s in f.values():
+        s.terminate()
+        s.freeInstance()
+    return el
+
+
+def run_master(fmu_dir: Path, algorithm: str) -> float:
+    import cosim
+
+    system = cosim.load_system(ROOT / "systems" / f"{_experiment().name}.ssd")
+    for c in system.components:
+        c.source = fmu_dir / c.source.name
+    t0 = time.perf_counter()
+    cosim.simulate(system, stop_time=STOP, step=H, algorithm=algorithm)
+    return time.perf_counter() - t0
+
+
+def main(fmu_dir: Path = ROOT / "fmus", repeat: int = 5) -> list[tuple[str, float]]:
+    rows = [
+        ("pure cores in process", min(run_cores() for _ in range(repeat))),
+        ("minimal fmpy loop, 4 FMUs", min(run_minimal_fmpy(fmu_dir) for _ in range(repeat))),
+        ("cosim master, gauss-seidel", min(run_master(fmu_dir, "gauss-seidel") for _ in range(repeat))),
+        ("cosim master, jacobi", min(run_master(fmu_dir, "jacobi") for _ in range(repeat))),
+    ]
+    n = int(round(STOP / H))
+    print(f"testbed closed loop, {STOP:.0f} s flight = {n} macro steps of {H} s (best of {repeat})")
+    print(f"{'run':30s} {'wall [s]':>9s} {'us/step':>9s} {'x real time':>12s}")
+    for name, el in rows:
+        print(f"{name:30s} {el:9.3f} {el / n * 1e6:9.0f} {STOP / el:12.0f}")
+    return rows
+
+
+if __name__ == "__main__":
+    main()
