@@ -40,11 +40,43 @@ def _physical_lqr_resources() -> dict[str, bytes]:
     return {"physical_lqr_design.json": design_physical_lqr().to_json().encode()}
 
 
+def _testbed_lqg_resources() -> dict[str, bytes]:
+    import json
+
+    from controller_fmu.testbed_lqg import design_testbed_lqg
+
+    designs = {str(dof): design_testbed_lqg(dof).to_dict() for dof in (1, 2)}
+    return {"testbed_lqg_designs.json": json.dumps(designs).encode()}
+
+
+def _quad6_lqr_resources() -> dict[str, bytes]:
+    import json
+
+    from controller_fmu.quad6 import design_quad6_lqr
+
+    return {"quad6_lqr_design.json": json.dumps(design_quad6_lqr().to_dict()).encode()}
+
+
+def _quad6_lqg_resources() -> dict[str, bytes]:
+    import json
+
+    from controller_fmu.quad6 import LQG_READINGS, design_quad6_lqg
+
+    designs = {name: {str(dof): design_quad6_lqg(dof=dof, **kw).to_dict() for dof in (1, 2)}
+               for name, kw in LQG_READINGS.items()}
+    return {"quad6_lqg_designs.json": json.dumps(designs).encode()}
+
+
 FMUS: tuple[FmuSpec, ...] = (
     FmuSpec("QuadrotorTestbed", ("plant_model",)),
     FmuSpec("PhysicalLQR", ("controller_fmu", "plant_model"), _physical_lqr_resources),
     FmuSpec("Setpoints", ("signals",)),
     FmuSpec("Disturbance", ("signals",)),
+    FmuSpec("LQG", ("controller_fmu", "plant_model"), _testbed_lqg_resources),
+    FmuSpec("Quadrotor6DOF", ("plant_model",)),
+    FmuSpec("Quad6LQR", ("controller_fmu", "plant_model", "signals"), _quad6_lqr_resources),
+    FmuSpec("Quad6LQG", ("controller_fmu", "plant_model", "signals"), _quad6_lqg_resources),
+    FmuSpec("Trajectory", ("signals",)),
 )
 
 

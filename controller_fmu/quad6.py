@@ -39,6 +39,7 @@ import numpy as np
 
 from controller_fmu.lqg import LQGController, LQGDesign, c2d_zoh, design_lqg, dlqr, lqr
 from plant_model import quadrotor6dof as qp
+from signals.trajectory import Trajectory  # noqa: F401  (re-exported: the study's trajectories)
 
 #: Indices of the tracked outputs ``x, y, z, psi`` in the state/measurement vector.
 TRACKED = (qp.IX, qp.IY, qp.IZ, qp.IPSI)
@@ -50,6 +51,15 @@ ISLAM_QN = 5.0
 ISLAM_RN = 1.0
 ISLAM_QXU = 1e5
 ISLAM_QI = 1e5
+
+#: Two readings of Table 4's exponents (the extraction drops minus signs, see the
+#: module docstring): ``"equal"`` (QXU = QI = 1e5 I, only their ratio 1 matters; the
+#: default) and ``"qxu_neg"`` (QXU = 1e-5 I, QI = 1e5 I, the sign restored on QXU
+#: as in Table 1's ``7.5 10 3 = 7.5e-3``).  Keyword arguments of :func:`design_quad6_lqg`.
+LQG_READINGS: dict[str, dict[str, float]] = {
+    "equal": {"qxu": 1e5, "qi": 1e5},
+    "qxu_neg": {"qxu": 1e-5, "qi": 1e5},
+}
 
 
 def input_weight_to_moments(R_paper: Sequence[float], params: qp.QuadrotorParams) -> np.ndarray:
@@ -252,37 +262,6 @@ class Quad6LQG(LQGController):
 
 # --------------------------------------------------------------------------- study
 @dataclass(frozen=True)
-class Trajectory:
-    """Circle or helix about the z axis, heading ``psi`` constant.
-
-    ``x = R cos(w t)``, ``y = R sin(w t)``, ``z = z0 + climb_rate t`` (helix) or ``z0``
-    (circle), ``w = 2 pi / period``.
-    """
-
-    kind: Literal["circle", "helix"] = "circle"
-    radius: float = 1.0
-    period: float = 20.0
-    z0: float = 1.0
-    climb_rate: float = 0.1
-    psi: float = 0.0
-
-    def reference(self, t: float) -> np.ndarray:
-        """``[x_ref, y_ref, z_ref, psi_ref]`` at time ``t``."""
-        w = 2.0 * math.pi / self.period
-        z = self.z0 + (self.climb_rate * t if self.kind == "helix" else 0.0)
-        return np.array([self.radius * math.cos(w * t), self.radius * math.sin(w * t), z, self.psi])
-
-    def scales(self, t_end: float) -> np.ndarray:
-        """Normaliser per axis x, y, z for the RMSE in percent.
-
-        ``x, y``: the circle's amplitude ``radius``.  ``z`` (constant or a ramp, no
-        amplitude): the peak ``|z_ref|`` over the run (``z0`` for the circle).
-        """
-        zmax = abs(self.z0) + (abs(self.climb_rate) * t_end if self.kind == "helix" else 0.0)
-        return np.array([self.radius, self.radius, zmax])
-
-
-@dataclass(frozen=True)
 class StudyCase:
     """One uncertainty condition.
 
@@ -375,57 +354,126 @@ def make_controller(kind: str, params: qp.QuadrotorParams | None = None, *, Ts: 
     raise ValueError(f"unknown controller kind {kind!r}; expected one of {CONTROLLERS}")
 
 
+class SampledController:
+    """Sample-and-hold wrapper: what the Quad6LQR / Quad6LQG FMUs run in ``doStep``.
+
+    The held output starts at the trim ``u_start`` (hover).  At the first sample
+    the wrapped controller is started bumplessly on that sample
+    (``bumpless_start(y, r)``); at every sample time ``t_s = t_start + j Ts`` (within
+    1e-9 s) ``u = controller.step(y, r)`` is computed and held until the next one.
+    The inputs seen in ``doStep(t, h)`` are those the master set before the step:
+    under Gauss-Seidel with the plant stepped first, ``y(t + h)`` and ``r(t + h)``.
+    """
+
+    EPS_T = 1e-9
+
+    def __init__(self, controller: Any, Ts: float, u_start: Sequence[float], t_start: float = 0.0):
+        self.controller = controller
+        self.Ts = float(Ts)
+        self.u = np.asarray(u_start, dtype=float).reshape(4).copy()
+        self.next_sample = float(t_start)
+        self.started = False
+
+    def sample(self, t: float, y: Sequence[float], r: Sequence[float]) -> np.ndarray:
+        """Called once per communication step starting at ``t``; returns the held output."""
+        if t + self.EPS_T >= self.next_sample:
+            if not self.started:
+                self.controller.bumpless_start(np.asarray(y, dtype=float), np.asarray(r, dtype=float))
+                self.started = True
+            u = np.asarray(self.controller.step(y, r), dtype=float)
+            if not np.all(np.isfinite(u)):
+                raise ArithmeticError(f"control law returned a non-finite command {u.tolist()!r}")
+            self.u = u
+            self.next_sample += self.Ts
+            if self.next_sample < t - self.EPS_T:  # keep the sample clock on the grid
+                self.next_sample = t + self.Ts
+        return self.u
+
+    def get_state(self) -> dict[str, Any]:
+        return {"controller": self.controller.get_state(), "u": self.u.tolist(),
+                "next_sample": self.next_sample, "started": self.started}
+
+    def set_state(self, s: dict[str, Any]) -> None:
+        self.controller.set_state(s["controller"])
+        self.u = np.asarray(s["u"], dtype=float)
+        self.next_sample = float(s["next_sample"])
+        self.started = bool(s["started"])
+
+
 def simulate(controller, trajectory: Trajectory, case: StudyCase, duration: float, *,
              params: qp.QuadrotorParams | None = None, Ts: float = 0.01, seed: int = 0,
-             substeps: int = qp.DEFAULT_SUBSTEPS, settle: float = 0.0) -> RunResult:
-    """Closed loop plant + controller sampled at ``Ts``, in process (no FMUs).
+             substeps: int = qp.DEFAULT_SUBSTEPS, settle: float = 0.0,
+             step: float | None = None) -> RunResult:
+    """Closed loop plant + controller, in process, with the FMU loop's exact semantics.
 
-    The craft starts hovering at rest at the trajectory's first point.  At each sample
-    ``t_k = k Ts`` the sensor measures, the controller computes ``u_k``, and the plant
-    integrates over ``[t_k, t_k + Ts]`` with ``u_k + d`` held.  ``settle`` [s] excludes an
-    initial interval from the RMSE (default 0: the whole run counts).
+    This is what the master does with ``trajectory -> controller <-> plant`` under
+    Gauss-Seidel with the plant stepped first (systems/quad6_*.ssd), so FMU runs
+    equal it to rounding:
+
+    * the craft starts hovering at rest at the trajectory's first point; the plant
+      publishes its first measurement at ``t0`` (first noise draw);
+    * the controller's held output starts at hover trim ``u_ss``; at the first
+      sample it starts bumplessly (:meth:`Quad6LQG.bumpless_start`);
+    * macro step ``t_k -> t_k+1`` (``step``, default ``Ts``): the plant integrates
+      with ``u + d`` held and measures ``y(t_k+1)``; the trajectory gives
+      ``r(t_k+1)``; the controller (:class:`SampledController`, sample time ``Ts``)
+      samples both and holds ``u`` over the next step.
+
+    ``settle`` [s] excludes an initial interval from the RMSE (default 0).
     """
     P = params if params is not None else qp.QuadrotorParams()
-    n = int(round(duration / Ts))
-    sensor = qp.QuadSensor(np.asarray(case.noise_std), seed=seed)
+    h = Ts if step is None else float(step)
+    n = int(round(duration / h))
     dist = np.asarray(case.disturbance, dtype=float)
-    r0 = trajectory.reference(0.0)
-    x = qp.hover_state(r0[0], r0[1], r0[2], r0[3])
+    r0 = np.asarray(trajectory.reference(0.0), dtype=float)
+    plant = qp.QuadrotorPlant(P, qp.hover_state(r0[0], r0[1], r0[2], r0[3]),
+                              noise_std=np.asarray(case.noise_std), seed=seed, substeps=substeps)
+    sampled = SampledController(controller, Ts, P.u_hover)
     X = np.empty((n + 1, 12)); U = np.empty((n, 4)); Rf = np.empty((n + 1, 4))
-    T = Ts * np.arange(n + 1)
-    X[0], Rf[0] = x, r0
-    if hasattr(controller, "bumpless_start"):
-        controller.bumpless_start(sensor.measure(x), r0)
-        sensor = qp.QuadSensor(np.asarray(case.noise_std), seed=seed)  # restart the draws
+    T = h * np.arange(n + 1)
+    X[0], Rf[0] = plant.x, r0
+    u = sampled.u
     crashed = None
     k_end = n
     for k in range(n):
-        r = trajectory.reference(T[k])
-        Rf[k] = r
-        u = controller.step(sensor.measure(x), r)
         U[k] = u
         try:
-            x = qp.step(x, u, Ts, P, d=dist, t=T[k], substeps=substeps)
+            y = plant.step(u, dist, h, t=T[k])
         except qp.QuadrotorCrash as exc:
             crashed = str(exc)
             k_end = k
             break
-        X[k + 1] = x
+        X[k + 1] = plant.x
+        r = np.asarray(trajectory.reference(T[k + 1]), dtype=float)
+        Rf[k + 1] = r
+        u = sampled.sample(T[k], y, r)
     if crashed is not None:
         X, U, Rf, T = X[:k_end + 1], U[:k_end + 1], Rf[:k_end + 1], T[:k_end + 1]
-    else:
-        Rf[n] = trajectory.reference(T[n])
+    return run_result(T, X, U, Rf, trajectory, P, settle=settle, crashed=crashed)
+
+
+def run_result(T: np.ndarray, X: np.ndarray, U: np.ndarray, Rf: np.ndarray, trajectory: Trajectory,
+               params: qp.QuadrotorParams | None = None, *, settle: float = 0.0,
+               crashed: str | None = None) -> RunResult:
+    """Metrics of one run (DESIGN.md section 6) from its time series.
+
+    ``T (N+1,)``, true states ``X (N+1, 12)``, held commands ``U (N, 4)`` (``U[k]`` over
+    ``[T[k], T[k+1]]``), references ``Rf (N+1, 4)``.  RMSE of x, y, z in percent of
+    :meth:`Trajectory.scales` over ``T >= settle``; effort as RMS and peak of ``U - u_ss``.
+    """
+    P = params if params is not None else qp.QuadrotorParams()
     mask = T >= settle
     err = X[mask][:, [qp.IX, qp.IY, qp.IZ]] - Rf[mask][:, :3]
     rmse = np.sqrt(np.mean(err ** 2, axis=0))
     rmse_psi = float(np.sqrt(np.mean((X[mask][:, qp.IPSI] - Rf[mask][:, 3]) ** 2)))
     du = U - P.u_hover
-    scale = trajectory.scales(T[-1])
+    scale = np.asarray(trajectory.scales(T[-1]), dtype=float)
     with np.errstate(divide="ignore", invalid="ignore"):
         rmse_pct = np.where(scale > 0.0, 100.0 * rmse / scale, np.nan)  # nan: no amplitude
     return RunResult(time=T, x=X, u=U, ref=Rf, rmse_pct=rmse_pct, rmse_psi=rmse_psi,
-                     effort_rms=np.sqrt(np.mean(du ** 2, axis=0)),
-                     effort_peak=np.max(np.abs(du), axis=0), crashed=crashed)
+                     effort_rms=np.sqrt(np.mean(du ** 2, axis=0)) if len(du) else np.zeros(4),
+                     effort_peak=np.max(np.abs(du), axis=0) if len(du) else np.zeros(4),
+                     crashed=crashed)
 
 
 @dataclass

@@ -343,3 +343,63 @@ class QuadSensor:
         self.seed = int(state["seed"])
         self._rng = np.random.default_rng(self.seed)
         self._rng.bit_generator.state = state["rng"]
+
+
+class QuadrotorPlant:
+    """The 6-DOF quadrotor as a sampled plant: state, input disturbance, seeded sensor.
+
+    This is the core ``Quadrotor6DOF.fmu`` runs and the in-process study uses, so
+    both draw the same noise in the same order: one draw per published
+    measurement, the first at construction (time ``t0``), then one after every
+    :meth:`step`.
+
+    Attributes
+    ----------
+    x : ndarray (12,)
+        True state.
+    y_meas : ndarray (12,)
+        Latest noisy measurement of the state.
+    t : float
+        Time of ``x`` [s].
+    """
+
+    def __init__(self, params: QuadrotorParams | None = None, x0: np.ndarray | None = None, *,
+                 noise_std: Any = 0.0, seed: int = 0, t0: float = 0.0,
+                 substeps: int = DEFAULT_SUBSTEPS):
+        self.params = params if params is not None else QuadrotorParams()
+        self.x = hover_state() if x0 is None else np.asarray(x0, dtype=float).reshape(12).copy()
+        self.sensor = QuadSensor(noise_std, seed=seed)
+        self.substeps = int(substeps)
+        self.t = float(t0)
+        check_envelope(self.x, self.t, self.params)
+        self.y_meas = self.sensor.measure(self.x)
+
+    def step(self, u: Any, d: Any, h: float, t: float | None = None) -> np.ndarray:
+        """Advance by ``h`` with ``u + d`` held; returns the new measurement.
+
+        ``t`` (optional) is the start time of the step as the master computes it
+        (``t0 + k h``); by default the plant's own clock.
+
+        Raises
+        ------
+        QuadrotorCrash
+            As :func:`step` (the state is left at its last valid value).
+        """
+        if t is not None:
+            self.t = float(t)
+        self.x = step(self.x, np.asarray(u, dtype=float), h, self.params,
+                      d=np.asarray(d, dtype=float), t=self.t, substeps=self.substeps)
+        self.t += h
+        self.y_meas = self.sensor.measure(self.x)
+        return self.y_meas
+
+    def get_state(self) -> dict[str, Any]:
+        """JSON-able state (true state, last measurement, time, sensor RNG)."""
+        return {"x": self.x.tolist(), "y_meas": self.y_meas.tolist(), "t": self.t,
+                "sensor": self.sensor.get_state()}
+
+    def set_state(self, s: dict[str, Any]) -> None:
+        self.x = np.asarray(s["x"], dtype=float)
+        self.y_meas = np.asarray(s["y_meas"], dtype=float)
+        self.t = float(s["t"])
+        self.sensor.set_state(s["sensor"])
