@@ -21,7 +21,7 @@ from plant_model.testbed import TestbedPlant
 from signals.schedule import PulseSchedule, SetpointSchedule
 
 OUTPUT_FIELDS = (
-    ["plant." + n for n in ("pitch", "roll", "yaw")]
+    ["plant." + n for n in ("pitch", "roll", "yaw", "pitch_true", "roll_true", "yaw_true", "stop_contact")]
     + ["controller." + n for n in ("Vf", "Vr", "Vl", "Vb")]
     + ["setpoints." + n for n in ("pitch_ref", "roll_ref", "yaw_ref")]
     + ["disturbance." + n for n in ("dVf", "dVr", "dVl", "dVb")]
@@ -48,7 +48,7 @@ def run_loop(plant: TestbedPlant, controller: Controller, setpoints: SetpointSch
     u = list(controller.u)
 
     def record(k: int, t: float) -> None:
-        data[k] = (t, *y, *u, *ref, *dv)
+        data[k] = (t, *y, *plant.angles_deg, 1.0 if plant.stop_contact() else 0.0, *u, *ref, *dv)
 
     record(0, start_time)
     for k in range(n):

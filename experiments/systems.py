@@ -52,6 +52,9 @@ class TestbedExperiment:
         :class:`controller_fmu.physical_lqr.PhysicalLQRController`.
     controller_parameters : dict
         Extra parameters of the controller FMU.
+    controller_source : Path or None
+        FMU file of a controller that is not one of ours (a user's own);
+        default ``<fmu_dir>/<controller>.fmu``.
     """
 
     name: str
@@ -63,6 +66,7 @@ class TestbedExperiment:
     seed: int = 3
     bumpless: bool = True
     controller_parameters: dict = field(default_factory=dict)
+    controller_source: Path | None = None
 
     def system(self, fmu_dir: Path = FMU_REL, base_dir: Path | None = SYSTEMS_DIR) -> System:
         from signals.schedule import SetpointSchedule
@@ -80,7 +84,7 @@ class TestbedExperiment:
             Component("setpoints", fmu_dir / "Setpoints.fmu", {"schedule": self.schedule}),
             Component("disturbance", fmu_dir / "Disturbance.fmu", {"pulses": self.pulses}),
             Component("plant", fmu_dir / "QuadrotorTestbed.fmu", plant_params),
-            Component("controller", fmu_dir / f"{self.controller}.fmu", ctrl_params),
+            Component("controller", self.controller_source or fmu_dir / f"{self.controller}.fmu", ctrl_params),
         ]
         conns = (
             [Connection("plant", a, "controller", a) for a in ANGLES]
@@ -97,10 +101,19 @@ PHYSICAL_LQR_STEPS = TestbedExperiment(
     name="testbed_physical_lqr", controller="PhysicalLQR",
     schedule="0 22 20 0; 5 30 25 10; 30 22 20 0", stop_time=55.0)
 
-SHIPPED = (PHYSICAL_LQR_STEPS,)
 
 
-def write_systems(dest: Path = SYSTEMS_DIR, experiments=SHIPPED, systems=None) -> list[Path]:
+def shipped() -> list[TestbedExperiment]:
+    """Every experiment whose system file ships in ``systems/``: the catalog's, for
+    each controller that ``build_fmus.py`` builds."""
+    import build_fmus
+    from experiments.catalog import CONTROLLERS, all_experiments
+
+    built = {s.name for s in build_fmus.FMUS}
+    return [PHYSICAL_LQR_STEPS] + [e for _, _, e in all_experiments([c for c in CONTROLLERS if c.fmu in built])]
+
+
+def write_systems(dest: Path = SYSTEMS_DIR, experiments=None, systems=None) -> list[Path]:
     """Write the ``.ssd`` of each experiment (or the given ``systems``) into ``dest``.
 
     cosim's writer declares connectors from the FMUs' model descriptions, so
@@ -110,7 +123,9 @@ def write_systems(dest: Path = SYSTEMS_DIR, experiments=SHIPPED, systems=None) -
 
     dest.mkdir(parents=True, exist_ok=True)
     out = []
-    for s in systems if systems is not None else [e.system() for e in experiments]:
+    if systems is None:
+        systems = [e.system() for e in (experiments if experiments is not None else shipped())]
+    for s in systems:
         path = dest / f"{s.name}.ssd"
         write_ssd(s, path)
         out.append(path)

@@ -97,10 +97,10 @@ def test_master_on_the_shipped_system_equals_the_pure_cores(fmu_dir, algorithm):
 
 def test_shipped_system_file_is_what_experiments_systems_writes(fmu_dir):
     """cosim's SSD writer reads the FMUs' connectors: write next to the test's fmus/ folder."""
-    from experiments.systems import SHIPPED, write_systems
+    from experiments.systems import shipped, write_systems
 
     dest = fmu_dir.parent / "systems"
-    systems = [e.system(fmu_dir=Path("..") / "fmus", base_dir=dest) for e in SHIPPED]
+    systems = [e.system(fmu_dir=Path("..") / "fmus", base_dir=dest) for e in shipped()]
     for p in write_systems(dest, systems=systems):
         assert p.read_text() == (ROOT / "systems" / p.name).read_text(), \
             f"systems/{p.name} is stale: run python -m experiments.systems"

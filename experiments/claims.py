@@ -1,0 +1,137 @@
+"""The papers' claims, each checked against our numbers.
+
+Every claim has its source, our verdict (``supported``, ``not supported``,
+``not evaluated``) and the figures the verdict rests on. A claim is
+``not evaluated`` when the results it needs are missing from the run.
+"""
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from experiments.report import Section, Table, fmt
+
+AXES = ("pitch", "roll", "yaw")
+
+
+def _tab(res, ctrl, kind, name):
+    try:
+        return [res["testbed"][ctrl][kind]["tables"][a][name] for a in AXES]
+    except KeyError:
+        return None
+
+
+def _mean(v):
+    v = [x for x in (v or []) if x is not None]
+    return float(np.mean(v)) if v else None
+
+
+def _recovery(res, ctrl):
+    try:
+        ps = res["testbed"][ctrl]["anti_disturbance"]["pulses"]
+    except KeyError:
+        return None
+    vals = [p[f"{a}_recovery"] for p in ps for a in AXES]
+    # a pulse not recovered before the next one counts as the full 7 s window
+    return float(np.mean([7.0 if v is None else v for v in vals]))
+
+
+def _c_identified_better_than_physical(res):
+    s = res.get("experiments", {}) or res.get("identification", {})
+    v = s.get("identified_beat_physical") if isinstance(s, dict) else None
+    if v is None:
+        return None, "identification results missing"
+    return bool(v), s.get("identified_beat_physical_detail", "")
+
+
+def _c_models_better_control(res):
+    phys = _tab(res, "PhysicalLQR", "simultaneous", "ss_std")
+    arx = _tab(res, "GainScheduledARX", "simultaneous", "ss_std")
+    rbf = _tab(res, "RBFARXLQR", "simultaneous", "ss_std")
+    if not (phys and arx and rbf):
+        return None, "needs PhysicalLQR, GainScheduledARX and RBFARXLQR runs"
+    po, ao, ro = (_tab(res, k, "simultaneous", "overshoot") for k in ("PhysicalLQR", "GainScheduledARX", "RBFARXLQR"))
+    ok = _mean(arx) < _mean(phys) and _mean(rbf) < _mean(phys) and _mean(ao) < _mean(po) and _mean(ro) < _mean(po)
+    return ok, (f"mean ss std physical {fmt(_mean(phys))}, ARX {fmt(_mean(arx))}, RBF-ARX {fmt(_mean(rbf))} deg; "
+                f"mean overshoot {fmt(_mean(po))}, {fmt(_mean(ao))}, {fmt(_mean(ro))} deg")
+
+
+def _c_rbf_faster_than_arx(res):
+    arx = _tab(res, "GainScheduledARX", "simultaneous", "transient_time")
+    rbf = _tab(res, "RBFARXLQR", "simultaneous", "transient_time")
+    if not (arx and rbf):
+        return None, "needs GainScheduledARX and RBFARXLQR runs"
+    if None in arx or None in rbf:
+        return False, f"transient times ARX {arx}, RBF-ARX {rbf} (None: never settled)"
+    return _mean(rbf) < _mean(arx), f"mean transient time ARX {fmt(_mean(arx))} s, RBF-ARX {fmt(_mean(rbf))} s"
+
+
+def _c_rbf_recovers_faster(res):
+    p, r = _recovery(res, "PhysicalLQR"), _recovery(res, "RBFARXLQR")
+    if p is None or r is None:
+        return None, "needs PhysicalLQR and RBFARXLQR anti-disturbance runs"
+    return r < p, f"mean recovery physical {fmt(p)} s, RBF-ARX {fmt(r)} s (8 pulses x 3 axes)"
+
+
+def _c_lqg_rejects_noise(res):
+    phys = _tab(res, "PhysicalLQR", "simultaneous", "ss_std")
+    out = []
+    for k in ("LQG1", "LQG2"):
+        v = _tab(res, k, "simultaneous", "ss_std")
+        if v:
+            out.append((k, _mean(v)))
+    if not phys or not out:
+        return None, "needs PhysicalLQR and LQG runs"
+    return all(v < _mean(phys) for _, v in out), (f"mean ss std physical {fmt(_mean(phys))} deg, "
+                                                  + ", ".join(f"{k} {fmt(v)} deg" for k, v in out))
+
+
+def _from_quad6(key):
+    def f(res):
+        q = res.get("quad6_study")
+        if not isinstance(q, dict) or key not in q.get("claims", {}):
+            return None, "6-DOF study results missing"
+        c = q["claims"][key]
+        return c["verdict"], c["detail"]
+    return f
+
+
+CLAIMS: list[tuple[str, str, Callable]] = [
+    ("wu-models", "Wu et al. 2013, Tables 2-4: the ARX model-set and the RBF-ARX model predict better than "
+     "the physical model in all 16 working regions.", _c_identified_better_than_physical),
+    ("wu-control", "Wu et al. 2013, Tables 5-6: the ARX model-set and RBF-ARX LQRs show much better control "
+     "than the physical-model LQR (smaller steady-state error and overshoot).", _c_models_better_control),
+    ("wu-faster", "Wu et al. 2013, Table 7: the RBF-ARX LQR settles faster than the ARX model-set LQR.",
+     _c_rbf_faster_than_arx),
+    ("wu-disturbance", "Wu et al. 2013, Fig. 23: the RBF-ARX LQR stabilises the testbed much faster than the "
+     "physical-model LQR after pulse disturbances.", _c_rbf_recovers_faster),
+    ("lqg-noise", "Issue 5 (testbed): an LQG rejects the sensor noise better than the physical LQR "
+     "(smaller steady-state error std).", _c_lqg_rejects_noise),
+    ("islam-2dof", "Islam et al.: the 2-DOF LQG keeps every axis under 5 % RMSE with disturbance and noise.",
+     _from_quad6("2dof_under_5pct")),
+    ("islam-lqr", "Islam et al.: the LQR cannot reject the disturbance (largest error under disturbance).",
+     _from_quad6("lqr_worst_with_disturbance")),
+    ("islam-effort", "Islam et al.: the 1-DOF LQG needs remarkably high control effort; the 2-DOF LQG the least.",
+     _from_quad6("effort_order")),
+]
+
+
+def evaluate(results: dict) -> list[dict]:
+    out = []
+    for key, text, fn in CLAIMS:
+        try:
+            verdict, detail = fn(results)
+        except (KeyError, TypeError, ValueError) as e:
+            verdict, detail = None, f"could not evaluate: {type(e).__name__}: {e}"
+        out.append(dict(key=key, claim=text,
+                        verdict="not evaluated" if verdict is None else ("supported" if verdict else "not supported"),
+                        detail=detail))
+    return out
+
+
+def section(claims: list[dict]) -> Section:
+    return Section("Claims of the two papers, checked", paragraphs=[
+        "Each claim with our verdict and the numbers behind it."],
+        tables=[Table("Claims", ["claim", "verdict", "our numbers"],
+                      [[c["claim"], c["verdict"], c["detail"]] for c in claims])])
