@@ -67,11 +67,29 @@ def _quad6_lqg_resources() -> dict[str, bytes]:
     return {"quad6_lqg_designs.json": json.dumps(designs).encode()}
 
 
+def _gain_scheduled_arx_resources() -> dict[str, bytes]:
+    from controller_fmu.gain_scheduled_arx import design_gain_scheduled
+    from sysid.experiments import identify
+
+    ident = identify()  # cached: re-identifies only when its inputs change
+    return {"gain_scheduled_arx_design.json": design_gain_scheduled(ident.arx).to_json().encode()}
+
+
+def _rbfarx_lqr_resources() -> dict[str, bytes]:
+    from controller_fmu.rbfarx_lqr import RbfArxLqrDesign
+    from sysid.experiments import identify
+
+    ident = identify()  # cached: re-identifies only when its inputs change
+    return {"rbfarx_lqr_design.json": RbfArxLqrDesign(ident.rbfarx).to_json().encode()}
+
+
 FMUS: tuple[FmuSpec, ...] = (
     FmuSpec("QuadrotorTestbed", ("plant_model",)),
     FmuSpec("PhysicalLQR", ("controller_fmu", "plant_model"), _physical_lqr_resources),
     FmuSpec("Setpoints", ("signals",)),
     FmuSpec("Disturbance", ("signals",)),
+    FmuSpec("GainScheduledARX", ("controller_fmu", "sysid"), _gain_scheduled_arx_resources),
+    FmuSpec("RBFARXLQR", ("controller_fmu", "sysid"), _rbfarx_lqr_resources),
     FmuSpec("LQG", ("controller_fmu", "plant_model"), _testbed_lqg_resources),
     FmuSpec("Quadrotor6DOF", ("plant_model",)),
     FmuSpec("Quad6LQR", ("controller_fmu", "plant_model", "signals"), _quad6_lqr_resources),

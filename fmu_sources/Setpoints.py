@@ -1,13 +1,14 @@
 """Setpoints.fmu: piecewise-constant attitude setpoints from a schedule parameter (thin shell)."""
 from fmu_support.shell import ModelError, ShellSlave as Fmi2Slave
-from signals.schedule import ScheduleError, SetpointSchedule
+from signals.schedule import ScheduleError, SetpointSchedule, SineWave, SumSignal
 
 DEFAULT_SCHEDULE = "0 22 20 0"
 
 
 class Setpoints(Fmi2Slave):
     description = ("Piecewise-constant setpoints for the testbed: parameter 'schedule' holds rows "
-                   "'t pitch_ref roll_ref yaw_ref' [s, deg] separated by ';'.")
+                   "'t pitch_ref roll_ref yaw_ref' [s, deg] separated by ';'; optional sines "
+                   "(<axis>_amplitude, <axis>_period, <axis>_phase) are added to it.")
     author = "quadrotor-fmus"
 
     def __init__(self, **kwargs):
@@ -16,13 +17,22 @@ class Setpoints(Fmi2Slave):
             self.add_output(name, "deg", f"setpoint of {name[:-4]} (encoder degrees)", z)
         self.add_parameter("schedule", None, "rows 't pitch_ref roll_ref yaw_ref' separated by ';' "
                            "(from t on, hold these values)", DEFAULT_SCHEDULE, type="String")
+        for axis in ("pitch", "roll", "yaw"):
+            self.add_parameter(axis + "_amplitude", "deg", f"amplitude of a sine added to {axis}_ref (0: off)", 0.0)
+            self.add_parameter(axis + "_period", "s", f"period of the sine on {axis}_ref (0: off)", 0.0, lo=0.0)
+            self.add_parameter(axis + "_phase", "rad", f"phase of the sine on {axis}_ref at t = 0", 0.0)
         self.sched = None
 
     def initialize(self):
         try:
-            self.sched = SetpointSchedule.parse(self.schedule)
+            sched = SetpointSchedule.parse(self.schedule)
+            sine = SineWave((self.pitch_amplitude, self.roll_amplitude, self.yaw_amplitude),
+                            (self.pitch_period, self.roll_period, self.yaw_period),
+                            (self.pitch_phase, self.roll_phase, self.yaw_phase))
         except ScheduleError as e:
             raise ModelError(f"parameter schedule: {e}") from None
+        active = any(a != 0.0 and p > 0.0 for a, p in zip(sine.amplitude, sine.period))
+        self.sched = SumSignal((sched, sine)) if active else sched
         self.pitch_ref, self.roll_ref, self.yaw_ref = self.sched.value(self.start_time)
 
     def step(self, t, h):

@@ -110,3 +110,80 @@ class PulseSchedule:
                 for i in range(4):
                     out[i] += dv[i]
         return (out[0], out[1], out[2], out[3])
+
+
+# ---------------------------------------------------------------------- excitation signals
+@dataclass(frozen=True)
+class WhiteNoise:
+    """Seeded zero-mean Gaussian noise on (dVf, dVr, dVl, dVb) [V], held per sample.
+
+    The value on ``[k T, (k+1) T)`` is ``std * N(0, 1)`` drawn from
+    ``numpy.random.default_rng([seed, k])``: a pure function of the sample
+    index, so an FMU built on it has no hidden state and any run (or a run
+    resumed from a saved FMU state) reproduces the same sequence. ``std`` of
+    zero (the default) switches a channel off.
+    """
+
+    std: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    seed: int = 0
+    period: float = 0.1
+
+    def __post_init__(self) -> None:
+        if len(self.std) != 4 or not all(math.isfinite(s) and s >= 0.0 for s in self.std):
+            raise ScheduleError(f"noise std must be 4 finite values >= 0, got {self.std!r}")
+        if not (math.isfinite(self.period) and self.period > 0.0):
+            raise ScheduleError(f"noise period must be positive, got {self.period!r}")
+
+    @property
+    def active(self) -> bool:
+        return any(s > 0.0 for s in self.std)
+
+    def value(self, t: float) -> tuple[float, float, float, float]:
+        if not self.active:
+            return (0.0, 0.0, 0.0, 0.0)
+        k = int(math.floor(t / self.period + 1e-6))
+        if k < 0:
+            return (0.0, 0.0, 0.0, 0.0)
+        import numpy as np  # signals stays importable without numpy unless noise is used
+
+        e = np.random.default_rng([int(self.seed) & 0xFFFFFFFF, k]).standard_normal(4)
+        return (self.std[0] * float(e[0]), self.std[1] * float(e[1]),
+                self.std[2] * float(e[2]), self.std[3] * float(e[3]))
+
+
+@dataclass(frozen=True)
+class SineWave:
+    """``amplitude * sin(2 pi t / period + phase)`` per axis (pitch, roll, yaw) [deg].
+
+    An amplitude of zero (the default) or a period of zero switches an axis off.
+    Phases in radians.
+    """
+
+    amplitude: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    period: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    phase: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        for name in ("amplitude", "period", "phase"):
+            v = getattr(self, name)
+            if len(v) != 3 or not all(math.isfinite(x) for x in v):
+                raise ScheduleError(f"sine {name} must be 3 finite values, got {v!r}")
+        if any(p < 0.0 for p in self.period):
+            raise ScheduleError(f"sine periods must be >= 0, got {self.period!r}")
+
+    def value(self, t: float) -> tuple[float, float, float]:
+        out = []
+        for a, p, ph in zip(self.amplitude, self.period, self.phase):
+            out.append(a * math.sin(2.0 * math.pi * t / p + ph) if (a != 0.0 and p > 0.0) else 0.0)
+        return (out[0], out[1], out[2])
+
+
+@dataclass(frozen=True)
+class SumSignal:
+    """Sum of signals with ``value(t)`` tuples of the same length (e.g. pulses + noise)."""
+
+    parts: tuple
+
+    def value(self, t: float) -> tuple:
+        vals = [p.value(t) for p in self.parts]
+        return tuple(sum(v[i] for v in vals) for i in range(len(vals[0])))

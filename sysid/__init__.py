@@ -10,6 +10,8 @@ and scipy only; they run inside the controller FMUs.
 - :mod:`sysid.rbfarx`     MIMO RBF-ARX (eq. 24-28) and its SNPOM estimator
 - :mod:`sysid.synthetic`  known RBF-ARX systems and seeded data (tests, benchmarks)
 - :mod:`sysid.bench`      ``python -m sysid.bench``: SNPOM and per-sample timings
+- :mod:`sysid.experiments` (design time, not imported here) identification experiments on
+                          the truth plant, region ARX models, RBF-ARX, Tables 2-4, cache
 """
 
 from .arx import ArxModel, OrderSearchResult, SteadyStateError, fit_arx, order_search

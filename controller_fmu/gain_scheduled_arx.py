@@ -1,0 +1,341 @@
+"""ARX model-set gain-scheduled LQR of Wu et al. 2013, section 3 (eq. 16-23).
+
+Per working region i (eq. 15) an identified MIMO ARX model (eq. 16) becomes,
+in increments about its steady state (``dY = Y - Ys``, ``dU = U - Us``), a
+state-space model with integral states (eq. 19-20,
+:func:`sysid.statespace.incremental_state_space`). An infinite-horizon
+discrete LQR on it (eq. 21-22, solved at build time) gives the region's gain
+``K_i``, and the control law is eq. (23)::
+
+    U(t) = Us_i(ref) - K_i X(t)
+
+``Us_i(ref)`` is the steady input of region i's model for the setpoint
+(:meth:`sysid.arx.ArxModel.steady_state`, minimum norm). The state is not
+estimated: it is rebuilt every sample from the last ``n`` measured outputs
+and ``n - 1`` applied inputs (:func:`sysid.statespace.observer_state`), and
+the integral states sum ``Y - ref`` (``s(t+1) = s(t) + x1(t)``), frozen while
+the command saturates (anti-windup).
+
+Gain switching: relay with hysteresis. The active region changes only when
+the measured (pitch, roll) leaves the active region's box widened by
+``threshold`` degrees on every side; the new region is then the eq. (15)
+region of the measurement. So the gain does not chatter when the rig sits on
+a border. On a switch, the integral states are reset so that the command is
+continuous (bumpless transfer: least squares over the three integral states,
+the new law's other terms unchanged).
+
+Choice of Q and R, and the setpoint prefilter
+---------------------------------------------
+Units are degrees and volts (those of the identified models). Per output
+``Q`` weights the output deviation ``x1`` and the integral state; the lag
+states ``x_k, k >= 2`` get no weight. Default ``q_y = (1, 1, 1)`` [1/deg^2],
+``q_i = (0.001, 0.001, 0.001)`` [1/(deg sample)^2], ``R = I`` [1/V^2].
+On the identified region models this gives a 10-degree step settled in
+about 1 s with at most 5 V; the integral weight is small because the model's
+``Us`` already supplies the trim, and every tenfold increase of ``q_i``
+adds about 7 % overshoot (the integral of the transient error has to be paid
+back). The setpoint reaches the law through a first-order prefilter
+(``ref_tau = 0.7 s``, two degrees of freedom), which keeps the transient
+error and so the overshoot at the noise level; measured on the truth plant
+the region steps then overshoot no more than the physical LQR does.
+
+numpy/scipy only at run time (this module runs inside GainScheduledARX.fmu).
+"""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+
+from sysid.arx import ArxModel
+from sysid.statespace import dlqr, incremental_state_space, observer_state
+
+DEFAULT_Q_Y = (1.0, 1.0, 1.0)
+DEFAULT_Q_I = (0.001, 0.001, 0.001)
+DEFAULT_R = (1.0, 1.0, 1.0, 1.0)
+DEFAULT_REF_TAU = 0.7  # [s] time constant of the setpoint prefilter (0: off)
+DEFAULT_THRESHOLD = 1.0  # [deg] relay hysteresis beyond a region's border
+PITCH_LO, PITCH_STEP, ROLL_LO, ROLL_STEP = 2.0, 10.0, 5.0, 7.5
+
+
+def region_of(pitch: float, roll: float) -> int:
+    """Working region 1..16 of eq. (15) (clamped to the envelope)."""
+    i = min(3, max(0, int(math.floor((pitch - PITCH_LO) / PITCH_STEP))))
+    j = min(3, max(0, int(math.floor((roll - ROLL_LO) / ROLL_STEP))))
+    return 4 * i + j + 1
+
+
+def region_box(region: int) -> tuple[float, float, float, float]:
+    """(pitch_lo, pitch_hi, roll_lo, roll_hi) of a region [deg]."""
+    i, j = divmod(region - 1, 4)
+    return (PITCH_LO + PITCH_STEP * i, PITCH_LO + PITCH_STEP * (i + 1),
+            ROLL_LO + ROLL_STEP * j, ROLL_LO + ROLL_STEP * (j + 1))
+
+
+class ModelResourceError(ValueError):
+    """A controller's model resource is unusable (says which part and why)."""
+
+
+def weights(n: int, q_y: Sequence[float], q_i: Sequence[float], r: Sequence[float]
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """``Q`` (3(n+1) diagonal: q_y on x1, q_i on the integral, 0 on lag states) and ``R``."""
+    q = np.zeros(3 * (n + 1))
+    for l in range(3):
+        q[l * (n + 1)] = q_y[l]
+        q[l * (n + 1) + n] = q_i[l]
+    return np.diag(q), np.diag(np.asarray(r, dtype=float))
+
+
+class IncrementalLQRCore:
+    """Shared runtime of the identified-model LQRs: history, state rebuild, saturation.
+
+    Subclasses implement :meth:`law` returning ``(F, G, nk, K, Us, x1_offset)``
+    for the current measurement and setpoint.
+    """
+
+    n: int
+    Vmax: float
+    Ts: float = 0.1
+    ref_tau: float = 0.0
+
+    def _reset_history(self, u_start: Sequence[float]) -> None:
+        self.y_hist: list[list[float]] | None = None  # newest first, n entries
+        self.u_hist = [list(map(float, u_start))] * max(1, self.n - 1)  # newest first
+        self.s = [0.0, 0.0, 0.0]
+        self.u = [float(v) for v in u_start]
+        self._init_integral = True
+        self.ref_f: list[float] | None = None
+
+    def _history_state(self) -> dict[str, Any]:
+        return {"y_hist": self.y_hist, "u_hist": [list(v) for v in self.u_hist], "s": list(self.s),
+                "u": list(self.u), "init_integral": self._init_integral,
+                "ref_f": None if self.ref_f is None else list(self.ref_f)}
+
+    def _restore_history(self, st: dict[str, Any]) -> None:
+        self.y_hist = None if st["y_hist"] is None else [list(map(float, v)) for v in st["y_hist"]]
+        self.u_hist = [list(map(float, v)) for v in st["u_hist"]]
+        self.s = [float(v) for v in st["s"]]
+        self.u = [float(v) for v in st["u"]]
+        self._init_integral = bool(st["init_integral"])
+        self.ref_f = None if st["ref_f"] is None else [float(v) for v in st["ref_f"]]
+
+    def _filter_ref(self, ref: Sequence[float]) -> tuple[float, float, float]:
+        """Setpoint prefilter ``ref_f(t) = a ref_f(t-1) + (1 - a) ref(t)``, ``a = exp(-Ts/ref_tau)``.
+
+        Two degrees of freedom: the LQR with integral states overshoots a
+        setpoint *step* by 10-30 % (the integral of the transient error must
+        be paid back); following a first-order-filtered setpoint keeps the
+        error and so the overshoot small. Snaps to ``ref`` once within 1e-6 deg.
+        """
+        ref = [float(v) for v in ref]
+        if self.ref_f is None or self.ref_tau <= 0.0:
+            self.ref_f = ref
+        else:
+            a = math.exp(-self.Ts / self.ref_tau)
+            f = [a * x + (1.0 - a) * r for x, r in zip(self.ref_f, ref)]
+            self.ref_f = ref if max(abs(x - r) for x, r in zip(f, ref)) < 1e-6 else f
+        return tuple(self.ref_f)
+
+    def _apply(self, F, G, nk, K, Us, ref, x1_offset=None) -> list[float]:
+        """U = Us - K X with X rebuilt from history; integral update with anti-windup."""
+        n = self.n
+        Ys = np.asarray(ref, dtype=float)
+        dY = np.asarray(self.y_hist, dtype=float) - Ys
+        if x1_offset is not None:
+            dY = dY - x1_offset
+        dU = np.asarray(self.u_hist[:n - 1], dtype=float).reshape(n - 1, 4) - Us
+        X = observer_state(F, G, nk, dY, dU, np.asarray(self.s))
+        idx = [l * (n + 1) + n for l in range(3)]
+        if self._init_integral:
+            # bumpless start: integral states so that U equals the start command
+            Ki = K[:, idx]
+            rest = Us - K @ X + Ki @ X[idx]
+            z = np.linalg.lstsq(-Ki, np.asarray(self.u) - rest, rcond=None)[0]
+            X[idx] = z
+            self.s = [float(v) for v in z]
+            self._init_integral = False
+        u = Us - K @ X
+        vm = self.Vmax
+        saturated = bool(np.any(np.abs(u) > vm))
+        u = np.clip(u, -vm, vm)
+        if not saturated:
+            self.s = [self.s[l] + float(dY[0, l]) for l in range(3)]
+        self.u = [float(v) for v in u]
+        if n > 1:
+            self.u_hist = [self.u] + self.u_hist[:n - 2] if n > 2 else [self.u]
+        return self.u
+
+    def _push_y(self, y: Sequence[float]) -> None:
+        y = [float(v) for v in y]
+        if self.y_hist is None:
+            self.y_hist = [y] * self.n
+        else:
+            self.y_hist = [y] + self.y_hist[:self.n - 1]
+
+
+@dataclass(frozen=True)
+class GainScheduledDesign:
+    """Region models and their LQR gains (the FMU's resource, JSON)."""
+
+    models: tuple  # 16 ArxModel
+    K: tuple  # 16 arrays (4, 3(n+1))
+    q_y: tuple[float, ...] = DEFAULT_Q_Y
+    q_i: tuple[float, ...] = DEFAULT_Q_I
+    r: tuple[float, ...] = DEFAULT_R
+    Ts: float = 0.1
+    Vmax: float = 24.0
+    ref_tau: float = DEFAULT_REF_TAU
+    metadata: dict = field(default_factory=dict)
+
+    def to_json(self) -> str:
+        return json.dumps({"kind": "GainScheduledDesign", "models": [m.to_dict() for m in self.models],
+                           "K": [np.asarray(k).tolist() for k in self.K], "q_y": list(self.q_y),
+                           "q_i": list(self.q_i), "r": list(self.r), "Ts": self.Ts, "Vmax": self.Vmax, "ref_tau": self.ref_tau,
+                           "metadata": self.metadata})
+
+    @classmethod
+    def from_json(cls, text: str) -> "GainScheduledDesign":
+        """Parse and check (raises :class:`ModelResourceError` saying what is wrong)."""
+        try:
+            d = json.loads(text)
+        except ValueError as e:
+            raise ModelResourceError(f"not valid JSON ({e})") from None
+        if not isinstance(d, dict) or d.get("kind") != "GainScheduledDesign":
+            raise ModelResourceError("not a GainScheduledDesign (missing kind='GainScheduledDesign')")
+        try:
+            models = tuple(ArxModel.from_dict(m) for m in d["models"])
+            K = tuple(np.asarray(k, dtype=float) for k in d["K"])
+            des = cls(models, K, tuple(d["q_y"]), tuple(d["q_i"]), tuple(d["r"]), float(d["Ts"]),
+                      float(d["Vmax"]), float(d.get("ref_tau", DEFAULT_REF_TAU)), dict(d.get("metadata", {})))
+        except (KeyError, TypeError, ValueError) as e:
+            raise ModelResourceError(f"malformed design ({type(e).__name__}: {e})") from None
+        problems = []
+        if len(models) != 16 or len(K) != 16:
+            problems.append(f"needs 16 region models and gains, has {len(models)} and {len(K)}")
+        for i, (m, k) in enumerate(zip(models, K)):
+            nx = 3 * (m.n + 1)
+            if k.shape != (4, nx):
+                problems.append(f"region {i + 1}: gain shape {k.shape}, expected (4, {nx})")
+            for name, a in (("A", m.A), ("B", m.B), ("Y0", m.Y0), ("K", k)):
+                if not np.all(np.isfinite(a)):
+                    problems.append(f"region {i + 1}: {name} has non-finite values")
+        if len({m.n for m in models}) > 1:
+            problems.append("region models must share the state dimension n")
+        if problems:
+            raise ModelResourceError("; ".join(problems))
+        return des
+
+
+def design_gain_scheduled(models: Sequence[ArxModel], q_y=DEFAULT_Q_Y, q_i=DEFAULT_Q_I, r=DEFAULT_R,
+                          Ts: float = 0.1, Vmax: float = 24.0, ref_tau: float = DEFAULT_REF_TAU
+                          ) -> GainScheduledDesign:
+    """DARE gain per region (eq. 21-23) for 16 region ARX models."""
+    Ks = []
+    for m in models:
+        ss = m.state_space()
+        Q, R = weights(ss.n, q_y, q_i, r)
+        K, _ = dlqr(ss.A, ss.B, Q, R)
+        Ks.append(K)
+    return GainScheduledDesign(tuple(models), tuple(Ks), tuple(q_y), tuple(q_i), tuple(r), Ts, Vmax, ref_tau,
+                               {"orders": [models[0].ny, models[0].nu, models[0].nk]})
+
+
+class GainScheduledARXController(IncrementalLQRCore):
+    """Sampled gain-scheduled LQR: ``step(y_deg, ref_deg) -> [Vf, Vr, Vl, Vb]``.
+
+    Parameters
+    ----------
+    design : GainScheduledDesign
+    threshold : float
+        Relay hysteresis [deg] beyond the active region's border.
+    u_start : 4 floats
+        Command at the start (integrators start so that U = u_start).
+    """
+
+    def __init__(self, design: GainScheduledDesign, threshold: float = DEFAULT_THRESHOLD,
+                 u_start: Sequence[float] = (0.0, 0.0, 0.0, 0.0)) -> None:
+        if not (math.isfinite(threshold) and threshold >= 0.0):
+            raise ValueError(f"threshold must be finite and >= 0, got {threshold!r}")
+        self.design = design
+        self.threshold = float(threshold)
+        self.Vmax = design.Vmax
+        self.ref_tau = design.ref_tau
+        self.Ts = design.Ts
+        self.n = design.models[0].n
+        self._F = [-m.A for m in design.models]
+        self._G = [m.B for m in design.models]
+        self._nk = [m.nk for m in design.models]
+        self._K = [np.asarray(k) for k in design.K]
+        self._us_cache: dict = {}
+        self.reset(u_start)
+
+    def reset(self, u_start: Sequence[float] = (0.0, 0.0, 0.0, 0.0)) -> None:
+        self.region = 0  # 0: not yet chosen
+        self.n_switches = 0
+        self._reset_history(u_start)
+
+    def get_state(self) -> dict[str, Any]:
+        return {"region": self.region, "n_switches": self.n_switches, **self._history_state()}
+
+    def set_state(self, s: dict[str, Any]) -> None:
+        self.region = int(s["region"])
+        self.n_switches = int(s["n_switches"])
+        self._restore_history(s)
+
+    def steady_input(self, region: int, ref: Sequence[float]) -> np.ndarray:
+        key = (region, tuple(float(v) for v in ref))
+        us = self._us_cache.get(key)
+        if us is None:
+            us, _ = self.design.models[region - 1].steady_state(np.asarray(ref, dtype=float), atol=1e-6)
+            if len(self._us_cache) > 64:
+                self._us_cache.clear()
+            self._us_cache[key] = us
+        return us
+
+    def schedule(self, pitch: float, roll: float) -> int:
+        """Relay with hysteresis: keep the region until the posture leaves its widened box."""
+        if self.region == 0:
+            self.region = region_of(pitch, roll)
+            return self.region
+        p0, p1, r0, r1 = region_box(self.region)
+        th = self.threshold
+        if not (p0 - th <= pitch <= p1 + th and r0 - th <= roll <= r1 + th):
+            new = region_of(pitch, roll)
+            if new != self.region:
+                self.region = new
+                self.n_switches += 1
+                return new
+        return self.region
+
+    def step(self, y_deg: Sequence[float], ref_deg: Sequence[float]) -> list[float]:
+        self._push_y(y_deg)
+        ref_deg = self._filter_ref(ref_deg)
+        old = self.region
+        i = self.schedule(float(y_deg[0]), float(y_deg[1]))
+        if old and i != old:
+            self._bumpless(old, i, ref_deg)
+        return self._apply(self._F[i - 1], self._G[i - 1], self._nk[i - 1], self._K[i - 1],
+                           self.steady_input(i, ref_deg), ref_deg)
+
+    def _bumpless(self, old: int, new: int, ref) -> None:
+        """Reset the integral states so the new region's law gives the old law's command."""
+        n = self.n
+        Ys = np.asarray(ref, dtype=float)
+        dY = np.asarray(self.y_hist, dtype=float) - Ys
+        idx = [l * (n + 1) + n for l in range(3)]
+
+        def law(i):
+            Us = self.steady_input(i, ref)
+            dU = np.asarray(self.u_hist[:n - 1], dtype=float).reshape(n - 1, 4) - Us
+            X = observer_state(self._F[i - 1], self._G[i - 1], self._nk[i - 1], dY, dU, np.asarray(self.s))
+            return Us - self._K[i - 1] @ X, X
+
+        u_old, _ = law(old)
+        u_new, X = law(new)
+        Ki = self._K[new - 1][:, idx]
+        # u_new(s') = u_new - Ki (s' - s) = u_old  ->  least squares in s'
+        ds = np.linalg.lstsq(-Ki, u_old - u_new, rcond=None)[0]
+        self.s = [float(a + b) for a, b in zip(self.s, ds)]
