@@ -14,9 +14,16 @@ $(STAMP): pyproject.toml
 fmus: $(STAMP)
 	$(BIN)/python build_fmus.py
 
-demo: $(STAMP)
-	$(BIN)/python build_fmus.py
-	$(BIN)/python -m experiments --out out --fmus fmus
+demo:
+	@start=$$(date +%s); \
+	$(MAKE) --no-print-directory $(STAMP) || exit 1; \
+	env_done=$$(date +%s); \
+	$(BIN)/python build_fmus.py || exit 1; \
+	build_done=$$(date +%s); \
+	$(BIN)/python -m experiments --out report --fmus fmus || exit 1; \
+	end=$$(date +%s); \
+	echo "timings: environment $$((env_done - start)) s, FMUs $$((build_done - env_done)) s," \
+	     "experiments and report $$((end - build_done)) s, total $$((end - start)) s"
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
