@@ -110,3 +110,38 @@ def analyse(data: np.ndarray, pulses: str = "") -> dict:
                 regions_visited=sorted({int(r) for r in regions}),
                 max_abs_error={a: float(np.max(np.abs(data[f"plant.{a}"] - data[f"setpoints.{a}_ref"])))
                                for a in AXES})
+
+
+def combine(runs: list[dict]) -> dict:
+    """Average several :func:`analyse` results of the same experiment (different seeds).
+
+    Numbers are averaged over the seeds where they exist (a transition that
+    never settled in one seed is left out of its mean; ``n_settled`` says in
+    how many it did), flags are or-ed, visited regions united.
+    """
+    first = runs[0]
+    out = _avg(runs)
+    out["seeds"] = len(runs)
+    out["regions_visited"] = sorted({r for a in runs for r in a["regions_visited"]})
+    out["stop_contact"] = any(a["stop_contact"] for a in runs)
+    for i, m in enumerate(out["transitions"]):
+        m["n_settled"] = sum(a["transitions"][i]["transient_time"] is not None for a in runs)
+    out["per_seed"] = [{"tables": a["tables"], "stop_contact": a["stop_contact"]} for a in runs]
+    del first
+    return out
+
+
+def _avg(values: list):
+    v0 = values[0]
+    if isinstance(v0, dict):
+        return {k: _avg([v[k] for v in values]) for k in v0}
+    if isinstance(v0, list):
+        if all(isinstance(v, list) and len(v) == len(v0) for v in values):
+            return [_avg([v[i] for v in values]) for i in range(len(v0))]
+        return v0
+    if isinstance(v0, bool) or isinstance(v0, str) or v0 is None and all(v is None for v in values):
+        return v0
+    nums = [float(v) for v in values if isinstance(v, (int, float)) and not isinstance(v, bool)]
+    if isinstance(v0, int) and all(v == v0 for v in values):
+        return v0
+    return float(np.mean(nums)) if nums else None

@@ -38,7 +38,7 @@ def _recovery(res, ctrl):
 
 
 def _c_identified_better_than_physical(res):
-    s = res.get("experiments", {}) or res.get("identification", {})
+    s = res.get("identification", {})
     v = s.get("identified_beat_physical") if isinstance(s, dict) else None
     if v is None:
         return None, "identification results missing"
@@ -71,7 +71,9 @@ def _c_rbf_recovers_faster(res):
     p, r = _recovery(res, "PhysicalLQR"), _recovery(res, "RBFARXLQR")
     if p is None or r is None:
         return None, "needs PhysicalLQR and RBFARXLQR anti-disturbance runs"
-    return r < p, f"mean recovery physical {fmt(p)} s, RBF-ARX {fmt(r)} s (8 pulses x 3 axes)"
+    # "much faster": we ask for at least 20 % shorter mean recovery
+    return r < 0.8 * p, (f"mean recovery physical {fmt(p)} s, RBF-ARX {fmt(r)} s (8 pulses x 3 axes x seeds; "
+                         "'much faster' read as at least 20 % shorter)")
 
 
 def _c_lqg_rejects_noise(res):
@@ -97,9 +99,21 @@ def _from_quad6(key):
     return f
 
 
+def _c_rbf_close_to_arx(res):
+    s = res.get("identification", {})
+    if not isinstance(s, dict) or "rbf_close_to_arx" not in s:
+        return None, "identification results missing"
+    import numpy as np
+
+    a, r = np.mean(s["tables"]["arx"]["std"]), np.mean(s["tables"]["rbfarx"]["std"])
+    return s["rbf_close_to_arx"], f"mean residual std ARX model-set {a:.3f} deg, one RBF-ARX model {r:.3f} deg"
+
+
 CLAIMS: list[tuple[str, str, Callable]] = [
     ("wu-models", "Wu et al. 2013, Tables 2-4: the ARX model-set and the RBF-ARX model predict better than "
      "the physical model in all 16 working regions.", _c_identified_better_than_physical),
+    ("wu-rbf-close", "Wu et al. 2013, Table 4: one MIMO RBF-ARX model has modelling accuracy close to the "
+     "16-model ARX set (within 20 % in mean residual std).", _c_rbf_close_to_arx),
     ("wu-control", "Wu et al. 2013, Tables 5-6: the ARX model-set and RBF-ARX LQRs show much better control "
      "than the physical-model LQR (smaller steady-state error and overshoot).", _c_models_better_control),
     ("wu-faster", "Wu et al. 2013, Table 7: the RBF-ARX LQR settles faster than the ARX model-set LQR.",

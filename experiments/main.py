@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from experiments import claims as claims_mod
-from experiments.analysis import AXES, analyse, region
+from experiments.analysis import AXES, analyse, combine, region
 from experiments.catalog import CONTROLLERS, KINDS, experiment, user_controller
 from experiments.figures import comparison_figure, run_figure
 from experiments.paper import WU_TABLE5_SS_STD, WU_TABLE6_OVERSHOOT, WU_TABLE7_TRANSIENT
@@ -29,7 +29,7 @@ from experiments.report import Section, Table, write_report
 from experiments.systems import ROOT, SYSTEMS_DIR
 
 #: modules that may contribute a report section: ``report_section(out_dir, progress) -> (Section, dict)``
-EXTRA_SECTIONS = ("sysid.experiments", "experiments.quad6_study")
+EXTRA_SECTIONS = ("experiments.identification", "experiments.quad6_study")
 
 
 class Progress:
@@ -67,9 +67,13 @@ def _system(c, e, fmu_dir: Path, out_dir: Path):
     return system
 
 
+#: plant seeds of every experiment: the shipped system file's (3) and two more; tables average them
+SEEDS = (3, 4, 5)
+
+
 def run_testbed(fmu_dir: Path, out_dir: Path, progress: Progress, kinds=tuple(KINDS),
-                controllers=None) -> tuple[dict, dict]:
-    """Run every (controller, kind); returns (results, data arrays)."""
+                controllers=None, seeds=SEEDS) -> tuple[dict, dict]:
+    """Run every (controller, kind, seed); returns (results, data arrays of the first seed)."""
     import cosim
 
     results: dict = {}
@@ -77,13 +81,18 @@ def run_testbed(fmu_dir: Path, out_dir: Path, progress: Progress, kinds=tuple(KI
     for c in controllers if controllers is not None else available_controllers(fmu_dir):
         for kind in kinds:
             e = experiment(c, kind)
-            t_start = progress.start(f"{e.name}")
+            t_start = progress.start(f"{e.name} (seeds {', '.join(map(str, seeds))})")
             system = _system(c, e, fmu_dir, out_dir)
-            res = cosim.simulate(system, output=out_dir / "runs" / f"{e.name}.csv")
-            a = analyse(res.data, e.pulses)
-            results.setdefault(c.key, {})[kind] = a
-            arrays[(c.key, kind)] = res.data
-            run_figure(res.data, out_dir / "figures" / f"{e.name}.png", f"{c.label}: {kind.replace('_', ' ')}",
+            runs = []
+            for i, seed in enumerate(seeds):
+                system.component("plant").parameters["seed"] = int(seed)
+                res = cosim.simulate(system, output=out_dir / "runs" / f"{e.name}_seed{seed}.csv")
+                runs.append(analyse(res.data, e.pulses))
+                if i == 0:
+                    arrays[(c.key, kind)] = res.data
+            results.setdefault(c.key, {})[kind] = combine(runs)
+            res_data = arrays[(c.key, kind)]
+            run_figure(res_data, out_dir / "figures" / f"{e.name}.png", f"{c.label}: {kind.replace('_', ' ')}",
                        show_region=(c.key == "GainScheduledARX"), show_disturbance=(kind == "anti_disturbance"))
             progress.end(t_start)
     return results, arrays
@@ -218,6 +227,7 @@ def main(argv: list[str] | None = None) -> int:
                     f"({', '.join(c.key for c in CONTROLLERS)})")
     ap.add_argument("--controller", action="append", default=[], metavar="KEY=PATH.fmu",
                     help="add a user's own controller FMU to the comparison (repeatable)")
+    ap.add_argument("--seeds", nargs="+", type=int, default=list(SEEDS), help="plant seeds (tables average them)")
     ap.add_argument("--no-extra", action="store_true", help="skip the identification and 6-DOF sections")
     a = ap.parse_args(argv)
     t0 = time.perf_counter()
@@ -233,7 +243,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     extras = [] if a.no_extra else [m for m in EXTRA_SECTIONS if importlib.util.find_spec(m) is not None]
     progress = Progress(len(ctrls) * len(kinds) + len(extras))
-    results, arrays = run_testbed(a.fmus, a.out, progress, kinds, ctrls)
+    results, arrays = run_testbed(a.fmus, a.out, progress, kinds, ctrls, tuple(a.seeds))
     sections = testbed_sections(results, arrays, a.out, ctrls)
     all_results = {"testbed": results}
     for mod in extras:
