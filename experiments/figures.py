@@ -41,7 +41,13 @@ def run_figure(data: np.ndarray, path: Path, title: str, show_region: bool = Fal
     ax[1].set_ylabel("command [V]")
     ax[1].legend(loc="upper right", ncol=4, fontsize=8)
     if show_region:
-        ax[2].step(t, region(data["plant.pitch"], data["plant.roll"]), where="post", color="k", lw=0.9)
+        ax[2].step(t, region(data["plant.pitch"], data["plant.roll"]), where="post", color="0.6", lw=0.8,
+                   label="eq. (15) of the measured angles")
+        if "controller.region" in (data.dtype.names or ()):
+            active = np.where(data["controller.region"] >= 1, data["controller.region"], np.nan)  # 0: no sample yet
+            ax[2].step(t, active, where="post", color="k", lw=1.1,
+                       label="gain in use (relay with hysteresis)")
+        ax[2].legend(loc="upper right", fontsize=8)
         ax[2].set_ylabel("region (eq. 15)")
         ax[2].set_ylim(0.5, 16.5)
     for a in ax:
