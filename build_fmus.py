@@ -60,10 +60,11 @@ def _quad6_lqr_resources() -> dict[str, bytes]:
 def _quad6_lqg_resources() -> dict[str, bytes]:
     import json
 
-    from controller_fmu.quad6 import LQG_READINGS, design_quad6_lqg
+    from controller_fmu.quad6 import LQG_READINGS, design_quad6_lqg, reading_options
 
-    designs = {name: {str(dof): design_quad6_lqg(dof=dof, **kw).to_dict() for dof in (1, 2)}
-               for name, kw in LQG_READINGS.items()}
+    designs = {name: {str(dof): design_quad6_lqg(dof=dof, **reading_options(name, dof)).to_dict()
+                      for dof in (1, 2)}
+               for name in LQG_READINGS}
     return {"quad6_lqg_designs.json": json.dumps(designs).encode()}
 
 

@@ -27,8 +27,18 @@ Kalman estimator (``kalman``): ``P`` from the filter DARE, predictor gain
 
 Degrees of freedom (``lqgtrack``):
 
-* ``dof=2``: inputs ``r`` and ``y`` separately.  The estimator sees only ``u`` and ``y``;
-  ``r`` enters only through the integrator.
+* ``dof=2``: inputs ``r`` and ``y`` separately.  The estimator sees only ``u`` and ``y``.
+  Where ``r`` enters is the design's ``reference``:
+
+  - ``reference="integrator"`` (default; what MATLAB ``lqg(..., '2dof')`` builds): ``r``
+    enters only through the integrator, ``u = -Kx xhat - Ki xi``.  A moving reference is
+    then followed only as fast as the integral loop allows.
+  - ``reference="state"``: the regulator acts on the estimated state *error*,
+    ``u = -Kx (xhat - x_ref) - Ki xi`` with ``x_ref = C^+ r_full`` (least squares; the
+    desired state when ``C = I``), plus the same integral action on ``r - Cr y``.  This is
+    the state-reference servo of Islam et al.'s eq. (16)-(18) (``x = x_d - x_a``,
+    ``u = -K x + u_ss``) with a Kalman estimate in place of the measured state.  The
+    estimator is the same as for ``"integrator"``: it still sees only ``u`` and ``y``.
 * ``dof=1``: the single input is ``e = r_full - y`` with ``r_full = Cr' r`` (reference
   zero for the untracked outputs).  The estimator is fed ``-e`` in place of ``y``, so it
   estimates the state *error*, and a reference step acts on the control through the
@@ -44,6 +54,8 @@ from typing import Any, Literal
 import numpy as np
 
 Estimator = Literal["delayed", "current"]
+Reference = Literal["integrator", "state"]
+REFERENCES = ("integrator", "state")
 
 
 class LQGDesignError(ValueError):
@@ -149,6 +161,10 @@ class LQGDesign:
         1 or 2 (see module docstring).
     estimator : str
         ``"delayed"`` or ``"current"``.
+    reference : str
+        Where the reference enters a 2-DOF controller: ``"integrator"`` (MATLAB) or
+        ``"state"`` (see module docstring).  A 1-DOF controller needs ``"integrator"``
+        (its estimator already works on the error, so there is no separate path).
     u_op, y_op : ndarray
         Operating point: the controller outputs ``u_op + du`` and works on ``y - y_op``.
     """
@@ -167,6 +183,7 @@ class LQGDesign:
     estimator: str = "delayed"
     u_op: np.ndarray | None = None
     y_op: np.ndarray | None = None
+    reference: str = "integrator"
 
     _ARRAYS = ("Ad", "Bd", "C", "D", "Kx", "Ki", "L", "M", "Cr", "u_op", "y_op")
 
@@ -181,6 +198,11 @@ class LQGDesign:
             raise LQGDesignError(f"dof must be 1 or 2, got {self.dof!r}")
         if self.estimator not in ("delayed", "current"):
             raise LQGDesignError(f"estimator must be 'delayed' or 'current', got {self.estimator!r}")
+        if self.reference not in REFERENCES:
+            raise LQGDesignError(f"reference must be one of {REFERENCES}, got {self.reference!r}")
+        if self.reference == "state" and self.dof != 2:
+            raise LQGDesignError("reference='state' is a 2-DOF structure (dof=1 feeds the error to the "
+                                 "estimator); use reference='integrator' with dof=1")
         if self.estimator == "current" and np.any(self.D != 0.0):
             raise LQGDesignError("estimator='current' needs D = 0 (no algebraic loop)")
         if self.Ts <= 0.0:
@@ -204,7 +226,8 @@ class LQGDesign:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able dict (arrays as nested lists)."""
-        d: dict[str, Any] = {"Ts": float(self.Ts), "dof": int(self.dof), "estimator": self.estimator}
+        d: dict[str, Any] = {"Ts": float(self.Ts), "dof": int(self.dof), "estimator": self.estimator,
+                             "reference": self.reference}
         for k in self._ARRAYS:
             d[k] = np.asarray(getattr(self, k)).tolist()
         return d
@@ -212,7 +235,8 @@ class LQGDesign:
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "LQGDesign":
         kw = {k: np.asarray(d[k], dtype=float) for k in cls._ARRAYS}
-        return cls(Ts=float(d["Ts"]), dof=int(d["dof"]), estimator=str(d["estimator"]), **kw)
+        return cls(Ts=float(d["Ts"]), dof=int(d["dof"]), estimator=str(d["estimator"]),
+                   reference=str(d.get("reference", "integrator")), **kw)
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict())
@@ -225,7 +249,7 @@ class LQGDesign:
 def design_lqg(A, B, C, D, QXU, QWV, QI, Ts: float, *, dof: int = 2,
                tracked: list[int] | None = None, estimator: Estimator = "delayed",
                continuous: bool = True, continuous_weights: bool = False,
-               u_op=None, y_op=None) -> LQGDesign:
+               u_op=None, y_op=None, reference: Reference = "integrator") -> LQGDesign:
     """Design a discrete LQG servo controller like MATLAB ``lqg(sysd, QXU, QWV, QI, dof)``.
 
     Parameters
@@ -256,6 +280,9 @@ def design_lqg(A, B, C, D, QXU, QWV, QI, Ts: float, *, dof: int = 2,
         Default False: MATLAB's discrete semantics, weights used as given.
     u_op, y_op : array_like, optional
         Operating point of the (linearised) plant.
+    reference : {"integrator", "state"}
+        Where ``r`` enters the 2-DOF controller (module docstring); the gains do not
+        depend on it.  ``"integrator"`` is MATLAB's ``lqg``.
     """
     A, B, C = _as2d(A, "A"), _as2d(B, "B"), _as2d(C, "C")
     nx, nu = B.shape
@@ -302,7 +329,7 @@ def design_lqg(A, B, C, D, QXU, QWV, QI, Ts: float, *, dof: int = 2,
     K, _ = dlqr(Aa, Ba, Qa, QXU[nx:, nx:], Na)
     L, M, _ = dlqe(Ad, C, QWV[:nx, :nx], QWV[nx:, nx:])
     return LQGDesign(Ts=Ts, Ad=Ad, Bd=Bd, C=C, D=D, Kx=K[:, :nx], Ki=K[:, nx:], L=L, M=M,
-                     Cr=Cr, dof=dof, estimator=estimator, u_op=u_op, y_op=y_op)
+                     Cr=Cr, dof=dof, estimator=estimator, u_op=u_op, y_op=y_op, reference=reference)
 
 
 # --------------------------------------------------------------------------- runtime
@@ -310,9 +337,10 @@ class LQGController:
     """Discrete LQG servo controller; one :meth:`step` per sample ``Ts``.
 
     Per sample ``n`` (delayed estimator; ``ym`` is ``y - y_op`` for 2-DOF and
-    ``-(Cr' r - (y - y_op))`` for 1-DOF)::
+    ``-(Cr' r - (y - y_op))`` for 1-DOF; ``x_ref`` is 0 unless the design's
+    ``reference`` is ``"state"``, then ``C^+ (r_full - y_op)``)::
 
-        u  = u_op - Kx xhat - Ki xi                       # u[n] = -K [xhat[n|n-1]; xi[n]]
+        u  = u_op - Kx (xhat - x_ref) - Ki xi             # u[n] = -K [xhat[n|n-1] - x_ref; xi[n]]
         xhat <- Ad xhat + Bd du + L (ym - C xhat - D du)  # xhat[n+1|n]
         xi   <- xi + Ts (r - Cr (y - y_op))               # forward Euler (MATLAB lqi)
 
@@ -322,6 +350,8 @@ class LQGController:
 
     def __init__(self, design: LQGDesign, xhat0=None, xi0=None):
         self.design = design
+        # x_ref = C^+ r (reference='state'): the pseudo-inverse once, not per sample
+        self._Cpinv = np.linalg.pinv(design.C) if design.reference == "state" else None
         self.reset(xhat0, xi0)
 
     def reset(self, xhat0=None, xi0=None) -> None:
@@ -357,15 +387,22 @@ class LQGController:
             e = r_full - dy  # the 1-DOF controller's only input
             ym = -e
         track_err = d.Cr @ (r_full - dy)  # r - Cr y
+        x_ref = self.state_reference(r_full)
         if d.estimator == "current":
             xh = self.xhat + d.M @ (ym - d.C @ self.xhat)  # xhat[n|n]
-            du = -d.Kx @ xh - d.Ki @ self.xi
+            du = -d.Kx @ (xh - x_ref) - d.Ki @ self.xi
             self.xhat = d.Ad @ xh + d.Bd @ du
         else:
-            du = -d.Kx @ self.xhat - d.Ki @ self.xi
+            du = -d.Kx @ (self.xhat - x_ref) - d.Ki @ self.xi
             self.xhat = d.Ad @ self.xhat + d.Bd @ du + d.L @ (ym - d.C @ self.xhat - d.D @ du)
         self.xi = self.xi + d.Ts * track_err
         return d.u_op + du
+
+    def state_reference(self, r_full: np.ndarray) -> np.ndarray:
+        """``x_ref`` the regulator subtracts from the estimate: ``C^+ r_full`` or 0 (MATLAB)."""
+        if self._Cpinv is None:
+            return np.zeros(self.design.nx)
+        return self._Cpinv @ r_full
 
     def get_state(self) -> dict[str, Any]:
         """JSON-able controller state."""

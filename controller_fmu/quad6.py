@@ -26,6 +26,16 @@ Reference: the contract gives the controllers ``x_ref, y_ref, z_ref, psi_ref`` o
 the desired 12-state (``x_d`` of eq. (16), ``u = u_ss - K (x - x_d)``) embeds them,
 with desired velocities from their backward differences (:class:`ReferenceFeedforward`,
 switchable) and zero desired tilt and body rates.
+
+The 2-DOF LQG ("r and y separately", Fig. 2) can be read two ways, both kept
+(:data:`LQG_READINGS`): MATLAB's ``lqg(..., '2dof')``, where ``r`` enters only the
+integrators (``"matlab"``, ``"matlab_qxu_neg"``), and the state-reference servo of
+eq. (16)-(18), where the Kalman filter estimates the state from ``u`` and ``y`` and
+the regulator acts on ``xhat - x_ref`` plus the integral action (``"state_reference"``,
+the main reading, :data:`MAIN_READING`).  With Table 4's weights the MATLAB form follows
+a 20 s circle only through its integrators and lags it by about 48 % RMSE in x and y;
+the state-reference form tracks it at 2-4 %.  The 1-DOF LQG is the same under both
+(its estimator is fed the error ``e = r - y``, there is no separate reference path).
 """
 
 from __future__ import annotations
@@ -52,14 +62,51 @@ ISLAM_RN = 1.0
 ISLAM_QXU = 1e5
 ISLAM_QI = 1e5
 
-#: Two readings of Table 4's exponents (the extraction drops minus signs, see the
-#: module docstring): ``"equal"`` (QXU = QI = 1e5 I, only their ratio 1 matters; the
-#: default) and ``"qxu_neg"`` (QXU = 1e-5 I, QI = 1e5 I, the sign restored on QXU
-#: as in Table 1's ``7.5 10 3 = 7.5e-3``).  Keyword arguments of :func:`design_quad6_lqg`.
-LQG_READINGS: dict[str, dict[str, float]] = {
-    "equal": {"qxu": 1e5, "qi": 1e5},
-    "qxu_neg": {"qxu": 1e-5, "qi": 1e5},
+#: Readings of Islam's 2-DOF LQG: Table 4's exponents (the extraction drops minus signs,
+#: see the module docstring) and where the reference enters (Figs. 2-3, eq. (16)-(18)).
+#: Values are keyword arguments of :func:`design_quad6_lqg`; ``reference`` applies to
+#: ``dof = 2`` only (:func:`reading_options`).
+#:
+#: ``"state_reference"`` (the main reading, :data:`MAIN_READING`)
+#:     QXU = QI = 1e5 I.  The Kalman filter estimates the state from ``u`` and ``y`` only;
+#:     the regulator acts on ``xhat - x_ref`` (``x_ref`` from :class:`ReferenceFeedforward`:
+#:     reference positions and heading, their differentiated rates, zero tilt), plus the
+#:     integral action on ``r - y`` of ``x, y, z, psi``:
+#:     ``u = u_ss - Kx (xhat - x_ref) - Ki xi``.  This is eq. (16)-(18)
+#:     (``x = x_d - x_a``, ``u = -K x + u_ss``) with the estimate in place of ``x_a``, and
+#:     the text's "it formulates the error between the current states and estimated
+#:     states to operate the LQR"; r and y enter on separate paths (Fig. 2).
+#: ``"matlab"``
+#:     QXU = QI = 1e5 I, MATLAB ``lqg(sys, QXU, QWV, QI, '2dof')``: the estimator sees
+#:     ``u`` and ``y``, the reference enters only the integrators,
+#:     ``u = u_ss - Kx xhat - Ki xi``.
+#: ``"matlab_qxu_neg"``
+#:     as ``"matlab"`` with the minus sign restored on QXU's exponent: QXU = 1e-5 I,
+#:     QI = 1e5 I (as Table 1's ``7.5 10 3`` is ``7.5e-3``).
+#:
+#: The 1-DOF LQG (estimator fed ``-e = y - x_ref``) has one structure; under
+#: ``"state_reference"`` and ``"matlab"`` it is the same controller (same weights).
+LQG_READINGS: dict[str, dict[str, Any]] = {
+    "state_reference": {"qxu": 1e5, "qi": 1e5, "reference": "state"},
+    "matlab": {"qxu": 1e5, "qi": 1e5, "reference": "integrator"},
+    "matlab_qxu_neg": {"qxu": 1e-5, "qi": 1e5, "reference": "integrator"},
 }
+#: The study's main LQG configuration (the most faithful reading of the paper's text).
+MAIN_READING = "state_reference"
+
+
+def reading_options(reading: str, dof: int) -> dict[str, Any]:
+    """Keyword arguments of :func:`design_quad6_lqg` for a reading and ``dof``.
+
+    The 1-DOF form has no separate reference path, so ``reference`` is dropped for it
+    (the weights of the reading are kept).
+    """
+    if reading not in LQG_READINGS:
+        raise ValueError(f"unknown LQG reading {reading!r}; expected one of {sorted(LQG_READINGS)}")
+    opts = dict(LQG_READINGS[reading])
+    if dof == 1:
+        opts["reference"] = "integrator"
+    return opts
 
 
 def input_weight_to_moments(R_paper: Sequence[float], params: qp.QuadrotorParams) -> np.ndarray:
@@ -191,7 +238,8 @@ def design_quad6_lqg(params: qp.QuadrotorParams | None = None, *, dof: int = 2,
                      Ts: float = 0.01, qxu: float = ISLAM_QXU, qi: float = ISLAM_QI,
                      Qn: float = ISLAM_QN, Rn: float = ISLAM_RN,
                      R_paper_units: bool = True, estimator: str = "delayed",
-                     continuous_weights: bool = True, psi_ss: float = 0.0) -> LQGDesign:
+                     continuous_weights: bool = True, psi_ss: float = 0.0,
+                     reference: str = "integrator") -> LQGDesign:
     """Islam's LQG (Tables 3-4) on the hover linearisation, measuring all 12 states.
 
     Parameters
@@ -205,6 +253,10 @@ def design_quad6_lqg(params: qp.QuadrotorParams | None = None, *, dof: int = 2,
     continuous_weights : bool
         Read the weights as continuous-time (Islam used a continuous Simulink design);
         see :func:`controller_fmu.lqg.design_lqg`.
+    reference : {"integrator", "state"}
+        2-DOF only: ``"integrator"`` is MATLAB's ``lqg`` (reference only through the
+        integrators), ``"state"`` the state-reference servo (:data:`LQG_READINGS`).
+        The gains are the same.
     """
     P = params if params is not None else qp.QuadrotorParams()
     A, B = qp.linearize_hover(P, psi_ss)
@@ -216,16 +268,26 @@ def design_quad6_lqg(params: qp.QuadrotorParams | None = None, *, dof: int = 2,
     y_op = qp.hover_state(0.0, 0.0, 0.0, psi_ss)
     return design_lqg(A, B, C, D, QXU, QWV, QI, Ts, dof=dof, tracked=list(TRACKED),
                       estimator=estimator, continuous=True,
-                      continuous_weights=continuous_weights, u_op=P.u_hover, y_op=y_op)
+                      continuous_weights=continuous_weights, u_op=P.u_hover, y_op=y_op,
+                      reference=reference)
 
 
 class Quad6LQG(LQGController):
     """:class:`~controller_fmu.lqg.LQGController` for the quadrotor.
 
     ``step(y, r)`` takes the 12-state measurement and ``[x_ref, y_ref, z_ref, psi_ref]``
-    and hands the core the full 12-output reference of :class:`ReferenceFeedforward`
-    (MATLAB's 1-DOF ``e = r - y`` with ``r`` as long as ``y``).  The 2-DOF form only
-    uses the tracked part of it, so feedforward changes nothing there.
+    and hands the core the full 12-output reference ``x_ref`` of
+    :class:`ReferenceFeedforward` (desired positions, heading, differentiated rates):
+
+    * 1-DOF: the estimator is fed ``-e = y - x_ref`` (MATLAB's ``e = r - y`` with ``r``
+      as long as ``y``), ``u = u_ss - Kx xhat - Ki xi``;
+    * 2-DOF, ``reference="state"`` (:data:`MAIN_READING`): the estimator is fed ``y``
+      (and ``u``), ``u = u_ss - Kx (xhat - x_ref) - Ki xi``;
+    * 2-DOF, ``reference="integrator"`` (MATLAB): the estimator is fed ``y``,
+      ``u = u_ss - Kx xhat - Ki xi``; only the tracked part of ``x_ref`` (the
+      integrators' ``r``) is used, so feedforward changes nothing there.
+
+    Every form integrates ``r - y`` of ``x, y, z, psi``.
     """
 
     def __init__(self, design: LQGDesign, feedforward: bool = True, xhat0=None, xi0=None):
@@ -249,15 +311,18 @@ class Quad6LQG(LQGController):
 
         The estimate is what the estimator would see (``y0 - y_op`` for 2-DOF, the
         negated error for 1-DOF, pseudo-inverse of ``C``); the integrators are chosen
-        (least squares) so that the first control equals ``u_op``.  This is the
-        "start integrators at trim" rule; MATLAB/Simulink would start both at zero.
+        (least squares) so that the first control equals ``u_op``
+        (``Ki xi = -Kx (xhat - x_ref)``, ``x_ref`` the embedded first reference for
+        ``reference="state"``, else 0).  This is the "start integrators at trim" rule;
+        MATLAB/Simulink would start both at zero.
         """
         d = self.design
         dy = np.asarray(y0, dtype=float) - d.y_op
         r_dev = np.asarray(r0, dtype=float) - d.Cr @ d.y_op
         ym = dy if d.dof == 2 else dy - embed_reference(r_dev)
         self.xhat = np.linalg.lstsq(d.C, ym, rcond=None)[0]
-        self.xi = np.linalg.lstsq(d.Ki, -d.Kx @ self.xhat, rcond=None)[0]
+        x_ref = self.state_reference(embed_reference(r_dev))
+        self.xi = np.linalg.lstsq(d.Ki, -d.Kx @ (self.xhat - x_ref), rcond=None)[0]
 
 
 # --------------------------------------------------------------------------- study
@@ -324,6 +389,10 @@ class RunResult:
         Peak ``|u - u_ss|`` per channel.
     crashed : str or None
         The crash message if the plant left its envelope (the run stops there).
+    effort_weighted_rms, effort_weighted_peak : float
+        RMS and peak over the run of ``sqrt(du' R du)``, ``du = u - u_ss``, with Islam's
+        Table 2 input weight ``R`` in moment units (:data:`EFFORT_WEIGHT`): one number
+        per run that adds thrust [N] and moments [N m] the way the paper's cost does.
     """
 
     time: np.ndarray
@@ -335,22 +404,33 @@ class RunResult:
     effort_rms: np.ndarray
     effort_peak: np.ndarray
     crashed: str | None = None
+    effort_weighted_rms: float = 0.0
+    effort_weighted_peak: float = 0.0
+
+
+def effort_weight(params: qp.QuadrotorParams | None = None) -> np.ndarray:
+    """Diagonal of the scalar effort's weight: Table 2's ``R`` mapped to ``[U1..U4]``."""
+    P = params if params is not None else qp.QuadrotorParams()
+    return np.diag(input_weight_to_moments(ISLAM_R_DIAG, P)).copy()
 
 
 CONTROLLERS = ("LQR", "LQG-1DOF", "LQG-2DOF")
 
 
 def make_controller(kind: str, params: qp.QuadrotorParams | None = None, *, Ts: float = 0.01,
-                    feedforward: bool = True, **lqg_options: Any):
+                    feedforward: bool = True, reading: str = MAIN_READING, **lqg_options: Any):
     """``"LQR"``, ``"LQG-1DOF"`` or ``"LQG-2DOF"`` with Islam's weights.
 
-    ``lqg_options`` go to :func:`design_quad6_lqg` (ignored for the LQR).
+    ``reading`` (:data:`LQG_READINGS`, default :data:`MAIN_READING`) gives the LQG's
+    options (:func:`reading_options`); ``lqg_options`` override them and go to
+    :func:`design_quad6_lqg`.  Both are ignored for the LQR.
     """
     if kind == "LQR":
         return Quad6LQR(design_quad6_lqr(params, Ts=Ts), feedforward)
     if kind in ("LQG-1DOF", "LQG-2DOF"):
-        return Quad6LQG(design_quad6_lqg(params, dof=1 if kind == "LQG-1DOF" else 2, Ts=Ts,
-                                         **lqg_options), feedforward)
+        dof = 1 if kind == "LQG-1DOF" else 2
+        opts = {**reading_options(reading, dof), **lqg_options}
+        return Quad6LQG(design_quad6_lqg(params, dof=dof, Ts=Ts, **opts), feedforward)
     raise ValueError(f"unknown controller kind {kind!r}; expected one of {CONTROLLERS}")
 
 
@@ -459,7 +539,8 @@ def run_result(T: np.ndarray, X: np.ndarray, U: np.ndarray, Rf: np.ndarray, traj
 
     ``T (N+1,)``, true states ``X (N+1, 12)``, held commands ``U (N, 4)`` (``U[k]`` over
     ``[T[k], T[k+1]]``), references ``Rf (N+1, 4)``.  RMSE of x, y, z in percent of
-    :meth:`Trajectory.scales` over ``T >= settle``; effort as RMS and peak of ``U - u_ss``.
+    :meth:`Trajectory.scales` over ``T >= settle``; effort as RMS and peak of ``U - u_ss``
+    per channel, and of ``sqrt(du' R du)`` (:func:`effort_weight`).
     """
     P = params if params is not None else qp.QuadrotorParams()
     mask = T >= settle
@@ -467,13 +548,16 @@ def run_result(T: np.ndarray, X: np.ndarray, U: np.ndarray, Rf: np.ndarray, traj
     rmse = np.sqrt(np.mean(err ** 2, axis=0))
     rmse_psi = float(np.sqrt(np.mean((X[mask][:, qp.IPSI] - Rf[mask][:, 3]) ** 2)))
     du = U - P.u_hover
+    w = np.sqrt(np.sum(du ** 2 * effort_weight(P), axis=1))
     scale = np.asarray(trajectory.scales(T[-1]), dtype=float)
     with np.errstate(divide="ignore", invalid="ignore"):
         rmse_pct = np.where(scale > 0.0, 100.0 * rmse / scale, np.nan)  # nan: no amplitude
     return RunResult(time=T, x=X, u=U, ref=Rf, rmse_pct=rmse_pct, rmse_psi=rmse_psi,
                      effort_rms=np.sqrt(np.mean(du ** 2, axis=0)) if len(du) else np.zeros(4),
                      effort_peak=np.max(np.abs(du), axis=0) if len(du) else np.zeros(4),
-                     crashed=crashed)
+                     crashed=crashed,
+                     effort_weighted_rms=float(np.sqrt(np.mean(w ** 2))) if len(w) else 0.0,
+                     effort_weighted_peak=float(np.max(w)) if len(w) else 0.0)
 
 
 @dataclass
@@ -503,10 +587,11 @@ def run_study(duration: float = 40.0, *, trajectories: Sequence[Trajectory] | No
               controllers: Sequence[str] = CONTROLLERS,
               params: qp.QuadrotorParams | None = None, Ts: float = 0.01, seed: int = 0,
               lqg_options: dict[str, Any] | None = None, settle: float = 0.0,
-              feedforward: bool = True) -> StudyResult:
+              feedforward: bool = True, reading: str = MAIN_READING) -> StudyResult:
     """Islam's study: {circle, helix} x {clean, disturbance, disturbance+noise} x controllers.
 
     Every run uses the same noise seed, so the controllers see the same noise draws.
+    The LQGs use ``reading`` (:data:`LQG_READINGS`), overridden by ``lqg_options``.
     """
     P = params if params is not None else qp.QuadrotorParams()
     trajs = trajectories if trajectories is not None else (Trajectory("circle"), Trajectory("helix"))
@@ -515,7 +600,7 @@ def run_study(duration: float = 40.0, *, trajectories: Sequence[Trajectory] | No
     for tr in trajs:
         for cname, case in cs.items():
             for ck in controllers:
-                ctrl = make_controller(ck, P, Ts=Ts, feedforward=feedforward,
+                ctrl = make_controller(ck, P, Ts=Ts, feedforward=feedforward, reading=reading,
                                        **((lqg_options or {}) if ck != "LQR" else {}))
                 out.runs[(tr.kind, cname, ck)] = simulate(ctrl, tr, case, duration, params=P,
                                                           Ts=Ts, seed=seed, settle=settle)

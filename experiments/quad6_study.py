@@ -1,7 +1,10 @@
 """Islam et al.'s 6-DOF tracking study through the FMUs: systems, runs, table, plots.
 
 {circle, helix} x {clean, disturbance, disturbance+noise} x {LQR, 1-DOF LQG,
-2-DOF LQG} (plus the LQGs under the second reading of Table 4), each case the
+2-DOF LQG} (the main configuration: the LQGs under :data:`controller_fmu.quad6.MAIN_READING`,
+``"state_reference"``), plus the other readings of :data:`controller_fmu.quad6.LQG_READINGS`
+as extra rows (``"LQG-2DOF matlab"``: MATLAB ``lqg(..., '2dof')``; ``"... matlab_qxu_neg"``:
+the same with QXU = 1e-5 I).  Each case is the
 system ``trajectory -> controller <-> plant`` of ``Trajectory.fmu``,
 ``Quad6LQR.fmu``/``Quad6LQG.fmu`` and ``Quadrotor6DOF.fmu`` connected by name,
 Gauss-Seidel at 0.01 s (``systems/quad6_*.ssd``).  The same cases run in process
@@ -31,6 +34,7 @@ import argparse
 import math
 import sys
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
@@ -43,14 +47,17 @@ from plant_model import quadrotor6dof as qp
 ROOT = Path(__file__).resolve().parents[1]
 TRAJECTORIES = ("circle", "helix")
 CASES = ("clean", "disturbance", "disturbance+noise")
-#: (label, controller kind, reading of Table 4 or None for the LQR)
+#: (label, controller kind, reading of :data:`controller_fmu.quad6.LQG_READINGS` or None
+#: for the LQR).  The first three are the main configuration (Islam's three controllers).
 CONTROLLERS: tuple[tuple[str, str, str | None], ...] = (
     ("LQR", "LQR", None),
-    ("LQG-1DOF", "LQG-1DOF", "equal"),
-    ("LQG-2DOF", "LQG-2DOF", "equal"),
-    ("LQG-1DOF qxu_neg", "LQG-1DOF", "qxu_neg"),
-    ("LQG-2DOF qxu_neg", "LQG-2DOF", "qxu_neg"),
+    ("LQG-1DOF", "LQG-1DOF", q6.MAIN_READING),
+    ("LQG-2DOF", "LQG-2DOF", q6.MAIN_READING),
+    ("LQG-2DOF matlab", "LQG-2DOF", "matlab"),
+    ("LQG-1DOF matlab_qxu_neg", "LQG-1DOF", "matlab_qxu_neg"),
+    ("LQG-2DOF matlab_qxu_neg", "LQG-2DOF", "matlab_qxu_neg"),
 )
+MAIN_LABELS = ("LQR", "LQG-1DOF", "LQG-2DOF")
 DURATION = 40.0  # two revolutions of the 20 s circle
 STEP = 0.01
 
@@ -78,7 +85,8 @@ PAPER: dict[tuple[str, str, str], tuple[float, float, float]] = {
 
 
 def paper_value(traj: str, case: str, label: str) -> tuple[float, float, float] | None:
-    """Islam's (x, y, z) for a row of our table (the reading suffix is dropped)."""
+    """Islam's (x, y, z) for a row of our table (the reading suffix is dropped: every
+    reading of the 2-DOF LQG is compared with the paper's 2-DOF row)."""
     return PAPER.get((traj, case, label.split()[0]))
 
 
@@ -92,7 +100,8 @@ def quad6_system(traj: str, case_name: str, label: str, *, fmu_dir: Path | str =
     cycle (no feedthrough either way) is broken at the plant, so the plant steps
     first, as :func:`controller_fmu.quad6.simulate` assumes.  The disturbance is
     set as start values of the plant's unconnected inputs ``dU1..dU4``; the noise
-    as the plant's ``noise_pos`` (Islam's noise is on x, y, z only).
+    as the plant's ``noise_pos`` (Islam's noise is on x, y, z only).  The LQG's
+    ``dof`` and ``reading`` are parameters of ``Quad6LQG.fmu``.
     """
     from cosim import Component, Connection, System
 
@@ -160,7 +169,10 @@ def run_fmu(traj: str, case_name: str, label: str, *, fmu_dir: Path | str = ROOT
     system = quad6_system(traj, case_name, label, fmu_dir=fmu_dir, duration=duration, seed=seed, cases=cases)
     crashed = None
     try:
-        res = cosim.simulate(system)
+        with warnings.catch_warnings():
+            # the disturbance is the plant's unconnected dU1..dU4 inputs, bound on purpose
+            warnings.simplefilter("ignore", getattr(cosim, "UnconnectedInputWarning", UserWarning))
+            res = cosim.simulate(system)
     except cosim.FmuCallError as err:
         if err.result is None:
             raise
@@ -177,9 +189,8 @@ def run_inprocess(traj: str, case_name: str, label: str, *, duration: float = DU
     """One case on the pure cores (:func:`controller_fmu.quad6.simulate`)."""
     kinds = {lab: (kind, reading) for lab, kind, reading in CONTROLLERS}
     kind, reading = kinds[label]
-    opts = {} if reading is None else dict(q6.LQG_READINGS[reading])
     cs = cases if cases is not None else q6.islam_cases()
-    ctrl = q6.make_controller(kind, **opts)
+    ctrl = q6.make_controller(kind, reading=reading or q6.MAIN_READING)
     return q6.simulate(ctrl, q6.Trajectory(traj), cs[case_name], duration, Ts=STEP, seed=seed)
 
 
@@ -195,6 +206,10 @@ class StudyRow:
     effort_rms: tuple[float, float, float, float]
     effort_peak: tuple[float, float, float, float]
     crashed: str | None
+    effort_weighted_rms: float = float("nan")
+    effort_weighted_peak: float = float("nan")
+    rmse_psi: float = float("nan")
+    end_time: float = float("nan")
 
 
 @dataclass
@@ -259,13 +274,20 @@ def run_study(*, via: str = "fmu", fmu_dir: Path | str = ROOT / "fmus", duration
                 rows.append(StudyRow(traj, case, label, tuple(float(v) for v in rr.rmse_pct),
                                      paper_value(traj, case, label),
                                      tuple(float(v) for v in rr.effort_rms),
-                                     tuple(float(v) for v in rr.effort_peak), rr.crashed))
+                                     tuple(float(v) for v in rr.effort_peak), rr.crashed,
+                                     rr.effort_weighted_rms, rr.effort_weighted_peak, rr.rmse_psi,
+                                     float(rr.time[-1])))
     return Study(rows, runs, via=via, duration=duration, wall_time=time.perf_counter() - t0)
 
 
 # ----------------------------------------------------------------------------- plots
-def plot_study(study: Study, out_dir: Path | str) -> list[Path]:
-    """PNG plots: per trajectory and case the 3-D paths of every controller, and their inputs."""
+def plot_study(study: Study, out_dir: Path | str, labels: Sequence[str] | None = None,
+               input_cases: Sequence[str] | None = None) -> list[Path]:
+    """PNG plots: per trajectory and case the 3-D paths of the controllers, and their inputs.
+
+    ``labels``: the controllers to draw (default every one in the study);
+    ``input_cases``: the cases with an inputs plot (default every one).
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -276,7 +298,9 @@ def plot_study(study: Study, out_dir: Path | str) -> list[Path]:
     files = []
     trajs = sorted({k[0] for k in study.runs}, key=TRAJECTORIES.index)
     cases = sorted({k[1] for k in study.runs}, key=CASES.index)
-    labels = [c[0] for c in CONTROLLERS if any(k[2] == c[0] for k in study.runs)]
+    want = None if labels is None else set(labels)
+    labels = [c[0] for c in CONTROLLERS if any(k[2] == c[0] for k in study.runs)
+              and (want is None or c[0] in want)]
     for traj in trajs:
         fig = plt.figure(figsize=(6 * len(cases), 5.5))
         for j, case in enumerate(cases):
@@ -297,6 +321,8 @@ def plot_study(study: Study, out_dir: Path | str) -> list[Path]:
         plt.close(fig)
         files.append(p)
         for case in cases:
+            if input_cases is not None and case not in input_cases:
+                continue
             fig, axes = plt.subplots(4, 1, figsize=(10, 9), sharex=True)
             for lab in labels:
                 rr = study.runs[(traj, case, lab)]
@@ -314,6 +340,312 @@ def plot_study(study: Study, out_dir: Path | str) -> list[Path]:
             plt.close(fig)
             files.append(p)
     return files
+
+
+# ----------------------------------------------------------------------------- report
+QUAD6_FMUS = ("Trajectory", "Quadrotor6DOF", "Quad6LQR", "Quad6LQG")
+AXES_XYZ = ("x", "y", "z")
+#: controllers drawn in the report's figures (the main three and the MATLAB reading)
+FIGURE_LABELS = ("LQR", "LQG-1DOF", "LQG-2DOF", "LQG-2DOF matlab")
+FIGURE_INPUT_CASES = ("clean", "disturbance+noise")
+
+
+class MissingFmuError(FileNotFoundError):
+    """An FMU the study needs is not in the FMU folder."""
+
+
+def _num(v: Any) -> float | None:
+    """A finite float, or None (JSON has no NaN)."""
+    if v is None:
+        return None
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+def _crash_text(msg: str | None) -> str | None:
+    """The plant's own crash message (first line), without the master's wrapper."""
+    if msg is None:
+        return None
+    if "quadrotor crash" in msg:
+        msg = msg[msg.index("quadrotor crash"):]
+    return msg.splitlines()[0]
+
+
+def _max_axis(row: StudyRow) -> float:
+    return float(max(row.rmse_pct))
+
+
+def study_claims(study: Study) -> dict[str, dict[str, Any]]:
+    """Islam's three claims, checked on the main configuration of ``study``.
+
+    Keys and definitions (each ``{"verdict": True/False/None, "detail": str}``; None when
+    the runs needed are missing):
+
+    * ``2dof_under_5pct``: the 2-DOF LQG (main reading) runs every trajectory under
+      disturbance + noise without a crash and with RMSE < 5 % on x, y and z;
+    * ``lqr_worst_with_disturbance``: under the input disturbance (without noise) the
+      LQR has the largest error (largest axis RMSE) of the three controllers, on both
+      trajectories;
+    * ``effort_order``: in every trajectory and condition the 1-DOF LQG has the largest
+      and the 2-DOF LQG the smallest control effort of the three (effort: RMS of
+      ``sqrt(du' R du)``, ``R`` Table 2's input weight, :func:`controller_fmu.quad6.effort_weight`).
+    """
+    have = {(r.trajectory, r.case, r.controller): r for r in study.rows}
+    trajs = [t for t in TRAJECTORIES if any(k[0] == t for k in have)]
+    out: dict[str, dict[str, Any]] = {}
+
+    # 2-DOF under 5 %
+    rows = [have.get((t, "disturbance+noise", "LQG-2DOF")) for t in trajs]
+    if not trajs or None in rows:
+        out["2dof_under_5pct"] = {"verdict": None, "detail": "2-DOF LQG disturbance+noise runs missing"}
+    else:
+        ok = all(r.crashed is None and _max_axis(r) < 5.0 for r in rows)
+        parts = [f"{r.trajectory} x/y/z {'/'.join(f'{v:.2f}' for v in r.rmse_pct)} %"
+                 + (" (crash)" if r.crashed else "") for r in rows]
+        other = [have.get((t, "disturbance+noise", "LQG-2DOF matlab")) for t in trajs]
+        tail = ""
+        if None not in other:
+            tail = ("; MATLAB lqg 2dof reading: max " + ", ".join(f"{_max_axis(r):.1f} %" for r in other))
+        out["2dof_under_5pct"] = {"verdict": ok, "detail": (f"2-DOF LQG ({q6.MAIN_READING}), disturbance + "
+                                                            f"noise: " + "; ".join(parts) + tail)}
+
+    # LQR worst with disturbance
+    need = [(t, c, k) for t in trajs for c in ("clean", "disturbance") for k in MAIN_LABELS]
+    if not trajs or any(k not in have for k in need):
+        out["lqr_worst_with_disturbance"] = {"verdict": None, "detail": "clean/disturbance runs missing"}
+    else:
+        ok, parts = True, []
+        for t in trajs:
+            m = {k: _max_axis(have[(t, "disturbance", k)]) for k in MAIN_LABELS}
+            g = {k: m[k] - _max_axis(have[(t, "clean", k)]) for k in MAIN_LABELS}
+            ok &= m["LQR"] >= max(m.values())
+            parts.append(f"{t}: max-axis RMSE under disturbance " +
+                         ", ".join(f"{k} {m[k]:.2f} %" for k in MAIN_LABELS) +
+                         " (rise from clean " + ", ".join(f"{g[k]:+.2f}" for k in MAIN_LABELS) + ")")
+        out["lqr_worst_with_disturbance"] = {"verdict": bool(ok), "detail": "; ".join(parts)}
+
+    # effort order
+    need = [(t, c, k) for t in trajs for c in CASES for k in MAIN_LABELS]
+    if not trajs or any(k not in have for k in need):
+        out["effort_order"] = {"verdict": None, "detail": "runs missing"}
+    else:
+        n_one = n_two = n = 0
+        for t in trajs:
+            for c in CASES:
+                e = {k: have[(t, c, k)].effort_weighted_rms for k in MAIN_LABELS}
+                n += 1
+                n_one += e["LQG-1DOF"] >= max(e.values())
+                n_two += e["LQG-2DOF"] <= min(e.values())
+        ex = {k: have[(trajs[0], "clean", k)].effort_weighted_rms for k in MAIN_LABELS}
+        exn = {k: have[(trajs[0], "disturbance+noise", k)].effort_weighted_rms for k in MAIN_LABELS}
+        out["effort_order"] = {"verdict": bool(n_one == n and n_two == n), "detail": (
+            f"RMS of sqrt(du' R du): 1-DOF LQG the largest in {n_one}/{n}, 2-DOF LQG the smallest in "
+            f"{n_two}/{n} trajectory x condition cases; {trajs[0]} clean " +
+            ", ".join(f"{k} {v:.4f}" for k, v in ex.items()) + f"; {trajs[0]} disturbance+noise " +
+            ", ".join(f"{k} {v:.4f}" for k, v in exn.items()))}
+    return out
+
+
+def study_results(study: Study, cases: dict[str, q6.StudyCase] | None = None) -> dict[str, Any]:
+    """Every number of ``study`` as a JSON-able dict (no NaN: None), with the claims."""
+    cs = cases if cases is not None else q6.islam_cases()
+    runs: dict[str, Any] = {}
+    for r in study.rows:
+        runs.setdefault(r.trajectory, {}).setdefault(r.case, {})[r.controller] = {
+            "rmse_pct": {a: _num(v) for a, v in zip(AXES_XYZ, r.rmse_pct)},
+            "paper_pct": None if r.paper_pct is None else {a: float(v) for a, v in zip(AXES_XYZ, r.paper_pct)},
+            "rmse_psi_rad": _num(r.rmse_psi),
+            "effort_rms": {f"dU{i + 1}": _num(v) for i, v in enumerate(r.effort_rms)},
+            "effort_peak": {f"dU{i + 1}": _num(v) for i, v in enumerate(r.effort_peak)},
+            "effort_weighted_rms": _num(r.effort_weighted_rms),
+            "effort_weighted_peak": _num(r.effort_weighted_peak),
+            "crashed": r.crashed is not None,
+            "crash": _crash_text(r.crashed),
+            "end_time_s": _num(r.end_time),
+        }
+    trajs = {t: {k: (float(v) if isinstance(v, (int, float)) else v)
+                 for k, v in vars(q6.Trajectory(t)).items()} for t in TRAJECTORIES}
+    return {
+        "via": study.via,
+        "duration_s": float(study.duration),
+        "step_s": STEP,
+        "seed": 0,
+        "main_reading": q6.MAIN_READING,
+        "readings": {k: {kk: (float(vv) if isinstance(vv, float) else vv) for kk, vv in v.items()}
+                     for k, v in q6.LQG_READINGS.items()},
+        "controllers": {lab: {"kind": kind, "reading": reading} for lab, kind, reading in CONTROLLERS},
+        "conditions": {name: {"disturbance": [float(v) for v in c.disturbance],
+                              "noise_std": [float(v) for v in c.noise_std]} for name, c in cs.items()},
+        "trajectories": trajs,
+        "effort_weight": [float(v) for v in q6.effort_weight()],
+        "runs": runs,
+        "claims": study_claims(study),
+    }
+
+
+def _cell(row: StudyRow, i: int) -> Any:
+    if row.crashed is not None:
+        return f"crash {row.end_time:.2f} s"
+    return _num(row.rmse_pct[i])
+
+
+def report_section(out_dir: Path, progress: Any = None, *, fmu_dir: Path | str | None = None,
+                   duration: float = DURATION):
+    """The 6-DOF study for the main report: ``(Section, results dict)``.
+
+    Runs every case through the FMUs in ``fmu_dir`` (default ``ROOT/"fmus"``) with the
+    cosim master, writes the figures under ``out_dir/"figures"`` and returns the
+    section (tables: RMSE ours | paper, control effort, claims; figures: 3-D paths and
+    inputs) and every number as a JSON-able dict (:func:`study_results`).  Deterministic:
+    seeded noise, no time stamps.  ``progress`` is accepted for the caller's protocol
+    and not used.
+    """
+    from experiments.report import Section, Table
+
+    fmu_dir = Path(fmu_dir) if fmu_dir is not None else ROOT / "fmus"
+    missing = [n for n in QUAD6_FMUS if not (fmu_dir / f"{n}.fmu").is_file()]
+    if missing:
+        raise MissingFmuError(f"6-DOF study: {', '.join(m + '.fmu' for m in missing)} not found in {fmu_dir}; "
+                              f"build them with: python build_fmus.py")
+    out_dir = Path(out_dir)
+    study = run_study(via="fmu", fmu_dir=fmu_dir, duration=duration)
+    res = study_results(study)
+    fig_dir = out_dir / "figures"
+    files = plot_study(study, fig_dir, labels=FIGURE_LABELS, input_cases=FIGURE_INPUT_CASES)
+
+    # RMSE table: ours | paper per axis
+    rows = []
+    for r in study.rows:
+        p = r.paper_pct
+        rows.append([r.trajectory, r.case, r.controller]
+                    + [v for i in range(3) for v in (_cell(r, i), None if p is None else float(p[i]))]
+                    + [None if r.crashed else _num(r.rmse_psi)])
+    header = ["trajectory", "case", "controller"] + [f"{a} {w}" for a in AXES_XYZ for w in ("ours", "paper")] \
+        + ["psi RMSE [rad]"]
+    t_rmse = Table("Tracking RMSE [% of the trajectory's amplitude], ours beside Islam's Tables 5-6",
+                   header, rows, note=(
+                       "Islam's numbers are our reading of the garbled Tables 5-6 (module docstring); the paper "
+                       "has one 2-DOF row, shown beside every reading of ours. 'crash t s': the craft overturned "
+                       "(tilt > 80 deg) at t, the run ended there."))
+    erows = []
+    for r in study.rows:
+        erows.append([r.trajectory, r.case, r.controller] + [_num(v) for v in r.effort_rms]
+                     + [_num(r.effort_peak[1]), _num(r.effort_weighted_rms), _num(r.effort_weighted_peak)]
+                     + (["crash"] if r.crashed else [""]))
+    t_eff = Table("Control effort (commands minus hover trim, du = u - u_ss)",
+                  ["trajectory", "case", "controller", "RMS dU1 [N]", "RMS dU2 [N m]", "RMS dU3 [N m]",
+                   "RMS dU4 [N m]", "peak |dU2| [N m]", "RMS sqrt(du' R du)", "peak sqrt(du' R du)", ""],
+                  erows, note=("R = Table 2's input weight diag(1, 0.1, 0.1, 0.1) in the paper's units "
+                               "[u1 N, u2 N, u3 N, u4 N m], i.e. diag(1, 0.1/l^2, 0.1/l^2, 0.1) on "
+                               "[U1 N, U2 N m, U3 N m, U4 N m]: the scalar effort adds the channels as the "
+                               "paper's cost does. Under the disturbance every integrating controller must "
+                               "supply the same constant counter-input, which dominates the RMS."))
+    cl = res["claims"]
+    names = {"2dof_under_5pct": "2-DOF LQG < 5 % RMSE on every axis with disturbance and noise",
+             "lqr_worst_with_disturbance": "the LQR cannot reject the disturbance (largest error under it)",
+             "effort_order": "1-DOF LQG: remarkably high effort; 2-DOF LQG: the least"}
+    t_cl = Table("Islam's claims on our run (main configuration)", ["claim", "verdict", "numbers"],
+                 [[names[k], {True: "supported", False: "not supported", None: "not evaluated"}[v["verdict"]],
+                   v["detail"]] for k, v in cl.items()])
+    paras = _report_paragraphs(study, res)
+    figures = []
+    for f in files:
+        rel = str(f.relative_to(out_dir))
+        if f.name.startswith("quad6_paths_"):
+            traj = f.stem.split("_")[-1]
+            cap = f"3-D paths, {traj}: reference and {', '.join(FIGURE_LABELS)} in each condition"
+        else:
+            traj, case = next((t, c) for t in TRAJECTORIES for c in CASES
+                              if f.stem == f"quad6_inputs_{t}_{c.replace('+', '_')}")
+            cap = f"control inputs U1..U4, {traj}, {case}: {', '.join(FIGURE_LABELS)}"
+        figures.append((rel, cap))
+    sec = Section("6-DOF quadrotor: Islam et al.'s LQR / 1-DOF LQG / 2-DOF LQG tracking study",
+                  paragraphs=paras, tables=[t_rmse, t_eff, t_cl], figures=figures)
+    return sec, res
+
+
+def _report_paragraphs(study: Study, res: dict[str, Any]) -> list[str]:
+    cs = q6.islam_cases()
+    d = cs["disturbance"].disturbance
+    tr = q6.Trajectory("helix")
+
+    def mx(t, c, k):
+        try:
+            r = study.row(t, c, k)
+        except KeyError:
+            return float("nan")
+        return _max_axis(r)
+
+    p = [
+        (f"Conditions: every case is the system Trajectory.fmu -> Quad6LQR/Quad6LQG.fmu <-> Quadrotor6DOF.fmu "
+         f"(systems/quad6_*.ssd), Gauss-Seidel at {STEP} s through the cosim master, {study.duration:g} s "
+         f"(two revolutions), controllers sampled at Ts = 0.01 s. Trajectories: circle and helix of radius "
+         f"{tr.radius:g} m, period {tr.period:g} s, starting at z = {tr.z0:g} m; the helix climbs "
+         f"{tr.climb_rate:g} m/s. RMSE in percent of each axis' amplitude (radius for x, y; the final "
+         f"altitude for z). Disturbance: Islam's [4; 4; 4; 4] at the control input taken as a shape with "
+         f"scale 0.01 (the paper's values literally - 4 N m on a 7.5e-3 kg m^2 roll inertia - overturn every "
+         f"controller), constant, i.e. dU1 = {d[0]:g} N, dU2 = dU3 = {d[1]:g} N m (l times 0.04 N), "
+         f"dU4 = {d[3]:g} N m. Noise: Islam's [1, 1, 1] along X, Y, Z as white Gaussian noise of "
+         f"{cs['disturbance+noise'].noise_std[0] * 100:g} cm std on the measured x, y, z (seed 0; 1 m "
+         f"noise on a 1 m circle is not a tracking problem). Both scales are our choice; the paper does "
+         f"not fix them."),
+        ("Weights: Islam's Table 2 for the LQR (Q = diag(10, 20, 80, 5, 5, 15, 10, 20, 100, 8, 5, 1), "
+         "R = diag(1, 0.1, 0.1, 0.1)); Tables 3-4 for the LQGs: QWV = blkdiag(5 I, I), QXU = QI = 1e5 I "
+         "(integrators on x, y, z, psi; with equal exponents only the ratio QXU : QI = 1 matters), read as "
+         "continuous-time weights and sampled at Ts. Readings of the LQG (parameter 'reading' of "
+         "Quad6LQG.fmu): 'state_reference' (main; the Kalman filter estimates the state from u and y only, "
+         "the regulator acts on x_hat - x_ref with x_ref the reference positions and heading with their "
+         "differentiated velocities - what the LQR uses too - plus integral action on r - y: Islam's "
+         "eq. (16)-(18), x = x_d - x_a, u = -K x + u_ss, r and y on separate paths as in their Fig. 2); "
+         "'matlab' (MATLAB lqg(..., '2dof'): the reference enters only the integrators); 'matlab_qxu_neg' "
+         "(the same with QXU = 1e-5 I, the minus sign the extraction drops restored). The 1-DOF LQG is fed "
+         "only e = r - y (its estimator estimates the error state) and is the same under 'state_reference' "
+         "and 'matlab'."),
+    ]
+    two = [mx(t, "disturbance+noise", "LQG-2DOF") for t in TRAJECTORIES]
+    mat = [mx(t, "clean", "LQG-2DOF matlab") for t in TRAJECTORIES]
+    one_better = all(mx(t, c, "LQG-1DOF") < mx(t, c, "LQG-2DOF") for t in TRAJECTORIES for c in CASES)
+    lqr_better = [c for c in CASES if all(mx(t, c, "LQR") < mx(t, c, "LQG-2DOF") for t in TRAJECTORIES)]
+    neg_crash = [r.end_time for r in study.rows if r.controller == "LQG-2DOF matlab_qxu_neg" and r.crashed]
+    p.append(
+        f"Results: in the main configuration the 2-DOF LQG stays under 5 % on every axis with disturbance "
+        f"and noise (largest axis {two[0]:.2f} % circle, {two[1]:.2f} % helix), as Islam claims, but it is "
+        f"not the best tracker here"
+        + (": the 1-DOF LQG is better in every condition" if one_better else "")
+        + (f", the LQR better under {' and '.join(lqr_better)}" if lqr_better else "")
+        + ", and the paper's sub-1 % and 0.0 % 2-DOF entries are not reached. The MATLAB reading of the "
+        f"2-DOF LQG is stable but follows the moving reference only through its integrators, so it lags "
+        f"the circle by {mat[0]:.0f} % (helix {mat[1]:.0f} %) even without disturbance"
+        + (f"; with QXU = 1e-5 I it tracks the clean case, but the noise, fed straight into the fast "
+           f"integrators, overturns it within {max(neg_crash):.1f} s" if neg_crash else "")
+        + ". This is why the state-reference servo is the main reading: with Islam's weights MATLAB's "
+        "structure cannot produce Islam's numbers.")
+    lqr_z = mx("circle", "disturbance", "LQR")
+    try:
+        lqr_zd = study.row("circle", "disturbance", "LQR").rmse_pct[2]
+        e1 = study.row("circle", "clean", "LQG-1DOF matlab_qxu_neg").effort_weighted_rms
+        e2 = study.row("circle", "clean", "LQG-2DOF matlab_qxu_neg").effort_weighted_rms
+        e0 = study.row("circle", "clean", "LQG-1DOF").effort_weighted_rms
+    except KeyError:
+        lqr_zd = e1 = e2 = e0 = float("nan")
+    p.append(
+        "Why ours disagree elsewhere: (1) the disturbance is scaled by 0.01 (see above), so the LQR's "
+        f"missing integrator costs it only a small steady offset (the paper's 9.8 % z error of the LQR "
+        f"under a 4 N thrust disturbance is {lqr_zd:.2f} % here, its largest axis {lqr_z:.2f} %); the LQGs, "
+        "whose weights QXU = QI = I make the loops much softer than the LQR's Table 2 weights, take "
+        "seconds to wind their integrators up against the yaw moment (psi RMSE about 0.04 rad against the "
+        "LQR's 0.0035 rad) and the roll/pitch moments, so their error rises more under the disturbance than "
+        "the LQR's - the opposite of the paper's claim. (2) Control effort: the noise raises the LQR's "
+        "effort (it feeds the noisy positions straight into its gain) while the Kalman filters remove it; "
+        "with equal exponents the 1-DOF LQG shows no 'remarkably high' effort, as both LQGs start "
+        "bumplessly at hover trim on the trajectory's first point, and the state-reference 2-DOF LQG has "
+        "the larger first peak (the differentiated reference velocity steps at the second sample and acts "
+        "through Kx directly; the 1-DOF form filters it through the estimator). Under the 'matlab_qxu_neg' "
+        f"reading the 1-DOF LQG does need remarkably high effort ({e1:.3f} against {e0:.4f}, the 2-DOF "
+        f"{e2:.3f}, circle clean), as the paper says, but both LQGs then overturn under the noise. "
+        "(3) The paper's tables are garbled in the extraction; our reading of them is in "
+        "experiments/quad6_study.py.")
+    return p
 
 
 def main(argv: list[str] | None = None) -> int:

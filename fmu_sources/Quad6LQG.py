@@ -1,10 +1,18 @@
 """Quad6LQG.fmu: Islam et al.'s 1-DOF / 2-DOF LQG for the 6-DOF quadrotor (thin shell).
 
-Control law: ``controller_fmu.quad6.Quad6LQG`` (``controller_fmu.lqg`` core, MATLAB
-``lqg`` semantics, Tables 3-4 weights), sample and hold:
-``controller_fmu.quad6.SampledController``.  The designs for both ``dof`` and both
-readings of Table 4 are computed at build time by ``build_fmus.py`` and read from
-``resources/quad6_lqg_designs.json`` (``{reading: {"1": design, "2": design}}``).
+Control law: ``controller_fmu.quad6.Quad6LQG`` (``controller_fmu.lqg`` core, Tables 3-4
+weights), sample and hold: ``controller_fmu.quad6.SampledController``.  The designs for
+both ``dof`` and every reading of ``controller_fmu.quad6.LQG_READINGS`` are computed at
+build time by ``build_fmus.py`` and read from ``resources/quad6_lqg_designs.json``
+(``{reading: {"1": design, "2": design}}``).  Readings (parameter ``reading``):
+
+* ``state_reference`` (default): the Kalman filter sees u and y; the regulator acts on
+  (x_hat - x_ref), x_ref from the references and their differentiated rates, plus
+  integral action on r - y (Islam's eq. (16)-(18));
+* ``matlab``: MATLAB ``lqg(..., '2dof')``, the reference enters only the integrators;
+* ``matlab_qxu_neg``: as ``matlab`` with QXU = 1e-5 I (QI = 1e5 I).
+
+With ``dof = 1`` the estimator is fed the error (every reading: same structure).
 """
 from fmu_support.shell import ModelError, ShellSlave as Fmi2Slave, read_resource_json
 from controller_fmu.lqg import LQGDesign
@@ -19,8 +27,9 @@ _UNITS = {"x": "m", "y": "m", "z": "m", "xdot": "m/s", "ydot": "m/s", "zdot": "m
 
 class Quad6LQG(Fmi2Slave):
     description = ("LQG servo of Islam et al. (Kalman filter on the 12 measured states, LQR, integral "
-                   "action on x, y, z, psi; MATLAB lqg semantics): dof = 1 takes e = r - y, dof = 2 takes "
-                   "r and y separately. Samples in doStep every Ts = 0.01 s and holds (no feedthrough).")
+                   "action on x, y, z, psi): dof = 1 takes e = r - y, dof = 2 takes r and y separately "
+                   "(parameter reading: where r enters). Samples in doStep every Ts = 0.01 s and holds "
+                   "(no feedthrough).")
     author = "quadrotor-fmus"
 
     def __init__(self, **kwargs):
@@ -36,10 +45,12 @@ class Quad6LQG(Fmi2Slave):
             self.add_output(name, "N.m", f"{axis} moment command", 0.0)
         self.add_parameter("dof", None, "1: one input e = r - y; 2: r and y separately (MATLAB lqg)", 2,
                            type="Integer", lo=1, hi=2)
-        self.add_parameter("reading", None, "reading of Islam's Table 4: 'equal' (QXU = QI = 1e5 I) or "
-                           "'qxu_neg' (QXU = 1e-5 I, QI = 1e5 I)", "equal", type="String")
+        self.add_parameter("reading", None, "2-DOF reading: 'state_reference' (u = u_ss - Kx (xhat - x_ref) "
+                           "- Ki xi, QXU = QI = 1e5 I), 'matlab' (MATLAB lqg 2dof: r only through the "
+                           "integrators, QXU = QI = 1e5 I) or 'matlab_qxu_neg' (as matlab, QXU = 1e-5 I)",
+                           "state_reference", type="String")
         self.add_parameter("feedforward", None, "desired velocities from the differentiated references "
-                           "(used by dof = 1 only)", True, type="Boolean")
+                           "(used by dof = 1 and reading state_reference)", True, type="Boolean")
         self.sampled = None
 
     def initialize(self):

@@ -91,31 +91,79 @@ def test_controller_state_restore_reproduces_run():
 
 
 def test_short_study_key_properties():
-    """4 s of the full 2 x 3 x 3 study (Islam's claims are checked on the long run, see report).
+    """4 s of the full 2 x 3 x 3 study, main reading and MATLAB reading (Islam's claims are
+    checked on the long run, tests/test_quad6_study.py).
 
     * every run survives;
-    * 1-DOF vs 2-DOF: the 2-DOF roll/pitch commands have a far smaller peak (no reference
-      path through the estimator);
-    * the 2-DOF form tracks only through its integrators, so it lags the moving circle
-      more than the 1-DOF form (which sees the full error state);
+    * MATLAB 2-DOF (reference only through the integrators): far smaller roll/pitch peak
+      than the 1-DOF form, and it lags the moving circle more;
+    * state-reference 2-DOF (main): the velocity feedforward steps at the second sample and
+      acts through Kx directly, so its roll moment peak is the larger one (the 1-DOF form
+      filters the step through the estimator);
     * measurement noise raises the LQR's thrust effort far more than the LQG's (Kalman filter).
     """
     res = q6.run_study(duration=4.0)
-    assert len(res.runs) == 18
+    mat = q6.run_study(duration=4.0, controllers=("LQG-1DOF", "LQG-2DOF"), reading="matlab")
+    assert len(res.runs) == 18 and len(mat.runs) == 12
     assert len(res.table().splitlines()) == 19
-    for key, run in res.runs.items():
+    for key, run in list(res.runs.items()) + list(mat.runs.items()):
         assert run.crashed is None, key
         assert np.all(np.isfinite(run.rmse_pct)), key
     for tr in ("circle", "helix"):
         for case in ("clean", "disturbance", "disturbance+noise"):
-            one, two = res.runs[(tr, case, "LQG-1DOF")], res.runs[(tr, case, "LQG-2DOF")]
+            one, two = mat.runs[(tr, case, "LQG-1DOF")], mat.runs[(tr, case, "LQG-2DOF")]
             assert two.effort_peak[1] < 0.5 * one.effort_peak[1]
             assert two.rmse_pct[0] > one.rmse_pct[0]
+            np.testing.assert_array_equal(one.u, res.runs[(tr, case, "LQG-1DOF")].u)  # same 1-DOF
+            assert res.runs[(tr, case, "LQG-2DOF")].effort_peak[1] > 2.0 * one.effort_peak[1]
         lqr_noise = res.runs[(tr, "disturbance+noise", "LQR")].effort_rms[0] - \
             res.runs[(tr, "disturbance", "LQR")].effort_rms[0]
         lqg_noise = res.runs[(tr, "disturbance+noise", "LQG-2DOF")].effort_rms[0] - \
             res.runs[(tr, "disturbance", "LQG-2DOF")].effort_rms[0]
         assert lqr_noise > 3 * lqg_noise
+
+
+def test_readings_share_gains_and_differ_in_the_reference_path():
+    """The three readings: 'state_reference' and 'matlab' have identical gains (only where r
+    enters differs); 'matlab_qxu_neg' other gains.  The 1-DOF design drops the reference key."""
+    d = {k: q6.design_quad6_lqg(P, dof=2, **q6.reading_options(k, 2)) for k in q6.LQG_READINGS}
+    assert q6.MAIN_READING == "state_reference"
+    assert d["state_reference"].reference == "state" and d["matlab"].reference == "integrator"
+    for name in ("Kx", "Ki", "L"):
+        np.testing.assert_array_equal(getattr(d["state_reference"], name), getattr(d["matlab"], name))
+    assert not np.allclose(d["matlab_qxu_neg"].Ki, d["matlab"].Ki)
+    assert q6.reading_options("state_reference", 1)["reference"] == "integrator"
+    with pytest.raises(ValueError, match="unknown LQG reading 'equal'"):
+        q6.reading_options("equal", 2)
+
+
+def test_state_reference_law_on_the_core():
+    """2-DOF, reference='state': u = u_op - Kx (xhat - C^+ (r - y_op)) - Ki xi, the estimator
+    update identical to MATLAB's (it sees u and y only); 'integrator' ignores r in u."""
+    A = np.array([[0.0, 1.0], [0.0, 0.0]])
+    B = np.array([[0.0], [1.0]])
+    C = np.eye(2)
+    kw = dict(QXU=np.eye(3), QWV=np.eye(4), QI=np.eye(1), Ts=0.1, dof=2, tracked=[0])
+    ds = lqg.design_lqg(A, B, C, None, reference="state", **kw)
+    dm = lqg.design_lqg(A, B, C, None, **kw)
+    np.testing.assert_array_equal(ds.Kx, dm.Kx)
+    cs, cm = lqg.LQGController(ds), lqg.LQGController(dm)
+    y, r = np.array([0.2, 0.0]), np.array([1.0, 0.5])  # full-length reference: position and rate
+    us, um = cs.step(y, r), cm.step(y, r)
+    np.testing.assert_allclose(us, -ds.Kx @ (np.zeros(2) - r), rtol=1e-15)
+    np.testing.assert_array_equal(um, [0.0])
+    np.testing.assert_allclose(cs.xi, cm.xi, rtol=0, atol=0)  # same integrator: Ts (r0 - y0)
+    # the estimator sees u and y only: its update is MATLAB's, with this sample's u
+    np.testing.assert_allclose(cs.xhat, ds.Ad @ np.zeros(2) + ds.Bd @ us + ds.L @ y, rtol=1e-14)
+    d2 = lqg.LQGDesign.from_dict(json.loads(ds.to_json()))
+    assert d2.reference == "state"
+    old = ds.to_dict()
+    del old["reference"]  # designs written before the option load as MATLAB's
+    assert lqg.LQGDesign.from_dict(old).reference == "integrator"
+    with pytest.raises(lqg.LQGDesignError, match="reference='state' is a 2-DOF structure"):
+        lqg.design_lqg(A, B, C, None, reference="state", **{**kw, "dof": 1})
+    with pytest.raises(lqg.LQGDesignError, match="reference must be one of"):
+        lqg.design_lqg(A, B, C, None, reference="feedforward", **kw)
 
 
 def test_unknown_controller_kind():

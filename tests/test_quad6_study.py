@@ -45,7 +45,8 @@ def test_names_connect_by_name(fmu_dir):
 
 
 @pytest.mark.parametrize("label,case", [("LQR", "disturbance+noise"), ("LQG-1DOF", "disturbance+noise"),
-                                        ("LQG-2DOF", "disturbance+noise"), ("LQG-2DOF qxu_neg", "disturbance")])
+                                        ("LQG-2DOF", "disturbance+noise"), ("LQG-2DOF matlab", "disturbance+noise"),
+                                        ("LQG-2DOF matlab_qxu_neg", "disturbance")])
 def test_fmu_run_equals_core(fmu_dir, label, case):
     """2 s of the helix: FMUs through cosim == in-process core to 1e-9."""
     fmu = st.run_fmu("helix", case, label, fmu_dir=fmu_dir, duration=2.0)
@@ -144,6 +145,18 @@ def test_ssd_files_load_and_match_the_study(tmp_path, fmu_dir):
     assert back.resolved().components == ref.resolved().components
     assert set(map(str, back.connections)) == set(map(str, ref.connections))
     assert back.step_size == pytest.approx(0.01) and back.stop_time == pytest.approx(st.DURATION)
+    assert back.component("controller").parameters["reading"] == q6.MAIN_READING
+
+
+def test_committed_systems_are_what_write_systems_writes(fmu_dir):
+    """The shipped systems/quad6_*.ssd are byte for byte what write_systems produces from the
+    FMUs (written beside them, so the sources are the same ``../fmus/...``), and nothing else."""
+    out = fmu_dir.parent / "systems"
+    files = st.write_systems(out, fmu_dir)
+    shipped = sorted((st.ROOT / "systems").glob("quad6_*.ssd"))
+    assert [p.name for p in shipped] == sorted(p.name for p in files)
+    for p in shipped:
+        assert p.read_bytes() == (out / p.name).read_bytes(), f"{p.name} is stale: regenerate with write_systems"
 
 
 def test_study_table_as_data_and_markdown():
@@ -156,44 +169,109 @@ def test_study_table_as_data_and_markdown():
 
 
 @pytest.fixture(scope="module")
-def headline_runs():
-    """40 s runs of the 2-DOF LQG (both readings of Table 4) in every condition, both trajectories."""
-    out = {}
-    for traj in st.TRAJECTORIES:
-        for case in st.CASES:
-            for label in ("LQG-2DOF", "LQG-2DOF qxu_neg"):
-                if case == "disturbance" and label == "LQG-2DOF":
-                    continue  # between clean and disturbance+noise, not needed
-                out[(traj, case, label)] = st.run_inprocess(traj, case, label)
-    return out
+def full_study():
+    """The whole study (40 s, every reading), on the cores: equal to the FMU run to 1e-9
+    (test_fmu_run_equals_core), about 15 s."""
+    return st.run_study(via="inprocess")
 
 
-def test_headline_claim_is_not_reproduced(headline_runs):
+def test_headline_claim_main_configuration(full_study):
     """Islam: the 2-DOF LQG keeps every axis under 5 % RMSE with disturbance and noise.
 
-    Our reading (disturbance 0.01 x [4;4;4;4] in the paper's input units, noise 1 cm
-    std on x, y, z; MATLAB 2-DOF semantics: the reference enters only the integrators)
-    does not reproduce it under either reading of Table 4:
+    Main configuration (reading 'state_reference': Kalman filter on u and y, regulator on
+    x_hat - x_ref, integral action on r - y; Islam's weights; disturbance 0.01 x [4;4;4;4] in the
+    paper's input units, 1 cm noise on x, y, z): reproduced, with little margin: 3.7 % on
+    x with disturbance + noise, 4.0 % with the disturbance alone (not a paper's condition
+    with a 5 % claim, but it shows the margin)."""
+    for traj in st.TRAJECTORIES:
+        for case in st.CASES:
+            r = full_study.row(traj, case, "LQG-2DOF")
+            assert r.crashed is None
+            assert max(r.rmse_pct) < 5.0, (traj, case, r.rmse_pct)
+        r = full_study.row(traj, "disturbance+noise", "LQG-2DOF")
+        assert 3.0 < max(r.rmse_pct) < 4.0, r.rmse_pct
+        assert max(full_study.row(traj, "clean", "LQG-2DOF").rmse_pct) < 2.5
 
-    * ``equal`` (QXU = QI = 1e5 I): stable everywhere, but the integrators alone drag
-      the craft round the 20 s circle with a large lag: x, y RMSE > 40 % in every
-      condition (z and the clean case included, so it is not noise or disturbance);
-    * ``qxu_neg`` (QXU = 1e-5 I, QI = 1e5 I): the integral loop is fast enough to track
-      (< 5 % on every axis clean and with the disturbance), but 1 cm of position noise
-      goes straight into the integrators and the craft overturns within 2 s.
+
+def test_matlab_readings_findings(full_study):
+    """MATLAB ``lqg(..., '2dof')`` (reference only through the integrators):
+
+    * ``matlab`` (QXU = QI = 1e5 I): stable everywhere, but the integrators alone drag the
+      craft round the 20 s circle with a large lag: x, y RMSE > 40 % in every condition (the
+      clean case included, so it is not the noise or the disturbance);
+    * ``matlab_qxu_neg`` (QXU = 1e-5 I, QI = 1e5 I): tracks (< 5 % on every axis clean and
+      with the disturbance), but 1 cm of position noise goes straight into the fast
+      integrators and the craft overturns within 2 s; the 1-DOF form under this reading
+      tracks below 0.5 % with a control effort 20-80x the main 1-DOF form's ("remarkably high") and
+      overturns under noise within 0.5 s.
     """
     for traj in st.TRAJECTORIES:
-        for case in ("clean", "disturbance+noise"):
-            r = headline_runs[(traj, case, "LQG-2DOF")]
+        for case in st.CASES:
+            r = full_study.row(traj, case, "LQG-2DOF matlab")
             assert r.crashed is None
             assert min(r.rmse_pct[:2]) > 40.0, (traj, case, r.rmse_pct)
         for case in ("clean", "disturbance"):
-            r = headline_runs[(traj, case, "LQG-2DOF qxu_neg")]
-            assert r.crashed is None
-            assert np.all(r.rmse_pct < 5.0), (traj, case, r.rmse_pct)
-        r = headline_runs[(traj, "disturbance+noise", "LQG-2DOF qxu_neg")]
-        assert r.crashed is not None and "tilt beyond max_tilt" in r.crashed
-        assert r.time[-1] < 2.0
+            r = full_study.row(traj, case, "LQG-2DOF matlab_qxu_neg")
+            assert r.crashed is None and max(r.rmse_pct) < 5.0, (traj, case, r.rmse_pct)
+            r1 = full_study.row(traj, case, "LQG-1DOF matlab_qxu_neg")
+            assert r1.crashed is None and max(r1.rmse_pct) < 0.5
+            assert r1.effort_weighted_rms > 20 * full_study.row(traj, "clean", "LQG-1DOF").effort_weighted_rms
+        for label, t_max in (("LQG-2DOF matlab_qxu_neg", 2.0), ("LQG-1DOF matlab_qxu_neg", 0.5)):
+            r = full_study.row(traj, "disturbance+noise", label)
+            assert r.crashed is not None and "tilt beyond max_tilt" in r.crashed
+            assert r.end_time < t_max
+
+
+def test_islam_claims_on_our_run(full_study):
+    """The three claims as experiments/claims.py reads them, on our run (main configuration):
+
+    * 2-DOF < 5 % with disturbance + noise: supported;
+    * the LQR has the largest error under the disturbance: not supported; with the scaled
+      disturbance the LQR (stiff Table 2 weights) keeps x, y within 0.1 % of its clean
+      RMSE, while the softer LQGs rise by about 1.7 %;
+    * effort order (1-DOF highest, 2-DOF least): not supported; the 1-DOF is never the
+      highest (the LQR is, with noise), the 2-DOF the least in 2 of 6 cases only.
+    """
+    c = st.study_claims(full_study)
+    assert set(c) == {"2dof_under_5pct", "lqr_worst_with_disturbance", "effort_order"}
+    assert c["2dof_under_5pct"]["verdict"] is True
+    assert c["lqr_worst_with_disturbance"]["verdict"] is False
+    assert c["effort_order"]["verdict"] is False
+    assert "1-DOF LQG the largest in 0/6, 2-DOF LQG the smallest in 2/6" in c["effort_order"]["detail"]
+    for traj in st.TRAJECTORIES:
+        lqr = [full_study.row(traj, k, "LQR") for k in ("clean", "disturbance")]
+        assert max(lqr[1].rmse_pct) - max(lqr[0].rmse_pct) < 0.2
+        if traj == "circle":  # its z offset (no integrator) does grow: 0.01 -> 0.45 %
+            assert lqr[1].rmse_pct[2] > 10 * lqr[0].rmse_pct[2]
+        noisy = full_study.row(traj, "disturbance+noise", "LQR").effort_weighted_rms
+        assert noisy > 2 * full_study.row(traj, "disturbance+noise", "LQG-2DOF").effort_weighted_rms
+
+
+def test_report_section_is_json_able_and_deterministic(tmp_path, fmu_dir):
+    """report_section through the FMUs (2 s runs to keep the test short): the dict is JSON
+    without NaN, the claims have the keys claims.py reads, the figures exist, and a second
+    run gives the same bytes."""
+    from experiments.report import Section
+
+    outs = []
+    for k in range(2):
+        out = tmp_path / f"r{k}"
+        sec, res = st.report_section(out, fmu_dir=fmu_dir, duration=2.0)
+        text = json.dumps(res, sort_keys=True, allow_nan=False)
+        outs.append((text, {f: (out / f).read_bytes() for f, _ in sec.figures}))
+    assert outs[0] == outs[1]
+    assert isinstance(sec, Section) and len(sec.tables) == 3 and len(sec.figures) == 6
+    assert len(sec.tables[0].rows) == len(st.TRAJECTORIES) * len(st.CASES) * len(st.CONTROLLERS)
+    for key in ("2dof_under_5pct", "lqr_worst_with_disturbance", "effort_order"):
+        assert set(res["claims"][key]) == {"verdict", "detail"}
+        assert res["claims"][key]["verdict"] in (True, False, None)
+    assert res["runs"]["circle"]["clean"]["LQG-2DOF"]["paper_pct"] == {"x": 0.6, "y": 0.7, "z": 0.0}
+    with pytest.raises(st.MissingFmuError, match=r"Quad6LQG.fmu not found .*python build_fmus.py"):
+        empty = tmp_path / "nofmus"
+        empty.mkdir()
+        for n in ("Trajectory", "Quadrotor6DOF", "Quad6LQR"):
+            (empty / f"{n}.fmu").write_bytes((fmu_dir / f"{n}.fmu").read_bytes())
+        st.report_section(tmp_path / "x", fmu_dir=empty)
 
 
 def test_paper_two_dof_entries_are_all_under_five_percent():
