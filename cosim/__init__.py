@@ -6,19 +6,26 @@ One entry point per job::
     result = cosim.simulate("systems/closed_loop.ssp", stop_time=20.0, step=0.1)
     result.to_csv("out.csv"); result.plot("out.png")
 
-Manual stepping: :class:`cosim.Simulation`.  System files: :func:`load_system`,
-:func:`write_ssd`, :func:`write_ssp`.
+Algorithms: Jacobi and Gauss-Seidel, multi-rate (``Component.step_multiple``),
+algebraic loops iterated or refused, step rejection with FMU state
+(``on_discard="retry"``), step doubling (``step_control=StepControl(...)``),
+a per-call timeout; see :mod:`cosim.master`.  Manual stepping:
+:class:`cosim.Simulation`.  System files: :func:`load_system`,
+:func:`write_ssd`, :func:`write_ssp`.  One container FMU of a loop:
+:func:`export_container` (:mod:`cosim.container`).  Command line:
+``python -m cosim run|validate|plot|container|ssp`` (:mod:`cosim.cli`).
 """
 from __future__ import annotations
 
 from pathlib import Path
 
-from .errors import FmuCallError, SystemValidationError
-from .master import ALGORITHMS, Simulation, stepping_order
-from .results import Result, plot_result, write_csv
+from .errors import AlgebraicLoopError, FmuCallError, SystemValidationError, UnconnectedInputWarning
+from .graph import algebraic_loops
+from .master import ALGORITHMS, DISCARD_MODES, LOOP_MODES, Simulation, StepControl, stepping_order
+from .results import Result, StepRejection, match_names, plot_csv, plot_result, read_csv, write_csv
 from .ssp import read_ssd, read_ssp, write_ssd, write_ssp
 from .system import Component, Connection, ParameterValue, System, connect_by_name
-from .validation import check_system, validate_system
+from .validation import check_system, unconnected_inputs, validate_system
 
 __all__ = [
     "simulate",
@@ -39,9 +46,21 @@ __all__ = [
     "write_csv",
     "plot_result",
     "stepping_order",
+    "algebraic_loops",
+    "unconnected_inputs",
+    "read_csv",
+    "plot_csv",
+    "match_names",
+    "StepControl",
+    "StepRejection",
     "ALGORITHMS",
+    "LOOP_MODES",
+    "DISCARD_MODES",
     "FmuCallError",
+    "AlgebraicLoopError",
     "SystemValidationError",
+    "UnconnectedInputWarning",
+    "export_container",
 ]
 
 
@@ -67,6 +86,9 @@ def simulate(
     algorithm: str = "gauss-seidel",
     output: str | Path | None = None,
     plot: str | Path | None = None,
+    variables: list[str] | None = None,
+    every: int = 1,
+    **options,
 ) -> Result:
     """Run a system from start to stop time at a fixed communication step.
 
@@ -81,6 +103,14 @@ def simulate(
         Write the result as CSV here (also the partial result of a failed run).
     plot : path-like, optional
         Write a PNG plot here.
+    variables : list of str, optional
+        Columns of the CSV (exact names or dotted suffixes, e.g. "pitch").
+    every : int
+        Write every ``every``-th row to the CSV (downsampling; last row kept).
+    **options
+        Passed to :class:`Simulation`: ``algebraic_loops``, ``loop_tolerance``,
+        ``loop_max_iterations``, ``on_discard``, ``max_halvings``,
+        ``step_control``, ``call_timeout``, ``validate``, ``logging_on``.
 
     Returns
     -------
@@ -90,21 +120,29 @@ def simulate(
     ------
     SystemValidationError
         Before anything runs, listing every problem of the system.
-    FmuCallError
-        If an FMI call fails; ``err.result`` holds the rows recorded so far
-        (and was written to ``output`` if given).
+    FmuCallError, AlgebraicLoopError
+        If an FMI call fails (or a loop does not converge); ``err.result``
+        holds the rows recorded so far (and was written to ``output`` if given).
     """
     if not isinstance(system, System):
         system = load_system(system)
-    sim = Simulation(system, start_time=start_time, stop_time=stop_time, step=step, algorithm=algorithm)
+    sim = Simulation(system, start_time=start_time, stop_time=stop_time, step=step, algorithm=algorithm,
+                     **options)
     try:
         result = sim.run()
-    except FmuCallError as err:
+    except (FmuCallError, AlgebraicLoopError) as err:
         if output is not None and err.result is not None:
-            err.result.to_csv(output)
+            err.result.to_csv(output, variables=variables, every=every)
         raise
     if output is not None:
-        result.to_csv(output)
+        result.to_csv(output, variables=variables, every=every)
     if plot is not None:
         result.plot(plot)
     return result
+
+
+def export_container(system, path, **kwargs):
+    """Export a closed loop as one container FMU; see :func:`cosim.container.export_container`."""
+    from .container import export_container as _export
+
+    return _export(system, path, **kwargs)

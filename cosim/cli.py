@@ -1,6 +1,14 @@
-"""Command line: ``python -m cosim run SYSTEM --stop-time T --step H --out results.csv``.
+"""Command line of the master.
 
-Exit codes: 0 success, 2 invalid system or FMU failure during the run (the
+::
+
+    python -m cosim run SYSTEM --out results.csv [--algorithm jacobi|gauss-seidel] ...
+    python -m cosim validate SYSTEM
+    python -m cosim plot results.csv pitch roll yaw [--out plot.png]
+    python -m cosim container SYSTEM --out loop.fmu [--sequential]
+    python -m cosim ssp SYSTEM --out system.ssp [--external-parameters]
+
+Exit codes: 0 success, 2 invalid system or failure during the run (the
 rows recorded up to the failure are still written to ``--out``).
 """
 from __future__ import annotations
@@ -9,14 +17,14 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from .errors import FmuCallError, SystemValidationError
-from .master import ALGORITHMS
+from .errors import AlgebraicLoopError, FmuCallError, SystemValidationError
+from .master import ALGORITHMS, DISCARD_MODES, LOOP_MODES
 
 EXIT_FAILURE = 2
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m cosim", description="Fixed-step FMI 2.0 co-simulation master")
+    p = argparse.ArgumentParser(prog="python -m cosim", description="FMI 2.0 co-simulation master")
     sub = p.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="run a system file (.ssd or .ssp)")
     run.add_argument("system", help="system file (.ssd or .ssp)")
@@ -26,25 +34,82 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--out", required=True, help="CSV file for the results")
     run.add_argument("--plot", default=None, help="PNG file for a plot of the results")
     run.add_argument("--algorithm", choices=ALGORITHMS, default="gauss-seidel")
+    run.add_argument("--loops", choices=LOOP_MODES, default="auto",
+                     help="algebraic loops: auto (Gauss-Seidel refuses, Jacobi delays), refuse, iterate")
+    run.add_argument("--loop-tolerance", type=float, default=1e-12)
+    run.add_argument("--loop-max-iterations", type=int, default=100)
+    run.add_argument("--on-discard", choices=DISCARD_MODES, default="fail",
+                     help="fmi2Discard: fail, or restore every FMU and retry with half steps")
+    run.add_argument("--max-halvings", type=int, default=8)
+    run.add_argument("--atol", type=float, default=None, help="error-controlled step (step doubling): absolute tolerance")
+    run.add_argument("--rtol", type=float, default=None, help="error-controlled step: relative tolerance")
+    run.add_argument("--max-doublings", type=int, default=0, help="error-controlled step: largest step h * 2**N")
+    run.add_argument("--timeout", type=float, default=None, help="per FMI call timeout [s]")
+    run.add_argument("--variables", nargs="+", default=None, help="CSV columns (names or suffixes, e.g. pitch)")
+    run.add_argument("--every", type=int, default=1, help="write every N-th row (downsampling)")
     val = sub.add_parser("validate", help="check a system file and list every problem")
     val.add_argument("system")
+    plot = sub.add_parser("plot", help="plot variables of a result CSV (names matched by suffix)")
+    plot.add_argument("csv")
+    plot.add_argument("variables", nargs="+")
+    plot.add_argument("--out", default=None, help="PNG file (default: the CSV's name with .png)")
+    cont = sub.add_parser("container", help="export a system as one container FMU (fmu-manipulation-toolbox)")
+    cont.add_argument("system")
+    cont.add_argument("--out", required=True, help="container FMU file")
+    cont.add_argument("--sequential", action="store_true", help="container steps its FMUs one after another")
+    cont.add_argument("--step", type=float, default=None, help="container step (default: baseStepSize)")
+    ssp = sub.add_parser("ssp", help="write a system as .ssp (FMUs inside) or .ssd (by extension of --out)")
+    ssp.add_argument("system")
+    ssp.add_argument("--out", required=True, help=".ssp or .ssd file")
+    ssp.add_argument("--external-parameters", action="store_true", help="parameter sets in .ssv files")
     return p
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit code."""
     from . import load_system, simulate
-    from .validation import validate_system
+    from .master import StepControl
+    from .validation import unconnected_inputs, validate_system
 
     args = _parser().parse_args(argv)
+    if args.command == "plot":
+        from .results import plot_csv
+
+        try:
+            png = plot_csv(args.csv, args.variables, args.out)
+        except (OSError, ValueError, KeyError) as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return EXIT_FAILURE
+        print(f"plotted {' '.join(args.variables)} -> {png}")
+        return 0
     try:
         system = load_system(args.system)
         if args.command == "validate":
             problems = validate_system(system)
             for p in problems:
                 print(p, file=sys.stderr)
+            for w in unconnected_inputs(system):
+                print(f"warning: {w}", file=sys.stderr)
             print("ok" if not problems else f"{len(problems)} problem(s)")
             return EXIT_FAILURE if problems else 0
+        if args.command == "ssp":
+            from .ssp import write_ssd, write_ssp
+
+            mode = "external" if args.external_parameters else "inline"
+            writer = write_ssp if args.out.lower().endswith(".ssp") else write_ssd
+            out = writer(system, args.out, parameters=mode)
+            print(f"{system.name}: {out}")
+            return 0
+        if args.command == "container":
+            from .container import export_container
+
+            out = export_container(system, args.out, sequential=args.sequential, step=args.step)
+            print(f"{system.name}: container FMU -> {out}")
+            return 0
+        control = None
+        if args.atol is not None or args.rtol is not None:
+            control = StepControl(atol=args.atol or 0.0, rtol=args.rtol or 0.0,
+                                  max_halvings=args.max_halvings, max_doublings=args.max_doublings)
         result = simulate(
             system,
             stop_time=args.stop_time,
@@ -53,17 +118,30 @@ def main(argv: Sequence[str] | None = None) -> int:
             algorithm=args.algorithm,
             output=args.out,
             plot=args.plot,
+            variables=args.variables,
+            every=args.every,
+            algebraic_loops=args.loops,
+            loop_tolerance=args.loop_tolerance,
+            loop_max_iterations=args.loop_max_iterations,
+            on_discard=args.on_discard,
+            max_halvings=args.max_halvings,
+            step_control=control,
+            call_timeout=args.timeout,
         )
     except SystemValidationError as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_FAILURE
-    except FmuCallError as err:
+    except (FmuCallError, AlgebraicLoopError) as err:
         print(f"error: {err}", file=sys.stderr)
         n = len(err.result) if err.result is not None else 0
         print(f"wrote {n} rows recorded before the failure to {args.out}", file=sys.stderr)
         return EXIT_FAILURE
+    except (RuntimeError, ValueError, KeyError) as err:  # container build, bad option
+        print(f"error: {err}", file=sys.stderr)
+        return EXIT_FAILURE
+    extra = f", {len(result.rejections)} rejected steps" if result.rejections else ""
     print(
-        f"{result.system}: {len(result)} rows, {result.algorithm}, h = {result.step:g} s, "
+        f"{result.system}: {len(result)} rows, {result.algorithm}, h = {result.step:g} s{extra}, "
         f"{result.wall_time:.3f} s wall -> {args.out}"
     )
     return 0

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Sequence
 if TYPE_CHECKING:  # pragma: no cover
     from .results import Result
 
-__all__ = ["SystemValidationError", "FmuCallError"]
+__all__ = ["SystemValidationError", "FmuCallError", "AlgebraicLoopError", "UnconnectedInputWarning"]
 
 
 class SystemValidationError(ValueError):
@@ -86,3 +86,37 @@ class FmuCallError(RuntimeError):
             msg += "\nFMU log" + (f" (last {len(shown)} of {len(self.log)} lines, all in .log)" if skipped else "") + ":\n"
             msg += "\n".join("  " + line for line in shown)
         super().__init__(msg)
+
+
+class AlgebraicLoopError(RuntimeError):
+    """The fixed-point iteration of an algebraic loop did not converge.
+
+    Attributes
+    ----------
+    loop : list of str
+        The components of the loop (file order).
+    time : float
+        Communication point where the iteration failed.
+    iterations : int
+    residual : float
+        Largest scaled change of a loop output in the last sweep
+        (converged means <= 1).
+    result : Result or None
+        Results recorded up to the last completed communication step.
+    """
+
+    def __init__(self, *, label: str, loop: Sequence[str], time: float, iterations: int,
+                 residual: float, result: "Result | None" = None):
+        self.loop = list(loop)
+        self.time = time
+        self.iterations = iterations
+        self.residual = residual
+        self.result = result
+        super().__init__(
+            f"{label}: algebraic loop {' -> '.join(self.loop + self.loop[:1])} did not converge "
+            f"at t = {time:.9g} in {iterations} fixed-point iterations (scaled change {residual:.3g} > 1)"
+        )
+
+
+class UnconnectedInputWarning(UserWarning):
+    """An input of a component is fed by no connection: its start value is used."""

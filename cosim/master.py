@@ -22,6 +22,36 @@ the components feeding it; cycles through components without feedthrough
 are broken at the one listed first in the system file; a cycle made only of
 direct-feedthrough connections is an algebraic loop and is refused.
 
+Options (all selectable from :func:`cosim.simulate` and the CLI)
+----------------------------------------------------------------
+*Multi-rate*: a component with ``step_multiple = m`` steps only at the
+communication points ``t0 + j m h`` with step ``m h``; its inputs are set
+only then (held over its step) and its outputs become visible to the others
+at the end of its step.  The others see its previous outputs until then.
+
+*Algebraic loops* (``algebraic_loops="iterate"``): the loop groups (strongly
+connected components of the direct-feedthrough connections) are iterated at
+every communication point, after the loop's members have stepped: plain
+fixed-point (Gauss-Seidel) sweeps, setting each member's inputs and reading
+its outputs, until every loop output changes by at most
+``loop_tolerance * (1 + |y|)``, at most ``loop_max_iterations`` sweeps, else
+:class:`~cosim.errors.AlgebraicLoopError`.  Converges when the loop gain is
+below one.
+
+*Step rejection* (``on_discard="retry"``): before every macro step every
+FMU's state is saved (fmi2GetFMUstate); when an FMU returns fmi2Discard all
+are restored and the step is taken as two halves, recursively, at most
+``max_halvings`` times.  Rows stay on the grid ``t0 + k h``; where it
+happened is in ``Result.rejections``.
+
+*Error control* (``step_control=StepControl(atol, rtol)``): step doubling.
+Each step H is taken once whole and, after restoring every FMU, as two
+halves; the scaled difference of the Real outputs
+``max |y2 - y1| / (atol + rtol max(|y1|, |y2|))`` must be <= 1, else the step
+is rejected and halved.  Steps are ``h 2**j`` (j from ``-max_halvings`` to
+``max_doublings``) on the dyadic grid ``t0 + n h / 2**max_halvings``; both
+half-step rows are recorded.
+
 Cost per macro step is kept close to a hand-written fmpy loop: all value
 references and value arrays are precomputed ctypes arrays, outputs are read
 with one ``fmi2GetReal`` per component straight into a shared numpy buffer
@@ -31,10 +61,10 @@ per-call wrapper.
 """
 from __future__ import annotations
 
-import ctypes
-import heapq
 import math
+import sys
 import time as _time
+import warnings
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -50,16 +80,25 @@ from fmpy.fmi2 import (
     fmi2ValueReference,
 )
 
+from .errors import AlgebraicLoopError, FmuCallError, SystemValidationError, UnconnectedInputWarning
 from .fmilog import make_callbacks, release
-from .errors import FmuCallError, SystemValidationError
 from .fmuinfo import FmuInfo, extracted_dir, fmu_info
-from .results import Result
-from .system import Connection, System
-from .validation import check_system
+from .graph import algebraic_loops as _loops, stepping_order
+from .results import Result, StepRejection
+from .system import System
+from .validation import check_system, unconnected_inputs
+from .watchdog import CallTimeout, Watchdog
 
-__all__ = ["Simulation", "ALGORITHMS", "stepping_order"]
+__all__ = ["Simulation", "StepControl", "ALGORITHMS", "LOOP_MODES", "DISCARD_MODES", "stepping_order"]
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
+#: ``algebraic_loops`` values: "auto" = Gauss-Seidel refuses a loop, Jacobi
+#: breaks it by one step of delay (as libcosim); "refuse" = both refuse;
+#: "iterate" = both iterate it to a fixed point at every communication point.
+LOOP_MODES = ("auto", "refuse", "iterate")
+#: ``on_discard`` values: "fail" stops the run; "retry" restores every FMU
+#: and retries the step as two halves (recursively).
+DISCARD_MODES = ("fail", "retry")
 _STATUS = ["OK", "Warning", "Discard", "Error", "Fatal", "Pending"]
 _LOG_LINES = 200  # per instance; older lines are dropped
 _MAX_PROPAGATION = 100  # bound on initial-value propagation sweeps
@@ -71,179 +110,46 @@ def _status_name(status: int | None) -> str:
     return f"fmi2{_STATUS[status]}" if 0 <= status < len(_STATUS) else f"illegal status {status}"
 
 
-# ----------------------------------------------------------------------------- ordering
-
-
-def stepping_order(
-    names: Sequence[str],
-    infos: dict[str, FmuInfo],
-    connections: Sequence[Connection],
-    *,
-    label: str = "system",
-) -> list[str]:
-    """Gauss-Seidel stepping order of the components.
-
-    Parameters
-    ----------
-    names : sequence of str
-        Component names in system file order (breaks ties and cycles).
-    infos : dict of str to FmuInfo
-    connections : sequence of Connection
-    label : str
-        System name for messages.
-
-    Returns
-    -------
-    list of str
-
-    Raises
-    ------
-    SystemValidationError
-        If a cycle consists only of direct-feedthrough connections (an
-        algebraic loop); the message names the loop.
-    """
-    index = {n: i for i, n in enumerate(names)}
-    # edges[b] = list of (a, connection, direct) for connections a -> b
-    edges: set[tuple[str, str, bool, Connection]] = set()
-    for c in connections:
-        a, b = c.start_element, c.end_element
-        if a == b:
-            continue
-        direct = c.end_connector in infos[b].feedthrough_inputs()
-        edges.add((a, b, direct, c))
-    sources = {n for n in names if not any(e[1] == n for e in edges)}
-    return _order(list(names), edges, index, sources, label)
-
-
-def _sccs(nodes: list[str], succ: dict[str, list[str]]) -> list[list[str]]:
-    """Tarjan's strongly connected components (iterative)."""
-    idx: dict[str, int] = {}
-    low: dict[str, int] = {}
-    on: set[str] = set()
-    stack: list[str] = []
-    out: list[list[str]] = []
-    counter = 0
-    for root in nodes:
-        if root in idx:
-            continue
-        work = [(root, iter(succ[root]))]
-        idx[root] = low[root] = counter
-        counter += 1
-        stack.append(root)
-        on.add(root)
-        while work:
-            v, it = work[-1]
-            for w in it:
-                if w not in idx:
-                    idx[w] = low[w] = counter
-                    counter += 1
-                    stack.append(w)
-                    on.add(w)
-                    work.append((w, iter(succ[w])))
-                    break
-                if w in on:
-                    low[v] = min(low[v], idx[w])
-            else:
-                work.pop()
-                if work:
-                    low[work[-1][0]] = min(low[work[-1][0]], low[v])
-                if low[v] == idx[v]:
-                    comp = []
-                    while True:
-                        w = stack.pop()
-                        on.discard(w)
-                        comp.append(w)
-                        if w == v:
-                            break
-                    out.append(comp)
-    return out
-
-
-def _order(nodes, edges, index, sources, label) -> list[str]:
-    node_set = set(nodes)
-    inner = {e for e in edges if e[0] in node_set and e[1] in node_set}
-    succ: dict[str, list[str]] = {n: [] for n in nodes}
-    for a, b, _, _ in inner:
-        succ[a].append(b)
-    for n in nodes:
-        succ[n].sort(key=index.__getitem__)
-    comps = _sccs(sorted(nodes, key=index.__getitem__), succ)
-    comp_of = {n: i for i, comp in enumerate(comps) for n in comp}
-    indeg = [0] * len(comps)
-    csucc: list[set[int]] = [set() for _ in comps]
-    for a, b, _, _ in inner:
-        ca, cb = comp_of[a], comp_of[b]
-        if ca != cb and cb not in csucc[ca]:
-            csucc[ca].add(cb)
-            indeg[cb] += 1
-
-    def key(i: int) -> tuple[int, int]:
-        comp = comps[i]
-        return (0 if all(n in sources for n in comp) else 1, min(index[n] for n in comp))
-
-    heap = [(key(i), i) for i in range(len(comps)) if indeg[i] == 0]
-    heapq.heapify(heap)
-    order: list[str] = []
-    while heap:
-        _, i = heapq.heappop(heap)
-        comp = sorted(comps[i], key=index.__getitem__)
-        if len(comp) == 1:
-            order.extend(comp)
-        else:
-            order.extend(_break_cycle(comp, inner, index, sources, label))
-        for j in csucc[i]:
-            indeg[j] -= 1
-            if indeg[j] == 0:
-                heapq.heappush(heap, (key(j), j))
-    return order
-
-
-def _break_cycle(comp, edges, index, sources, label) -> list[str]:
-    members = set(comp)
-    inside = {e for e in edges if e[0] in members and e[1] in members}
-    # A component can be stepped first with last step's inputs if none of its
-    # outputs depend on the inputs fed from inside the cycle.
-    for n in comp:
-        incoming = [e for e in inside if e[1] == n]
-        if incoming and not any(e[2] for e in incoming):
-            kept = {e for e in inside if e[1] != n}
-            return _order(comp, kept, index, sources, label)
-    non_direct = [e for e in inside if not e[2]]
-    if not non_direct:
-        raise SystemValidationError([_loop_message(comp, inside, index, label)])
-    first = min(non_direct, key=lambda e: index[e[1]])[1]
-    kept = {e for e in inside if not (e[1] == first and not e[2])}
-    return _order(comp, kept, index, sources, label)
-
-
-def _loop_message(comp, inside, index, label) -> str:
-    # follow direct edges from the first-listed member until a node repeats
-    succ: dict[str, list[tuple[str, Connection]]] = {}
-    for a, b, _, c in sorted(inside, key=lambda e: (index[e[0]], index[e[1]], str(e[3]))):
-        succ.setdefault(a, []).append((b, c))
-    path: list[str] = []
-    conns: list[Connection] = []
-    n = comp[0]
-    seen: dict[str, int] = {}
-    while n not in seen:
-        seen[n] = len(path)
-        path.append(n)
-        nxt, c = succ[n][0]
-        conns.append(c)
-        n = nxt
-    loop = conns[seen[n]:]
-    return (
-        f"{label}: algebraic loop through direct-feedthrough components "
-        f"{' -> '.join(path[seen[n]:] + [n])} ({'; '.join(str(c) for c in loop)}); "
-        "Gauss-Seidel cannot step it (use algorithm='jacobi', or break the loop)"
-    )
-
-
 # ----------------------------------------------------------------------------- runtime
+
+
+def _dedupe_sys_path() -> None:
+    """pythonfmu inserts the FMU's resources folder into ``sys.path`` at every
+    fmi2Instantiate (1,000 runs: 1,000 entries, and every import scans them
+    all): keep the first occurrence of each entry."""
+    seen: set[str] = set()
+    if len(sys.path) != len(set(sys.path)):
+        sys.path[:] = [p for p in sys.path if not (p in seen or seen.add(p))]
 
 
 def _vr_array(vrs: Sequence[int]):
     return (fmi2ValueReference * len(vrs))(*vrs)
+
+
+@dataclass(frozen=True)
+class StepControl:
+    """Error-controlled step size by step doubling (see module docstring).
+
+    Parameters
+    ----------
+    atol, rtol : float
+        Absolute and relative tolerance on every Real output.
+    max_halvings : int
+        Smallest step ``h / 2**max_halvings``.
+    max_doublings : int
+        Largest step ``h * 2**max_doublings``.
+    """
+
+    atol: float = 1e-6
+    rtol: float = 1e-6
+    max_halvings: int = 10
+    max_doublings: int = 0
+
+    def __post_init__(self) -> None:
+        if not (self.atol >= 0 and self.rtol >= 0 and self.atol + self.rtol > 0):
+            raise ValueError(f"StepControl needs atol, rtol >= 0 and not both 0, not {self.atol!r}, {self.rtol!r}")
+        if self.max_halvings < 1 or self.max_doublings < 0:
+            raise ValueError("StepControl needs max_halvings >= 1 and max_doublings >= 0")
 
 
 @dataclass(eq=False, slots=True)
@@ -259,6 +165,8 @@ class _Instance:
     log_key: int = 0  # cosim.fmilog routing key of this instance's messages
     state: str = "new"  # new, instantiated, initialized, failed, freed
     failed_status: int | None = None
+    multiple: int = 1  # step multiple of the base step
+    states: list = field(default_factory=list)  # saved FMU states by depth
     # outputs: buffer slices
     out_real_vr: object = None
     out_real_vals: object = None
@@ -311,9 +219,26 @@ class Simulation:
         Override the system's experiment.  ``stop_time`` may stay None
         for manual stepping; :meth:`run` needs it.
     algorithm : {"gauss-seidel", "jacobi"}
+    algebraic_loops : {"auto", "refuse", "iterate"}
+        See :data:`LOOP_MODES`.
+    loop_tolerance : float
+        Converged when every loop output changes by at most
+        ``loop_tolerance * (1 + |y|)`` in a sweep.
+    loop_max_iterations : int
+    on_discard : {"fail", "retry"}
+        See :data:`DISCARD_MODES`; "retry" needs FMUs with
+        ``canGetAndSetFMUstate``.
+    max_halvings : int
+        Bound on the recursive halving of a discarded step.
+    step_control : StepControl, optional
+        Error-controlled step size by step doubling (:meth:`run` only).
+    call_timeout : float, optional
+        Seconds an FMI call may take before the run is stopped
+        (see :mod:`cosim.watchdog`); None (default): no limit.
     validate : bool
         Check the system first (default True) and raise
         :class:`SystemValidationError` listing every problem.
+        Unconnected inputs give an :class:`UnconnectedInputWarning` each.
     logging_on : bool
         ``loggingOn`` of fmi2Instantiate (default True: pythonfmu FMUs send
         nothing, not even errors, when it is off).  Messages are kept per
@@ -336,35 +261,79 @@ class Simulation:
         stop_time: float | None = None,
         step: float | None = None,
         algorithm: str = "gauss-seidel",
+        algebraic_loops: str = "auto",
+        loop_tolerance: float = 1e-12,
+        loop_max_iterations: int = 100,
+        on_discard: str = "fail",
+        max_halvings: int = 8,
+        step_control: StepControl | None = None,
+        call_timeout: float | None = None,
         validate: bool = True,
         logging_on: bool = True,
     ):
         if algorithm not in ALGORITHMS:
             raise ValueError(f"algorithm must be one of {ALGORITHMS}, not {algorithm!r}")
+        if algebraic_loops not in LOOP_MODES:
+            raise ValueError(f"algebraic_loops must be one of {LOOP_MODES}, not {algebraic_loops!r}")
+        if on_discard not in DISCARD_MODES:
+            raise ValueError(f"on_discard must be one of {DISCARD_MODES}, not {on_discard!r}")
+        if call_timeout is not None and not call_timeout > 0:
+            raise ValueError(f"call_timeout must be positive, not {call_timeout!r}")
         self.system = system
         self.algorithm = algorithm
+        self.algebraic_loops = algebraic_loops
+        self.loop_tolerance = float(loop_tolerance)
+        self.loop_max_iterations = int(loop_max_iterations)
+        self.on_discard = on_discard
+        self.max_halvings = int(max_halvings)
+        self.step_control = step_control
+        self.call_timeout = call_timeout
         self.start_time = float(system.start_time if start_time is None else start_time)
         st = system.stop_time if stop_time is None else stop_time
         self.stop_time = None if st is None else float(st)
         h = system.step_size if step is None else step
         if validate:
             check_system(system, start_time=self.start_time, stop_time=self.stop_time if self.stop_time is not None else self.start_time, step=h)
+            for msg in unconnected_inputs(system):
+                warnings.warn(msg, UnconnectedInputWarning, stacklevel=2)
         if h is None:
             raise SystemValidationError([f"{system.label}: no step size"])
         self.step_size = float(h)
         self.logging_on = logging_on
 
         self._instances = [
-            _Instance(c.name, system.resolve(c), fmu_info(system.resolve(c))) for c in system.components
+            _Instance(c.name, system.resolve(c), fmu_info(system.resolve(c)), multiple=int(c.step_multiple))
+            for c in system.components
         ]
         self._by_name = {i.name: i for i in self._instances}
         infos = {i.name: i.info for i in self._instances}
+        names = [i.name for i in self._instances]
+        refuse = algebraic_loops == "refuse" or (algebraic_loops == "auto" and algorithm == "gauss-seidel")
+        groups = _loops(names, infos, system.connections)
         if algorithm == "gauss-seidel":
-            order = stepping_order([i.name for i in self._instances], infos, system.connections, label=system.label)
+            order = stepping_order(names, infos, system.connections, label=system.label, refuse_loops=refuse)
         else:
-            order = [i.name for i in self._instances]
+            if refuse and groups:
+                stepping_order(names, infos, system.connections, label=system.label)  # raises, naming the loop
+            order = names
         self.order: list[str] = order
         self._ordered = [self._by_name[n] for n in order]
+        #: algebraic loop groups iterated at every communication point
+        self.loops: list[list[str]] = groups if algebraic_loops == "iterate" else []
+        self._multirate = any(i.multiple != 1 for i in self._instances)
+        if self._multirate and (on_discard == "retry" or step_control is not None):
+            raise ValueError("step rejection and error control are not supported with multi-rate components "
+                             f"({', '.join(f'{i.name}: {i.multiple}' for i in self._instances if i.multiple != 1)})")
+        if self._multirate and self.loops:
+            raise ValueError("algebraic loop iteration is not supported with multi-rate components")
+        if on_discard == "retry" or step_control is not None:
+            cannot = [i.name for i in self._instances if not i.info.model_description.coSimulation.canGetAndSetFMUstate]
+            if cannot:
+                raise ValueError(f"{system.label}: step rejection needs fmi2GetFMUstate/fmi2SetFMUstate, "
+                                 f"which component{'s' if len(cannot) > 1 else ''} {', '.join(cannot)} cannot do")
+        #: the plain fixed-step loop applies (fastest path)
+        self._plain = not (self._multirate or self.loops or on_discard == "retry"
+                           or step_control is not None or call_timeout is not None)
         self._layout()
         self._k = 0
         self._n_rows = 0
@@ -372,6 +341,11 @@ class Simulation:
         self._closed = False
         self._wall = 0.0
         self._hot_cache: list[tuple] | None = None
+        self._watchdog: Watchdog | None = None
+        self._rejections: list[StepRejection] = []
+        self._saved_buf: list = []
+        self._loop_idx = {tuple(g): self._loop_slots(g) for g in self.loops}
+        self._last_in_loop = {g[-1] if algorithm == "jacobi" else max(g, key=order.index): g for g in self.loops}
 
     # ------------------------------------------------------------------ layout
 
@@ -487,6 +461,7 @@ class Simulation:
             inst.state = "loaded"
             raise self._error(inst, "fmi2Instantiate", None, self.start_time, str(exc)) from exc
         inst.state = "instantiated"
+        _dedupe_sys_path()
         f = fmu._functions
         inst.c = fmu.component
         inst.do_step = f["fmi2DoStep"]
@@ -526,6 +501,12 @@ class Simulation:
         """Build the error, shut every instance down, attach the partial result, raise."""
         if reason is None:
             reason = f"returned {_status_name(status)}"
+        wd = self._watchdog
+        if wd is not None and wd.fired is not None:
+            name, call, t, waited = wd.fired
+            inst = self._by_name[name]
+            reason = (f"did not return within the call timeout of {wd.timeout:g} s "
+                      f"(interrupted after {waited:.3g} s; then {reason})")
         err = self._error(inst, call, status, t, reason)
         err.result = self._make_result(complete=False)
         self.close()
@@ -618,6 +599,236 @@ class Simulation:
     def steps_taken(self) -> int:
         return self._k
 
+    # ------------------------------------------------------------------ generic stepping
+
+    def _mark(self, inst: _Instance, call: str, t: float) -> None:
+        """Tell the watchdog which call starts (no-op without a call timeout)."""
+        wd = self._watchdog
+        if wd is not None:
+            cur = wd.current
+            cur[0], cur[1], cur[2] = inst.name, call, t
+            wd.count[0] += 1
+
+    def _timed_out(self, t: float):
+        """A CallTimeout reached the master's own code: fail on the marked call."""
+        wd = self._watchdog
+        name, call, tc, _ = wd.fired if wd.fired is not None else (*wd.current, 0.0)
+        self._fail(self._by_name[name], call, None, tc, "interrupted")
+
+    def _loop_slots(self, group: Sequence[str]) -> np.ndarray:
+        idx: list[int] = []
+        for n in group:
+            sl = self._by_name[n].out_real_slice
+            idx.extend(range(sl.start, sl.stop))
+        return np.array(idx, dtype=np.intp)
+
+    def _put(self, inst: _Instance, t: float) -> None:
+        if self._watchdog is not None:
+            self._mark(inst, "fmi2SetReal", t)
+        self._write_inputs(inst, t)
+
+    def _get(self, inst: _Instance, t: float) -> None:
+        if self._watchdog is not None:
+            self._mark(inst, "fmi2GetReal", t)
+        self._read_outputs(inst, t)
+
+    def _do(self, inst: _Instance, t: float, h: float) -> bool:
+        """fmi2DoStep; False for a fmi2Discard the caller handles, else fails."""
+        if self._watchdog is not None:
+            self._mark(inst, "fmi2DoStep", t)
+        st = inst.do_step(inst.c, t, h, 1)
+        if st > 1:
+            if st == 2 and self._handles_discard and self._watchdog_quiet():
+                return False
+            self._fail(inst, "fmi2DoStep", st, t)
+        return True
+
+    def _watchdog_quiet(self) -> bool:
+        return self._watchdog is None or self._watchdog.fired is None
+
+    @property
+    def _handles_discard(self) -> bool:
+        return self.on_discard == "retry" or self.step_control is not None
+
+    def _iterate_loop(self, group: Sequence[str], t: float) -> int:
+        """Fixed-point sweeps over one algebraic loop at time t; returns sweeps."""
+        idx = self._loop_idx[tuple(group)]
+        members = [self._by_name[n] for n in group]
+        buf = self._buf
+        tol = self.loop_tolerance
+        change = math.inf
+        for sweep in range(1, self.loop_max_iterations + 1):
+            before = buf[idx]  # fancy indexing: a copy
+            for inst in members:
+                self._put(inst, t)
+                self._get(inst, t)
+            after = buf[idx]
+            scaled = np.abs(after - before) / (1.0 + np.abs(after))
+            change = float(np.max(scaled, initial=0.0)) / tol if tol > 0 else (0.0 if np.all(scaled == 0) else math.inf)
+            if change <= 1.0:
+                return sweep
+        err = AlgebraicLoopError(label=self.system.label, loop=group, time=t,
+                                 iterations=self.loop_max_iterations, residual=change)
+        err.result = self._make_result(complete=False)
+        self.close()
+        raise err
+
+    def _attempt(self, t: float, h: float) -> _Instance | None:
+        """One single-rate step from t to t+h; the component that discarded, or None."""
+        if self.algorithm == "jacobi":
+            for inst in self._ordered:
+                self._put(inst, t)
+            for inst in self._ordered:
+                if not self._do(inst, t, h):
+                    return inst
+            for inst in self._ordered:
+                self._get(inst, t)
+            for g in self.loops:
+                self._iterate_loop(g, t + h)
+        else:
+            last = self._last_in_loop
+            for inst in self._ordered:
+                self._put(inst, t)
+                if not self._do(inst, t, h):
+                    return inst
+                self._get(inst, t)
+                if inst.name in last:
+                    self._iterate_loop(last[inst.name], t + h)
+        s = np.add.reduce(self._buf)
+        if s != s:
+            for inst in self._ordered:
+                self._check_nan(inst, t, "fmi2DoStep", t + h)
+        return None
+
+    def _multirate_step(self, k: int) -> None:
+        """Macro step k -> k+1 with per-component step multiples."""
+        h = self.step_size
+        t = self.start_time + k * h
+        ordered = self._ordered
+        if self.algorithm == "jacobi":
+            active = [i for i in ordered if k % i.multiple == 0]
+            for inst in active:
+                self._put(inst, t)
+            for inst in active:
+                self._do(inst, t, inst.multiple * h)
+            for inst in ordered:
+                if (k + 1) % inst.multiple == 0:
+                    self._get(inst, t)
+        else:
+            for inst in ordered:
+                if k % inst.multiple == 0:
+                    self._put(inst, t)
+                    self._do(inst, t, inst.multiple * h)
+                if (k + 1) % inst.multiple == 0:
+                    self._get(inst, t)
+        s = np.add.reduce(self._buf)
+        if s != s:
+            for inst in ordered:
+                self._check_nan(inst, t, "fmi2DoStep", t + h)
+
+    def _save(self, depth: int) -> None:
+        """fmi2GetFMUstate of every instance into slot ``depth`` (and the output buffer)."""
+        t = self.time
+        while len(self._saved_buf) <= depth:
+            self._saved_buf.append(None)
+        self._saved_buf[depth] = self._buf.copy()
+        for inst in self._instances:
+            while len(inst.states) <= depth:
+                inst.states.append(None)
+            old = inst.states[depth]
+            self._mark(inst, "fmi2GetFMUstate", t)
+            try:
+                if old is not None:
+                    inst.states[depth] = None
+                    inst.fmu.freeFMUstate(old)
+                inst.states[depth] = inst.fmu.getFMUstate()
+            except FMICallException as exc:
+                self._fail(inst, exc.function, exc.status, t, str(exc))
+
+    def _restore(self, depth: int, t: float) -> None:
+        for inst in self._instances:
+            self._mark(inst, "fmi2SetFMUstate", t)
+            try:
+                inst.fmu.setFMUstate(inst.states[depth])
+            except FMICallException as exc:
+                self._fail(inst, exc.function, exc.status, t, str(exc))
+        self._buf[:] = self._saved_buf[depth]
+
+    def _advance(self, t0: float, h: float, n: int, size: int, depth: int) -> None:
+        """Step from ``t0 + n h`` by ``size h`` (h here: the finest unit), halving on a discard."""
+        t, H = t0 + n * h, size * h
+        if self.on_discard == "retry":
+            self._save(depth)
+        culprit = self._attempt(t, H)
+        if culprit is None:
+            return
+        if self.on_discard != "retry" or depth >= self.max_halvings or size < 2:
+            self._fail(culprit, "fmi2DoStep", 2, t,
+                       f"returned fmi2Discard" + (f" (still at h = {H:.9g} after {depth} halvings)" if depth else ""))
+        self._restore(depth, t)
+        self._rejections.append(StepRejection(time=t, step=H, component=culprit.name, reason="fmi2Discard"))
+        half = size // 2
+        self._advance(t0, h, n, half, depth + 1)
+        self._advance(t0, h, n + half, size - half, depth + 1)
+
+    def _run_controlled(self) -> None:
+        """Step-doubling error control from the current time to the stop time."""
+        sc = self.step_control
+        u = self.step_size / 2 ** sc.max_halvings  # finest step
+        t0 = self.start_time
+        n = self._k * 2 ** sc.max_halvings
+        n_stop = self.n_steps * 2 ** sc.max_halvings
+        size_max = 2 ** (sc.max_halvings + sc.max_doublings)
+        size = 2 ** sc.max_halvings
+        real = np.concatenate([np.arange(i.out_real_slice.start, i.out_real_slice.stop) for i in self._instances]
+                              ).astype(np.intp) if self._instances else np.empty(0, np.intp)
+        buf = self._buf
+        while n < n_stop:
+            size = min(size, n_stop - n)
+            t, H = t0 + n * u, size * u
+            if size < 2:
+                culprit = self._rejections[-1].component if self._rejections else None
+                self._fail(self._by_name.get(culprit, self._ordered[0]), "fmi2DoStep", None, t,
+                           f"step size control: no step down to h = {H:.3g} meets atol = {sc.atol:g}, "
+                           f"rtol = {sc.rtol:g}")
+            self._save(0)
+            err = math.inf
+            culprit = self._attempt(t, H)
+            who = culprit.name if culprit is not None else None
+            if culprit is None:
+                y1 = buf[real]
+                self._restore(0, t)
+                half = size // 2
+                c2 = self._attempt(t, half * u)
+                if c2 is None:
+                    mid = buf.copy()
+                    c2 = self._attempt(t + half * u, (size - half) * u)
+                if c2 is None:
+                    y2 = buf[real]
+                    scale = sc.atol + sc.rtol * np.maximum(np.abs(y1), np.abs(y2))
+                    err = float(np.max(np.abs(y2 - y1) / scale, initial=0.0))
+                else:
+                    who = c2.name
+            if err <= 1.0:
+                self._record_row(mid, t + half * u)
+                self._record_row(buf, t + H)
+                n += size
+                if err <= 0.125 and 2 * size <= size_max:
+                    size *= 2  # local error ~ H^2: doubling keeps err <= 0.5
+                continue
+            self._restore(0, t)
+            reason = "fmi2Discard" if who is not None else f"error estimate {err:.3g} > 1"
+            self._rejections.append(StepRejection(time=t, step=H, component=who, reason=reason))
+            size //= 2
+        self._k = self.n_steps
+
+    def _record_row(self, row: np.ndarray, t: float) -> None:
+        if self._n_rows == len(self._rows):
+            self._rows = np.concatenate([self._rows, np.empty_like(self._rows)])
+        self._rows[self._n_rows] = row
+        self._rows[self._n_rows, 0] = t
+        self._n_rows += 1
+
     def initialize(self) -> None:
         """Load, instantiate, set parameters, initialize and propagate initial values.
 
@@ -631,13 +842,21 @@ class Simulation:
         wall0 = _time.perf_counter()
         t0 = self.start_time
         comps = {c.name: c for c in self.system.components}
+        if self.call_timeout is not None:
+            self._watchdog = Watchdog(self.call_timeout)
+            self._watchdog.active = True
+        mark = self._mark
         try:
             for inst in self._instances:
+                mark(inst, "fmi2Instantiate", t0)
                 self._load(inst)
+                mark(inst, "fmi2SetXXX (parameters)", t0)
                 self._set_parameters(inst, comps[inst.name].parameters)
             for inst in self._instances:
                 try:
+                    mark(inst, "fmi2SetupExperiment", t0)
                     inst.fmu.setupExperiment(startTime=t0, stopTime=None)
+                    mark(inst, "fmi2EnterInitializationMode", t0)
                     inst.fmu.enterInitializationMode()
                 except FMICallException as exc:
                     raise self._error(inst, exc.function, exc.status, t0, str(exc)) from exc
@@ -645,6 +864,7 @@ class Simulation:
             self._propagate(t0)
             for inst in self._instances:
                 try:
+                    mark(inst, "fmi2ExitInitializationMode", t0)
                     inst.fmu.exitInitializationMode()
                 except FMICallException as exc:
                     raise self._error(inst, exc.function, exc.status, t0, str(exc)) from exc
@@ -654,11 +874,20 @@ class Simulation:
             self.close()
             err.log = list(self._by_name[err.component].log)
             raise
-        self._propagate(t0)
+        except CallTimeout:
+            self._timed_out(t0)
+        try:
+            self._propagate(t0)
+            for g in self.loops:
+                self._iterate_loop(g, t0)
+        except CallTimeout:
+            self._timed_out(t0)
         for inst in self._instances:
             self._check_nan(inst, t0, "fmi2ExitInitializationMode", t0)
         self._record(t0)
         self._initialized = True
+        if self._watchdog is not None:
+            self._watchdog.active = False
         self._wall += _time.perf_counter() - wall0
 
     def _hot(self) -> list[tuple]:
@@ -689,6 +918,8 @@ class Simulation:
             self.initialize()
         if self._closed:
             raise RuntimeError("the simulation is closed")
+        if not self._plain:
+            return self._step_generic(n)
         wall0 = _time.perf_counter()
         h = self.step_size
         t0 = self.start_time
@@ -764,6 +995,33 @@ class Simulation:
         self._wall += _time.perf_counter() - wall0
         return self.time
 
+    def _step_generic(self, n: int) -> float:
+        if self.step_control is not None:
+            raise RuntimeError("with step_control the step size is chosen by run(); manual stepping is not available")
+        wall0 = _time.perf_counter()
+        h, t0 = self.step_size, self.start_time
+        depth = self.max_halvings if self.on_discard == "retry" else 0
+        unit, size = h / 2 ** depth, 2 ** depth
+        wd = self._watchdog
+        if wd is not None:
+            wd.active = True
+        try:
+            for _ in range(n):
+                k = self._k
+                if self._multirate:
+                    self._multirate_step(k)
+                else:
+                    self._advance(t0, unit, k * size, size, 0)
+                self._k = k + 1
+                self._record(t0 + self._k * h)
+        except CallTimeout:
+            self._timed_out(self.time)
+        finally:
+            if wd is not None:
+                wd.active = False
+        self._wall += _time.perf_counter() - wall0
+        return self.time
+
     def run(self) -> Result:
         """Initialize (if needed), step to the stop time, close; returns the result."""
         if self.stop_time is None:
@@ -771,9 +1029,20 @@ class Simulation:
         try:
             if not self._initialized:
                 self.initialize()
-            remaining = self.n_steps - self._k
-            if remaining > 0:
-                self.step(remaining)
+            if self.step_control is not None:
+                wall0 = _time.perf_counter()
+                wd = self._watchdog
+                if wd is not None:
+                    wd.active = True
+                try:
+                    self._run_controlled()
+                except CallTimeout:
+                    self._timed_out(self.time)
+                self._wall += _time.perf_counter() - wall0
+            else:
+                remaining = self.n_steps - self._k
+                if remaining > 0:
+                    self.step(remaining)
             return self._make_result(complete=True)
         finally:
             self.close()
@@ -816,6 +1085,8 @@ class Simulation:
             units=dict(self.units),
             order=list(self.order),
             complete=complete,
+            rejections=list(self._rejections),
+            multiples={i.name: i.multiple for i in self._instances if i.multiple != 1},
         )
 
     def close(self) -> None:
@@ -831,6 +1102,11 @@ class Simulation:
         if self._closed:
             return
         self._closed = True
+        wd = self._watchdog
+        if wd is not None:
+            wd.stop()
+            if wd.fired is not None:
+                wd.clear_pending()
         # FMI 2.0: after fmi2Fatal no function may be called for any instance
         # of that FMU (and pythonfmu's fmi2FreeInstance after a Python
         # exception corrupts the interpreter: a segfault at the next GC).
@@ -844,6 +1120,14 @@ class Simulation:
                 inst.fmu = None
                 inst.state = "abandoned"
                 continue
+            if inst.failed_status in (None, 2):
+                for state in inst.states:
+                    if state is not None:
+                        try:
+                            fmu.freeFMUstate(state)
+                        except FMICallException as exc:
+                            inst.log.append(f"[master] fmi2FreeFMUstate failed: {exc}")
+            inst.states = []
             if inst.state in ("initialized", "initializing") and inst.failed_status not in (3, 4):
                 try:
                     fmu.terminate()

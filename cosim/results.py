@@ -2,12 +2,58 @@
 field per recorded variable ``"component.variable"``; CSV and PNG output."""
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["Result", "write_csv", "plot_result"]
+__all__ = ["Result", "StepRejection", "write_csv", "read_csv", "plot_result", "plot_csv", "match_names"]
+
+
+@dataclass(frozen=True)
+class StepRejection:
+    """A step that was rejected and retried with a smaller one.
+
+    Attributes
+    ----------
+    time : float
+        Start of the rejected step.
+    step : float
+        Its size.
+    component : str or None
+        The component that returned fmi2Discard (None when the error
+        estimate of the step-size control rejected it).
+    reason : str
+    """
+
+    time: float
+    step: float
+    component: str | None
+    reason: str
+
+
+def match_names(names: Sequence[str], wanted: Sequence[str]) -> list[str]:
+    """Field names selected by ``wanted``: an exact name, or a suffix after a
+    dot (``"pitch"`` selects ``"plant.pitch"``).  In ``wanted`` order, each
+    name once.
+
+    Raises
+    ------
+    KeyError
+        Naming every entry of ``wanted`` that matches nothing.
+    """
+    out: list[str] = []
+    missing = []
+    for w in wanted:
+        hits = [n for n in names if n == w] or [n for n in names if n.endswith("." + w)]
+        if not hits:
+            missing.append(w)
+        out.extend(h for h in hits if h not in out)
+    if missing:
+        raise KeyError(f"no recorded variable matches {', '.join(map(repr, missing))} "
+                       f"(have: {', '.join(names)})")
+    return out
 
 
 @dataclass
@@ -35,6 +81,11 @@ class Result:
         Order the components were stepped in (Gauss-Seidel) or file order.
     complete : bool
         False for the partial result attached to a failed run.
+    rejections : list of StepRejection
+        Steps rejected (fmi2Discard with ``on_discard="retry"``, or the
+        error estimate of the step-size control), in time order.
+    multiples : dict of str to int
+        Step multiples of multi-rate components (those not 1).
     """
 
     data: np.ndarray
@@ -47,6 +98,8 @@ class Result:
     units: dict[str, str | None] = field(default_factory=dict)
     order: list[str] = field(default_factory=list)
     complete: bool = True
+    rejections: list[StepRejection] = field(default_factory=list)
+    multiples: dict[str, int] = field(default_factory=dict)
 
     @property
     def time(self) -> np.ndarray:
@@ -63,9 +116,28 @@ class Result:
     def __len__(self) -> int:
         return len(self.data)
 
-    def to_csv(self, path: str | Path) -> Path:
-        """Write the data as CSV (header = field names); returns the path."""
-        return write_csv(self.data, path)
+    def select(self, variables: Sequence[str] | None = None, *, every: int = 1) -> "Result":
+        """A copy with only ``variables`` (exact names or dotted suffixes, see
+        :func:`match_names`) and every ``every``-th row (the last row always kept)."""
+        names = self.names if variables is None else match_names(self.names, variables)
+        if every < 1:
+            raise ValueError(f"every must be >= 1, not {every!r}")
+        rows = np.arange(0, len(self.data), every)
+        if len(self.data) and rows[-1] != len(self.data) - 1:
+            rows = np.append(rows, len(self.data) - 1)
+        fields = ["time", *names]
+        data = np.empty(len(rows), dtype=[(n, np.float64) for n in fields])
+        for n in fields:
+            data[n] = self.data[n][rows]
+        return replace(self, data=data, units={n: self.units.get(n) for n in fields})
+
+    def to_csv(self, path: str | Path, *, variables: Sequence[str] | None = None, every: int = 1) -> Path:
+        """Write the data as CSV (header = field names); returns the path.
+
+        ``variables`` and ``every`` select columns and rows as :meth:`select`.
+        """
+        data = self.data if variables is None and every == 1 else self.select(variables, every=every).data
+        return write_csv(data, path)
 
     def plot(self, path: str | Path, *, group_by: str = "unit", title: str | None = None) -> Path:
         """Plot every recorded variable into a PNG; see :func:`plot_result`."""
@@ -115,6 +187,43 @@ def plot_result(result: Result, path: str | Path, *, group_by: str = "unit", tit
     fig.suptitle(title or f"{result.system} ({result.algorithm}, h = {result.step:g} s)")
     fig.tight_layout()
     path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def read_csv(path: str | Path) -> np.ndarray:
+    """Read a CSV written by :func:`write_csv` as a structured array."""
+    path = Path(path)
+    with open(path) as f:
+        header = f.readline().strip().split(",")
+    table = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    data = np.empty(len(table), dtype=[(n, np.float64) for n in header])
+    for j, n in enumerate(header):
+        data[n] = table[:, j]
+    return data
+
+
+def plot_csv(csv: str | Path, variables: Sequence[str], path: str | Path | None = None) -> Path:
+    """Plot ``variables`` (matched by suffix, :func:`match_names`) of a result
+    CSV against time, one subplot each; PNG next to the CSV by default."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    data = read_csv(csv)
+    names = match_names([n for n in data.dtype.names if n != "time"], variables)
+    path = Path(path) if path is not None else Path(csv).with_suffix(".png")
+    fig, axes = plt.subplots(len(names), 1, sharex=True, figsize=(9, 2.2 * len(names) + 0.8), squeeze=False)
+    for ax, name in zip(axes[:, 0], names):
+        ax.plot(data["time"], data[name])
+        ax.set_ylabel(name)
+        ax.grid(True, alpha=0.3)
+    axes[-1, 0].set_xlabel("time [s]")
+    fig.suptitle(Path(csv).name)
+    fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -3,8 +3,22 @@
 What is read: ``ssd:Elements/ssd:Component`` (source relative to the ssd
 file, ``resources/...`` inside an ssp), their connectors, ``ssd:Connections``,
 ``ssd:ParameterBindings`` with an inline ``ssv:ParameterSet`` or an external
-``.ssv`` file (``source``), ``ssd:DefaultExperiment`` (startTime, stopTime)
-and the step size of an ``osp:FixedStepAlgorithm`` annotation.
+``.ssv`` file (``source``), ``ssd:DefaultExperiment`` (startTime, stopTime),
+the step size of an ``osp:FixedStepAlgorithm`` annotation, and the
+multi-rate step multiple of a component from its annotation of type
+``org.quadrotor-fmus.cosim``::
+
+    <ssd:Component name="ctl" source="resources/Ctl.fmu">
+      ...
+      <ssd:Annotations>
+        <ssc:Annotation type="org.quadrotor-fmus.cosim">
+          <cosim:StepMultiple value="2"/>   <!-- xmlns:cosim="urn:quadrotor-fmus:cosim:1" -->
+        </ssc:Annotation>
+      </ssd:Annotations>
+    </ssd:Component>
+
+Other tools ignore the annotation (libcosim then steps every component at
+the base step).
 
 What is written is what libcosim's SSP parser needs (DESIGN.md, pitfalls):
 the literal prefixes ``ssd:``, ``ssc:``, ``ssv:``, ``osp:``, every connector
@@ -34,8 +48,13 @@ SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
 SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
 OSP = "http://opensimulationplatform.com/SSP/OSPAnnotations"
-NAMESPACES = {"ssd": SSD, "ssc": SSC, "ssv": SSV, "osp": OSP}
+COSIM = "urn:quadrotor-fmus:cosim:1"
+NAMESPACES = {"ssd": SSD, "ssc": SSC, "ssv": SSV, "osp": OSP, "cosim": COSIM}
 OSP_ANNOTATION = "com.opensimulationplatform"
+#: Annotation type of this master's own settings on a component:
+#: ``<ssc:Annotation type="org.quadrotor-fmus.cosim"><cosim:StepMultiple value="2"/></ssc:Annotation>``
+#: (multi-rate: the component steps every 2 base steps with twice the step).
+COSIM_ANNOTATION = "org.quadrotor-fmus.cosim"
 SSP_ENTRY = "SystemStructure.ssd"
 
 _TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration")
@@ -210,7 +229,19 @@ def read_ssd(path: str | Path, *, base_dir: Path | None = None, label: Path | No
             src = src.relative_to(base) if src.is_absolute() else Path(source)
         except ValueError:
             pass
-        components.append(Component(cname, src, params))
+        multiple = 1
+        for ann in el.iter(_q("ssc", "Annotation")):
+            if ann.get("type") != COSIM_ANNOTATION:
+                continue
+            sm = ann.find(_q("cosim", "StepMultiple"))
+            if sm is not None:
+                try:
+                    multiple = int(sm.get("value", ""))
+                    if multiple < 1:
+                        raise ValueError
+                except ValueError:
+                    problems.append(f"{where}: cosim:StepMultiple value={sm.get('value')!r} is not a positive integer")
+        components.append(Component(cname, src, params, step_multiple=multiple))
 
     connections: list[Connection] = []
     conns = system_el.find(_q("ssd", "Connections"))
@@ -327,13 +358,30 @@ def _python_type(value: ParameterValue) -> str:
     return "String"
 
 
-def _build_tree(system: System, sources: dict[str, str]) -> ET.ElementTree:
+def _parameter_set(c, info) -> ET.Element:
+    pset = ET.Element(_q("ssv", "ParameterSet"), {"version": "1.0", "name": f"{c.name}_parameters"})
+    params = ET.SubElement(pset, _q("ssv", "Parameters"))
+    for pname, value in c.parameters.items():
+        var = info.variables.get(pname)
+        vtype = var.type if var is not None else _python_type(value)
+        if vtype == "Enumeration":
+            vtype = "Integer"
+        p = ET.SubElement(params, _q("ssv", "Parameter"), {"name": pname})
+        ET.SubElement(p, _q("ssv", vtype), {"value": _fmt_value(vtype, value)})
+    return pset
+
+
+def _build_tree(system: System, sources: dict[str, str],
+                ssv_files: dict[str, str] | None = None) -> tuple[ET.ElementTree, dict[str, ET.ElementTree]]:
+    """The ssd tree; with ``ssv_files`` (component -> file name) the parameter
+    sets go to external ``.ssv`` trees, also returned."""
     for prefix, uri in NAMESPACES.items():
         ET.register_namespace(prefix, uri)
     root = ET.Element(_q("ssd", "SystemStructureDescription"), {"name": system.name, "version": "1.0"})
     sys_el = ET.SubElement(root, _q("ssd", "System"), {"name": system.name})
     elements = ET.SubElement(sys_el, _q("ssd", "Elements"))
     problems: list[str] = []
+    external: dict[str, ET.ElementTree] = {}
     for c in system.components:
         try:
             info = fmu_info(system.resolve(c))
@@ -359,17 +407,20 @@ def _build_tree(system: System, sources: dict[str, str]) -> ET.ElementTree:
             ET.SubElement(conn_el, _q("ssc", ctype))
         if c.parameters:
             bindings = ET.SubElement(comp, _q("ssd", "ParameterBindings"))
-            binding = ET.SubElement(bindings, _q("ssd", "ParameterBinding"))
-            values = ET.SubElement(binding, _q("ssd", "ParameterValues"))
-            pset = ET.SubElement(values, _q("ssv", "ParameterSet"), {"version": "1.0", "name": f"{c.name}_parameters"})
-            params = ET.SubElement(pset, _q("ssv", "Parameters"))
-            for pname, value in c.parameters.items():
-                var = info.variables.get(pname)
-                vtype = var.type if var is not None else _python_type(value)
-                if vtype == "Enumeration":
-                    vtype = "Integer"
-                p = ET.SubElement(params, _q("ssv", "Parameter"), {"name": pname})
-                ET.SubElement(p, _q("ssv", vtype), {"value": _fmt_value(vtype, value)})
+            pset = _parameter_set(c, info)
+            if ssv_files is not None:
+                ET.SubElement(bindings, _q("ssd", "ParameterBinding"),
+                              {"type": "application/x-ssp-parameter-set", "source": ssv_files[c.name]})
+                ET.indent(pset, space="  ")
+                external[ssv_files[c.name]] = ET.ElementTree(pset)
+            else:
+                binding = ET.SubElement(bindings, _q("ssd", "ParameterBinding"))
+                values = ET.SubElement(binding, _q("ssd", "ParameterValues"))
+                values.append(pset)
+        if getattr(c, "step_multiple", 1) != 1:
+            anns = ET.SubElement(comp, _q("ssd", "Annotations"))
+            ann = ET.SubElement(anns, _q("ssc", "Annotation"), {"type": COSIM_ANNOTATION})
+            ET.SubElement(ann, _q("cosim", "StepMultiple"), {"value": str(int(c.step_multiple))})
     if problems:
         raise SystemValidationError(problems)
     if system.connections:
@@ -394,7 +445,7 @@ def _build_tree(system: System, sources: dict[str, str]) -> ET.ElementTree:
         alg = ET.SubElement(ann, _q("osp", "Algorithm"))
         ET.SubElement(alg, _q("osp", "FixedStepAlgorithm"), {"baseStepSize": repr(float(system.step_size))})
     ET.indent(root, space="  ")
-    return ET.ElementTree(root)
+    return ET.ElementTree(root), external
 
 
 def _write_tree(tree: ET.ElementTree, path: Path) -> None:
@@ -403,8 +454,18 @@ def _write_tree(tree: ET.ElementTree, path: Path) -> None:
     tree.write(path, encoding="UTF-8", xml_declaration=True)
 
 
-def write_ssd(system: System, path: str | Path) -> Path:
+def _ssv_names(system: System, prefix: str) -> dict[str, str]:
+    return {c.name: f"{prefix}{c.name}.ssv" for c in system.components if c.parameters}
+
+
+def write_ssd(system: System, path: str | Path, *, parameters: str = "inline") -> Path:
     """Write ``system`` as an ``.ssd`` file; sources are written relative to it.
+
+    Parameters
+    ----------
+    parameters : {"inline", "external"}
+        Parameter sets inline in the ssd, or one ``<ssd stem>_<component>.ssv``
+        file per component beside it (``ssd:ParameterBinding source=...``).
 
     Returns
     -------
@@ -421,16 +482,29 @@ def write_ssd(system: System, path: str | Path) -> Path:
             sources[c.name] = Path(os.path.relpath(src, ssd_dir)).as_posix()
         except ValueError:  # different drive on Windows
             sources[c.name] = src.as_uri()
-    _write_tree(_build_tree(system, sources), path)
+    _check_parameters_mode(parameters)
+    ssv = _ssv_names(system, f"{path.stem}_") if parameters == "external" else None
+    tree, external = _build_tree(system, sources, ssv)
+    _write_tree(tree, path)
+    for name, t in external.items():
+        _write_tree(t, path.parent / name)
     return path
 
 
-def write_ssp(system: System, path: str | Path) -> Path:
+def _check_parameters_mode(parameters: str) -> None:
+    if parameters not in ("inline", "external"):
+        raise ValueError(f"parameters must be 'inline' or 'external', not {parameters!r}")
+
+
+def write_ssp(system: System, path: str | Path, *, parameters: str = "inline") -> Path:
     """Write ``system`` as an ``.ssp`` archive with its FMUs in ``resources/``.
 
     FMU files used by several components are stored once; different files
-    with the same name are stored under distinct names.
+    with the same name are stored under distinct names.  With
+    ``parameters="external"`` each component's parameter set is stored as
+    ``resources/<component>.ssv``.
     """
+    _check_parameters_mode(parameters)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     stored: dict[Path, str] = {}
@@ -446,12 +520,17 @@ def write_ssp(system: System, path: str | Path) -> Path:
             used.add(name)
             stored[src] = f"resources/{name}"
         sources[c.name] = stored[src]
-    tree = _build_tree(system, sources)
+    ssv = _ssv_names(system, "resources/") if parameters == "external" else None
+    tree, external = _build_tree(system, sources, ssv)
     with tempfile.TemporaryDirectory() as tmp:
         ssd = Path(tmp) / SSP_ENTRY
         _write_tree(tree, ssd)
         with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:
             z.write(ssd, SSP_ENTRY)
+            for name, t in external.items():
+                f = Path(tmp) / Path(name).name
+                _write_tree(t, f)
+                z.write(f, name)
             for src, arc in stored.items():
                 z.write(src, arc)
     return path

@@ -34,11 +34,17 @@ class Component:
         Start values set before initialization, by variable name.  The
         Python type selects the SSP type when written (bool -> Boolean,
         int -> Integer, float -> Real, str -> String).
+    step_multiple : int
+        Multi-rate: the component steps every ``step_multiple`` base steps
+        with step ``step_multiple * h`` (default 1).  In SSP: the component
+        annotation ``org.quadrotor-fmus.cosim`` with
+        ``<cosim:StepMultiple value="m"/>`` (see :mod:`cosim.ssp`).
     """
 
     name: str
     source: Path
     parameters: dict[str, ParameterValue] = field(default_factory=dict)
+    step_multiple: int = 1
 
     def __post_init__(self) -> None:
         self.source = Path(self.source)

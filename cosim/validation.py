@@ -8,7 +8,7 @@ from .errors import SystemValidationError
 from .fmuinfo import FmuInfo, fmu_info
 from .system import System
 
-__all__ = ["validate_system", "check_system", "SUPPORTED_TYPES"]
+__all__ = ["validate_system", "check_system", "unconnected_inputs", "SUPPORTED_TYPES"]
 
 #: FMI types the master can connect and record.
 SUPPORTED_TYPES = ("Real", "Integer", "Boolean", "Enumeration")
@@ -79,7 +79,8 @@ def validate_system(
     -------
     list of str
         Empty when the system can run.  Each entry names the system file,
-        the element and the connector concerned.
+        the element and the connector concerned.  Unconnected inputs are
+        not problems; :func:`unconnected_inputs` lists them as warnings.
     """
     problems: list[str] = []
     label = system.label
@@ -95,6 +96,19 @@ def validate_system(
         problems.append(f"{label}: no step size (none in the system file and none given)")
     elif not (math.isfinite(h) and h > 0):
         problems.append(f"{label}: step size {h} is not positive")
+    elif t1 is not None and math.isfinite(t1) and math.isfinite(t0) and t1 >= t0:
+        steps = [(f"step size {h:g}", h)]
+        for c in system.components:
+            m = getattr(c, "step_multiple", 1)
+            if not isinstance(m, int) or isinstance(m, bool) or m < 1:
+                problems.append(f"{label}: component '{c.name}': step multiple {m!r} is not a positive integer")
+            elif m != 1:
+                steps.append((f"step {m} x {h:g} = {m * h:g} of component '{c.name}'", m * h))
+        for what, step in steps:
+            n = (t1 - t0) / step
+            if abs(n - round(n)) > 1e-9 * max(1.0, abs(n)):
+                problems.append(f"{label}: {what} does not divide the interval [{t0:g}, {t1:g}] "
+                                f"({n:.6g} steps)")
     if not system.components:
         problems.append(f"{label}: the system has no components")
 
@@ -172,6 +186,29 @@ def validate_system(
                 f"{label}: input {element}.{connector} is fed by {len(srcs)} sources: " + ", ".join(srcs)
             )
     return problems
+
+
+def unconnected_inputs(system: System) -> list[str]:
+    """Warnings: every input no connection feeds, with the start value it keeps.
+
+    FMUs that cannot be read are skipped (:func:`validate_system` reports them).
+    """
+    fed = {(c.end_element, c.end_connector) for c in system.connections}
+    out: list[str] = []
+    for c in system.components:
+        try:
+            info = fmu_info(system.resolve(c))
+        except (OSError, ValueError):
+            continue
+        for name in info.inputs:
+            if (c.name, name) in fed:
+                continue
+            var = info.variables[name]
+            value = c.parameters.get(name, var.start)
+            src = "bound in the system file" if name in c.parameters else "start value of the FMU"
+            out.append(f"{system.label}: component '{c.name}', input '{name}' is not connected: "
+                       f"it keeps {value} ({src})")
+    return out
 
 
 def check_system(system: System, **overrides: float | None) -> None:

@@ -141,6 +141,15 @@ def build_fmu(
         except Exception as e:
             raise FmuBuildError(f"pythonfmu could not build {script}: {type(e).__name__}: {e}") from e
         model_identifier = raw.stem
+        with zipfile.ZipFile(raw) as z:
+            if not any(n.startswith("binaries/") and n.endswith((".so", ".dll", ".dylib")) for n in z.namelist()):
+                import pythonfmu
+
+                raise FmuBuildError(
+                    f"{raw.name}: pythonfmu wrote no binaries: the pythonfmu in use "
+                    f"({Path(pythonfmu.__file__).parent}) is the copy bundled in an FMU's resources, loaded "
+                    "because an FMU ran in this process before pythonfmu was imported; import "
+                    "pythonfmu.builder first or build in a fresh process")
         shim_so = compile_shim(cache_dir) if (shim and _linux_platform()) else None
         out = dest_dir / raw.name
         tmp_out = tmp / ("final_" + raw.name)

@@ -8,6 +8,11 @@ from pathlib import Path
 
 import pytest
 
+# Every pythonfmu FMU carries its own copy of pythonfmu (without the export
+# binaries) in resources/. Import the installed one before any FMU runs, or an
+# FMU's copy lands in sys.modules and in-process builds lose their binaries.
+import pythonfmu.builder  # noqa: F401
+
 ROOT = Path(__file__).resolve().parent.parent
 
 

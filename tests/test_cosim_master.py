@@ -175,9 +175,9 @@ def test_two_instances_of_one_fmu_share_one_extraction(fmus):
     np.testing.assert_allclose(r["lag2.y"], zoh_lag(y1[1:], 0.0, 0.25, H), atol=1e-9)
 
 
-def test_stop_time_off_the_grid_steps_past_it(fmus):
-    r = simulate(chain(fmus), stop_time=0.25)
-    np.testing.assert_allclose(r.time, [0.0, 0.1, 0.2, 0.3])
+def test_stop_time_off_the_grid_is_refused(fmus):
+    with pytest.raises(SystemValidationError, match=r"system 'chain': step size 0.1 does not divide the interval \[0, 0.25\]"):
+        simulate(chain(fmus), stop_time=0.25)
 
 
 def failing(fmus, mode, fail_time=0.5):

@@ -263,3 +263,20 @@ def test_bad_numbers_in_the_file_are_all_reported(tmp_path):
     for part in ("parameter file", "none.ssv not found", "'1.5' is not a valid Integer",
                  "'maybe' is not a valid Boolean", "startTime='zero' is not a number"):
         assert part in msg, msg
+
+
+def test_external_parameter_files_round_trip(fmus, tmp_path):
+    system = full_system(fmus)
+    ssd = write_ssd(system, tmp_path / "ext.ssd", parameters="external")
+    assert sorted(p.name for p in tmp_path.glob("*.ssv")) == ["ext_bad.ssv", "ext_ctl.ssv", "ext_plant.ssv", "ext_src.ssv"]
+    text = ssd.read_text()
+    assert 'source="ext_src.ssv"' in text and "ssv:Real" not in text
+    back = read_ssd(ssd)
+    assert back.resolved() == system.resolved()
+    assert type(back.components[0].parameters["enabled"]) is bool
+    ssp = write_ssp(system, tmp_path / "ext.ssp", parameters="external")
+    with zipfile.ZipFile(ssp) as z:
+        assert "resources/src.ssv" in z.namelist()
+    assert load_system(ssp).resolved().components[0].parameters == system.components[0].parameters
+    with pytest.raises(ValueError, match="parameters must be 'inline' or 'external'"):
+        write_ssd(system, tmp_path / "x.ssd", parameters="both")

@@ -1,7 +1,10 @@
 """Fixture FMU: y(t) = t, failing in doStep once t >= fail_time.
 
-mode 0: raise an exception (fmi2Fatal), 1: return False (fmi2Discard), 2: output NaN.
+mode 0: raise an exception (fmi2Fatal), 1: return False (fmi2Discard), 2: output NaN,
+3: hang (sleep in 5 ms slices, forever: for the master's call timeout).
 """
+import time
+
 from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Status
 
@@ -28,6 +31,9 @@ class CosimFxFail(Fmi2Slave):
                 raise RuntimeError(f"planned failure at t={current_time}")
             if self.mode == 1:
                 return False
+            if self.mode == 3:
+                while True:
+                    time.sleep(0.005)
             self.y = float("nan")
             return True
         self.y = current_time + step_size

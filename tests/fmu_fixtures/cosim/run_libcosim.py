@@ -1,6 +1,7 @@
 """Run an .ssp in libcosim (libcosimpy) and write every Real output to CSV.
 
-``python run_libcosim.py SYSTEM.ssp OUT.csv N_STEPS`` -- the columns are
+``python run_libcosim.py SYSTEM.ssp OUT.csv N_STEPS [SYSTEM.ssp OUT.csv N_STEPS ...]``
+(several systems in one process save its start-up) -- the columns are
 ``time`` then ``component.variable`` for every output, rows after each step
 (libcosim has no row for the initial time).  Run with libpython preloaded
 (``LD_PRELOAD``) since the FMUs are pythonfmu ones.
@@ -36,4 +37,6 @@ def main(ssp: str, out: str, n_steps: int) -> None:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1], sys.argv[2], int(sys.argv[3]))
+    args = sys.argv[1:]
+    for i in range(0, len(args), 3):
+        main(args[i], args[i + 1], int(args[i + 2]))
