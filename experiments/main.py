@@ -230,6 +230,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", nargs="+", type=int, default=list(SEEDS), help="plant seeds (tables average them)")
     ap.add_argument("--no-extra", action="store_true", help="skip the identification and 6-DOF sections")
     a = ap.parse_args(argv)
+    a.fmus, a.out = a.fmus.resolve(), a.out.resolve()  # system files resolve relative paths against themselves
     t0 = time.perf_counter()
     kinds = tuple(a.only or KINDS)
     try:

@@ -58,6 +58,12 @@ def test_user_controller_recipe(fmu_dir, tmp_path):
     assert again.data["plant.pitch"][-1] == pytest.approx(22.0, abs=2.0)  # back at horizontal
 
 
+def test_relative_fmu_folder(fmu_dir, tmp_path, monkeypatch):
+    """`make demo` passes --fmus fmus: relative to the working directory, not to systems/."""
+    monkeypatch.chdir(fmu_dir.parent)
+    _run(tmp_path / "rel", Path("fmus"), "--controllers", "PhysicalLQR", "--seeds", "3")
+
+
 def test_bad_user_controller_argument_is_refused(fmu_dir, tmp_path, capsys):
     assert main(["--out", str(tmp_path), "--fmus", str(fmu_dir), "--controller", "nofmu"]) == 2
     assert "expected KEY=PATH.fmu" in capsys.readouterr().err
