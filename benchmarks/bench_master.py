@@ -41,61 +41,17 @@ print(time.perf_counter() - t0)
 
 
 def _system(fmu_dir: Path):
-    import cosim
+    from benchmarks.minimal_loop import load_system
 
-    system = cosim.load_system(SYSTEM)
-    for c in system.components:
-        c.source = fmu_dir / c.source.name
-    return system
+    return load_system(SYSTEM, fmu_dir)
 
 
 def run_minimal(fmu_dir: Path) -> float:
     """The floor: a hand-written Gauss-Seidel fmpy loop over the same four FMUs
-    (fmpy's own setReal/getReal/doStep), no recording; seconds of the 600 steps."""
-    from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave
+    (:func:`benchmarks.minimal_loop.run_minimal_loop`), no recording; seconds of the 600 steps."""
+    from benchmarks.minimal_loop import run_minimal_loop
 
-    system = _system(fmu_dir)
-    f, vr = {}, {}
-    for c in system.components:
-        path = str(system.resolve(c))
-        md = read_model_description(path)
-        f[c.name] = FMU2Slave(guid=md.guid, unzipDirectory=extract(path),
-                              modelIdentifier=md.coSimulation.modelIdentifier, instanceName=c.name)
-        vr[c.name] = {v.name: (v.valueReference, v.type) for v in md.modelVariables}
-    for c in system.components:
-        s = f[c.name]
-        s.instantiate()
-        s.setupExperiment(startTime=0.0)
-        s.enterInitializationMode()
-        for name, value in c.parameters.items():
-            ref, typ = vr[c.name][name]
-            {"Real": s.setReal, "Integer": s.setInteger, "Boolean": s.setBoolean, "String": s.setString}[typ]([ref], [value])
-    for s in f.values():
-        s.exitInitializationMode()
-    V, A, R = ("Vf", "Vr", "Vl", "Vb"), ("pitch", "roll", "yaw"), ("pitch_ref", "roll_ref", "yaw_ref")
-    ref = {k: {n: v[0] for n, v in d.items()} for k, d in vr.items()}
-    c_u, p_u = [ref["controller"][v] for v in V], [ref["plant"][v] for v in V]
-    d_o, p_d = [ref["disturbance"]["d" + v] for v in V], [ref["plant"]["d" + v] for v in V]
-    p_y, c_y = [ref["plant"][a] for a in A], [ref["controller"][a] for a in A]
-    s_r, c_r = [ref["setpoints"][r] for r in R], [ref["controller"][r] for r in R]
-    S, D, P, C = f["setpoints"], f["disturbance"], f["plant"], f["controller"]
-    t0 = time.perf_counter()
-    for k in range(int(round(STOP / H))):
-        t = k * H
-        S.doStep(t, H)
-        D.doStep(t, H)
-        P.setReal(p_u, C.getReal(c_u))
-        P.setReal(p_d, D.getReal(d_o))
-        P.doStep(t, H)
-        C.setReal(c_y, P.getReal(p_y))
-        C.setReal(c_r, S.getReal(s_r))
-        C.doStep(t, H)
-    el = time.perf_counter() - t0
-    for s in f.values():
-        s.terminate()
-        s.fmi2FreeInstance(s.component)
-    return el
+    return run_minimal_loop(_system(fmu_dir), STOP, H)
 
 
 def run_master(fmu_dir: Path, algorithm: str, **options) -> float:

@@ -16,9 +16,6 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
-
 ROOT = Path(__file__).resolve().parent.parent
 STOP = 60.0
 H = 0.1
@@ -46,60 +43,25 @@ def run_cores() -> None:
     return time.perf_counter() - t0
 
 
+def _system(fmu_dir: Path):
+    from benchmarks.minimal_loop import load_system
+
+    return load_system(ROOT / "systems" / f"{_experiment().name}.ssd", fmu_dir)
+
+
 def run_minimal_fmpy(fmu_dir: Path) -> float:
-    """Minimal Gauss-Seidel loop: no recording beyond reading the values it passes on."""
-    e = _experiment()
-    params = {c.name: c.parameters for c in e.system().components}
-    names = {"setpoints": "Setpoints", "disturbance": "Disturbance", "plant": "QuadrotorTestbed",
-             "controller": "PhysicalLQR"}
-    f, vr = {}, {}
-    for inst, fmu in names.items():
-        path = str(fmu_dir / f"{fmu}.fmu")
-        md = read_model_description(path)
-        f[inst] = FMU2Slave(guid=md.guid, unzipDirectory=extract(path),
-                            modelIdentifier=md.coSimulation.modelIdentifier, instanceName=inst)
-        vr[inst] = {v.name: v.valueReference for v in md.modelVariables}
-    t0 = time.perf_counter()
-    for s in f.values():
-        s.instantiate()
-        s.setupExperiment(startTime=0.0)
-        s.enterInitializationMode()
-    f["setpoints"].setString([vr["setpoints"]["schedule"]], [e.schedule])
-    f["disturbance"].setString([vr["disturbance"]["pulses"]], [e.pulses])
-    f["plant"].setInteger([vr["plant"]["seed"]], [e.seed])
-    cu = [vr["controller"][f"u_start_{v}"] for v in ("Vf", "Vr", "Vl", "Vb")]
-    f["controller"].setReal(cu, [params["controller"][f"u_start_{v}"] for v in ("Vf", "Vr", "Vl", "Vb")])
-    for s in f.values():
-        s.exitInitializationMode()
-    V, A, R = ("Vf", "Vr", "Vl", "Vb"), ("pitch", "roll", "yaw"), ("pitch_ref", "roll_ref", "yaw_ref")
-    c_u, p_u = [vr["controller"][v] for v in V], [vr["plant"][v] for v in V]
-    d_o, p_d = [vr["disturbance"]["d" + v] for v in V], [vr["plant"]["d" + v] for v in V]
-    p_y, c_y = [vr["plant"][a] for a in A], [vr["controller"][a] for a in A]
-    s_r, c_r = [vr["setpoints"][r] for r in R], [vr["controller"][r] for r in R]
-    S, D, P, C = f["setpoints"], f["disturbance"], f["plant"], f["controller"]
-    for k in range(int(round(STOP / H))):
-        t = k * H
-        S.doStep(t, H)
-        D.doStep(t, H)
-        P.setReal(p_u, C.getReal(c_u))
-        P.setReal(p_d, D.getReal(d_o))
-        P.doStep(t, H)
-        C.setReal(c_y, P.getReal(p_y))
-        C.setReal(c_r, S.getReal(s_r))
-        C.doStep(t, H)
-    el = time.perf_counter() - t0
-    for s in f.values():
-        s.terminate()
-        s.freeInstance()
-    return el
+    """Minimal Gauss-Seidel loop (:func:`benchmarks.minimal_loop.run_minimal_loop`):
+    no recording beyond reading the values it passes on; instantiation and
+    initialization included in the time."""
+    from benchmarks.minimal_loop import run_minimal_loop
+
+    return run_minimal_loop(_system(fmu_dir), STOP, H, include_init=True)
 
 
 def run_master(fmu_dir: Path, algorithm: str) -> float:
     import cosim
 
-    system = cosim.load_system(ROOT / "systems" / f"{_experiment().name}.ssd")
-    for c in system.components:
-        c.source = fmu_dir / c.source.name
+    system = _system(fmu_dir)
     t0 = time.perf_counter()
     cosim.simulate(system, stop_time=STOP, step=H, algorithm=algorithm)
     return time.perf_counter() - t0

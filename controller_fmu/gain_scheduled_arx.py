@@ -45,8 +45,9 @@ from __future__ import annotations
 
 import json
 import math
+from contextlib import contextmanager
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any, Callable, Iterator, Sequence
 
 import numpy as np
 
@@ -79,6 +80,30 @@ class ModelResourceError(ValueError):
     """A controller's model resource is unusable (says which part and why)."""
 
 
+def design_dict(text: str, kind: str, what: str) -> dict[str, Any]:
+    """The JSON object of a design resource whose ``kind`` must be ``kind``.
+
+    ``what`` names it in the error (``"a GainScheduledDesign"``); raises
+    :class:`ModelResourceError`.
+    """
+    try:
+        d = json.loads(text)
+    except ValueError as e:
+        raise ModelResourceError(f"not valid JSON ({e})") from None
+    if not isinstance(d, dict) or d.get("kind") != kind:
+        raise ModelResourceError(f"not {what} (missing kind={kind!r})")
+    return d
+
+
+@contextmanager
+def malformed_design() -> Iterator[None]:
+    """Turn a missing or ill-typed design field into a :class:`ModelResourceError`."""
+    try:
+        yield
+    except (KeyError, TypeError, ValueError) as e:
+        raise ModelResourceError(f"malformed design ({type(e).__name__}: {e})") from None
+
+
 def weights(n: int, q_y: Sequence[float], q_i: Sequence[float], r: Sequence[float]
             ) -> tuple[np.ndarray, np.ndarray]:
     """``Q`` (3(n+1) diagonal: q_y on x1, q_i on the integral, 0 on lag states) and ``R``."""
@@ -92,14 +117,45 @@ def weights(n: int, q_y: Sequence[float], q_i: Sequence[float], r: Sequence[floa
 class IncrementalLQRCore:
     """Shared runtime of the identified-model LQRs: history, state rebuild, saturation.
 
-    Subclasses implement :meth:`law` returning ``(F, G, nk, K, Us, x1_offset)``
-    for the current measurement and setpoint.
+    Subclasses call :meth:`_use_design` first in ``__init__`` and, every
+    sample, :meth:`_push_y`, :meth:`_filter_ref` and :meth:`_apply` with the
+    current model ``(F, G, nk)``, gain ``K`` and steady input ``Us``.
     """
 
     n: int
     Vmax: float
     Ts: float = 0.1
     ref_tau: float = 0.0
+
+    def _use_design(self, design: Any, n: int) -> None:
+        """Take ``Vmax``, ``ref_tau`` and ``Ts`` from ``design``; ``n`` states per output."""
+        self.design = design
+        self.Vmax = design.Vmax
+        self.ref_tau = design.ref_tau
+        self.Ts = design.Ts
+        self.n = n
+        self._steady_cache: dict = {}
+
+    def _cached_steady(self, key: Any, compute: Callable[[], Any]) -> Any:
+        """``compute()`` memoised per setpoint ``key`` (at most 65 entries, then cleared)."""
+        out = self._steady_cache.get(key)
+        if out is None:
+            out = compute()
+            if len(self._steady_cache) > 64:
+                self._steady_cache.clear()
+            self._steady_cache[key] = out
+        return out
+
+    def _integral_index(self) -> list[int]:
+        """Positions of the three integral states in X."""
+        n = self.n
+        return [l * (n + 1) + n for l in range(3)]
+
+    def _state(self, F, G, nk, dY, Us) -> np.ndarray:
+        """X rebuilt from the output deviations ``dY`` and the applied inputs' history about ``Us``."""
+        n = self.n
+        dU = np.asarray(self.u_hist[:n - 1], dtype=float).reshape(n - 1, 4) - Us
+        return observer_state(F, G, nk, dY, dU, np.asarray(self.s))
 
     def _reset_history(self, u_start: Sequence[float]) -> None:
         self.y_hist: list[list[float]] | None = None  # newest first, n entries
@@ -146,9 +202,8 @@ class IncrementalLQRCore:
         dY = np.asarray(self.y_hist, dtype=float) - Ys
         if x1_offset is not None:
             dY = dY - x1_offset
-        dU = np.asarray(self.u_hist[:n - 1], dtype=float).reshape(n - 1, 4) - Us
-        X = observer_state(F, G, nk, dY, dU, np.asarray(self.s))
-        idx = [l * (n + 1) + n for l in range(3)]
+        X = self._state(F, G, nk, dY, Us)
+        idx = self._integral_index()
         if self._init_integral:
             # bumpless start: integral states so that U equals the start command
             Ki = K[:, idx]
@@ -199,19 +254,12 @@ class GainScheduledDesign:
     @classmethod
     def from_json(cls, text: str) -> "GainScheduledDesign":
         """Parse and check (raises :class:`ModelResourceError` saying what is wrong)."""
-        try:
-            d = json.loads(text)
-        except ValueError as e:
-            raise ModelResourceError(f"not valid JSON ({e})") from None
-        if not isinstance(d, dict) or d.get("kind") != "GainScheduledDesign":
-            raise ModelResourceError("not a GainScheduledDesign (missing kind='GainScheduledDesign')")
-        try:
+        d = design_dict(text, "GainScheduledDesign", "a GainScheduledDesign")
+        with malformed_design():
             models = tuple(ArxModel.from_dict(m) for m in d["models"])
             K = tuple(np.asarray(k, dtype=float) for k in d["K"])
             des = cls(models, K, tuple(d["q_y"]), tuple(d["q_i"]), tuple(d["r"]), float(d["Ts"]),
                       float(d["Vmax"]), float(d.get("ref_tau", DEFAULT_REF_TAU)), dict(d.get("metadata", {})))
-        except (KeyError, TypeError, ValueError) as e:
-            raise ModelResourceError(f"malformed design ({type(e).__name__}: {e})") from None
         problems = []
         if len(models) != 16 or len(K) != 16:
             problems.append(f"needs 16 region models and gains, has {len(models)} and {len(K)}")
@@ -259,17 +307,12 @@ class GainScheduledARXController(IncrementalLQRCore):
                  u_start: Sequence[float] = (0.0, 0.0, 0.0, 0.0)) -> None:
         if not (math.isfinite(threshold) and threshold >= 0.0):
             raise ValueError(f"threshold must be finite and >= 0, got {threshold!r}")
-        self.design = design
+        self._use_design(design, design.models[0].n)
         self.threshold = float(threshold)
-        self.Vmax = design.Vmax
-        self.ref_tau = design.ref_tau
-        self.Ts = design.Ts
-        self.n = design.models[0].n
         self._F = [-m.A for m in design.models]
         self._G = [m.B for m in design.models]
         self._nk = [m.nk for m in design.models]
         self._K = [np.asarray(k) for k in design.K]
-        self._us_cache: dict = {}
         self.reset(u_start)
 
     def reset(self, u_start: Sequence[float] = (0.0, 0.0, 0.0, 0.0)) -> None:
@@ -287,13 +330,8 @@ class GainScheduledARXController(IncrementalLQRCore):
 
     def steady_input(self, region: int, ref: Sequence[float]) -> np.ndarray:
         key = (region, tuple(float(v) for v in ref))
-        us = self._us_cache.get(key)
-        if us is None:
-            us, _ = self.design.models[region - 1].steady_state(np.asarray(ref, dtype=float), atol=1e-6)
-            if len(self._us_cache) > 64:
-                self._us_cache.clear()
-            self._us_cache[key] = us
-        return us
+        return self._cached_steady(
+            key, lambda: self.design.models[region - 1].steady_state(np.asarray(ref, dtype=float), atol=1e-6)[0])
 
     def schedule(self, pitch: float, roll: float) -> int:
         """Relay with hysteresis: keep the region until the posture leaves its widened box."""
@@ -322,20 +360,17 @@ class GainScheduledARXController(IncrementalLQRCore):
 
     def _bumpless(self, old: int, new: int, ref) -> None:
         """Reset the integral states so the new region's law gives the old law's command."""
-        n = self.n
         Ys = np.asarray(ref, dtype=float)
         dY = np.asarray(self.y_hist, dtype=float) - Ys
-        idx = [l * (n + 1) + n for l in range(3)]
 
         def law(i):
             Us = self.steady_input(i, ref)
-            dU = np.asarray(self.u_hist[:n - 1], dtype=float).reshape(n - 1, 4) - Us
-            X = observer_state(self._F[i - 1], self._G[i - 1], self._nk[i - 1], dY, dU, np.asarray(self.s))
-            return Us - self._K[i - 1] @ X, X
+            X = self._state(self._F[i - 1], self._G[i - 1], self._nk[i - 1], dY, Us)
+            return Us - self._K[i - 1] @ X
 
-        u_old, _ = law(old)
-        u_new, X = law(new)
-        Ki = self._K[new - 1][:, idx]
+        u_old = law(old)
+        u_new = law(new)
+        Ki = self._K[new - 1][:, self._integral_index()]
         # u_new(s') = u_new - Ki (s' - s) = u_old  ->  least squares in s'
         ds = np.linalg.lstsq(-Ki, u_old - u_new, rcond=None)[0]
         self.s = [float(a + b) for a, b in zip(self.s, ds)]

@@ -82,12 +82,18 @@ def c2d_zoh(A: np.ndarray, B: np.ndarray, Ts: float) -> tuple[np.ndarray, np.nda
     return E[:n, :n], E[:n, n:]
 
 
+def _lq_args(A, B, Q, R, N) -> tuple[np.ndarray, ...]:
+    """``A, B, Q, R, N`` of an LQ problem as matrices (``N`` default zero)."""
+    A, B, Q, R = (_as2d(v, k) for v, k in ((A, "A"), (B, "B"), (Q, "Q"), (R, "R")))
+    N = np.zeros((A.shape[0], B.shape[1])) if N is None else _as2d(N, "N")
+    return A, B, Q, R, N
+
+
 def lqr(A, B, Q, R, N=None) -> tuple[np.ndarray, np.ndarray]:
     """Continuous LQR: ``K = R^-1 (B' S + N')``, ``S`` from the CARE.  Returns ``(K, S)``."""
     from scipy.linalg import solve_continuous_are
 
-    A, B, Q, R = (_as2d(v, k) for v, k in ((A, "A"), (B, "B"), (Q, "Q"), (R, "R")))
-    N = np.zeros((A.shape[0], B.shape[1])) if N is None else _as2d(N, "N")
+    A, B, Q, R, N = _lq_args(A, B, Q, R, N)
     try:
         S = solve_continuous_are(A, B, Q, R, s=N)
     except (np.linalg.LinAlgError, ValueError) as exc:
@@ -100,8 +106,7 @@ def dlqr(A, B, Q, R, N=None) -> tuple[np.ndarray, np.ndarray]:
     """Discrete LQR: ``K = (R + B' S B)^-1 (B' S A + N')``, ``S`` from the DARE."""
     from scipy.linalg import solve_discrete_are
 
-    A, B, Q, R = (_as2d(v, k) for v, k in ((A, "A"), (B, "B"), (Q, "Q"), (R, "R")))
-    N = np.zeros((A.shape[0], B.shape[1])) if N is None else _as2d(N, "N")
+    A, B, Q, R, N = _lq_args(A, B, Q, R, N)
     try:
         S = solve_discrete_are(A, B, Q, R, s=N)
     except (np.linalg.LinAlgError, ValueError) as exc:

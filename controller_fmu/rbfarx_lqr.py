@@ -38,7 +38,7 @@ from sysid.rbfarx import RbfArxModel
 from sysid.statespace import DareSolver
 
 from .gain_scheduled_arx import (DEFAULT_REF_TAU, DEFAULT_Q_I, DEFAULT_Q_Y, DEFAULT_R, IncrementalLQRCore,
-                                 ModelResourceError, weights)
+                                 ModelResourceError, design_dict, malformed_design, weights)
 
 
 @dataclass(frozen=True)
@@ -63,19 +63,12 @@ class RbfArxLqrDesign:
     @classmethod
     def from_json(cls, text: str) -> "RbfArxLqrDesign":
         """Parse and check (raises :class:`ModelResourceError` saying what is wrong)."""
-        try:
-            d = json.loads(text)
-        except ValueError as e:
-            raise ModelResourceError(f"not valid JSON ({e})") from None
-        if not isinstance(d, dict) or d.get("kind") != "RbfArxLqrDesign":
-            raise ModelResourceError("not an RbfArxLqrDesign (missing kind='RbfArxLqrDesign')")
-        try:
+        d = design_dict(text, "RbfArxLqrDesign", "an RbfArxLqrDesign")
+        with malformed_design():
             m = RbfArxModel.from_dict(d["model"])
             des = cls(m, tuple(d["q_y"]), tuple(d["q_i"]), tuple(d["r"]), float(d["Ts"]), float(d["Vmax"]),
                       float(d.get("ref_tau", DEFAULT_REF_TAU)), bool(d.get("fold_dc", True)),
                       dict(d.get("metadata", {})))
-        except (KeyError, TypeError, ValueError) as e:
-            raise ModelResourceError(f"malformed design ({type(e).__name__}: {e})") from None
         bad = [k for k in ("Z_Y", "lam_Y", "Z_U", "lam_U", "Cw", "Aw", "Bw")
                if not np.all(np.isfinite(getattr(m, k)))]
         if bad:
@@ -87,15 +80,10 @@ class RbfArxLQRController(IncrementalLQRCore):
     """Sampled RBF-ARX global LQR: ``step(y_deg, ref_deg) -> [Vf, Vr, Vl, Vb]``."""
 
     def __init__(self, design: RbfArxLqrDesign, u_start: Sequence[float] = (0.0, 0.0, 0.0, 0.0)) -> None:
-        self.design = design
+        self._use_design(design, design.model.n)
         self.model = design.model
-        self.Vmax = design.Vmax
-        self.ref_tau = design.ref_tau
-        self.Ts = design.Ts
-        self.n = self.model.n
         self.Q, self.R = weights(self.n, design.q_y, design.q_i, design.r)
         self.solver = DareSolver(self.Q, self.R)
-        self._ss_cache: dict = {}
         self.reset(u_start)
 
     def reset(self, u_start: Sequence[float] = (0.0, 0.0, 0.0, 0.0)) -> None:
@@ -115,14 +103,12 @@ class RbfArxLQRController(IncrementalLQRCore):
 
     def steady(self, ref: Sequence[float]):
         key = tuple(float(v) for v in ref)
-        out = self._ss_cache.get(key)
-        if out is None:
+
+        def compute():
             Us, _, loc = self.model.steady_state(np.asarray(key), atol=1e-6)
-            out = (Us, loc.C)
-            if len(self._ss_cache) > 64:
-                self._ss_cache.clear()
-            self._ss_cache[key] = out
-        return out
+            return Us, loc.C
+
+        return self._cached_steady(key, compute)
 
     def step(self, y_deg: Sequence[float], ref_deg: Sequence[float]) -> list[float]:
         self._push_y(y_deg)

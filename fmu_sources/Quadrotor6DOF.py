@@ -6,13 +6,11 @@ and rotational drag, rotor gyroscopic term, RK4); parameters: Islam's Table 1.
 import math
 
 from fmu_support.shell import ModelError, ShellSlave as Fmi2Slave
-from plant_model.quadrotor6dof import (STATE_NAMES, QuadrotorCrash, QuadrotorParams, QuadrotorPlant,
-                                       hover_state)
+from plant_model.quadrotor6dof import (STATE_NAMES, STATE_UNITS, QuadrotorCrash, QuadrotorParams,
+                                       QuadrotorPlant, hover_state)
 
 U_ABSURD = 1.0e4  # |U| beyond this [N or N m] is a bad input, not a command
 _P = QuadrotorParams()
-_UNITS = {"x": "m", "y": "m", "z": "m", "xdot": "m/s", "ydot": "m/s", "zdot": "m/s",
-          "phi": "rad", "theta": "rad", "psi": "rad", "p": "rad/s", "q": "rad/s", "r": "rad/s"}
 _DESCR = {"x": "position x (inertial)", "y": "position y (inertial)", "z": "height z (inertial, up)",
           "xdot": "velocity dx/dt", "ydot": "velocity dy/dt", "zdot": "velocity dz/dt",
           "phi": "roll angle", "theta": "pitch angle", "psi": "yaw angle",
@@ -45,9 +43,9 @@ class Quadrotor6DOF(Fmi2Slave):
             self.add_input(name, "N.m", f"additive disturbance on {axis}", 0.0, lo=-U_ABSURD, hi=U_ABSURD)
         x0 = hover_state(0.0, 0.0, 1.0)
         for i, name in enumerate(STATE_NAMES):
-            self.add_output(name, _UNITS[name], f"true state: {_DESCR[name]}", float(x0[i]))
+            self.add_output(name, STATE_UNITS[name], f"true state: {_DESCR[name]}", float(x0[i]))
         for i, name in enumerate(STATE_NAMES):
-            self.add_output(name + "_meas", _UNITS[name], f"measured {_DESCR[name]} (state plus seeded "
+            self.add_output(name + "_meas", STATE_UNITS[name], f"measured {_DESCR[name]} (state plus seeded "
                             "Gaussian noise)", float(x0[i]))
         for name in ("x0", "y0", "z0", "psi0"):
             start = 1.0 if name == "z0" else 0.0

@@ -47,6 +47,9 @@ import numpy as np
 STATE_NAMES: tuple[str, ...] = (
     "x", "y", "z", "xdot", "ydot", "zdot", "phi", "theta", "psi", "p", "q", "r",
 )
+#: SI unit of each state (FMI unit names)
+STATE_UNITS: dict[str, str] = {"x": "m", "y": "m", "z": "m", "xdot": "m/s", "ydot": "m/s", "zdot": "m/s",
+                               "phi": "rad", "theta": "rad", "psi": "rad", "p": "rad/s", "q": "rad/s", "r": "rad/s"}
 INPUT_NAMES: tuple[str, ...] = ("U1", "U2", "U3", "U4")
 N_STATES = 12
 N_INPUTS = 4

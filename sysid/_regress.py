@@ -1,13 +1,20 @@
-"""Lagged regressors shared by the ARX and RBF-ARX estimators (numpy only)."""
+"""Lagged regressors and model plumbing shared by the ARX and RBF-ARX models (numpy only)."""
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, TypeVar
 
 import numpy as np
 
-from .data import IdData
+from .data import INPUT_NAMES, OUTPUT_NAMES, IdData
+
+_NY = len(OUTPUT_NAMES)
+_NU = len(INPUT_NAMES)
+_M = TypeVar("_M", bound="LaggedModel")
 
 
 @dataclass(frozen=True)
@@ -33,6 +40,82 @@ def first_sample(ny: int, nu: int, nk: int) -> int:
 
 def as_list(data: IdData | Sequence[IdData]) -> list[IdData]:
     return [data] if isinstance(data, IdData) else list(data)
+
+
+def as_yu(y: np.ndarray | IdData, u: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """``(y, u)`` arrays from an IdData or from the two arrays."""
+    if isinstance(y, IdData):
+        return y.y, y.u
+    if u is None:
+        raise TypeError("give an IdData or both y and u")
+    return np.asarray(y, dtype=float), np.asarray(u, dtype=float)
+
+
+def history_buffers(u: np.ndarray, n: int, y_past: np.ndarray | None,
+                    u_past: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """Output and input buffers ``(n + N, 3)``, ``(n + N, 4)`` of a free-run simulation.
+
+    Rows ``0..n-1`` hold the past (``y_past``, ``u_past``, oldest first; default
+    zeros), the input rows ``n..`` hold ``u`` (N, 4); the output rows are to be filled.
+    """
+    u = np.asarray(u, dtype=float)
+    N = u.shape[0]
+    y = np.zeros((n + N, _NY))
+    uu = np.zeros((n + N, _NU))
+    if y_past is not None:
+        y[:n] = np.asarray(y_past, dtype=float).reshape(n, _NY)
+    if u_past is not None:
+        uu[:n] = np.asarray(u_past, dtype=float).reshape(n, _NU)
+    uu[n:] = u
+    return y, uu
+
+
+def aic(Sigma: np.ndarray, N: int, n_params: int) -> float:
+    """``N log det(Sigma) + 2 n_params``; ``-inf`` when ``det(Sigma) <= 0``."""
+    sign, logdet = np.linalg.slogdet(Sigma)
+    if sign <= 0:
+        return float("-inf")
+    return float(N * logdet + 2 * n_params)
+
+
+class LaggedModel:
+    """What the ARX and RBF-ARX model classes share (orders ``ny, nu, nk``,
+    ``predict``, ``to_dict`` / ``from_dict`` are theirs)."""
+
+    ny: int
+    nu: int
+    nk: int
+
+    @property
+    def n(self) -> int:
+        """State dimension per output, ``max(ny, nu + nk - 1)`` (eq. 19)."""
+        return max(self.ny, self.nu + self.nk - 1)
+
+    @property
+    def t0(self) -> int:
+        """First sample with a complete regressor."""
+        return first_sample(self.ny, self.nu, self.nk)
+
+    def predict(self, y: np.ndarray | IdData, u: np.ndarray | None = None) -> np.ndarray:
+        raise NotImplementedError
+
+    def residuals(self, y: np.ndarray | IdData, u: np.ndarray | None = None) -> np.ndarray:
+        """One-step-ahead residuals ``Y - Yhat`` (N, 3), NaN in the first ``t0`` rows."""
+        y, u = as_yu(y, u)
+        return y - self.predict(y, u)
+
+    def to_dict(self) -> dict[str, Any]:
+        raise NotImplementedError
+
+    def save(self, path: str | Path) -> Path:
+        """Write JSON (floats written with full precision by ``repr``)."""
+        path = Path(path)
+        path.write_text(json.dumps(self.to_dict(), indent=1))
+        return path
+
+    @classmethod
+    def load(cls: type[_M], path: str | Path) -> _M:
+        return cls.from_dict(json.loads(Path(path).read_text()))  # type: ignore[attr-defined]
 
 
 def lag_rows(y: np.ndarray, u: np.ndarray, ny: int, nu: int, nk: int,

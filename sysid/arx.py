@@ -15,15 +15,14 @@ Runtime parts (prediction, steady state, state space) use numpy only.
 
 from __future__ import annotations
 
-import json
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ._regress import first_sample, lag_rows, lag_rows_multi, solve_steady_input
+from ._regress import (LaggedModel, aic, as_list, as_yu, first_sample, history_buffers, lag_rows, lag_rows_multi,
+                       solve_steady_input)
 from .data import INPUT_NAMES, OUTPUT_NAMES, TS, IdData, IdDataError, min_samples
 
 __all__ = [
@@ -43,7 +42,7 @@ class SteadyStateError(ValueError):
 
 
 @dataclass
-class ArxModel:
+class ArxModel(LaggedModel):
     """An identified MIMO ARX model (eq. 16).
 
     Attributes
@@ -84,16 +83,7 @@ class ArxModel:
         self.Sigma = np.asarray(self.Sigma, dtype=float).reshape(NY_OUT, NY_OUT)
 
     # --------------------------------------------------------------- structure
-    @property
-    def n(self) -> int:
-        """State dimension per output, ``max(ny, nu + nk - 1)`` (eq. 19)."""
-        return max(self.ny, self.nu + self.nk - 1)
-
-    @property
-    def t0(self) -> int:
-        """First sample with a complete regressor."""
-        return first_sample(self.ny, self.nu, self.nk)
-
+    # n, t0 (and residuals, save, load): sysid._regress.LaggedModel
     @property
     def n_params(self) -> int:
         """Estimated parameters: ``3 + 9 ny + 12 nu``."""
@@ -112,17 +102,12 @@ class ArxModel:
 
         Returns an (N, 3) array; the first ``t0`` rows (no regressor) are NaN.
         """
-        y, u = _yu(y, u)
+        y, u = as_yu(y, u)
         lag = lag_rows(y, u, self.ny, self.nu, self.nk, self.t0)
         out = np.full(y.shape, np.nan)
         X = np.hstack([np.ones((lag.Yt.shape[0], 1)), lag.Ylags, lag.Ulags])
         out[self.t0:] = X @ self.theta()
         return out
-
-    def residuals(self, y: np.ndarray | IdData, u: np.ndarray | None = None) -> np.ndarray:
-        """One-step-ahead residuals ``Y - Yhat`` (N, 3), NaN in the first ``t0`` rows."""
-        y, u = _yu(y, u)
-        return y - self.predict(y, u)
 
     def simulate(self, u: np.ndarray, y_past: np.ndarray | None = None,
                  u_past: np.ndarray | None = None, e: np.ndarray | None = None) -> np.ndarray:
@@ -142,16 +127,9 @@ class ArxModel:
         ndarray (N, 3)
             Y(0..N-1).
         """
-        u = np.asarray(u, dtype=float)
-        N, p = u.shape[0], self.n
-        y = np.zeros((p + N, NY_OUT))
-        uu = np.zeros((p + N, NU_IN))
-        if y_past is not None:
-            y[:p] = np.asarray(y_past, dtype=float).reshape(p, NY_OUT)
-        if u_past is not None:
-            uu[:p] = np.asarray(u_past, dtype=float).reshape(p, NU_IN)
-        uu[p:] = u
-        for t in range(p, p + N):
+        p = self.n
+        y, uu = history_buffers(u, p, y_past, u_past)
+        for t in range(p, y.shape[0]):
             acc = self.Y0.copy()
             for k in range(1, self.ny + 1):
                 acc -= self.A[k - 1] @ y[t - k]
@@ -192,10 +170,7 @@ class ArxModel:
     # ---------------------------------------------------------------- criteria
     def aic(self) -> float:
         """``N log det(Sigma) + 2 n_params``."""
-        sign, logdet = np.linalg.slogdet(self.Sigma)
-        if sign <= 0:
-            return float("-inf")
-        return float(self.N * logdet + 2 * self.n_params)
+        return aic(self.Sigma, self.N, self.n_params)
 
     # ----------------------------------------------------------------- storage
     def to_dict(self) -> dict[str, Any]:
@@ -212,23 +187,6 @@ class ArxModel:
         return cls(ny=int(d["ny"]), nu=int(d["nu"]), nk=int(d["nk"]), A=d["A"], B=d["B"],
                    Y0=d["Y0"], Sigma=d["Sigma"], N=int(d["N"]), Ts=float(d.get("Ts", TS)),
                    metadata=dict(d.get("metadata", {})))
-
-    def save(self, path: str | Path) -> Path:
-        path = Path(path)
-        path.write_text(json.dumps(self.to_dict(), indent=1))
-        return path
-
-    @classmethod
-    def load(cls, path: str | Path) -> "ArxModel":
-        return cls.from_dict(json.loads(Path(path).read_text()))
-
-
-def _yu(y, u):
-    if isinstance(y, IdData):
-        return y.y, y.u
-    if u is None:
-        raise TypeError("give an IdData or both y and u")
-    return np.asarray(y, dtype=float), np.asarray(u, dtype=float)
 
 
 def fit_arx(data: IdData | Sequence[IdData], ny: int = 3, nu: int = 1, nk: int = 2,
@@ -254,7 +212,7 @@ def fit_arx(data: IdData | Sequence[IdData], ny: int = 3, nu: int = 1, nk: int =
     """
     if ny < 1 or nu < 1 or nk < 1:
         raise ValueError(f"need ny, nu, nk >= 1, got ny={ny}, nu={nu}, nk={nk}")
-    datas = [data] if isinstance(data, IdData) else list(data)
+    datas = as_list(data)
     if validate:
         for d in datas:
             start = first_sample(ny, nu, nk) if t0 is None else t0

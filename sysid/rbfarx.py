@@ -32,16 +32,15 @@ best final cost wins.
 
 from __future__ import annotations
 
-import json
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
 
-from ._regress import first_sample, lag_rows, lag_rows_multi, solve_steady_input
+from ._regress import (LaggedModel, aic, as_list, as_yu, first_sample, history_buffers, lag_rows, lag_rows_multi,
+                       solve_steady_input)
 from .data import INPUT_NAMES, OUTPUT_NAMES, TS, IdData, IdDataError
 
 __all__ = [
@@ -136,7 +135,7 @@ class LocalArx:
 
 
 @dataclass
-class RbfArxModel:
+class RbfArxModel(LaggedModel):
     """A MIMO RBF-ARX model (eq. 24).
 
     Attributes
@@ -197,15 +196,7 @@ class RbfArxModel:
     def dim_w(self) -> int:
         return len(self.w_index)
 
-    @property
-    def n(self) -> int:
-        """State dimension per output, ``max(ny, nu + nk - 1)``."""
-        return max(self.ny, self.nu + self.nk - 1)
-
-    @property
-    def t0(self) -> int:
-        return first_sample(self.ny, self.nu, self.nk)
-
+    # n, t0 (and residuals, save, load): sysid._regress.LaggedModel
     @property
     def n_linear(self) -> int:
         """Linear weights: ``(1 + h)(3 + 9 ny + 12 nu)``."""
@@ -254,16 +245,11 @@ class RbfArxModel:
 
     def predict(self, y: np.ndarray | IdData, u: np.ndarray | None = None) -> np.ndarray:
         """One-step-ahead prediction (N, 3); the first ``t0`` rows are NaN."""
-        y, u = _yu(y, u)
+        y, u = as_yu(y, u)
         lag = lag_rows(y, u, self.ny, self.nu, self.nk, self.t0)
         out = np.full(y.shape, np.nan)
         out[self.t0:] = self._design_from_lag(lag) @ self.weights()
         return out
-
-    def residuals(self, y: np.ndarray | IdData, u: np.ndarray | None = None) -> np.ndarray:
-        """``Y - Yhat`` (N, 3), NaN in the first ``t0`` rows."""
-        y, u = _yu(y, u)
-        return y - self.predict(y, u)
 
     def _design_from_lag(self, lag) -> np.ndarray:
         w = lag.Ylags[:, list(self.w_index)]
@@ -277,17 +263,10 @@ class RbfArxModel:
         ``y_past``/``u_past`` are the ``n`` samples before t = 0, oldest
         first; ``e`` (N, 3) is added as e(t). Returns Y(0..N-1).
         """
-        u = np.asarray(u, dtype=float)
-        N, p = u.shape[0], self.n
-        y = np.zeros((p + N, P_OUT))
-        uu = np.zeros((p + N, M_IN))
-        if y_past is not None:
-            y[:p] = np.asarray(y_past, dtype=float).reshape(p, P_OUT)
-        if u_past is not None:
-            uu[:p] = np.asarray(u_past, dtype=float).reshape(p, M_IN)
-        uu[p:] = u
+        p = self.n
+        y, uu = history_buffers(u, p, y_past, u_past)
         wi = list(self.w_index)
-        for t in range(p, p + N):
+        for t in range(p, y.shape[0]):
             loc = self.local(y[t - 1, wi])
             acc = loc.C.copy()
             for k in range(self.ny):
@@ -317,10 +296,7 @@ class RbfArxModel:
     # ---------------------------------------------------------------- criteria
     def aic(self, formula: Literal["count", "paper"] = "count") -> float:
         """``N log det(Sigma) + 2 n_params(formula)`` (eq. 28)."""
-        sign, logdet = np.linalg.slogdet(self.Sigma)
-        if sign <= 0:
-            return float("-inf")
-        return float(self.N * logdet + 2 * self.n_params(formula))
+        return aic(self.Sigma, self.N, self.n_params(formula))
 
     # ----------------------------------------------------------------- storage
     def to_dict(self) -> dict[str, Any]:
@@ -340,24 +316,6 @@ class RbfArxModel:
         return cls(ny=int(d["ny"]), nu=int(d["nu"]), nk=int(d["nk"]), h=int(d["h"]),
                    w_index=tuple(d["w_index"]), N=int(d["N"]), Ts=float(d.get("Ts", TS)),
                    metadata=dict(d.get("metadata", {})), **{k: d[k] for k in keys})
-
-    def save(self, path: str | Path) -> Path:
-        """Write JSON (floats written with full precision by ``repr``)."""
-        path = Path(path)
-        path.write_text(json.dumps(self.to_dict(), indent=1))
-        return path
-
-    @classmethod
-    def load(cls, path: str | Path) -> "RbfArxModel":
-        return cls.from_dict(json.loads(Path(path).read_text()))
-
-
-def _yu(y, u):
-    if isinstance(y, IdData):
-        return y.y, y.u
-    if u is None:
-        raise TypeError("give an IdData or both y and u")
-    return np.asarray(y, dtype=float), np.asarray(u, dtype=float)
 
 
 # ---------------------------------------------------------------------- SNPOM
@@ -523,7 +481,7 @@ def fit_rbfarx(data: IdData | Sequence[IdData], ny: int = 3, nu: int = 1, nk: in
     """
     if min(ny, nu, nk, h) < 1:
         raise ValueError(f"need ny, nu, nk, h >= 1, got {ny}, {nu}, {nk}, {h}")
-    datas = [data] if isinstance(data, IdData) else list(data)
+    datas = as_list(data)
     n_lin_out = (1 + h) * (1 + P_OUT * ny + M_IN * nu)
     for d in datas:
         d.validate(ny, nu, nk, n_min=first_sample(ny, nu, nk) + n_lin_out + 1)
