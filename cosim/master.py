@@ -334,6 +334,10 @@ class Simulation:
         #: the plain fixed-step loop applies (fastest path)
         self._plain = not (self._multirate or self.loops or on_discard == "retry"
                            or step_control is not None or call_timeout is not None)
+        #: fmi2DoStep's noSetFMUStatePriorToCurrentPoint: step doubling restores
+        #: every FMU to t after the second half step from t + H/2, so it must
+        #: promise nothing (discard retries only restore to a step's own start)
+        self._no_set_prior = 0 if step_control is not None else 1
         self._layout()
         self._k = 0
         self._n_rows = 0
@@ -636,7 +640,7 @@ class Simulation:
         """fmi2DoStep; False for a fmi2Discard the caller handles, else fails."""
         if self._watchdog is not None:
             self._mark(inst, "fmi2DoStep", t)
-        st = inst.do_step(inst.c, t, h, 1)
+        st = inst.do_step(inst.c, t, h, self._no_set_prior)
         if st > 1:
             if st == 2 and self._handles_discard and self._watchdog_quiet():
                 return False
@@ -1128,7 +1132,9 @@ class Simulation:
                         except FMICallException as exc:
                             inst.log.append(f"[master] fmi2FreeFMUstate failed: {exc}")
             inst.states = []
-            if inst.state in ("initialized", "initializing") and inst.failed_status not in (3, 4):
+            # fmi2Terminate only from slaveInitialized (stepComplete/stepFailed):
+            # not in Initialization Mode, not after fmi2Error (FMI 2.0, 4.2.4)
+            if inst.state == "initialized" and inst.failed_status not in (3, 4):
                 try:
                     fmu.terminate()
                 except FMICallException as exc:

@@ -259,6 +259,34 @@ def test_step_control_retries_discards_too(fmus):
     assert np.max(np.abs(r["m1.x"] - analytic(r.time)[:, 0])) < 0.02
 
 
+def test_step_control_never_restores_before_a_promised_communication_point(fmus):
+    """fmi2DoStep(t, h, noSetFMUStatePriorToCurrentPoint=True) promises no
+    fmi2SetFMUstate to a time before t; step doubling rejects after the second
+    half step (from t + H/2) and restores to t, so it must not make that promise."""
+    sim = Simulation(oscillator(fmus, 0.1), algorithm="jacobi",
+                     step_control=StepControl(atol=1e-4, rtol=0.0, max_halvings=8, max_doublings=1))
+    sim.initialize()
+    promised = [-math.inf]  # latest communication point passed with the flag set
+    violations = []
+    for inst in sim._instances:
+        def spy(c, t, h, no_set_prior, _do=inst.do_step):
+            if no_set_prior:
+                promised[0] = max(promised[0], t)
+            return _do(c, t, h, no_set_prior)
+        inst.do_step = spy
+    restore = sim._restore
+
+    def checked_restore(depth, t):
+        if t < promised[0] - 1e-12:
+            violations.append((t, promised[0]))
+        restore(depth, t)
+
+    sim._restore = checked_restore
+    r = sim.run()
+    assert any(rj.reason.startswith("error estimate") for rj in r.rejections)  # restores happened
+    assert not violations, f"fmi2SetFMUstate to t before a promised point (t, promised): {violations[:3]}"
+
+
 # ----------------------------------------------------------------------------- call timeout
 
 

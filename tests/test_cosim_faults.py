@@ -91,3 +91,36 @@ def test_fmu_error_names_fmu_call_time_and_frees_every_instance(fmu_dir, tmp_pat
     np.testing.assert_allclose(info.value.result.time, [0.0, 0.1, 0.2])
     assert len(out.read_text().splitlines()) == 4
     assert [i.state for i in sim._instances] == ["freed", "freed"]
+
+
+def test_failure_in_initialization_mode_frees_without_fmi2terminate(fmu_dir, monkeypatch):
+    """fmi2Terminate is allowed only once initialized (FMI 2.0, 4.2.4): when
+    fmi2ExitInitializationMode fails for one instance (a malformed schedule),
+    the instances still in Initialization Mode are freed without it."""
+    import pytest
+    from fmpy.fmi2 import FMU2Slave
+
+    comps = [
+        cosim.Component("setpoints", fmu_dir / "Setpoints.fmu", {"schedule": "0 22 20"}),
+        cosim.Component("plant", fmu_dir / "QuadrotorTestbed.fmu"),
+    ]
+    system = cosim.System("bad_schedule", comps, [], stop_time=1.0, step_size=0.1)
+    terminated = []
+    original = FMU2Slave.terminate
+
+    def spy(self):
+        terminated.append(self.instanceName)
+        return original(self)
+
+    monkeypatch.setattr(FMU2Slave, "terminate", spy)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", cosim.UnconnectedInputWarning)
+        sim = cosim.Simulation(system)
+        with pytest.raises(cosim.FmuCallError, match=r"fmi2ExitInitializationMode failed for component "
+                                                     r"'setpoints' .* at t = 0"):
+            sim.run()
+        assert [i.state for i in sim._instances] == ["freed", "freed"]
+        assert terminated == []  # setpoints: fmi2Error; plant: still in Initialization Mode
+        system.component("setpoints").parameters["schedule"] = "0 22 20 0"
+        cosim.Simulation(system).run()
+    assert sorted(terminated) == ["plant", "setpoints"]  # once initialized, every instance is terminated
