@@ -127,7 +127,9 @@ def combine(runs: list[dict]) -> dict:
     for i, m in enumerate(out["transitions"]):
         m["n_settled"] = sum(a["transitions"][i]["transient_time"] is not None for a in runs)
     out["per_seed"] = [{"tables": a["tables"], "stop_contact": a["stop_contact"]} for a in runs]
-    del first
+    # Table 7 averages the seeds that settled: say how many did
+    out["tables_settled"] = {ax: sum(a["tables"][ax]["transient_time"] is not None for a in runs)
+                             for ax in first["tables"]}
     return out
 
 

@@ -57,14 +57,30 @@ def _c_models_better_control(res):
                 f"mean overshoot {fmt(_mean(po))}, {fmt(_mean(ao))}, {fmt(_mean(ro))} deg")
 
 
+#: hold after each switch of the simultaneous experiment [s]: a transition that never
+#: settles counts with this (a lower bound of its transient time)
+SIMULTANEOUS_HOLD = 20.0
+
+
+def _transient_all_seeds(res, ctrl):
+    try:
+        seeds = res["testbed"][ctrl]["simultaneous"]["per_seed"]
+    except KeyError:
+        return None, 0
+    vals = [s["tables"][a]["transient_time"] for s in seeds for a in AXES]
+    unsettled = sum(v is None for v in vals)
+    return float(np.mean([SIMULTANEOUS_HOLD if v is None else v for v in vals])), unsettled
+
+
 def _c_rbf_faster_than_arx(res):
-    arx = _tab(res, "GainScheduledARX", "simultaneous", "transient_time")
-    rbf = _tab(res, "RBFARXLQR", "simultaneous", "transient_time")
-    if not (arx and rbf):
+    arx, na = _transient_all_seeds(res, "GainScheduledARX")
+    rbf, nr = _transient_all_seeds(res, "RBFARXLQR")
+    if arx is None or rbf is None:
         return None, "needs GainScheduledARX and RBFARXLQR runs"
-    if None in arx or None in rbf:
-        return False, f"transient times ARX {arx}, RBF-ARX {rbf} (None: never settled)"
-    return _mean(rbf) < _mean(arx), f"mean transient time ARX {fmt(_mean(arx))} s, RBF-ARX {fmt(_mean(rbf))} s"
+    note = (f" ({na} and {nr} axis-seed cases never settled, counted as {SIMULTANEOUS_HOLD:g} s)"
+            if na or nr else "")
+    return rbf < arx, (f"mean transient time over axes and seeds ARX {fmt(arx)} s, "
+                       f"RBF-ARX {fmt(rbf)} s{note}")
 
 
 def _c_rbf_recovers_faster(res):

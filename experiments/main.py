@@ -72,12 +72,18 @@ SEEDS = (3, 4, 5)
 
 
 def run_testbed(fmu_dir: Path, out_dir: Path, progress: Progress, kinds=tuple(KINDS),
-                controllers=None, seeds=SEEDS) -> tuple[dict, dict]:
-    """Run every (controller, kind, seed); returns (results, data arrays of the first seed)."""
+                controllers=None, seeds=SEEDS, failures: list | None = None) -> tuple[dict, dict]:
+    """Run every (controller, kind, seed); returns (results, data arrays of the first seed).
+
+    A run that fails (``cosim.FmuCallError``, e.g. a user's controller) is
+    appended to ``failures`` and that (controller, kind) left out; the other
+    runs go on.
+    """
     import cosim
 
     results: dict = {}
     arrays: dict = {}
+    failures = [] if failures is None else failures
     for c in controllers if controllers is not None else available_controllers(fmu_dir):
         for kind in kinds:
             e = experiment(c, kind)
@@ -86,10 +92,19 @@ def run_testbed(fmu_dir: Path, out_dir: Path, progress: Progress, kinds=tuple(KI
             runs = []
             for i, seed in enumerate(seeds):
                 system.component("plant").parameters["seed"] = int(seed)
-                res = cosim.simulate(system, output=out_dir / "runs" / f"{e.name}_seed{seed}.csv")
+                try:
+                    res = cosim.simulate(system, output=out_dir / "runs" / f"{e.name}_seed{seed}.csv")
+                except cosim.FmuCallError as err:
+                    failures.append(dict(controller=c.key, kind=kind, seed=int(seed),
+                                         error=str(err).splitlines()[0]))
+                    runs = []
+                    break
                 runs.append(analyse(res.data, e.pulses))
                 if i == 0:
                     arrays[(c.key, kind)] = res.data
+            if not runs:
+                progress.end(t_start, " FAILED (see the report's failed runs)")
+                continue
             results.setdefault(c.key, {})[kind] = combine(runs)
             res_data = arrays[(c.key, kind)]
             run_figure(res_data, out_dir / "figures" / f"{e.name}.png", f"{c.label}: {kind.replace('_', ' ')}",
@@ -98,19 +113,31 @@ def run_testbed(fmu_dir: Path, out_dir: Path, progress: Progress, kinds=tuple(KI
     return results, arrays
 
 
-def testbed_sections(results: dict, arrays: dict, out_dir: Path, controllers) -> list[Section]:
-    keys = [c for c in controllers if c.key in results]
-    kinds = set(results[keys[0].key]) if keys else set()
+def testbed_sections(results: dict, arrays: dict, out_dir: Path, controllers,
+                     failures: list[dict] | None = None) -> list[Section]:
+    """Sections of the testbed experiments; a controller missing from a kind (its run failed) is left out there."""
+    def having(kind):
+        return [c for c in controllers if kind in results.get(c.key, {})]
+
     secs = []
-    if "simultaneous" in kinds:
-        secs.append(_tables_5_7(results, arrays, out_dir, keys))
-    if "one_by_one" in kinds:
-        secs.append(_one_by_one(results, keys))
-    if "anti_disturbance" in kinds:
-        secs.append(_disturbance(results, keys))
-    secs.append(_effort(results, keys, [k for k in KINDS if k in kinds]))
-    if "sweep" in kinds:
-        secs.append(_sweep(results, keys))
+    if having("simultaneous"):
+        secs.append(_tables_5_7(results, arrays, out_dir, having("simultaneous")))
+    if having("one_by_one"):
+        secs.append(_one_by_one(results, having("one_by_one")))
+    if having("anti_disturbance"):
+        secs.append(_disturbance(results, having("anti_disturbance")))
+    kinds = [k for k in KINDS if having(k)]
+    everywhere = [c for c in controllers if all(k in results.get(c.key, {}) for k in kinds)]
+    if kinds and everywhere:
+        secs.append(_effort(results, everywhere, kinds))
+    if having("sweep"):
+        secs.append(_sweep(results, having("sweep")))
+    if failures:
+        secs.append(Section("Runs that failed", paragraphs=[
+            "These runs stopped with an FMU error; their controller is left out of the tables of that "
+            "experiment. The rows recorded until the failure are in report/runs/."],
+            tables=[Table("Failed runs", ["controller", "experiment", "seed", "error"],
+                          [[f["controller"], f["kind"], f["seed"], f["error"]] for f in failures])]))
     return secs
 
 
@@ -118,11 +145,19 @@ def _tables_5_7(results, arrays, out_dir, keys) -> Section:
     # Tables 5-7
     t5, t6, t7 = [], [], []
     for c in keys:
-        tab = results[c.key]["simultaneous"]["tables"]
+        r = results[c.key]["simultaneous"]
+        tab = r["tables"]
         for rows, name, paper in ((t5, "ss_std", WU_TABLE5_SS_STD), (t6, "overshoot", WU_TABLE6_OVERSHOOT),
                                   (t7, "transient_time", WU_TABLE7_TRANSIENT)):
             p = paper.get(c.key, (None, None, None))
-            rows.append([c.label] + [v for a, pa in zip(AXES, p) for v in (tab[a][name], pa)])
+            cells = []
+            for a, pa in zip(AXES, p):
+                v = tab[a][name]
+                settled = r.get("tables_settled", {}).get(a, r.get("seeds", 1))
+                if name == "transient_time" and v is not None and settled < r.get("seeds", 1):
+                    v = f"{v:.3f} ({settled}/{r['seeds']} seeds settled)"
+                cells += [v, pa]
+            rows.append([c.label] + cells)
     hdr = ["controller"] + [f"{a} {w}" for a in AXES for w in ("ours", "paper")]
     s = Section("Testbed control: the paper's Tables 5-7", paragraphs=[
         "Simultaneous experiment (the paper's Figs. 10, 12, 20): from horizontal (22, 20, 0) to "
@@ -244,9 +279,10 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     extras = [] if a.no_extra else [m for m in EXTRA_SECTIONS if importlib.util.find_spec(m) is not None]
     progress = Progress(len(ctrls) * len(kinds) + len(extras))
-    results, arrays = run_testbed(a.fmus, a.out, progress, kinds, ctrls, tuple(a.seeds))
-    sections = testbed_sections(results, arrays, a.out, ctrls)
-    all_results = {"testbed": results}
+    failures: list[dict] = []
+    results, arrays = run_testbed(a.fmus, a.out, progress, kinds, ctrls, tuple(a.seeds), failures)
+    sections = testbed_sections(results, arrays, a.out, ctrls, failures)
+    all_results = {"testbed": results, "failed_runs": failures}
     for mod in extras:
         t_start = progress.start(f"section {mod}")
         m = importlib.import_module(mod)

@@ -29,13 +29,16 @@ def test_results_json_holds_the_table_numbers(fmu_dir, tmp_path):
     res = _run(tmp_path / "r", fmu_dir, "--controllers", "PhysicalLQR")
     tab = res["testbed"]["PhysicalLQR"]["simultaneous"]["tables"]
     md = (tmp_path / "r" / "tables.md").read_text()
-    for axis in ("pitch", "roll", "yaw"):
+    table5 = md[md.index("**Table 5"):md.index("**Table 6")]
+    row = next(line for line in table5.splitlines() if line.startswith("| physical-model LQR |"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    for i, axis in enumerate(("pitch", "roll", "yaw")):
         v = tab[axis]["ss_std"]
         assert 0.05 < v < 2.0
-        assert f"{v:.3f}" in md  # the table shows what results.json holds
+        assert cells[1 + 2 * i] == f"{v:.3f}"  # Table 5 shows what results.json holds
     html = (tmp_path / "r" / "index.html").read_text()
-    for fig in tab and ["figures/testbed_physicallqr_simultaneous.png"]:
-        assert fig in html and (tmp_path / "r" / fig).is_file()
+    fig = "figures/testbed_physicallqr_simultaneous.png"
+    assert fig in html and (tmp_path / "r" / fig).is_file()
 
 
 def test_user_controller_recipe(fmu_dir, tmp_path):
@@ -67,3 +70,20 @@ def test_relative_fmu_folder(fmu_dir, tmp_path, monkeypatch):
 def test_bad_user_controller_argument_is_refused(fmu_dir, tmp_path, capsys):
     assert main(["--out", str(tmp_path), "--fmus", str(fmu_dir), "--controller", "nofmu"]) == 2
     assert "expected KEY=PATH.fmu" in capsys.readouterr().err
+
+
+def test_a_failing_user_controller_is_reported_and_the_rest_goes_on(fmu_dir, tmp_path):
+    from pythonfmu.builder import FmuBuilder
+
+    fmu = Path(FmuBuilder.build_FMU(USER_FIXTURE.parent / "UserBroken.py", dest=tmp_path))
+    res = _run(tmp_path / "rep", fmu_dir, "--controllers", "PhysicalLQR", "--seeds", "3",
+               "--controller", f"UserBroken={fmu}")
+    assert "UserBroken" not in res["testbed"] and "PhysicalLQR" in res["testbed"]
+    [f] = res["failed_runs"]
+    assert (f["controller"], f["kind"], f["seed"]) == ("UserBroken", "simultaneous", 3)
+    assert "controller" in f["error"] and "fmi2DoStep" in f["error"]
+    md = (tmp_path / "rep" / "tables.md").read_text()
+    assert "Failed runs" in md and "UserBroken" in md
+    # the rows recorded until the failure were kept
+    partial = (tmp_path / "rep" / "runs" / "testbed_userbroken_simultaneous_seed3.csv").read_text().splitlines()
+    assert 15 <= len(partial) - 1 <= 25
