@@ -192,8 +192,9 @@ def design_quad6_lqr(params: qp.QuadrotorParams | None = None, *, Ts: float = 0.
                      discrete: bool = True) -> Quad6LQRDesign:
     """LQR on the hover linearisation with Table 2 weights.
 
-    ``discrete=False`` (default): the paper's continuous gain (CARE), applied at ``Ts``
-    with a sample hold.  ``discrete=True``: DARE on the ZOH model.
+    ``discrete=True`` (default): DARE on the ZOH model.  ``discrete=False``: the paper's
+    continuous gain (CARE), applied at ``Ts`` with a sample hold (unstable at 100 Hz,
+    tests/test_quad6_controllers.py).
     """
     P = params if params is not None else qp.QuadrotorParams()
     A, B = qp.linearize_hover(P, psi_ss)

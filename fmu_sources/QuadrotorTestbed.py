@@ -48,14 +48,20 @@ class QuadrotorTestbed(Fmi2Slave):
         self.plant = None
 
     def initialize(self):
-        overrides = json.loads(self.params_json) if self.params_json.strip() else {}
+        try:
+            overrides = json.loads(self.params_json) if self.params_json.strip() else {}
+        except ValueError as e:
+            raise ModelError(f"parameter params_json is not valid JSON: {e}") from None
         if not isinstance(overrides, dict):
-            raise ModelError("params_json must be a JSON object")
+            raise ModelError("parameter params_json must be a JSON object")
         fields = TestbedParams().to_dict()
         fields.update(noise_std_deg=self.noise_std, quantization_deg=self.quantization,
                       turbulence_rms=self.turbulence_rms, Vmax=self.Vmax)
         fields.update(overrides)
-        params = TestbedParams.from_dict(fields)
+        try:
+            params = TestbedParams.from_dict(fields)
+        except (TypeError, ValueError) as e:
+            raise ModelError(f"parameters (params_json, noise_std, quantization, turbulence_rms, Vmax): {e}") from None
         self.plant = TestbedPlant(params, seed=self.seed, initial_deg=(self.pitch0, self.roll0, self.yaw0))
         self.plant.t = self.start_time
         self._publish()
@@ -67,6 +73,8 @@ class QuadrotorTestbed(Fmi2Slave):
         self.stop_contact = 1.0 if p.stop_contact() else 0.0
 
     def step(self, t, h):
+        if self.plant is None:
+            raise ModelError("plant not initialised (initialization failed earlier)")
         try:
             self.plant.step((self.Vf, self.Vr, self.Vl, self.Vb), (self.dVf, self.dVr, self.dVl, self.dVb), h)
         except (ValueError, PlantDivergedError) as e:

@@ -177,6 +177,18 @@ class TestbedParams:
                 problems.append(f"{name} must not be negative, got {getattr(self, name)!r}")
         if self.thrust_law not in ("quadratic", "linear"):
             problems.append(f"thrust_law must be 'quadratic' or 'linear', got {self.thrust_law!r}")
+        for name in ("kf_bias", "kf_yaw"):  # thrust slopes: zero makes the rotor useless
+            if getattr(self, name) <= 0:
+                problems.append(f"{name} must be positive, got {getattr(self, name)!r}")
+        if self.reverse_ratio < 0:
+            problems.append(f"reverse_ratio must not be negative, got {self.reverse_ratio!r}")
+        if self.thrust_law == "quadratic":
+            # kf_bias / kf_yaw are the slopes at V_bias / yaw_ref_voltage; a quadratic law has
+            # zero slope at 0 V (DESIGN.md section 2), so these must lie outside 0
+            for name in ("V_bias", "yaw_ref_voltage"):
+                if getattr(self, name) <= 0:
+                    problems.append(f"{name} must be positive with thrust_law='quadratic' (the thrust "
+                                    f"slope is zero at 0 V), got {getattr(self, name)!r}")
         for name in ("pitch_stops_deg", "roll_stops_deg", "yaw_stops_deg"):
             lo, hi = getattr(self, name)
             if not lo < hi:

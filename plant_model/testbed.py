@@ -414,10 +414,11 @@ def trim(params: TestbedParams, pitch_deg: float, roll_deg: float,
          yaw_rate: float = 0.0) -> tuple[list[float], float]:
     """Steady command voltages holding a posture (no turbulence).
 
-    Solves for ``V = [Vf, Vr, Vl, Vb]`` with zero angular acceleration, with
-    the minimum-norm split among the three horizontal rotors (least squares
-    on the torque residual plus a small penalty on ``V``). Returns
-    ``(V, residual_norm)``. Used by tests and for documenting the calibration.
+    Solves for ``V = [Vf, Vr, Vl, Vb]`` with zero angular acceleration; the
+    fourth condition that fixes the split among the three horizontal rotors
+    is ``Vf + Vr + Vl = 0`` (a weighted residual, met exactly because the
+    system is square). Returns ``(V, residual_norm)``. Used by tests and for
+    documenting the calibration.
     """
     from scipy.optimize import least_squares
 

@@ -206,3 +206,58 @@ def test_bad_parameters_and_inputs_are_named():
 def test_params_dict_round_trip():
     p = TestbedParams().with_(tau_motor=0.05)
     assert TestbedParams.from_dict(p.to_dict()) == p
+
+
+def test_gravity_torque_is_a_restoring_pendulum_about_pitch_and_roll():
+    """CG below the pivot only (everything else ideal): eq. (5) plus the pendulum term
+    ``J a = m g cg_z sin(angle)`` (cg_z < 0: restoring), checked against the closed form."""
+    n = NominalParams()
+    p = TestbedParams.ideal(n).with_(mass=2.6, cg_z=-0.011)
+    d = derive(p)
+    mgl = p.mass * p.g * p.cg_z
+    for th in (0.05, -0.2, 0.3):
+        f = rhs([th, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], [0.0] * 4, p, d)
+        assert f[3] == pytest.approx(mgl * math.sin(th) / n.Jp, rel=1e-12)
+        assert f[3] * th < 0.0 and f[4] == 0.0 and f[5] == 0.0
+    for ph in (0.05, -0.2):
+        f = rhs([0.0, ph, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], [0.0] * 4, p, d)
+        assert f[4] == pytest.approx(mgl * math.sin(ph) / n.Jr, rel=1e-12)
+        assert f[4] * ph < 0.0 and f[3] == 0.0
+    # CG forward of the pivot at level: the nose goes down, i.e. the way front thrust does not
+    q = TestbedParams.ideal(n).with_(mass=2.6, cg_x=0.002)
+    f = rhs([0.0] * 10, [0.0] * 4, q, derive(q))
+    front = eq5_accelerations([1.0, 0.0, 0.0, 0.0], n)[0]
+    assert f[3] == pytest.approx(q.mass * q.g * q.cg_x / n.Jp, rel=1e-12) and f[3] * front < 0.0
+
+
+@pytest.mark.parametrize("change, match", [
+    ({"V_bias": 0.0}, "V_bias must be positive with thrust_law='quadratic'"),
+    ({"yaw_ref_voltage": 0.0}, "yaw_ref_voltage must be positive with thrust_law='quadratic'"),
+    ({"kf_bias": 0.0}, "kf_bias must be positive"),
+    ({"kf_yaw": -0.1}, "kf_yaw must be positive"),
+    ({"reverse_ratio": -1.0}, "reverse_ratio must not be negative")])
+def test_thrust_law_parameters_that_would_divide_by_zero_are_named(change, match):
+    """These used to pass validation and fail later in derive() with a bare ZeroDivisionError."""
+    with pytest.raises(ValueError, match=match):
+        TestbedParams().with_(**change)
+    TestbedParams.ideal().with_(V_bias=0.0, yaw_ref_voltage=0.0)  # fine with the linear law
+
+
+def test_fmu_names_a_bad_params_json_and_refuses_to_step_uninitialised(fmu_dir):
+    from fmpy.fmi1 import FMICallException
+    from test_testbed_fmus import _open, _texts
+
+    for value, match in (("{oops", "parameter params_json is not valid JSON"),
+                         ('{"V_bias": 0.0}', "V_bias must be positive")):
+        fmu, vr, msgs = _open(fmu_dir, "QuadrotorTestbed")
+        try:
+            fmu.setString([vr["params_json"]], [value])
+            with pytest.raises(FMICallException) as exc:
+                fmu.exitInitializationMode()
+            assert exc.value.status == 3
+            assert any(match in m for m in _texts(msgs)), _texts(msgs)
+            with pytest.raises(FMICallException):
+                fmu.doStep(0.0, 0.1)
+            assert any("plant not initialised" in m for m in _texts(msgs)), _texts(msgs)
+        finally:
+            fmu.freeInstance()
