@@ -52,6 +52,7 @@ from typing import Any, Callable, Iterator, Sequence
 import numpy as np
 
 from sysid.arx import ArxModel
+from sysid.regions import region_bounds, region_of  # noqa: F401 (region_of is part of this module's API)
 from sysid.statespace import dlqr, incremental_state_space, observer_state
 
 DEFAULT_Q_Y = (1.0, 1.0, 1.0)
@@ -59,21 +60,12 @@ DEFAULT_Q_I = (0.001, 0.001, 0.001)
 DEFAULT_R = (1.0, 1.0, 1.0, 1.0)
 DEFAULT_REF_TAU = 0.7  # [s] time constant of the setpoint prefilter (0: off)
 DEFAULT_THRESHOLD = 1.0  # [deg] relay hysteresis beyond a region's border
-PITCH_LO, PITCH_STEP, ROLL_LO, ROLL_STEP = 2.0, 10.0, 5.0, 7.5
-
-
-def region_of(pitch: float, roll: float) -> int:
-    """Working region 1..16 of eq. (15) (clamped to the envelope)."""
-    i = min(3, max(0, int(math.floor((pitch - PITCH_LO) / PITCH_STEP))))
-    j = min(3, max(0, int(math.floor((roll - ROLL_LO) / ROLL_STEP))))
-    return 4 * i + j + 1
 
 
 def region_box(region: int) -> tuple[float, float, float, float]:
     """(pitch_lo, pitch_hi, roll_lo, roll_hi) of a region [deg]."""
-    i, j = divmod(region - 1, 4)
-    return (PITCH_LO + PITCH_STEP * i, PITCH_LO + PITCH_STEP * (i + 1),
-            ROLL_LO + ROLL_STEP * j, ROLL_LO + ROLL_STEP * (j + 1))
+    (p0, p1), (r0, r1) = region_bounds(region)
+    return (p0, p1, r0, r1)
 
 
 class ModelResourceError(ValueError):

@@ -41,6 +41,7 @@ class TestbedControllerShell(ShellSlave):
         self.controller = None
         self.Ts = 0.1
         self.next_sample = 0.0
+        self.n_samples = 0
 
     @abstractmethod
     def make_controller(self, u_start: tuple[float, float, float, float]) -> tuple[Any, float]:
@@ -55,6 +56,7 @@ class TestbedControllerShell(ShellSlave):
     def initialize(self) -> None:
         u0 = (self.u_start_Vf, self.u_start_Vr, self.u_start_Vl, self.u_start_Vb)
         self.controller, self.Ts = self.make_controller(u0)
+        self.n_samples = 0
         self.next_sample = self.start_time
         self._publish()
 
@@ -71,17 +73,19 @@ class TestbedControllerShell(ShellSlave):
                                      (self.pitch_ref, self.roll_ref, self.yaw_ref))
             if not all(math.isfinite(v) for v in u):
                 raise ModelError(f"control law returned a non-finite command {u!r}")
-            self.next_sample += self.Ts
-            if self.next_sample < t + h - EPS_T:  # keep the sample clock on the grid
-                self.next_sample = t + h
+            # next sample on the grid start + k Ts (never accumulated), after this step's start
+            self.n_samples = max(self.n_samples + 1,
+                                 math.ceil((t + h - self.start_time) / self.Ts - 1e-9))
+            self.next_sample = self.start_time + self.n_samples * self.Ts
             self._publish()
 
     def core_state(self) -> dict[str, Any]:
         if self.controller is None:
             return {}
-        return {"controller": self.controller.get_state(), "next_sample": self.next_sample}
+        return {"controller": self.controller.get_state(), "n_samples": self.n_samples}
 
     def restore_core_state(self, state: dict[str, Any]) -> None:
         if state and self.controller is not None:
             self.controller.set_state(state["controller"])
-            self.next_sample = float(state["next_sample"])
+            self.n_samples = int(state["n_samples"])
+            self.next_sample = self.start_time + self.n_samples * self.Ts

@@ -20,6 +20,7 @@ import math
 import numpy as np
 
 from metrics.step_response import moving_average, schedule_metrics
+from sysid.regions import regions
 from signals.schedule import PulseSchedule
 
 AXES = ("pitch", "roll", "yaw")
@@ -27,10 +28,8 @@ VOLTS = ("Vf", "Vr", "Vl", "Vb")
 
 
 def region(pitch: np.ndarray, roll: np.ndarray) -> np.ndarray:
-    """Working region of eq. (15), 1..16 (clipped to the envelope)."""
-    p = np.clip(np.fix((np.asarray(pitch) - 2.0) / 10.0), 0, 3)
-    r = np.clip(np.fix((np.asarray(roll) - 5.0) / 7.5), 0, 3)
-    return (p * 4 + r + 1).astype(int)
+    """Working region of eq. (15), 1..16 (clipped to the envelope): :func:`sysid.regions.regions`."""
+    return regions(pitch, roll)
 
 
 def _num(x: float) -> float | None:

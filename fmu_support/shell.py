@@ -266,6 +266,8 @@ class ShellSlave(Fmi2Slave):
         self.stop_time = stop_time
 
     def exit_initialization_mode(self) -> None:
+        if self._initialized:  # an FMU state set during initialization mode already built the core
+            return
         self._initialized = True
         try:
             self.initialize()
@@ -430,6 +432,7 @@ class ShellSlave(Fmi2Slave):
             if not state:
                 raise ValueError("empty FMU state (its fmi2GetFMUstate had failed)")
             state = copy.deepcopy(state)  # the same state may be restored again later
+            was_initialized = self._initialized
             for name, value in state["variables"].items():
                 if name not in self._by_name:
                     raise KeyError(f"FMU state has unknown variable {name!r}")
@@ -437,6 +440,10 @@ class ShellSlave(Fmi2Slave):
             self.time = float(state["time"])
             self.start_time = float(state["start_time"])
             self._initialized = bool(state["initialized"])
+            if self._initialized and not was_initialized:
+                # a state of an initialised instance set into one that never left
+                # initialization mode: build the core from the restored parameters first
+                self.initialize()
             self.restore_core_state(state["core"])
         except Exception as e:
             self._log_exception("fmi2SetFMUstate failed", e)

@@ -57,6 +57,7 @@ import numpy as np
 from .arx import ArxModel, OrderSearchResult, order_search
 from .data import TS, IdData
 from .rbfarx import RbfArxModel, fit_rbfarx
+from .regions import region_bounds, region_center, region_of  # noqa: F401 (part of this module's API)
 
 __all__ = [
     "PAPER_TABLE2", "PAPER_TABLE3", "PAPER_TABLE4", "PAPER_ORDERS",
@@ -68,7 +69,6 @@ __all__ = [
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_CACHE = ROOT / "build" / "identification"
-PITCH_LO, PITCH_STEP, ROLL_LO, ROLL_STEP = 2.0, 10.0, 5.0, 7.5
 
 #: Paper orders (section 3.1 and 4.1): ny, nu, nk (and h = 1 for the RBF-ARX).
 PAPER_ORDERS = {"ny": 3, "nu": 1, "nk": 2, "h": 1}
@@ -97,33 +97,10 @@ PAPER_TABLE4 = np.array([  # MIMO RBF-ARX
     [0.08848, 0.17551, 0.06616]])
 
 #: Source folders whose code defines the identification results (part of the cache key).
-_CODE_FILES = ("sysid/arx.py", "sysid/rbfarx.py", "sysid/_regress.py", "sysid/data.py",
+_CODE_FILES = ("sysid/arx.py", "sysid/rbfarx.py", "sysid/_regress.py", "sysid/data.py", "sysid/regions.py",
                "sysid/experiments.py", "plant_model/params.py", "plant_model/testbed.py",
                "controller_fmu/physical_lqr.py", "controller_fmu/physical_model.py",
                "signals/schedule.py", "experiments/inprocess.py")
-
-
-# ---------------------------------------------------------------------- regions (eq. 15)
-def region_of(pitch: float, roll: float) -> int:
-    """Working region 1..16 of eq. (15); postures outside the envelope map to the nearest region."""
-    i = min(3, max(0, int(math.floor((pitch - PITCH_LO) / PITCH_STEP))))
-    j = min(3, max(0, int(math.floor((roll - ROLL_LO) / ROLL_STEP))))
-    return 4 * i + j + 1
-
-
-def region_bounds(region: int) -> tuple[tuple[float, float], tuple[float, float]]:
-    """((pitch_lo, pitch_hi), (roll_lo, roll_hi)) of a region [deg]."""
-    if not 1 <= region <= 16:
-        raise ValueError(f"region must be 1..16, got {region!r}")
-    i, j = divmod(region - 1, 4)
-    return ((PITCH_LO + PITCH_STEP * i, PITCH_LO + PITCH_STEP * (i + 1)),
-            (ROLL_LO + ROLL_STEP * j, ROLL_LO + ROLL_STEP * (j + 1)))
-
-
-def region_center(region: int) -> tuple[float, float]:
-    """(pitch, roll) at the centre of a region [deg]."""
-    (p0, p1), (r0, r1) = region_bounds(region)
-    return (0.5 * (p0 + p1), 0.5 * (r0 + r1))
 
 
 # ---------------------------------------------------------------------- experiment definitions

@@ -188,3 +188,11 @@ def test_identification_refuses_bad_data(kind, match):
         order_search(d, (1, 2), (1,), (1, 2))
     with pytest.raises(IdDataError, match=match):
         fit_rbfarx(d, 2, 1, 1, 1, n_starts=1)
+
+
+def test_vectorised_regions_equal_region_of():
+    from sysid.regions import regions
+
+    rng = np.random.default_rng(0)
+    p, r = rng.uniform(-10, 50, 500), rng.uniform(0, 40, 500)
+    assert list(regions(p, r)) == [region_of(a, b) for a, b in zip(p, r)]

@@ -280,3 +280,42 @@ def test_fmus_run_in_a_fresh_venv_with_only_fmpy_numpy_scipy(fmu_dir, fresh_pyth
     core = core_run(SCHEDULE, PULSES, 5, 6.0)
     y = np.column_stack([core["plant." + a] for a in ("pitch", "roll", "yaw")])
     assert np.abs(np.array(fresh["y"]) - y).max() <= 1e-9
+
+
+def test_serialized_state_continues_in_a_fresh_instance(fmu_dir):
+    """A state serialized at t = 1 s, set into a new instance still in initialization mode, goes on identically."""
+    def open_plant(name):
+        path = str(fmu_dir / "QuadrotorTestbed.fmu")
+        md = read_model_description(path)
+        f = FMU2Slave(guid=md.guid, unzipDirectory=extract(path),
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+        f.instantiate()
+        f.setupExperiment(startTime=0.0)
+        f.enterInitializationMode()
+        return f, {v.name: v.valueReference for v in md.modelVariables}
+
+    a, vr = open_plant("plant_a")
+    a.setInteger([vr["seed"]], [9])
+    a.exitInitializationMode()
+    V = [vr[n] for n in ("Vf", "Vr", "Vl", "Vb")]
+    Y = [vr[n] for n in ("pitch", "roll", "yaw", "pitch_true", "yaw_true")]
+    a.setReal(V, [1.0, -1.5, 0.3, 4.9])
+    for k in range(10):
+        a.doStep(k * 0.1, 0.1)
+    blob = a.serializeFMUstate(a.getFMUstate())
+    first = []
+    for k in range(10, 30):
+        a.doStep(k * 0.1, 0.1)
+        first.append(a.getReal(Y))
+    b, _ = open_plant("plant_b")  # seed left at its default: the state carries the generator
+    b.setFMUstate(b.deSerializeFMUstate(blob))
+    b.exitInitializationMode()
+    b.setReal(V, [1.0, -1.5, 0.3, 4.9])
+    second = []
+    for k in range(10, 30):
+        b.doStep(k * 0.1, 0.1)
+        second.append(b.getReal(Y))
+    assert first == second
+    for f in (a, b):
+        f.terminate()
+        f.freeInstance()
