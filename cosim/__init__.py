@@ -128,6 +128,14 @@ def simulate(
         system = load_system(system)
     sim = Simulation(system, start_time=start_time, stop_time=stop_time, step=step, algorithm=algorithm,
                      **options)
+    if variables:  # a typo must not cost the run (nor the partial CSV of a failed one)
+        from .results import match_names
+
+        try:
+            match_names(["time", *sim.names], variables)
+        except KeyError as exc:
+            sim.close()
+            raise SystemValidationError([f"{system.label}: --variables: {exc.args[0]}"]) from None
     try:
         result = sim.run()
     except (FmuCallError, AlgebraicLoopError) as err:

@@ -81,3 +81,14 @@ def test_cli_algorithm_options(fmus, tmp_path):
     p = cli("run", ssd, "--out", out, "--atol", 1e-4, "--max-halvings", 6)
     assert p.returncode == 0, p.stderr
     assert len(read_csv(out)) > 21
+
+
+def test_unknown_variable_selection_is_refused_before_the_run(fmu_dir, tmp_path):
+    import cosim
+    from conftest import ROOT, system_with_fmus
+
+    system = system_with_fmus(ROOT / "systems" / "testbed_physical_lqr.ssd", fmu_dir)
+    out = tmp_path / "r.csv"
+    with pytest.raises(cosim.SystemValidationError, match="no recorded variable matches 'pitchh'"):
+        cosim.simulate(system, stop_time=1.0, output=out, variables=["pitch", "pitchh"])
+    assert not out.exists()
