@@ -53,7 +53,7 @@ import numpy as np
 
 from sysid.arx import ArxModel
 from sysid.regions import region_bounds, region_of  # noqa: F401 (region_of is part of this module's API)
-from sysid.statespace import dlqr, incremental_state_space, observer_state
+from sysid.statespace import dlqr, observer_state
 
 DEFAULT_Q_Y = (1.0, 1.0, 1.0)
 DEFAULT_Q_I = (0.001, 0.001, 0.001)

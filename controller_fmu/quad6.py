@@ -40,10 +40,9 @@ the state-reference form tracks it at 2-4 %.  The 1-DOF LQG is the same under bo
 
 from __future__ import annotations
 
-import math
 import time as _time
 from dataclasses import dataclass, field
-from typing import Any, Literal, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 

@@ -27,11 +27,6 @@ AXES = ("pitch", "roll", "yaw")
 VOLTS = ("Vf", "Vr", "Vl", "Vb")
 
 
-def region(pitch: np.ndarray, roll: np.ndarray) -> np.ndarray:
-    """Working region of eq. (15), 1..16 (clipped to the envelope): :func:`sysid.regions.regions`."""
-    return regions(pitch, roll)
-
-
 def _num(x: float) -> float | None:
     return None if x is None or not math.isfinite(x) else float(x)
 
@@ -103,10 +98,10 @@ def effort(data: np.ndarray) -> dict[str, float]:
 def analyse(data: np.ndarray, pulses: str = "") -> dict:
     """Every metric of one run (JSON-able)."""
     trans = transitions(data)
-    regions = region(data["plant.pitch"], data["plant.roll"])
+    visited = regions(data["plant.pitch"], data["plant.roll"])
     return dict(transitions=trans, tables=table_figures(trans), pulses=pulse_metrics(data, pulses),
                 effort=effort(data), stop_contact=bool(np.max(data["plant.stop_contact"]) > 0),
-                regions_visited=sorted({int(r) for r in regions}),
+                regions_visited=sorted({int(r) for r in visited}),
                 max_abs_error={a: float(np.max(np.abs(data[f"plant.{a}"] - data[f"setpoints.{a}_ref"])))
                                for a in AXES})
 

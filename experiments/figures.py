@@ -5,7 +5,8 @@ from pathlib import Path
 
 import numpy as np
 
-from experiments.analysis import AXES, VOLTS, region
+from experiments.analysis import AXES, VOLTS
+from sysid.regions import regions
 
 COLORS = {"pitch": "tab:blue", "roll": "tab:orange", "yaw": "tab:green",
           "Vf": "tab:blue", "Vr": "tab:orange", "Vl": "tab:green", "Vb": "tab:red"}
@@ -41,7 +42,7 @@ def run_figure(data: np.ndarray, path: Path, title: str, show_region: bool = Fal
     ax[1].set_ylabel("command [V]")
     ax[1].legend(loc="upper right", ncol=4, fontsize=8)
     if show_region:
-        ax[2].step(t, region(data["plant.pitch"], data["plant.roll"]), where="post", color="0.6", lw=0.8,
+        ax[2].step(t, regions(data["plant.pitch"], data["plant.roll"]), where="post", color="0.6", lw=0.8,
                    label="eq. (15) of the measured angles")
         if "controller.region" in (data.dtype.names or ()):
             active = np.where(data["controller.region"] >= 1, data["controller.region"], np.nan)  # 0: no sample yet

@@ -21,12 +21,13 @@ from pathlib import Path
 import numpy as np
 
 from experiments import claims as claims_mod
-from experiments.analysis import AXES, analyse, combine, region
+from experiments.analysis import AXES, analyse, combine
 from experiments.catalog import CONTROLLERS, KINDS, experiment, user_controller
 from experiments.figures import comparison_figure, run_figure
 from experiments.paper import WU_TABLE5_SS_STD, WU_TABLE6_OVERSHOOT, WU_TABLE7_TRANSIENT
 from experiments.report import Section, Table, write_report
 from experiments.systems import ROOT, SYSTEMS_DIR
+from sysid.regions import region_of
 
 #: modules that may contribute a report section: ``report_section(out_dir, progress) -> (Section, dict)``
 EXTRA_SECTIONS = ("experiments.identification", "experiments.quad6_study")
@@ -242,7 +243,7 @@ def _sweep(results, keys) -> Section:
             posture = (at["pitch"]["y1"], at["roll"]["y1"])
             vals = [v for v in (at["pitch"]["ss_std"], at["roll"]["ss_std"]) if v is not None]
             cells.append(float(np.sqrt(np.mean(np.square(vals)))) if vals else None)
-        reg = int(region(np.array([posture[0]]), np.array([posture[1]]))[0])
+        reg = region_of(posture[0], posture[1])
         rows.append([reg, f"{posture[0]:g}, {posture[1]:g}"] + cells)
     ss = Section("Sweep over the 16 working regions", paragraphs=[
         "The centre of every region in turn, 10 s each. Per region: rms over pitch and roll of the "

@@ -33,7 +33,7 @@ the paper's 0.2-1.0 deg range; encoder quantization (4096 counts/rev) and
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
 #: Encoder reading [deg] of the horizontal posture, for (pitch, roll, yaw).

@@ -7,7 +7,6 @@ would run them.
 
 from __future__ import annotations
 
-import ctypes
 import importlib.util
 import json
 import math
@@ -23,12 +22,6 @@ from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
     FMU2Slave,
-    calloc,
-    fmi2CallbackAllocateMemoryTYPE,
-    fmi2CallbackFreeMemoryTYPE,
-    fmi2CallbackFunctions,
-    fmi2CallbackLoggerTYPE,
-    free,
 )
 from fmpy.validation import validate_fmu
 

@@ -10,7 +10,7 @@ from controller_fmu.physical_lqr import (DEFAULT_Q, DEFAULT_R, PhysicalLQRContro
 from controller_fmu.physical_model import eq5_accelerations, physical_model
 from experiments.inprocess import run_loop
 from metrics.step_response import schedule_metrics
-from plant_model.params import NominalParams, TestbedParams
+from plant_model.params import TestbedParams
 from plant_model.testbed import TestbedPlant, trim
 from signals.schedule import PulseSchedule, SetpointSchedule
 

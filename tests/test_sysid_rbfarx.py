@@ -114,7 +114,7 @@ def test_local_state_space_matches_frozen_model():
     ss = loc.state_space()
     dU = np.random.default_rng(0).standard_normal((50, 4))
     # frozen-w incremental model simulated directly
-    n, y = ss.n, np.zeros((50 + 3, 3))
+    y = np.zeros((50 + 3, 3))
     uu = np.vstack([np.zeros((3, 4)), dU])
     for t in range(3, 53):
         y[t] = sum(loc.A[k] @ y[t - 1 - k] for k in range(3)) + loc.B[0] @ uu[t - 2]
