@@ -1,0 +1,75 @@
+/* qfmu.h - the contract between a model (native/models/<Model>.c) and the FMI layers
+ * (native/fmi2/, native/fmi3/).
+ *
+ * Shape copied from the Modelica Reference-FMUs: the model knows nothing of FMI, the
+ * FMI layer knows nothing of physics, and ONE struct (the model's ModelData) holds a
+ * whole instance, so FMU state get/set/serialize is one memcpy of it.
+ *
+ * Rules for ModelData (defined by each model in native/models/<Model>.h):
+ *  - one field per FMU variable, named exactly as the variable (the generated
+ *    variable table uses offsetof(ModelData, <name>)):
+ *      Real -> double, Integer/Enumeration -> int, Boolean -> int (0/1),
+ *      String -> char name[QF_STRING_MAX] (NUL-terminated);
+ *  - every other field (integrator state, filters, delay lines, qf_prng streams,
+ *    parsed schedules, design data read from resources) lives in the same struct,
+ *    fixed size, no pointers: memcpy must be a complete and valid copy.
+ *
+ * The layer generates (at build time, from the pythonfmu twin's modelDescription
+ * or from a Python declaration) <Model>_vars.c with QF_VARS, QF_NVARS,
+ * QF_MODEL_IDENTIFIER, QF_TOKEN; the model file provides the functions below.
+ */
+#ifndef QFMU_H
+#define QFMU_H
+
+#include <stddef.h>
+
+#define QF_STRING_MAX 4096  /* longest String value, NUL included; longer is refused with an error */
+
+typedef enum { QF_OK = 0, QF_WARNING = 1, QF_DISCARD = 2, QF_ERROR = 3, QF_TERMINATE = 4 } qf_status;
+/* QF_TERMINATE from qf_do_step: the model asks to end the simulation (FMI 2.0: fmi2Discard with
+ * fmi2Terminated true; FMI 3.0: terminateSimulation = true). QF_DISCARD: step rejected, state
+ * unchanged (the master may retry shorter). QF_ERROR: the instance cannot go on from this call. */
+
+typedef enum { QF_REAL = 0, QF_INTEGER = 1, QF_BOOLEAN = 2, QF_STRING = 3 } qf_type;
+typedef enum { QF_PARAMETER = 0, QF_INPUT = 1, QF_OUTPUT = 2, QF_LOCAL = 3 } qf_causality;
+
+typedef struct {
+    unsigned int vr;        /* valueReference, equal to the pythonfmu twin's */
+    const char *name;
+    qf_type type;
+    qf_causality causality;
+    int tunable;            /* parameters: 1 tunable (settable after initialization), 0 fixed */
+    size_t offset;          /* offsetof(ModelData, name) */
+    double lo, hi;          /* accepted range of a set value (Real/Integer); -inf/+inf when none */
+} qf_var;
+
+/* Services the FMI layer gives the model. */
+typedef struct qf_env {
+    const char *instance_name;
+    const char *resource_dir;   /* local path of the FMU's resources folder, no trailing '/', or NULL */
+    double time;                /* current communication time (for messages) */
+    /* Log a message; status QF_ERROR for errors. The layer prefixes
+     * "[<modelIdentifier>/<instance> t=<time>] " exactly as fmu_support/shell.py does. */
+    void (*log)(const struct qf_env *env, qf_status status, const char *fmt, ...);
+    void *layer;                /* the layer's own data; models do not touch it */
+} qf_env;
+
+/* Generated per model (<Model>_vars.c). */
+extern const qf_var QF_VARS[];
+extern const size_t QF_NVARS;
+extern const char QF_MODEL_IDENTIFIER[];
+extern const char QF_TOKEN[];           /* GUID (FMI 2.0) / instantiationToken (FMI 3.0) */
+
+/* Provided by the model (<Model>.c). */
+extern const size_t QF_DATA_SIZE;       /* sizeof(ModelData) */
+/* Start values of every variable (equal to the twin's), everything else zeroed first by the layer. */
+void qf_set_start_values(void *data);
+/* Exit of initialization mode: read parameters and resources, build the core, set the
+ * initial outputs. An error names the parameter, its value and what is wrong. */
+qf_status qf_initialize(void *data, double start_time, const qf_env *env);
+/* One communication step from t to t + h with the inputs set in data; sets the outputs. */
+qf_status qf_do_step(void *data, double t, double h, const qf_env *env);
+/* Optional hook after a tunable parameter or input was set (may be a no-op). */
+qf_status qf_after_set(void *data, const qf_var *var, const qf_env *env);
+
+#endif
