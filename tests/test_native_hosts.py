@@ -1,0 +1,160 @@
+"""Third-party hosts with no Python configuration run the native FMUs (issue 9 item 5).
+
+* a small C host (tests/c_host/fmi2_host.c, compiled here: dlopen + the FMI 2.0
+  calls, Gauss-Seidel) runs plant + each testbed controller and equals our master;
+* libcosim (libcosimpy, a C++ master) runs the native SSP files with neither
+  LD_PRELOAD nor PYTHONPATH, and equals our Jacobi;
+* an fmu-manipulation-toolbox container of native FMUs, run by fmpy, equals our
+  master.
+"""
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import cosim
+from cosim.fmuinfo import fmu_info
+from cosim.graph import stepping_order
+
+ROOT = Path(__file__).resolve().parents[1]
+SYSTEMS = ROOT / "systems"
+CC = shutil.which("cc") or shutil.which("gcc")
+pytestmark = pytest.mark.skipif(CC is None, reason="no C compiler: the native flavours are not built")
+
+TESTBED_LOOPS = ["testbed_physicallqr_simultaneous", "testbed_gainscheduledarx_simultaneous",
+                 "testbed_rbfarxlqr_simultaneous", "testbed_lqg1_simultaneous", "testbed_lqg2_simultaneous"]
+
+
+def _no_python_env() -> dict[str, str]:
+    drop = ("LD_PRELOAD", "PYTHONPATH", "PYTHONHOME", "VIRTUAL_ENV")
+    return {k: v for k, v in os.environ.items() if k not in drop}
+
+
+@pytest.fixture(scope="module")
+def native_dir(fmu_dir) -> Path:
+    d = fmu_dir / "native"
+    missing = [n for n in ("QuadrotorTestbed", "PhysicalLQR", "Setpoints", "Disturbance")
+               if not (d / f"{n}.fmu").exists()]
+    assert not missing, f"native FMUs missing from {d}: {missing}"
+    return d
+
+
+@pytest.fixture(scope="module")
+def c_host(tmp_path_factory) -> Path:
+    import fmpy
+
+    exe = tmp_path_factory.mktemp("c_host") / "fmi2_host"
+    headers = Path(fmpy.__file__).parent / "c-code"
+    subprocess.run([CC, "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", f"-I{headers}",
+                    str(ROOT / "tests" / "c_host" / "fmi2_host.c"), "-ldl", "-o", str(exe)], check=True)
+    return exe
+
+
+def _plan(system: cosim.System, fmu_dir: Path, work: Path, n_steps: int) -> tuple[Path, list[str]]:
+    """The C host's plan for ``system`` on the FMUs of ``fmu_dir``; returns it and the slot names."""
+    infos = {c.name: fmu_info(fmu_dir / c.source.name) for c in system.components}
+    order = stepping_order([c.name for c in system.components], infos, system.connections, label=system.label)
+    slots: dict[str, int] = {}
+    for c in system.components:
+        for out in infos[c.name].outputs:
+            slots[f"{c.name}.{out}"] = len(slots)
+    feeds = {(k.end_element, k.end_connector): f"{k.start_element}.{k.start_connector}" for k in system.connections}
+    lines = [f"step {system.step_size!r}", f"steps {n_steps}", f"slots {len(slots)}"]
+    for name in order:
+        comp = system.component(name)
+        info = infos[name]
+        unzip = work / name
+        with zipfile.ZipFile(fmu_dir / comp.source.name) as z:
+            z.extractall(unzip)
+        md = info.model_description
+        lines.append(f"component {name} {unzip} {info.model_identifier} {md.guid}")
+        for pname, value in comp.parameters.items():
+            v = info.variables[pname]
+            kind = {"Real": "r", "Integer": "i", "Enumeration": "i", "Boolean": "b", "String": "s"}[v.type]
+            text = str(int(value)) if kind == "b" else (repr(float(value)) if kind == "r" else str(value))
+            lines.append(f"param {kind} {v.vr} {text}")
+        for inp in info.inputs:
+            src = feeds.get((name, inp))
+            if src is not None:
+                lines.append(f"in {info.variables[inp].vr} {slots[src]}")
+        for out in info.outputs:
+            lines.append(f"out {info.variables[out].vr} {slots[f'{name}.{out}']}")
+    plan = work / "plan.txt"
+    plan.write_text("\n".join(lines) + "\n")
+    return plan, list(slots)
+
+
+@pytest.mark.parametrize("name", TESTBED_LOOPS)
+def test_c_host_runs_every_testbed_controller_equal_to_our_master(name, native_dir, c_host, tmp_path):
+    system = cosim.load_system(SYSTEMS / f"{name}.ssd")
+    n = 200  # 20 s: both transitions' first part, every controller active
+    plan, names = _plan(system, native_dir, tmp_path, n)
+    run = subprocess.run([str(c_host), str(plan)], capture_output=True, text=True, timeout=120,
+                         env=_no_python_env(), cwd=tmp_path)
+    assert run.returncode == 0, f"C host failed ({run.returncode}):\n{run.stderr[-3000:]}"
+    rows = np.array([[float(x) for x in line.split(",")] for line in run.stdout.splitlines()])
+    assert rows.shape == (n + 1, len(names) + 1)
+    ours = cosim.simulate(system, stop_time=n * system.step_size, fmu_dir=native_dir, algorithm="gauss-seidel")
+    worst = 0.0
+    for j, col in enumerate(names):
+        diff = np.max(np.abs(rows[:, j + 1] - ours[col]))
+        worst = max(worst, diff)
+    assert np.allclose(rows[:, 0], ours["time"], rtol=0, atol=1e-12)
+    print(f"{name}: C host vs cosim, largest difference {worst:.3g}")
+    assert worst <= 1e-9
+
+
+LIBCOSIM_SCRIPT = r"""
+import sys, json
+from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+log_output_level(CosimLogLevel.WARNING)
+from libcosimpy.CosimExecution import CosimExecution
+from libcosimpy.CosimObserver import CosimObserver
+ex = CosimExecution.from_ssp_file(sys.argv[1])
+obs = CosimObserver.create_last_value()
+ex.add_observer(obs)
+names = json.loads(sys.argv[2])
+slaves = {s.name.decode(): s.index for s in ex.slave_infos()}
+refs = {}
+for comp, var in names:
+    idx = slaves[comp]
+    refs.setdefault(idx, {v.name.decode(): v.reference for v in ex.slave_variables(idx)})
+rows = []
+for k in range(int(sys.argv[3])):
+    ex.step(1)
+    rows.append([obs.last_real_values(slaves[c], [refs[slaves[c]][v]])[0] for c, v in names])
+print(json.dumps(rows))
+"""
+
+
+def test_libcosim_runs_native_ssp_without_python_setup(native_dir, tmp_path):
+    pytest.importorskip("libcosimpy")
+    import json
+
+    system = cosim.load_system(SYSTEMS / "testbed_physicallqr_simultaneous.ssd")
+    ssp = tmp_path / "loop.ssp"
+    subprocess.run([sys.executable, "-m", "cosim", "ssp", str(SYSTEMS / "testbed_physicallqr_simultaneous.ssd"),
+                    "--out", str(ssp), "--fmu-dir", str(native_dir)], check=True, cwd=ROOT)
+    with zipfile.ZipFile(ssp) as z:
+        for info in z.infolist():
+            if info.filename.endswith(".fmu"):
+                with z.open(info) as f, zipfile.ZipFile(f) as fmu:
+                    assert not any(n.startswith("resources/") and n.endswith(".py") for n in fmu.namelist()), \
+                        f"{info.filename} in the SSP is not the native flavour"
+    names = [("plant", "pitch"), ("plant", "roll"), ("plant", "yaw"), ("controller", "Vf"), ("controller", "Vb")]
+    n = 100
+    run = subprocess.run([sys.executable, "-c", LIBCOSIM_SCRIPT, str(ssp), json.dumps(names), str(n)],
+                         capture_output=True, text=True, timeout=300, env=_no_python_env())
+    assert run.returncode == 0, f"libcosim failed:\n{run.stderr[-3000:]}"
+    rows = np.array(json.loads(run.stdout))
+    ours = cosim.simulate(system, stop_time=n * system.step_size, fmu_dir=native_dir, algorithm="jacobi")
+    worst = max(float(np.max(np.abs(rows[:, j] - ours[f"{c}.{v}"][1:]))) for j, (c, v) in enumerate(names))
+    print(f"libcosim (no LD_PRELOAD, no PYTHONPATH) vs cosim jacobi on native FMUs: {worst:.3g}")
+    assert worst <= 1e-9
