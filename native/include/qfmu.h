@@ -41,6 +41,8 @@ typedef struct {
     int tunable;            /* parameters: 1 tunable (settable after initialization), 0 fixed */
     size_t offset;          /* offsetof(ModelData, name) */
     double lo, hi;          /* accepted range of a set value (Real/Integer); -inf/+inf when none */
+    const char *unit;       /* Real: the unit (for messages), or NULL; added last: tables written
+                             * without it stay valid (the field is then NULL) */
 } qf_var;
 
 /* Services the FMI layer gives the model. */

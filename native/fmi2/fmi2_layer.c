@@ -1,0 +1,490 @@
+/* fmi2_layer.c - the FMI 2.0 Co-Simulation layer every native FMU of this project links.
+ *
+ * The model (native/models/<Model>.c) implements the contract of qfmu.h; the build
+ * (fmu_support/native_build.py) generates <Model>_vars.c with the variable table. This
+ * file maps the FMI 2.0 calls onto that contract through the shared layer core
+ * (native/layer/qf_layer.c): life-cycle checks, value checks with the pythonfmu flavour's
+ * messages, FMU state and its serialized form. Only the fmi2* functions are exported
+ * (FMI2_Export from fmi2Functions.h; everything else is hidden by -fvisibility=hidden).
+ * Memory comes from calloc/free (canNotUseMemoryManagementFunctions="true"). */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+#include "qf_layer.h"
+
+const int QF_FMI_VERSION = 2;
+
+typedef struct {
+    fmi2CallbackLogger logger;
+    fmi2ComponentEnvironment env;
+} Host;
+
+static fmi2Status to_fmi2(qf_status s) {
+    switch (s) {
+        case QF_OK: return fmi2OK;
+        case QF_WARNING: return fmi2Warning;
+        case QF_DISCARD: return fmi2Discard;
+        case QF_ERROR: return fmi2Error;
+        case QF_TERMINATE: return fmi2Discard;
+    }
+    return fmi2Error;
+}
+
+/* Messages go out with every '%' doubled and no arguments: a host that formats the message
+ * as printf (as FMI intends) and one that prints it raw both show the same text. */
+static void emit2(qf_inst *inst, qf_status status, const char *category, const char *message) {
+    Host *h = (Host *)inst->host;
+    if (!h || !h->logger) return;
+    size_t n = strlen(message), extra = 0;
+    for (size_t i = 0; i < n; i++) extra += message[i] == '%';
+    char *esc = (char *)malloc(n + extra + 1);
+    if (!esc) return;
+    char *o = esc;
+    for (size_t i = 0; i < n; i++) {
+        *o++ = message[i];
+        if (message[i] == '%') *o++ = '%';
+    }
+    *o = '\0';
+    h->logger(h->env, inst->instance_name, to_fmi2(status), category, esc);
+    free(esc);
+}
+
+/* ------------------------------------------------------------------ call checks */
+
+#define ANY_MODE (QFM_INSTANTIATED | QFM_INIT | QFM_STEP | QFM_TERMINATED | QFM_ERROR)
+#define GET_MODES (QFM_INIT | QFM_STEP | QFM_TERMINATED | QFM_ERROR)
+#define SET_MODES (QFM_INSTANTIATED | QFM_INIT | QFM_STEP)
+
+static qf_inst *begin(fmi2Component c, const char *fn, int modes) {
+    qf_inst *inst = (qf_inst *)c;
+    if (!inst) return NULL;
+    inst->error_logged = 0;
+    if (!(inst->mode & modes)) {
+        qf_log(inst, QF_ERROR, "%s called in the wrong state: the instance is %s", fn, qf_mode_name(inst->mode));
+        return NULL;
+    }
+    return inst;
+}
+
+#define BEGIN(fn, modes)                         \
+    qf_inst *inst = begin(c, fn, modes);         \
+    if (!inst) return fmi2Error
+
+static int null_args(qf_inst *inst, const char *fn, const void *vr, size_t nvr, const void *value) {
+    if (nvr > 0 && (!vr || !value)) {
+        qf_log(inst, QF_ERROR, "%s: NULL %s pointer with %zu values", fn, !vr ? "valueReference" : "value", nvr);
+        return 1;
+    }
+    return 0;
+}
+
+/* ------------------------------------------------------------------ inquiry, logging */
+
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+static const char *const CATEGORIES[] = {"logStatusWarning", "logStatusDiscard", "logStatusError",
+                                         "logStatusFatal", "logAll"};
+
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
+                               const fmi2String categories[]) {
+    BEGIN("fmi2SetDebugLogging", ANY_MODE);
+    if (nCategories > 0 && !categories) {
+        qf_log(inst, QF_ERROR, "fmi2SetDebugLogging: NULL categories pointer with %zu categories", nCategories);
+        return fmi2Error;
+    }
+    for (size_t i = 0; i < nCategories; i++) {
+        int known = 0;
+        for (size_t k = 0; k < sizeof CATEGORIES / sizeof *CATEGORIES; k++)
+            if (categories[i] && strcmp(categories[i], CATEGORIES[k]) == 0) known = 1;
+        if (!known) {
+            qf_log(inst, QF_ERROR, "fmi2SetDebugLogging: unknown log category '%s'",
+                   categories[i] ? categories[i] : "(NULL)");
+            return fmi2Error;
+        }
+    }
+    inst->logging_on = loggingOn ? 1 : 0;
+    return fmi2OK;
+}
+
+/* ------------------------------------------------------------------ life cycle */
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
+                              fmi2Boolean visible, fmi2Boolean loggingOn) {
+    (void)visible;
+    Host *h = (Host *)calloc(1, sizeof(Host));
+    if (!h) return NULL;
+    if (functions) {
+        h->logger = functions->logger;
+        h->env = functions->componentEnvironment;
+    }
+    qf_inst *inst = qf_inst_new(instanceName, fmuResourceLocation, emit2, h, loggingOn ? 1 : 0);
+    if (!inst) {
+        if (h->logger)
+            h->logger(h->env, instanceName ? instanceName : "", fmi2Error, "logStatusError",
+                      "fmi2Instantiate: out of memory");
+        free(h);
+        return NULL;
+    }
+    const char *why = NULL;
+    if (!instanceName || !*instanceName) why = "fmi2Instantiate: the instance name is NULL or empty";
+    else if (fmuType != fmi2CoSimulation) why = "fmi2Instantiate: this FMU supports Co-Simulation only";
+    else if (!fmuGUID || strcmp(fmuGUID, QF_TOKEN) != 0) why = "fmi2Instantiate: wrong GUID";
+    if (why) {
+        if (fmuGUID && strcmp(fmuGUID, QF_TOKEN) != 0 && fmuType == fmi2CoSimulation && instanceName && *instanceName)
+            qf_log(inst, QF_ERROR, "%s %s (the modelDescription.xml says %s): the binary and the "
+                   "modelDescription are of different builds", why, fmuGUID, QF_TOKEN);
+        else
+            qf_log(inst, QF_ERROR, "%s", why);
+        qf_inst_free(inst);
+        free(h);
+        return NULL;
+    }
+    if (fmuResourceLocation && *fmuResourceLocation && !inst->resource_dir)
+        qf_log(inst, QF_WARNING, "fmi2Instantiate: resource location %s is not a local file URI; "
+               "the model has no resources folder", fmuResourceLocation);
+    return inst;
+}
+
+void fmi2FreeInstance(fmi2Component c) {
+    qf_inst *inst = (qf_inst *)c;
+    if (!inst) return;
+    free(inst->host);
+    qf_inst_free(inst);
+}
+
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
+                               fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
+    (void)toleranceDefined;
+    (void)tolerance;
+    BEGIN("fmi2SetupExperiment", QFM_INSTANTIATED);
+    char a[40], b[40];
+    if (!isfinite(startTime)) {
+        qf_log(inst, QF_ERROR, "fmi2SetupExperiment: start time %s is not finite", qf_repr(startTime, a));
+        return fmi2Error;
+    }
+    if (stopTimeDefined && !(stopTime >= startTime)) {
+        qf_log(inst, QF_ERROR, "fmi2SetupExperiment: stop time %s is before the start time %s",
+               qf_repr(stopTime, a), qf_repr(startTime, b));
+        return fmi2Error;
+    }
+    inst->start_time = inst->time = inst->last_successful_time = startTime;
+    inst->stop_defined = stopTimeDefined ? 1 : 0;
+    inst->stop_time = stopTimeDefined ? stopTime : 0.0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
+    BEGIN("fmi2EnterInitializationMode", QFM_INSTANTIATED);
+    inst->mode = QFM_INIT;
+    return fmi2OK;
+}
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
+    BEGIN("fmi2ExitInitializationMode", QFM_INIT);
+    qf_status st = qf_call_initialize(inst);
+    if (st == QF_ERROR || st == QF_DISCARD || st == QF_TERMINATE) {
+        inst->mode = QFM_ERROR;
+        return fmi2Error;
+    }
+    inst->mode = QFM_STEP;
+    return (st == QF_WARNING || inst->error_logged) ? (inst->error_logged ? fmi2Error : fmi2Warning) : fmi2OK;
+}
+
+fmi2Status fmi2Terminate(fmi2Component c) {
+    BEGIN("fmi2Terminate", QFM_STEP);
+    inst->mode = QFM_TERMINATED;
+    return fmi2OK;
+}
+
+fmi2Status fmi2Reset(fmi2Component c) {
+    BEGIN("fmi2Reset", ANY_MODE);
+    qf_inst_reset(inst);
+    return fmi2OK;
+}
+
+/* ------------------------------------------------------------------ get / set */
+
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
+    BEGIN("fmi2GetReal", GET_MODES);
+    if (null_args(inst, "fmi2GetReal", vr, nvr, value)) return fmi2Error;
+    qf_status st = QF_OK;
+    for (size_t i = 0; i < nvr; i++)
+        if (qf_get_real(inst, vr[i], &value[i]) != QF_OK) st = QF_ERROR;
+    return to_fmi2(st);
+}
+
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[]) {
+    BEGIN("fmi2GetInteger", GET_MODES);
+    if (null_args(inst, "fmi2GetInteger", vr, nvr, value)) return fmi2Error;
+    qf_status st = QF_OK;
+    for (size_t i = 0; i < nvr; i++)
+        if (qf_get_integer(inst, vr[i], &value[i]) != QF_OK) st = QF_ERROR;
+    return to_fmi2(st);
+}
+
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[]) {
+    BEGIN("fmi2GetBoolean", GET_MODES);
+    if (null_args(inst, "fmi2GetBoolean", vr, nvr, value)) return fmi2Error;
+    qf_status st = QF_OK;
+    for (size_t i = 0; i < nvr; i++) {
+        int b;
+        if (qf_get_boolean(inst, vr[i], &b) != QF_OK) st = QF_ERROR;
+        value[i] = b ? fmi2True : fmi2False;
+    }
+    return to_fmi2(st);
+}
+
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[]) {
+    BEGIN("fmi2GetString", GET_MODES);
+    if (null_args(inst, "fmi2GetString", vr, nvr, value)) return fmi2Error;
+    qf_status st = QF_OK;
+    for (size_t i = 0; i < nvr; i++)
+        if (qf_get_string(inst, vr[i], &value[i]) != QF_OK) st = QF_ERROR;
+    return to_fmi2(st);
+}
+
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
+    BEGIN("fmi2SetReal", SET_MODES);
+    if (null_args(inst, "fmi2SetReal", vr, nvr, value)) return fmi2Error;
+    qf_status st = QF_OK;
+    for (size_t i = 0; i < nvr; i++)
+        if (qf_set_real(inst, vr[i], value[i]) != QF_OK) st = QF_ERROR;
+    return to_fmi2(st);
+}
+
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[]) {
+    BEGIN("fmi2SetInteger", SET_MODES);
+    if (null_args(inst, "fmi2SetInteger", vr, nvr, value)) return fmi2Error;
+    qf_status st = QF_OK;
+    for (size_t i = 0; i < nvr; i++)
+        if (qf_set_integer(inst, vr[i], value[i]) != QF_OK) st = QF_ERROR;
+    return to_fmi2(st);
+}
+
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[]) {
+    BEGIN("fmi2SetBoolean", SET_MODES);
+    if (null_args(inst, "fmi2SetBoolean", vr, nvr, value)) return fmi2Error;
+    qf_status st = QF_OK;
+    for (size_t i = 0; i < nvr; i++)
+        if (qf_set_boolean(inst, vr[i], value[i] != fmi2False) != QF_OK) st = QF_ERROR;
+    return to_fmi2(st);
+}
+
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[]) {
+    BEGIN("fmi2SetString", SET_MODES);
+    if (null_args(inst, "fmi2SetString", vr, nvr, value)) return fmi2Error;
+    qf_status st = QF_OK;
+    for (size_t i = 0; i < nvr; i++)
+        if (qf_set_string(inst, vr[i], value[i]) != QF_OK) st = QF_ERROR;
+    return to_fmi2(st);
+}
+
+/* ------------------------------------------------------------------ FMU state */
+
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
+    BEGIN("fmi2GetFMUstate", ANY_MODE);
+    if (!FMUstate) {
+        qf_log(inst, QF_ERROR, "fmi2GetFMUstate: NULL FMUstate pointer");
+        return fmi2Error;
+    }
+    qf_state *reuse = qf_state_valid((qf_state *)*FMUstate) ? (qf_state *)*FMUstate : NULL;
+    qf_state *s = qf_state_get(inst, reuse);
+    if (!s) {
+        qf_log(inst, QF_ERROR, "fmi2GetFMUstate: out of memory");
+        return fmi2Error;
+    }
+    *FMUstate = s;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
+    BEGIN("fmi2SetFMUstate", ANY_MODE);
+    if (!qf_state_valid((qf_state *)FMUstate)) {
+        qf_log(inst, QF_ERROR, "fmi2SetFMUstate: %s is not an FMU state of this FMU (NULL, freed or foreign)",
+               FMUstate ? "the pointer" : "NULL");
+        return fmi2Error;
+    }
+    qf_state_set(inst, (const qf_state *)FMUstate);
+    return fmi2OK;
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
+    BEGIN("fmi2FreeFMUstate", ANY_MODE);
+    if (!FMUstate) {
+        qf_log(inst, QF_ERROR, "fmi2FreeFMUstate: NULL FMUstate pointer");
+        return fmi2Error;
+    }
+    if (!*FMUstate) return fmi2OK;
+    if (!qf_state_valid((qf_state *)*FMUstate)) {
+        qf_log(inst, QF_ERROR, "fmi2FreeFMUstate: not an FMU state of this FMU (freed twice or foreign)");
+        return fmi2Error;
+    }
+    qf_state_free((qf_state *)*FMUstate);
+    *FMUstate = NULL;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size) {
+    BEGIN("fmi2SerializedFMUstateSize", ANY_MODE);
+    if (!size || !qf_state_valid((qf_state *)FMUstate)) {
+        qf_log(inst, QF_ERROR, "fmi2SerializedFMUstateSize: %s", !size ? "NULL size pointer"
+               : "not an FMU state of this FMU (NULL, freed or foreign)");
+        return fmi2Error;
+    }
+    *size = qf_serialized_size();
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[], size_t size) {
+    BEGIN("fmi2SerializeFMUstate", ANY_MODE);
+    if (!qf_state_valid((qf_state *)FMUstate)) {
+        qf_log(inst, QF_ERROR, "fmi2SerializeFMUstate: not an FMU state of this FMU (NULL, freed or foreign)");
+        return fmi2Error;
+    }
+    if (!serializedState || size < qf_serialized_size()) {
+        qf_log(inst, QF_ERROR, "fmi2SerializeFMUstate: buffer of %zu bytes%s, %zu needed", size,
+               serializedState ? "" : " (NULL)", qf_serialized_size());
+        return fmi2Error;
+    }
+    qf_serialize((const qf_state *)FMUstate, (unsigned char *)serializedState);
+    return fmi2OK;
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
+                                   fmi2FMUstate *FMUstate) {
+    BEGIN("fmi2DeSerializeFMUstate", ANY_MODE);
+    if (!FMUstate) {
+        qf_log(inst, QF_ERROR, "fmi2DeSerializeFMUstate: NULL FMUstate pointer");
+        return fmi2Error;
+    }
+    qf_state *reuse = qf_state_valid((qf_state *)*FMUstate) ? (qf_state *)*FMUstate : NULL;
+    qf_state *s = qf_deserialize(inst, (const unsigned char *)serializedState, size, reuse);
+    if (!s) return fmi2Error;
+    *FMUstate = s;
+    return fmi2OK;
+}
+
+/* ------------------------------------------------------------------ not supported */
+
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[], size_t nUnknown,
+                                        const fmi2ValueReference vKnown_ref[], size_t nKnown,
+                                        const fmi2Real dvKnown[], fmi2Real dvUnknown[]) {
+    (void)vUnknown_ref; (void)nUnknown; (void)vKnown_ref; (void)nKnown; (void)dvKnown; (void)dvUnknown;
+    BEGIN("fmi2GetDirectionalDerivative", ANY_MODE);
+    qf_log(inst, QF_ERROR, "fmi2GetDirectionalDerivative is not supported (providesDirectionalDerivative=false)");
+    return fmi2Error;
+}
+
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                       const fmi2Integer order[], const fmi2Real value[]) {
+    (void)vr; (void)nvr; (void)order; (void)value;
+    BEGIN("fmi2SetRealInputDerivatives", ANY_MODE);
+    qf_log(inst, QF_ERROR, "fmi2SetRealInputDerivatives is not supported (canInterpolateInputs=false)");
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                        const fmi2Integer order[], fmi2Real value[]) {
+    (void)vr; (void)nvr; (void)order; (void)value;
+    BEGIN("fmi2GetRealOutputDerivatives", ANY_MODE);
+    qf_log(inst, QF_ERROR, "fmi2GetRealOutputDerivatives is not supported (maxOutputDerivativeOrder=0)");
+    return fmi2Error;
+}
+
+fmi2Status fmi2CancelStep(fmi2Component c) {
+    BEGIN("fmi2CancelStep", ANY_MODE);
+    qf_log(inst, QF_ERROR, "fmi2CancelStep is not supported (canRunAsynchronuously=false)");
+    return fmi2Error;
+}
+
+/* ------------------------------------------------------------------ stepping */
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
+                      fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
+    (void)noSetFMUStatePriorToCurrentPoint;
+    BEGIN("fmi2DoStep", QFM_STEP);
+    char a[40], b[40];
+    if (inst->terminated) {
+        qf_log(inst, QF_ERROR, "fmi2DoStep: the model asked to end the simulation at t=%s; no further steps",
+               qf_repr(inst->last_successful_time, a));
+        return fmi2Error;
+    }
+    double t = currentCommunicationPoint, h = communicationStepSize;
+    if (!isfinite(t) || !isfinite(h) || !(h > 0.0)) {
+        qf_log(inst, QF_ERROR, "fmi2DoStep: rejected step from t=%s with h=%s (the communication point must "
+               "be finite and the step size positive and finite)", qf_repr(t, a), qf_repr(h, b));
+        return fmi2Error;
+    }
+    qf_status st = qf_call_do_step(inst, t, h);
+    switch (st) {
+        case QF_OK:
+        case QF_WARNING:
+            inst->time = t + h;
+            inst->last_successful_time = inst->time;
+            inst->env.time = inst->time;
+            return inst->error_logged ? fmi2Error : to_fmi2(st);
+        case QF_DISCARD:
+            inst->last_successful_time = t;
+            return fmi2Discard;
+        case QF_TERMINATE:
+            inst->terminated = 1;
+            inst->last_successful_time = t;
+            return fmi2Discard;
+        case QF_ERROR:
+        default:
+            inst->mode = QFM_ERROR;
+            return fmi2Error;
+    }
+}
+
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
+    BEGIN("fmi2GetStatus", ANY_MODE);
+    (void)s;
+    (void)value;
+    qf_log(inst, QF_OK, "fmi2GetStatus: no asynchronous step; nothing to report");
+    return fmi2Discard;
+}
+
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
+    BEGIN("fmi2GetRealStatus", ANY_MODE);
+    if (!value) {
+        qf_log(inst, QF_ERROR, "fmi2GetRealStatus: NULL value pointer");
+        return fmi2Error;
+    }
+    if (s == fmi2LastSuccessfulTime) {
+        *value = inst->last_successful_time;
+        return fmi2OK;
+    }
+    return fmi2Discard;
+}
+
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
+    BEGIN("fmi2GetIntegerStatus", ANY_MODE);
+    (void)s;
+    (void)value;
+    return fmi2Discard;
+}
+
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
+    BEGIN("fmi2GetBooleanStatus", ANY_MODE);
+    if (!value) {
+        qf_log(inst, QF_ERROR, "fmi2GetBooleanStatus: NULL value pointer");
+        return fmi2Error;
+    }
+    if (s == fmi2Terminated) {
+        *value = inst->terminated ? fmi2True : fmi2False;
+        return fmi2OK;
+    }
+    return fmi2Discard;
+}
+
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
+    BEGIN("fmi2GetStringStatus", ANY_MODE);
+    (void)s;
+    if (value) *value = "";
+    return fmi2Discard;
+}

@@ -1,0 +1,655 @@
+/* qf_layer.c - the FMI-version-independent part of the native FMU layers (see qf_layer.h).
+ *
+ * Message texts follow fmu_support/shell.py (the pythonfmu flavour) word for word where
+ * the shell has the case, so both flavours tell a user the same thing. */
+#include "qf_layer.h"
+
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+/* Defined by the FMI layer compiled into the same FMU: 2 or 3 (type names in messages). */
+extern const int QF_FMI_VERSION;
+
+/* ------------------------------------------------------------------ small helpers */
+
+static char *dup_str(const char *s) {
+    if (!s) return NULL;
+    size_t n = strlen(s) + 1;
+    char *d = (char *)malloc(n);
+    if (d) memcpy(d, s, n);
+    return d;
+}
+
+const char *qf_type_name(qf_type t) {
+    if (QF_FMI_VERSION == 3) {
+        switch (t) {
+            case QF_REAL: return "Float64";
+            case QF_INTEGER: return "Int32";
+            case QF_BOOLEAN: return "Boolean";
+            case QF_STRING: return "String";
+        }
+    }
+    switch (t) {
+        case QF_REAL: return "Real";
+        case QF_INTEGER: return "Integer";
+        case QF_BOOLEAN: return "Boolean";
+        case QF_STRING: return "String";
+    }
+    return "?";
+}
+
+static const char *causality_name(qf_causality c) {
+    switch (c) {
+        case QF_PARAMETER: return "parameter";
+        case QF_INPUT: return "input";
+        case QF_OUTPUT: return "output";
+        case QF_LOCAL: return "local";
+    }
+    return "?";
+}
+
+const char *qf_mode_name(int mode) {
+    switch (mode) {
+        case QFM_INSTANTIATED: return "instantiated";
+        case QFM_INIT: return "initialization mode";
+        case QFM_STEP: return QF_FMI_VERSION == 3 ? "step mode" : "step complete (initialized)";
+        case QFM_TERMINATED: return "terminated";
+        case QFM_ERROR: return "error (after a failed call)";
+    }
+    return "unknown";
+}
+
+const char *qf_repr(double x, char *buf) {
+    if (isnan(x)) return strcpy(buf, "nan");
+    if (isinf(x)) return strcpy(buf, x > 0 ? "inf" : "-inf");
+    if (x == 0.0) return strcpy(buf, signbit(x) ? "-0.0" : "0.0");
+    char e[40];
+    int p;
+    for (p = 1; p <= 17; p++) {  /* shortest digits that round-trip, as Python's repr */
+        snprintf(e, sizeof e, "%.*e", p - 1, x);
+        if (strtod(e, NULL) == x) break;
+    }
+    /* e = [-]d[.ddd]e[+-]XX */
+    const char *s = e;
+    int neg = 0;
+    if (*s == '-') { neg = 1; s++; }
+    char digits[24];
+    int nd = 0;
+    while (*s && *s != 'e') {
+        if (*s != '.') digits[nd++] = *s;
+        s++;
+    }
+    while (nd > 1 && digits[nd - 1] == '0') nd--;
+    digits[nd] = '\0';
+    int exp10 = atoi(s + 1);
+    int decpt = exp10 + 1;
+    char *o = buf;
+    if (neg) *o++ = '-';
+    if (decpt <= -4 || decpt > 16) {
+        *o++ = digits[0];
+        if (nd > 1) {
+            *o++ = '.';
+            memcpy(o, digits + 1, (size_t)(nd - 1));
+            o += nd - 1;
+        }
+        sprintf(o, "e%c%02d", exp10 < 0 ? '-' : '+', exp10 < 0 ? -exp10 : exp10);
+    } else if (decpt <= 0) {
+        *o++ = '0';
+        *o++ = '.';
+        for (int i = 0; i < -decpt; i++) *o++ = '0';
+        memcpy(o, digits, (size_t)nd);
+        o[nd] = '\0';
+    } else if (decpt >= nd) {
+        memcpy(o, digits, (size_t)nd);
+        o += nd;
+        for (int i = 0; i < decpt - nd; i++) *o++ = '0';
+        strcpy(o, ".0");
+    } else {
+        memcpy(o, digits, (size_t)decpt);
+        o += decpt;
+        *o++ = '.';
+        memcpy(o, digits + decpt, (size_t)(nd - decpt));
+        o[nd - decpt] = '\0';
+    }
+    return buf;
+}
+
+const char *qf_bound_str(double x, qf_type type, char *buf) {
+    if (isinf(x) || isnan(x)) return strcpy(buf, "None");
+    if (type == QF_INTEGER) {
+        snprintf(buf, 32, "%.0f", x);
+        return buf;
+    }
+    return qf_repr(x, buf);
+}
+
+const char *qf_str_repr(const char *s, char *buf, size_t n) {
+    /* Python repr of a str: single quotes, backslash escapes; long strings shortened */
+    size_t o = 0, limit = n > 16 ? n - 8 : n;
+    if (n < 8) { buf[0] = '\0'; return buf; }
+    buf[o++] = '\'';
+    size_t i;
+    for (i = 0; s[i] && o < limit && i < 200; i++) {
+        unsigned char c = (unsigned char)s[i];
+        if (c == '\\' || c == '\'') { buf[o++] = '\\'; buf[o++] = (char)c; }
+        else if (c == '\n') { buf[o++] = '\\'; buf[o++] = 'n'; }
+        else if (c == '\t') { buf[o++] = '\\'; buf[o++] = 't'; }
+        else if (c < 0x20) { o += (size_t)snprintf(buf + o, n - o, "\\x%02x", c); }
+        else buf[o++] = (char)c;
+    }
+    if (s[i]) { buf[o++] = '.'; buf[o++] = '.'; buf[o++] = '.'; }
+    buf[o++] = '\'';
+    buf[o] = '\0';
+    return buf;
+}
+
+/* ------------------------------------------------------------------ messages */
+
+static const char *category_of(qf_status status) {
+    switch (status) {
+        case QF_OK: return "logAll";
+        case QF_WARNING: return "logStatusWarning";
+        case QF_DISCARD: return "logStatusDiscard";
+        case QF_ERROR: return "logStatusError";
+        case QF_TERMINATE: return "logStatusWarning";
+    }
+    return "logAll";
+}
+
+/* prefix + " " + [context] + text, then emit (warnings and errors always; info if logging on) */
+static void emit_text(qf_inst *inst, qf_status status, const char *context, const char *text) {
+    if (status == QF_ERROR) inst->error_logged = 1;
+    if (!inst->emit) return;
+    if (status == QF_OK && !inst->logging_on) return;
+    char prefix[600];
+    snprintf(prefix, sizeof prefix, "[%s/%s t=%.9g] ", QF_MODEL_IDENTIFIER,
+             inst->instance_name ? inst->instance_name : "", inst->time);
+    size_t np = strlen(prefix), nc = context ? strlen(context) : 0, nt = strlen(text);
+    char *msg = (char *)malloc(np + nc + nt + 1);
+    if (!msg) {
+        inst->emit(inst, status, category_of(status), text);
+        return;
+    }
+    memcpy(msg, prefix, np);
+    if (nc) memcpy(msg + np, context, nc);
+    memcpy(msg + np + nc, text, nt + 1);
+    inst->emit(inst, status, category_of(status), msg);
+    free(msg);
+}
+
+static char *vformat(const char *fmt, va_list ap) {
+    va_list ap2;
+    va_copy(ap2, ap);
+    int n = vsnprintf(NULL, 0, fmt, ap2);
+    va_end(ap2);
+    if (n < 0) return dup_str(fmt);
+    char *s = (char *)malloc((size_t)n + 1);
+    if (s) vsnprintf(s, (size_t)n + 1, fmt, ap);
+    return s;
+}
+
+void qf_log(qf_inst *inst, qf_status status, const char *fmt, ...) {
+    va_list ap;
+    va_start(ap, fmt);
+    char *text = vformat(fmt, ap);
+    va_end(ap);
+    emit_text(inst, status, NULL, text ? text : fmt);
+    free(text);
+}
+
+/* env->log given to the model: model errors get the call's context (as the shell's
+ * "step from t=... with h=... failed: <message>") */
+static void env_log(const qf_env *env, qf_status status, const char *fmt, ...) {
+    if (!env || !env->layer || !fmt) return;
+    qf_inst *inst = (qf_inst *)env->layer;
+    va_list ap;
+    va_start(ap, fmt);
+    char *text = vformat(fmt, ap);
+    va_end(ap);
+    emit_text(inst, status, status >= QF_ERROR ? inst->context : NULL, text ? text : fmt);
+    free(text);
+}
+
+/* ------------------------------------------------------------------ instance */
+
+/* resourceLocation (file URI or plain path) -> local path without trailing '/' */
+static char *uri_to_path(const char *uri) {
+    if (!uri || !*uri) return NULL;
+    const char *p = uri;
+    if (strncmp(p, "file:", 5) == 0) {
+        p += 5;
+        if (strncmp(p, "///", 3) == 0) p += 2;             /* file:///path */
+        else if (strncmp(p, "//localhost/", 12) == 0) p += 11; /* file://localhost/path */
+        else if (strncmp(p, "//", 2) == 0) return NULL;    /* remote host: not supported */
+    } else if (strstr(p, "://")) {
+        return NULL;
+    }
+    size_t n = strlen(p);
+    char *out = (char *)malloc(n + 1);
+    if (!out) return NULL;
+    size_t o = 0;
+    for (size_t i = 0; i < n; i++) {
+        if (p[i] == '%' && i + 2 < n + 0 + 1 && p[i + 1] && p[i + 2]) {
+            char hex[3] = {p[i + 1], p[i + 2], 0};
+            char *end;
+            long v = strtol(hex, &end, 16);
+            if (*end == '\0' && v > 0) {
+                out[o++] = (char)v;
+                i += 2;
+                continue;
+            }
+        }
+        out[o++] = p[i];
+    }
+    while (o > 1 && out[o - 1] == '/') o--;
+    out[o] = '\0';
+    return out;
+}
+
+qf_inst *qf_inst_new(const char *instance_name, const char *resource_uri, qf_emit_fn emit, void *host,
+                     int logging_on) {
+    qf_inst *inst = (qf_inst *)calloc(1, sizeof(qf_inst));
+    if (!inst) return NULL;
+    inst->data = (unsigned char *)calloc(1, QF_DATA_SIZE ? QF_DATA_SIZE : 1);
+    inst->instance_name = dup_str(instance_name ? instance_name : "");
+    if (!inst->data || !inst->instance_name) {
+        qf_inst_free(inst);
+        return NULL;
+    }
+    inst->resource_dir = uri_to_path(resource_uri);
+    inst->emit = emit;
+    inst->host = host;
+    inst->logging_on = logging_on;
+    inst->env.instance_name = inst->instance_name;
+    inst->env.resource_dir = inst->resource_dir;
+    inst->env.log = env_log;
+    inst->env.layer = inst;
+    qf_inst_reset(inst);
+    return inst;
+}
+
+void qf_inst_free(qf_inst *inst) {
+    if (!inst) return;
+    free(inst->data);
+    free(inst->instance_name);
+    free(inst->resource_dir);
+    free(inst->string_buf);
+    free(inst);
+}
+
+void qf_inst_reset(qf_inst *inst) {
+    memset(inst->data, 0, QF_DATA_SIZE);
+    qf_set_start_values(inst->data);
+    inst->mode = QFM_INSTANTIATED;
+    inst->terminated = 0;
+    inst->stop_defined = 0;
+    inst->time = inst->start_time = inst->last_successful_time = 0.0;
+    inst->stop_time = 0.0;
+    inst->env.time = 0.0;
+    inst->context = NULL;
+}
+
+/* ------------------------------------------------------------------ variables */
+
+const qf_var *qf_find_var(unsigned int vr) {
+    /* QF_VARS is generated sorted by value reference */
+    size_t lo = 0, hi = QF_NVARS;
+    while (lo < hi) {
+        size_t mid = lo + (hi - lo) / 2;
+        if (QF_VARS[mid].vr == vr) return &QF_VARS[mid];
+        if (QF_VARS[mid].vr < vr) lo = mid + 1;
+        else hi = mid;
+    }
+    return NULL;
+}
+
+#define FIELD(inst, var, T) ((T *)((inst)->data + (var)->offset))
+
+const qf_var *qf_check_settable(qf_inst *inst, unsigned int vr, qf_type expected) {
+    const qf_var *v = qf_find_var(vr);
+    if (!v) {
+        qf_log(inst, QF_ERROR, "no variable with valueReference %u", vr);
+        return NULL;
+    }
+    if (v->type != expected) {
+        qf_log(inst, QF_ERROR, "variable '%s' (valueReference %u) is %s, not %s", v->name, vr,
+               qf_type_name(v->type), qf_type_name(expected));
+        return NULL;
+    }
+    if (v->causality != QF_INPUT && v->causality != QF_PARAMETER) {
+        qf_log(inst, QF_ERROR, "variable '%s' is an %s; it cannot be set", v->name, causality_name(v->causality));
+        return NULL;
+    }
+    if (v->causality == QF_PARAMETER && !v->tunable && inst->mode != QFM_INSTANTIATED && inst->mode != QFM_INIT) {
+        qf_log(inst, QF_ERROR, "fixed parameter '%s' cannot be set after initialization", v->name);
+        return NULL;
+    }
+    return v;
+}
+
+/* after a successful set in step mode, let the model react; refused -> old value back */
+static qf_status after_set(qf_inst *inst, const qf_var *v, const void *old, size_t size) {
+    if (inst->mode != QFM_STEP) return QF_OK;
+    inst->env.time = inst->time;
+    qf_status st = qf_after_set(inst->data, v, &inst->env);
+    if (st == QF_ERROR || st == QF_DISCARD || st == QF_TERMINATE) {
+        memcpy(inst->data + v->offset, old, size);
+        return QF_ERROR;
+    }
+    return QF_OK;
+}
+
+qf_status qf_set_real(qf_inst *inst, unsigned int vr, double value) {
+    const qf_var *v = qf_check_settable(inst, vr, QF_REAL);
+    if (!v) return QF_ERROR;
+    double *f = FIELD(inst, v, double);
+    char a[40], b[40], lo[40], hi[40];
+    if (!isfinite(value)) {
+        qf_log(inst, QF_ERROR, "rejected %s = %s (not finite); keeping %s", v->name, qf_repr(value, a),
+               qf_repr(*f, b));
+        return QF_ERROR;
+    }
+    if (value < v->lo || value > v->hi) {
+        qf_log(inst, QF_ERROR, "rejected %s = %s [%s] (absurd: outside [%s, %s]); keeping %s", v->name,
+               qf_repr(value, a), v->unit ? v->unit : "None", qf_bound_str(v->lo, QF_REAL, lo),
+               qf_bound_str(v->hi, QF_REAL, hi), qf_repr(*f, b));
+        return QF_ERROR;
+    }
+    double old = *f;
+    *f = value;
+    return after_set(inst, v, &old, sizeof old);
+}
+
+qf_status qf_set_integer(qf_inst *inst, unsigned int vr, long long value) {
+    const qf_var *v = qf_check_settable(inst, vr, QF_INTEGER);
+    if (!v) return QF_ERROR;
+    char lo[40], hi[40];
+    if ((double)value < v->lo || (double)value > v->hi) {
+        qf_log(inst, QF_ERROR, "rejected %s = %lld (outside [%s, %s])", v->name, value,
+               qf_bound_str(v->lo, QF_INTEGER, lo), qf_bound_str(v->hi, QF_INTEGER, hi));
+        return QF_ERROR;
+    }
+    if (value < -2147483647LL - 1 || value > 2147483647LL) {
+        qf_log(inst, QF_ERROR, "rejected %s = %lld (outside the 32-bit Integer range)", v->name, value);
+        return QF_ERROR;
+    }
+    int *f = FIELD(inst, v, int);
+    int old = *f;
+    *f = (int)value;
+    return after_set(inst, v, &old, sizeof old);
+}
+
+qf_status qf_set_boolean(qf_inst *inst, unsigned int vr, int value) {
+    const qf_var *v = qf_check_settable(inst, vr, QF_BOOLEAN);
+    if (!v) return QF_ERROR;
+    int *f = FIELD(inst, v, int);
+    int old = *f;
+    *f = value ? 1 : 0;
+    return after_set(inst, v, &old, sizeof old);
+}
+
+qf_status qf_set_string(qf_inst *inst, unsigned int vr, const char *value) {
+    const qf_var *v = qf_check_settable(inst, vr, QF_STRING);
+    if (!v) return QF_ERROR;
+    if (!value) {
+        qf_log(inst, QF_ERROR, "rejected %s = NULL (a String value must not be a NULL pointer)", v->name);
+        return QF_ERROR;
+    }
+    size_t n = 0;
+    while (n < QF_STRING_MAX && value[n]) n++;
+    if (n >= QF_STRING_MAX) {
+        qf_log(inst, QF_ERROR, "rejected %s: the String is longer than %d bytes; keeping the old value",
+               v->name, QF_STRING_MAX - 1);
+        return QF_ERROR;
+    }
+    char *f = FIELD(inst, v, char);
+    char *old = (char *)malloc(QF_STRING_MAX);
+    if (!old) {
+        qf_log(inst, QF_ERROR, "rejected %s: out of memory", v->name);
+        return QF_ERROR;
+    }
+    memcpy(old, f, QF_STRING_MAX);
+    memcpy(f, value, n + 1);
+    qf_status st = after_set(inst, v, old, QF_STRING_MAX);
+    free(old);
+    return st;
+}
+
+static const qf_var *getter_var(qf_inst *inst, unsigned int vr, qf_type t) {
+    const qf_var *v = qf_find_var(vr);
+    if (!v || v->type != t) {
+        qf_log(inst, QF_ERROR, "fmi%dGet%s failed: valueReference %u is not a %s variable", QF_FMI_VERSION,
+               qf_type_name(t), vr, qf_type_name(t));
+        return NULL;
+    }
+    return v;
+}
+
+qf_status qf_get_real(qf_inst *inst, unsigned int vr, double *value) {
+    const qf_var *v = getter_var(inst, vr, QF_REAL);
+    *value = v ? *FIELD(inst, v, double) : NAN;
+    return v ? QF_OK : QF_ERROR;
+}
+
+qf_status qf_get_integer(qf_inst *inst, unsigned int vr, int *value) {
+    const qf_var *v = getter_var(inst, vr, QF_INTEGER);
+    *value = v ? *FIELD(inst, v, int) : 0;
+    return v ? QF_OK : QF_ERROR;
+}
+
+qf_status qf_get_boolean(qf_inst *inst, unsigned int vr, int *value) {
+    const qf_var *v = getter_var(inst, vr, QF_BOOLEAN);
+    *value = v ? (*FIELD(inst, v, int) != 0) : 0;
+    return v ? QF_OK : QF_ERROR;
+}
+
+qf_status qf_get_string(qf_inst *inst, unsigned int vr, const char **value) {
+    const qf_var *v = getter_var(inst, vr, QF_STRING);
+    if (v) FIELD(inst, v, char)[QF_STRING_MAX - 1] = '\0';
+    *value = v ? FIELD(inst, v, char) : "";
+    return v ? QF_OK : QF_ERROR;
+}
+
+/* every Real output finite, or an error naming the first that is not */
+static qf_status check_outputs(qf_inst *inst, const char *what) {
+    for (size_t i = 0; i < QF_NVARS; i++) {
+        const qf_var *v = &QF_VARS[i];
+        if (v->type == QF_REAL && v->causality == QF_OUTPUT && !isfinite(*FIELD(inst, v, double))) {
+            char a[40];
+            qf_log(inst, QF_ERROR, "%s: output %s = %s is not finite (a model fault); the instance stops here",
+                   what, v->name, qf_repr(*FIELD(inst, v, double), a));
+            return QF_ERROR;
+        }
+    }
+    return QF_OK;
+}
+
+qf_status qf_call_initialize(qf_inst *inst) {
+    inst->env.time = inst->time;
+    inst->context = "initialization failed: ";
+    qf_status st = qf_initialize(inst->data, inst->start_time, &inst->env);
+    inst->context = NULL;
+    if (st == QF_OK || st == QF_WARNING) {
+        if (check_outputs(inst, "initialization failed") != QF_OK) return QF_ERROR;
+    }
+    return st;
+}
+
+qf_status qf_call_do_step(qf_inst *inst, double t, double h) {
+    char context[128], a[40], b[40];
+    snprintf(context, sizeof context, "step from t=%s with h=%s failed: ", qf_repr(t, a), qf_repr(h, b));
+    inst->env.time = inst->time;
+    inst->context = context;
+    qf_status st = qf_do_step(inst->data, t, h, &inst->env);
+    inst->context = NULL;
+    if (st == QF_OK || st == QF_WARNING) {
+        inst->env.time = t + h;
+        if (check_outputs(inst, context) != QF_OK) return QF_ERROR;
+    }
+    return st;
+}
+
+/* ------------------------------------------------------------------ FMU state */
+
+qf_state *qf_state_get(qf_inst *inst, qf_state *reuse) {
+    qf_state *s = reuse;
+    if (!s) s = (qf_state *)malloc(sizeof(qf_state) + QF_DATA_SIZE);
+    if (!s) return NULL;
+    s->magic = QF_STATE_MAGIC;
+    s->mode = inst->mode;
+    s->terminated = inst->terminated;
+    s->stop_defined = inst->stop_defined;
+    s->time = inst->time;
+    s->start_time = inst->start_time;
+    s->stop_time = inst->stop_time;
+    s->last_successful_time = inst->last_successful_time;
+    memcpy(s->data, inst->data, QF_DATA_SIZE);
+    return s;
+}
+
+int qf_state_valid(const qf_state *s) { return s && s->magic == QF_STATE_MAGIC; }
+
+void qf_state_set(qf_inst *inst, const qf_state *s) {
+    inst->mode = s->mode;
+    inst->terminated = s->terminated;
+    inst->stop_defined = s->stop_defined;
+    inst->time = s->time;
+    inst->start_time = s->start_time;
+    inst->stop_time = s->stop_time;
+    inst->last_successful_time = s->last_successful_time;
+    inst->env.time = s->time;
+    memcpy(inst->data, s->data, QF_DATA_SIZE);
+}
+
+void qf_state_free(qf_state *s) {
+    if (!s) return;
+    s->magic = 0;
+    free(s);
+}
+
+/* Serialized form (host byte order; a state is read back on the platform that wrote it):
+ *   0  char[8]  magic "QFMUSER\0"
+ *   8  uint32   format version (1)
+ *  12  uint32   sizeof(ModelData)
+ *  16  uint64   payload length in bytes
+ *  24  uint64   FNV-1a 64 of QF_MODEL_IDENTIFIER "\n" QF_TOKEN (which model)
+ *  32  payload: int32 mode, terminated, stop_defined, 0; float64 time, start_time,
+ *      stop_time, last_successful_time; then ModelData
+ *  32+payload  uint64 FNV-1a 64 of every byte before it */
+#define SER_MAGIC "QFMUSER"
+#define SER_VERSION 1u
+#define SER_HEADER 32u
+#define SER_LAYER 48u
+
+static uint64_t fnv1a(uint64_t h, const void *p, size_t n) {
+    const unsigned char *b = (const unsigned char *)p;
+    for (size_t i = 0; i < n; i++) {
+        h ^= b[i];
+        h *= 0x100000001b3ULL;
+    }
+    return h;
+}
+#define FNV_OFFSET 0xcbf29ce484222325ULL
+
+static uint64_t model_hash(void) {
+    uint64_t h = fnv1a(FNV_OFFSET, QF_MODEL_IDENTIFIER, strlen(QF_MODEL_IDENTIFIER));
+    h = fnv1a(h, "\n", 1);
+    return fnv1a(h, QF_TOKEN, strlen(QF_TOKEN));
+}
+
+size_t qf_serialized_size(void) { return SER_HEADER + SER_LAYER + QF_DATA_SIZE + 8; }
+
+void qf_serialize(const qf_state *s, unsigned char *out) {
+    memset(out, 0, qf_serialized_size());
+    memcpy(out, SER_MAGIC, 8);
+    uint32_t u32 = SER_VERSION;
+    memcpy(out + 8, &u32, 4);
+    u32 = (uint32_t)QF_DATA_SIZE;
+    memcpy(out + 12, &u32, 4);
+    uint64_t u64 = SER_LAYER + QF_DATA_SIZE;
+    memcpy(out + 16, &u64, 8);
+    u64 = model_hash();
+    memcpy(out + 24, &u64, 8);
+    unsigned char *p = out + SER_HEADER;
+    int32_t ints[4] = {s->mode, s->terminated, s->stop_defined, 0};
+    memcpy(p, ints, 16);
+    double d[4] = {s->time, s->start_time, s->stop_time, s->last_successful_time};
+    memcpy(p + 16, d, 32);
+    memcpy(p + SER_LAYER, s->data, QF_DATA_SIZE);
+    u64 = fnv1a(FNV_OFFSET, out, SER_HEADER + SER_LAYER + QF_DATA_SIZE);
+    memcpy(out + SER_HEADER + SER_LAYER + QF_DATA_SIZE, &u64, 8);
+}
+
+qf_state *qf_deserialize(qf_inst *inst, const unsigned char *bytes, size_t size, qf_state *dest) {
+    const char *fn = QF_FMI_VERSION == 3 ? "fmi3DeserializeFMUState" : "fmi2DeSerializeFMUstate";
+    size_t want = qf_serialized_size();
+    if (!bytes) {
+        qf_log(inst, QF_ERROR, "%s: the serialized state is a NULL pointer", fn);
+        return NULL;
+    }
+    if (size < SER_HEADER || memcmp(bytes, SER_MAGIC, 8) != 0) {
+        qf_log(inst, QF_ERROR, "%s: %zu bytes that are not a serialized FMU state of this project "
+               "(no header)", fn, size);
+        return NULL;
+    }
+    uint32_t version, data_size;
+    uint64_t payload, hash, sum;
+    memcpy(&version, bytes + 8, 4);
+    memcpy(&data_size, bytes + 12, 4);
+    memcpy(&payload, bytes + 16, 8);
+    memcpy(&hash, bytes + 24, 8);
+    if (version != SER_VERSION) {
+        qf_log(inst, QF_ERROR, "%s: serialized state format version %u; this FMU reads version %u", fn,
+               version, SER_VERSION);
+        return NULL;
+    }
+    if (hash != model_hash()) {
+        qf_log(inst, QF_ERROR, "%s: the serialized state belongs to another model or build "
+               "(model hash differs from %s's)", fn, QF_MODEL_IDENTIFIER);
+        return NULL;
+    }
+    if (data_size != QF_DATA_SIZE || payload != SER_LAYER + QF_DATA_SIZE) {
+        qf_log(inst, QF_ERROR, "%s: serialized state has a payload of %llu bytes, expected %llu", fn,
+               (unsigned long long)payload, (unsigned long long)(SER_LAYER + QF_DATA_SIZE));
+        return NULL;
+    }
+    if (size != want) {
+        qf_log(inst, QF_ERROR, "%s: serialized state is %zu bytes, expected %zu (truncated or padded)", fn,
+               size, want);
+        return NULL;
+    }
+    memcpy(&sum, bytes + SER_HEADER + payload, 8);
+    if (sum != fnv1a(FNV_OFFSET, bytes, SER_HEADER + (size_t)payload)) {
+        qf_log(inst, QF_ERROR, "%s: serialized state checksum mismatch (corrupted bytes)", fn);
+        return NULL;
+    }
+    int32_t ints[4];
+    double d[4];
+    memcpy(ints, bytes + SER_HEADER, 16);
+    memcpy(d, bytes + SER_HEADER + 16, 32);
+    int m = ints[0];
+    if (m != QFM_INSTANTIATED && m != QFM_INIT && m != QFM_STEP && m != QFM_TERMINATED && m != QFM_ERROR) {
+        qf_log(inst, QF_ERROR, "%s: serialized state has an invalid mode %d", fn, m);
+        return NULL;
+    }
+    qf_state *s = dest ? dest : (qf_state *)malloc(sizeof(qf_state) + QF_DATA_SIZE);
+    if (!s) {
+        qf_log(inst, QF_ERROR, "%s: out of memory", fn);
+        return NULL;
+    }
+    s->magic = QF_STATE_MAGIC;
+    s->mode = m;
+    s->terminated = ints[1] != 0;
+    s->stop_defined = ints[2] != 0;
+    s->time = d[0];
+    s->start_time = d[1];
+    s->stop_time = d[2];
+    s->last_successful_time = d[3];
+    memcpy(s->data, bytes + SER_HEADER + SER_LAYER, QF_DATA_SIZE);
+    for (size_t i = 0; i < QF_NVARS; i++)  /* Strings stay NUL-terminated whatever the bytes */
+        if (QF_VARS[i].type == QF_STRING) s->data[QF_VARS[i].offset + QF_STRING_MAX - 1] = '\0';
+    return s;
+}
