@@ -6,9 +6,19 @@ packages it needs bundled in its resources, plus design data (controller
 gains, identified models) computed here at build time. Every FMU is checked
 with ``fmpy.validation.validate_fmu`` by :func:`fmu_support.build.build_fmu`.
 
+Three flavours of the same FMUs (same file names, same variables):
+
+* ``fmus/<Name>.fmu``: pythonfmu, FMI 2.0 CS (the Python cores);
+* ``fmus/native/<Name>.fmu``: C, FMI 2.0 CS, for every FMU whose
+  ``native/models/<Name>.c`` exists (built by `fmu_support.native_build`, with
+  the pythonfmu twin's variables and the same resources);
+* ``fmus/fmi3/<Name>.fmu``: the same C model behind the FMI 3.0 layer.
+
+Without a C compiler only the pythonfmu flavour is built (with a note).
+
 Usage::
 
-    python build_fmus.py [--dest fmus] [--only PhysicalLQR ...] [--list]
+    python build_fmus.py [--dest fmus] [--only PhysicalLQR ...] [--flavour all|pythonfmu|native|fmi3] [--list]
 """
 from __future__ import annotations
 
@@ -27,11 +37,17 @@ if str(ROOT) not in sys.path:
 
 @dataclass(frozen=True)
 class FmuSpec:
-    """What goes into one FMU: its shell script, bundled packages and resources."""
+    """What goes into one FMU: its shell script, bundled packages, resources and natural step.
+
+    ``step_size`` is the model's sample period / natural communication step, written as
+    ``DefaultExperiment stepSize`` into every flavour (0.1 s for the testbed models and
+    controllers, 0.01 s for the 6-DOF family, as in ``systems/*.ssd``).
+    """
 
     name: str
     packages: tuple[str, ...]
     resources: Callable[[], dict[str, bytes]] = field(default=lambda: {})
+    step_size: float = 0.1
 
 
 def _physical_lqr_resources() -> dict[str, bytes]:
@@ -92,47 +108,110 @@ FMUS: tuple[FmuSpec, ...] = (
     FmuSpec("GainScheduledARX", ("controller_fmu", "sysid"), _gain_scheduled_arx_resources),
     FmuSpec("RBFARXLQR", ("controller_fmu", "sysid"), _rbfarx_lqr_resources),
     FmuSpec("LQG", ("controller_fmu", "plant_model"), _testbed_lqg_resources),
-    FmuSpec("Quadrotor6DOF", ("plant_model",)),
-    FmuSpec("Quad6LQR", ("controller_fmu", "plant_model", "signals"), _quad6_lqr_resources),
-    FmuSpec("Quad6LQG", ("controller_fmu", "plant_model", "signals"), _quad6_lqg_resources),
-    FmuSpec("Trajectory", ("signals",)),
+    FmuSpec("Quadrotor6DOF", ("plant_model",), step_size=0.01),
+    FmuSpec("Quad6LQR", ("controller_fmu", "plant_model", "signals"), _quad6_lqr_resources, step_size=0.01),
+    FmuSpec("Quad6LQG", ("controller_fmu", "plant_model", "signals"), _quad6_lqg_resources, step_size=0.01),
+    FmuSpec("Trajectory", ("signals",), step_size=0.01),
 )
 
+FLAVOURS = ("pythonfmu", "native", "fmi3")
 
-def build(dest: Path = ROOT / "fmus", only: list[str] | None = None, quiet: bool = False) -> list[Path]:
-    """Build the FMUs (all, or those named in ``only``) into ``dest``; returns their paths."""
+
+def _rel(path: Path) -> Path:
+    return path.relative_to(ROOT) if path.is_relative_to(ROOT) else path
+
+
+def build(dest: Path = ROOT / "fmus", only: list[str] | None = None, quiet: bool = False,
+          flavours: tuple[str, ...] | list[str] = FLAVOURS) -> list[Path]:
+    """Build the FMUs (all, or those named in ``only``) into ``dest`` (pythonfmu),
+    ``dest/native`` (C, FMI 2.0) and ``dest/fmi3`` (C, FMI 3.0); returns their paths.
+
+    A native flavour is built for an FMU when ``native/models/<Name>.c`` exists; its
+    variables come from the pythonfmu twin in ``dest`` (built first when missing).
+    """
     from fmu_support.build import build_fmu
 
     names = {s.name for s in FMUS}
     unknown = sorted(set(only or ()) - names)
     if unknown:
         raise SystemExit(f"unknown FMU(s): {', '.join(unknown)}; known: {', '.join(sorted(names))}")
+    bad = sorted(set(flavours) - set(FLAVOURS))
+    if bad:
+        raise SystemExit(f"unknown flavour(s): {', '.join(bad)}; known: {', '.join(FLAVOURS)}")
+    native_wanted = [f for f in flavours if f != "pythonfmu"]
+    cc = None
+    if native_wanted:
+        from fmu_support.native_build import find_c_compiler
+
+        cc = find_c_compiler()
+        if cc is None:
+            print(f"note: no C compiler (gcc, cc, clang or $CC) on this machine: the native flavours "
+                  f"({', '.join(native_wanted)}) were skipped; only the pythonfmu FMUs are built", file=sys.stderr)
+            native_wanted = []
     out = []
     for spec in FMUS:
         if only and spec.name not in only:
             continue
-        t0 = time.perf_counter()
-        path = build_fmu(SOURCES / f"{spec.name}.py", dest,
-                         project_dirs=[ROOT / p for p in spec.packages],
-                         resource_files=spec.resources())
-        out.append(path)
-        if not quiet:
-            print(f"built {path.relative_to(ROOT) if path.is_relative_to(ROOT) else path}"
-                  f"  ({path.stat().st_size / 1024:.0f} KiB, {time.perf_counter() - t0:.1f} s, validate_fmu: ok)")
+        from fmu_support.native_build import model_sources
+
+        c_sources = model_sources(spec.name) if native_wanted else []
+        twin = dest / f"{spec.name}.fmu"
+        if "pythonfmu" not in flavours and not (c_sources and not twin.is_file()):
+            resources = spec.resources() if c_sources else {}
+        else:
+            t0 = time.perf_counter()
+            resources = spec.resources()
+            path = build_fmu(SOURCES / f"{spec.name}.py", dest,
+                             project_dirs=[ROOT / p for p in spec.packages],
+                             resource_files=resources, step_size=spec.step_size)
+            out.append(path)
+            if not quiet:
+                print(f"built {_rel(path)}  ({path.stat().st_size / 1024:.0f} KiB, "
+                      f"{time.perf_counter() - t0:.1f} s, validate_fmu: ok)")
+        if not c_sources:
+            continue
+        from fmu_support.native_build import build_native_fmu, variables_from_model_description
+
+        variables = variables_from_model_description(twin)
+        for flavour in native_wanted:
+            t0 = time.perf_counter()
+            version = 2 if flavour == "native" else 3
+            path = build_native_fmu(spec.name, variables, c_sources, dest / flavour, fmi_version=version,
+                                    resources=resources, step_size=spec.step_size,
+                                    description=_description(twin))
+            out.append(path)
+            if not quiet:
+                print(f"built {_rel(path)}  (C, FMI {version}.0, {path.stat().st_size / 1024:.0f} KiB, "
+                      f"{time.perf_counter() - t0:.1f} s, validate_fmu: ok)")
     return out
+
+
+def _description(fmu: Path) -> str:
+    import zipfile
+    from xml.etree import ElementTree
+
+    with zipfile.ZipFile(fmu) as z:
+        return ElementTree.fromstring(z.read("modelDescription.xml")).get("description") or ""
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dest", type=Path, default=ROOT / "fmus", help="output folder (default fmus/)")
     ap.add_argument("--only", nargs="+", metavar="NAME", help="build only these FMUs")
+    ap.add_argument("--flavour", choices=("all", *FLAVOURS), default="all",
+                    help="which flavour(s) to build: pythonfmu (fmus/), native (C, FMI 2.0, fmus/native/), "
+                         "fmi3 (C, FMI 3.0, fmus/fmi3/) or all (default)")
     ap.add_argument("--list", action="store_true", help="list the FMUs and exit")
     args = ap.parse_args(argv)
     if args.list:
+        from fmu_support.native_build import model_sources
+
         for s in FMUS:
-            print(f"{s.name}.fmu  (bundles {', '.join(s.packages)})")
+            native = "native/models/" + s.name + ".c" if model_sources(s.name) else "no C model yet"
+            print(f"{s.name}.fmu  (bundles {', '.join(s.packages)}; step {s.step_size:g} s; {native})")
         return 0
-    build(args.dest, args.only)
+    flavours = FLAVOURS if args.flavour == "all" else (args.flavour,)
+    build(args.dest.resolve(), args.only, flavours=flavours)
     return 0
 
 

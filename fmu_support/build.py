@@ -87,6 +87,7 @@ def build_fmu(
     *,
     shim: bool = True,
     cache_dir: Optional[Path] = None,
+    step_size: Optional[float] = None,
 ) -> Path:
     """Build ``<modelIdentifier>.fmu`` from a ShellSlave script into ``dest_dir``.
 
@@ -108,6 +109,9 @@ def build_fmu(
     shim
         Inject the fmi2Error status shim into ``binaries/linux64`` (needs a C
         compiler; without one a `ShimUnavailableWarning` is issued).
+    step_size
+        Written as ``<DefaultExperiment stepSize=...>`` (the model's natural
+        communication step), so ``fmpy simulate X.fmu`` with no option runs it.
 
     Returns
     -------
@@ -153,7 +157,7 @@ def build_fmu(
         shim_so = compile_shim(cache_dir) if (shim and _linux_platform()) else None
         out = dest_dir / raw.name
         tmp_out = tmp / ("final_" + raw.name)
-        _rewrite(raw, tmp_out, model_identifier, shim_so, resource_files)
+        _rewrite(raw, tmp_out, model_identifier, shim_so, resource_files, step_size)
         problems = validate_fmu(str(tmp_out))
         if problems:
             listing = "\n  - ".join(problems)
@@ -185,7 +189,7 @@ def _forget_stale_module(script: Path) -> None:
 
 
 def _rewrite(src: Path, dst: Path, model_identifier: str, shim_so: Optional[Path],
-             resource_files: Mapping[str, Union[Path, bytes]]) -> None:
+             resource_files: Mapping[str, Union[Path, bytes]], step_size: Optional[float] = None) -> None:
     linux_lib = f"binaries/linux64/{model_identifier}.so"
     extra = {}
     for name, content in resource_files.items():
@@ -201,7 +205,7 @@ def _rewrite(src: Path, dst: Path, model_identifier: str, shim_so: Optional[Path
         for item in zin.infolist():
             data = zin.read(item.filename)
             if item.filename == "modelDescription.xml":
-                data = _fix_model_description(data)
+                data = _fix_model_description(data, step_size)
             if item.filename == linux_lib and shim_so is not None:
                 zout.writestr(f"binaries/linux64/{model_identifier}_pythonfmu.so", data)
                 zout.write(shim_so, linux_lib)
@@ -211,11 +215,21 @@ def _rewrite(src: Path, dst: Path, model_identifier: str, shim_so: Optional[Path
             zout.writestr(name, data)
 
 
-def _fix_model_description(data: bytes) -> bytes:
-    """Make sure the state capabilities are declared (also when a script's to_xml forgot)."""
+def _fix_model_description(data: bytes, step_size: Optional[float] = None) -> bytes:
+    """Make sure the state capabilities are declared (also when a script's to_xml forgot);
+    write ``DefaultExperiment stepSize`` when ``step_size`` is given."""
     root = ElementTree.fromstring(data)
     cs = root.find("CoSimulation")
     if cs is not None:
         cs.set("canGetAndSetFMUstate", "true")
         cs.set("canSerializeFMUstate", "true")
+    if step_size is not None:
+        de = root.find("DefaultExperiment")
+        if de is None:
+            de = ElementTree.Element("DefaultExperiment")
+            # schema order: ... LogCategories, DefaultExperiment, VendorAnnotations, ModelVariables
+            tags = [el.tag for el in root]
+            pos = next((i for i, t in enumerate(tags) if t in ("VendorAnnotations", "ModelVariables")), len(tags))
+            root.insert(pos, de)
+        de.set("stepSize", repr(float(step_size)))
     return ElementTree.tostring(root, encoding="UTF-8", xml_declaration=True)

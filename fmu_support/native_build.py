@@ -182,6 +182,8 @@ def _check_variables(model_identifier: str, variables: Sequence[NativeVar]) -> N
             raise NativeBuildError(f"{where}: causality {v.causality!r} is not one of {_CAUSALITIES}")
         if v.variability not in _VARIABILITIES:
             raise NativeBuildError(f"{where}: variability {v.variability!r} is not one of {_VARIABILITIES}")
+        if v.name == "time":
+            raise NativeBuildError(f"{where}: the name 'time' is FMI 3.0's independent variable")
         if v.unit is not None and v.type != "Real":
             raise NativeBuildError(f"{where}: unit on a {v.type} variable")
         for d in v.depends_on or ():
@@ -248,7 +250,14 @@ const qf_var QF_VARS[] = {{
 const size_t QF_NVARS = sizeof QF_VARS / sizeof QF_VARS[0];
 const char QF_MODEL_IDENTIFIER[] = {_c_string(model_identifier)};
 const char QF_TOKEN[] = {_c_string(token)};
+/* FMI 3.0: value reference of the independent variable "time" (not in ModelData) */
+const unsigned int QF_TIME_VR = {time_vr(variables)}u;
 """
+
+
+def time_vr(variables: Sequence[NativeVar]) -> int:
+    """Value reference of FMI 3.0's independent variable ``time``: one above the largest."""
+    return max((v.vr for v in variables), default=-1) + 1
 
 
 # ---------------------------------------------------------------------- modelDescription
@@ -388,7 +397,7 @@ def _model_description_3(model_identifier: str, variables: Sequence[NativeVar], 
         "maxOutputDerivativeOrder": "0", "providesIntermediateUpdate": "false",
         "canReturnEarlyAfterIntermediateUpdate": "false", "hasEventMode": "false",
         "providesEvaluateDiscreteStates": "false"})
-    ud = _unit_definitions([v.unit for v in variables if v.unit], unit_definitions, 3)
+    ud = _unit_definitions([v.unit for v in variables if v.unit] + ["s"], unit_definitions, 3)
     if ud is not None:
         root.append(ud)
     lc = ET.SubElement(root, "LogCategories")
@@ -401,6 +410,9 @@ def _model_description_3(model_identifier: str, variables: Sequence[NativeVar], 
         de["stepSize"] = repr(float(step_size))
     ET.SubElement(root, "DefaultExperiment", de)
     mv = ET.SubElement(root, "ModelVariables")
+    ET.SubElement(mv, "Float64", {"name": "time", "valueReference": str(time_vr(variables)),
+                                  "description": "simulation time", "causality": "independent",
+                                  "variability": "continuous", "unit": "s"})
     for v in variables:
         attrib = {"name": v.name, "valueReference": str(v.vr)}
         if v.description:

@@ -310,6 +310,10 @@ const qf_var *qf_find_var(unsigned int vr) {
 
 const qf_var *qf_check_settable(qf_inst *inst, unsigned int vr, qf_type expected) {
     const qf_var *v = qf_find_var(vr);
+    if (!v && QF_FMI_VERSION == 3 && vr == QF_TIME_VR) {
+        qf_log(inst, QF_ERROR, "variable 'time' is the independent variable; it cannot be set");
+        return NULL;
+    }
     if (!v) {
         qf_log(inst, QF_ERROR, "no variable with valueReference %u", vr);
         return NULL;
@@ -429,6 +433,10 @@ static const qf_var *getter_var(qf_inst *inst, unsigned int vr, qf_type t) {
 }
 
 qf_status qf_get_real(qf_inst *inst, unsigned int vr, double *value) {
+    if (QF_FMI_VERSION == 3 && vr == QF_TIME_VR) {
+        *value = inst->time;
+        return QF_OK;
+    }
     const qf_var *v = getter_var(inst, vr, QF_REAL);
     *value = v ? *FIELD(inst, v, double) : NAN;
     return v ? QF_OK : QF_ERROR;

@@ -56,6 +56,9 @@ typedef struct {
 
 #define QF_STATE_MAGIC 0x5146535441544531ULL  /* "QFSTATE1" */
 
+/* Generated with QF_VARS: FMI 3.0's independent variable "time" (not in ModelData). */
+extern const unsigned int QF_TIME_VR;
+
 /* ---- instance */
 qf_inst *qf_inst_new(const char *instance_name, const char *resource_uri, qf_emit_fn emit, void *host,
                      int logging_on);

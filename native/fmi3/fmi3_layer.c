@@ -1,0 +1,870 @@
+/* fmi3_layer.c - the FMI 3.0 Co-Simulation layer every native FMU of this project links
+ * (the FMI 3.0 twin of native/fmi2/fmi2_layer.c, over the same layer core and model).
+ *
+ * Variables: Float64 (qfmu Real), Int32 (Integer), Boolean, String scalars. Co-Simulation
+ * only, with eventModeUsed and earlyReturnAllowed false; fmi3DoStep never asks for event
+ * handling, returns terminateSimulation = true when the model asks to end (QF_TERMINATE),
+ * never returns early. FMU state get/set/serialize as in FMI 2.0 (same serialized form).
+ * Every other FMI 3.0 function returns fmi3Error with a message saying it is not supported. */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi3Functions.h"
+#include "qf_layer.h"
+
+const int QF_FMI_VERSION = 3;
+
+typedef struct {
+    fmi3LogMessageCallback logger;
+    fmi3InstanceEnvironment env;
+} Host;
+
+static fmi3Status to_fmi3(qf_status s) {
+    switch (s) {
+        case QF_OK: return fmi3OK;
+        case QF_WARNING: return fmi3Warning;
+        case QF_DISCARD: return fmi3Discard;
+        case QF_ERROR: return fmi3Error;
+        case QF_TERMINATE: return fmi3OK;
+    }
+    return fmi3Error;
+}
+
+/* FMI 3.0 messages are plain text (no printf formatting by the host) */
+static void emit3(qf_inst *inst, qf_status status, const char *category, const char *message) {
+    Host *h = (Host *)inst->host;
+    if (!h || !h->logger) return;
+    h->logger(h->env, to_fmi3(status == QF_TERMINATE ? QF_WARNING : status), category, message);
+}
+
+#define ANY_MODE (QFM_INSTANTIATED | QFM_INIT | QFM_STEP | QFM_TERMINATED | QFM_ERROR)
+#define GET_MODES (QFM_INIT | QFM_STEP | QFM_TERMINATED | QFM_ERROR)
+#define SET_MODES (QFM_INSTANTIATED | QFM_INIT | QFM_STEP)
+
+static qf_inst *begin(fmi3Instance c, const char *fn, int modes) {
+    qf_inst *inst = (qf_inst *)c;
+    if (!inst) return NULL;
+    inst->error_logged = 0;
+    if (!(inst->mode & modes)) {
+        qf_log(inst, QF_ERROR, "%s called in the wrong state: the instance is %s", fn, qf_mode_name(inst->mode));
+        return NULL;
+    }
+    return inst;
+}
+
+#define BEGIN(fn, modes)                         \
+    qf_inst *inst = begin(instance, fn, modes);  \
+    if (!inst) return fmi3Error
+
+static int bad_args(qf_inst *inst, const char *fn, const void *vr, size_t nvr, const void *values, size_t nValues) {
+    if (nvr > 0 && (!vr || !values)) {
+        qf_log(inst, QF_ERROR, "%s: NULL %s pointer with %zu values", fn, !vr ? "valueReferences" : "values", nvr);
+        return 1;
+    }
+    if (nValues != nvr) {
+        qf_log(inst, QF_ERROR, "%s: %zu values for %zu value references (every variable is a scalar)", fn,
+               nValues, nvr);
+        return 1;
+    }
+    return 0;
+}
+
+static fmi3Status unsupported(fmi3Instance instance, const char *fn) {
+    qf_inst *inst = (qf_inst *)instance;
+    if (inst) qf_log(inst, QF_ERROR, "%s is not supported by this FMU (Co-Simulation, scalar Float64/Int32/"
+                     "Boolean/String variables, no event mode)", fn);
+    return fmi3Error;
+}
+
+/* ------------------------------------------------------------------ inquiry, logging */
+
+const char *fmi3GetVersion(void) { return fmi3Version; }
+
+static const char *const CATEGORIES[] = {"logStatusWarning", "logStatusDiscard", "logStatusError",
+                                         "logStatusFatal", "logAll"};
+
+fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, size_t nCategories,
+                               const fmi3String categories[]) {
+    BEGIN("fmi3SetDebugLogging", ANY_MODE);
+    if (nCategories > 0 && !categories) {
+        qf_log(inst, QF_ERROR, "fmi3SetDebugLogging: NULL categories pointer with %zu categories", nCategories);
+        return fmi3Error;
+    }
+    for (size_t i = 0; i < nCategories; i++) {
+        int known = 0;
+        for (size_t k = 0; k < sizeof CATEGORIES / sizeof *CATEGORIES; k++)
+            if (categories[i] && strcmp(categories[i], CATEGORIES[k]) == 0) known = 1;
+        if (!known) {
+            qf_log(inst, QF_ERROR, "fmi3SetDebugLogging: unknown log category '%s'",
+                   categories[i] ? categories[i] : "(NULL)");
+            return fmi3Error;
+        }
+    }
+    inst->logging_on = loggingOn ? 1 : 0;
+    return fmi3OK;
+}
+
+/* ------------------------------------------------------------------ life cycle */
+
+fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String instantiationToken,
+                                         fmi3String resourcePath, fmi3Boolean visible, fmi3Boolean loggingOn,
+                                         fmi3Boolean eventModeUsed, fmi3Boolean earlyReturnAllowed,
+                                         const fmi3ValueReference requiredIntermediateVariables[],
+                                         size_t nRequiredIntermediateVariables,
+                                         fmi3InstanceEnvironment instanceEnvironment,
+                                         fmi3LogMessageCallback logMessage,
+                                         fmi3IntermediateUpdateCallback intermediateUpdate) {
+    (void)visible;
+    (void)requiredIntermediateVariables;
+    (void)intermediateUpdate;
+    Host *h = (Host *)calloc(1, sizeof(Host));
+    if (!h) return NULL;
+    h->logger = logMessage;
+    h->env = instanceEnvironment;
+    /* FMI 3.0 gives a plain path ending in '/'; the layer core also accepts it */
+    qf_inst *inst = qf_inst_new(instanceName, resourcePath, emit3, h, loggingOn ? 1 : 0);
+    if (!inst) {
+        if (logMessage) logMessage(instanceEnvironment, fmi3Error, "logStatusError",
+                                   "fmi3InstantiateCoSimulation: out of memory");
+        free(h);
+        return NULL;
+    }
+    const char *why = NULL;
+    if (!instanceName || !*instanceName) why = "the instance name is NULL or empty";
+    else if (!instantiationToken || strcmp(instantiationToken, QF_TOKEN) != 0)
+        why = "wrong instantiationToken (the binary and the modelDescription are of different builds)";
+    else if (eventModeUsed) why = "eventModeUsed = true is not supported (hasEventMode=\"false\")";
+    else if (earlyReturnAllowed) why = "earlyReturnAllowed = true is not supported";
+    else if (nRequiredIntermediateVariables > 0) why = "intermediate variables are not supported";
+    if (why) {
+        qf_log(inst, QF_ERROR, "fmi3InstantiateCoSimulation: %s", why);
+        qf_inst_free(inst);
+        free(h);
+        return NULL;
+    }
+    return inst;
+}
+
+fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String instantiationToken,
+                                          fmi3String resourcePath, fmi3Boolean visible, fmi3Boolean loggingOn,
+                                          fmi3InstanceEnvironment instanceEnvironment,
+                                          fmi3LogMessageCallback logMessage) {
+    (void)instantiationToken; (void)resourcePath; (void)visible; (void)loggingOn;
+    if (logMessage) logMessage(instanceEnvironment, fmi3Error, "logStatusError",
+                               "fmi3InstantiateModelExchange: this FMU supports Co-Simulation only");
+    (void)instanceName;
+    return NULL;
+}
+
+fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3String instantiationToken,
+                                               fmi3String resourcePath, fmi3Boolean visible,
+                                               fmi3Boolean loggingOn, fmi3InstanceEnvironment instanceEnvironment,
+                                               fmi3LogMessageCallback logMessage,
+                                               fmi3ClockUpdateCallback clockUpdate,
+                                               fmi3LockPreemptionCallback lockPreemption,
+                                               fmi3UnlockPreemptionCallback unlockPreemption) {
+    (void)instanceName; (void)instantiationToken; (void)resourcePath; (void)visible; (void)loggingOn;
+    (void)clockUpdate; (void)lockPreemption; (void)unlockPreemption;
+    if (logMessage) logMessage(instanceEnvironment, fmi3Error, "logStatusError",
+                               "fmi3InstantiateScheduledExecution: this FMU supports Co-Simulation only");
+    return NULL;
+}
+
+void fmi3FreeInstance(fmi3Instance instance) {
+    qf_inst *inst = (qf_inst *)instance;
+    if (!inst) return;
+    free(inst->host);
+    qf_inst_free(inst);
+}
+
+fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean toleranceDefined, fmi3Float64 tolerance,
+                                       fmi3Float64 startTime, fmi3Boolean stopTimeDefined, fmi3Float64 stopTime) {
+    (void)toleranceDefined;
+    (void)tolerance;
+    BEGIN("fmi3EnterInitializationMode", QFM_INSTANTIATED);
+    char a[40], b[40];
+    if (!isfinite(startTime)) {
+        qf_log(inst, QF_ERROR, "fmi3EnterInitializationMode: start time %s is not finite", qf_repr(startTime, a));
+        return fmi3Error;
+    }
+    if (stopTimeDefined && !(stopTime >= startTime)) {
+        qf_log(inst, QF_ERROR, "fmi3EnterInitializationMode: stop time %s is before the start time %s",
+               qf_repr(stopTime, a), qf_repr(startTime, b));
+        return fmi3Error;
+    }
+    inst->start_time = inst->time = inst->last_successful_time = startTime;
+    inst->stop_defined = stopTimeDefined ? 1 : 0;
+    inst->stop_time = stopTimeDefined ? stopTime : 0.0;
+    inst->mode = QFM_INIT;
+    return fmi3OK;
+}
+
+fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
+    BEGIN("fmi3ExitInitializationMode", QFM_INIT);
+    qf_status st = qf_call_initialize(inst);
+    if (st == QF_ERROR || st == QF_DISCARD || st == QF_TERMINATE) {
+        inst->mode = QFM_ERROR;
+        return fmi3Error;
+    }
+    inst->mode = QFM_STEP;
+    if (inst->error_logged) return fmi3Error;
+    return st == QF_WARNING ? fmi3Warning : fmi3OK;
+}
+
+fmi3Status fmi3EnterStepMode(fmi3Instance instance) {
+    BEGIN("fmi3EnterStepMode", QFM_STEP);
+    return fmi3OK;  /* no event mode: the instance is in step mode after initialization */
+}
+
+fmi3Status fmi3Terminate(fmi3Instance instance) {
+    BEGIN("fmi3Terminate", QFM_STEP);
+    inst->mode = QFM_TERMINATED;
+    return fmi3OK;
+}
+
+fmi3Status fmi3Reset(fmi3Instance instance) {
+    BEGIN("fmi3Reset", ANY_MODE);
+    qf_inst_reset(inst);
+    return fmi3OK;
+}
+
+/* ------------------------------------------------------------------ get / set */
+
+fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Float64 values[],
+                          size_t nValues) {
+    BEGIN("fmi3GetFloat64", GET_MODES);
+    if (bad_args(inst, "fmi3GetFloat64", vr, nvr, values, nValues)) return fmi3Error;
+    qf_status st = QF_OK;
+    for (size_t i = 0; i < nvr; i++)
+        if (qf_get_real(inst, vr[i], &values[i]) != QF_OK) st = QF_ERROR;
+    return to_fmi3(st);
+}
+
+fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Int32 values[],
+                        size_t nValues) {
+    BEGIN("fmi3GetInt32", GET_MODES);
+    if (bad_args(inst, "fmi3GetInt32", vr, nvr, values, nValues)) return fmi3Error;
+    qf_status st = QF_OK;
+    for (size_t i = 0; i < nvr; i++) {
+        int v;
+        if (qf_get_integer(inst, vr[i], &v) != QF_OK) st = QF_ERROR;
+        values[i] = (fmi3Int32)v;
+    }
+    return to_fmi3(st);
+}
+
+fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Boolean values[],
+                          size_t nValues) {
+    BEGIN("fmi3GetBoolean", GET_MODES);
+    if (bad_args(inst, "fmi3GetBoolean", vr, nvr, values, nValues)) return fmi3Error;
+    qf_status st = QF_OK;
+    for (size_t i = 0; i < nvr; i++) {
+        int v;
+        if (qf_get_boolean(inst, vr[i], &v) != QF_OK) st = QF_ERROR;
+        values[i] = v ? fmi3True : fmi3False;
+    }
+    return to_fmi3(st);
+}
+
+fmi3Status fmi3GetString(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3String values[],
+                         size_t nValues) {
+    BEGIN("fmi3GetString", GET_MODES);
+    if (bad_args(inst, "fmi3GetString", vr, nvr, values, nValues)) return fmi3Error;
+    qf_status st = QF_OK;
+    for (size_t i = 0; i < nvr; i++)
+        if (qf_get_string(inst, vr[i], &values[i]) != QF_OK) st = QF_ERROR;
+    return to_fmi3(st);
+}
+
+fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                          const fmi3Float64 values[], size_t nValues) {
+    BEGIN("fmi3SetFloat64", SET_MODES);
+    if (bad_args(inst, "fmi3SetFloat64", vr, nvr, values, nValues)) return fmi3Error;
+    qf_status st = QF_OK;
+    for (size_t i = 0; i < nvr; i++)
+        if (qf_set_real(inst, vr[i], values[i]) != QF_OK) st = QF_ERROR;
+    return to_fmi3(st);
+}
+
+fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, const fmi3Int32 values[],
+                        size_t nValues) {
+    BEGIN("fmi3SetInt32", SET_MODES);
+    if (bad_args(inst, "fmi3SetInt32", vr, nvr, values, nValues)) return fmi3Error;
+    qf_status st = QF_OK;
+    for (size_t i = 0; i < nvr; i++)
+        if (qf_set_integer(inst, vr[i], values[i]) != QF_OK) st = QF_ERROR;
+    return to_fmi3(st);
+}
+
+fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                          const fmi3Boolean values[], size_t nValues) {
+    BEGIN("fmi3SetBoolean", SET_MODES);
+    if (bad_args(inst, "fmi3SetBoolean", vr, nvr, values, nValues)) return fmi3Error;
+    qf_status st = QF_OK;
+    for (size_t i = 0; i < nvr; i++)
+        if (qf_set_boolean(inst, vr[i], values[i] ? 1 : 0) != QF_OK) st = QF_ERROR;
+    return to_fmi3(st);
+}
+
+fmi3Status fmi3SetString(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                         const fmi3String values[], size_t nValues) {
+    BEGIN("fmi3SetString", SET_MODES);
+    if (bad_args(inst, "fmi3SetString", vr, nvr, values, nValues)) return fmi3Error;
+    qf_status st = QF_OK;
+    for (size_t i = 0; i < nvr; i++)
+        if (qf_set_string(inst, vr[i], values[i]) != QF_OK) st = QF_ERROR;
+    return to_fmi3(st);
+}
+
+/* ------------------------------------------------------------------ FMU state */
+
+fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
+    BEGIN("fmi3GetFMUState", ANY_MODE);
+    if (!FMUState) {
+        qf_log(inst, QF_ERROR, "fmi3GetFMUState: NULL FMUState pointer");
+        return fmi3Error;
+    }
+    qf_state *reuse = qf_state_valid((qf_state *)*FMUState) ? (qf_state *)*FMUState : NULL;
+    qf_state *s = qf_state_get(inst, reuse);
+    if (!s) {
+        qf_log(inst, QF_ERROR, "fmi3GetFMUState: out of memory");
+        return fmi3Error;
+    }
+    *FMUState = s;
+    return fmi3OK;
+}
+
+fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
+    BEGIN("fmi3SetFMUState", ANY_MODE);
+    if (!qf_state_valid((qf_state *)FMUState)) {
+        qf_log(inst, QF_ERROR, "fmi3SetFMUState: %s is not an FMU state of this FMU (NULL, freed or foreign)",
+               FMUState ? "the pointer" : "NULL");
+        return fmi3Error;
+    }
+    qf_state_set(inst, (const qf_state *)FMUState);
+    return fmi3OK;
+}
+
+fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
+    BEGIN("fmi3FreeFMUState", ANY_MODE);
+    if (!FMUState) {
+        qf_log(inst, QF_ERROR, "fmi3FreeFMUState: NULL FMUState pointer");
+        return fmi3Error;
+    }
+    if (!*FMUState) return fmi3OK;
+    if (!qf_state_valid((qf_state *)*FMUState)) {
+        qf_log(inst, QF_ERROR, "fmi3FreeFMUState: not an FMU state of this FMU (freed twice or foreign)");
+        return fmi3Error;
+    }
+    qf_state_free((qf_state *)*FMUState);
+    *FMUState = NULL;
+    return fmi3OK;
+}
+
+fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUState, size_t *size) {
+    BEGIN("fmi3SerializedFMUStateSize", ANY_MODE);
+    if (!size || !qf_state_valid((qf_state *)FMUState)) {
+        qf_log(inst, QF_ERROR, "fmi3SerializedFMUStateSize: %s", !size ? "NULL size pointer"
+               : "not an FMU state of this FMU (NULL, freed or foreign)");
+        return fmi3Error;
+    }
+    *size = qf_serialized_size();
+    return fmi3OK;
+}
+
+fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState, fmi3Byte serializedState[],
+                                 size_t size) {
+    BEGIN("fmi3SerializeFMUState", ANY_MODE);
+    if (!qf_state_valid((qf_state *)FMUState)) {
+        qf_log(inst, QF_ERROR, "fmi3SerializeFMUState: not an FMU state of this FMU (NULL, freed or foreign)");
+        return fmi3Error;
+    }
+    if (!serializedState || size < qf_serialized_size()) {
+        qf_log(inst, QF_ERROR, "fmi3SerializeFMUState: buffer of %zu bytes%s, %zu needed", size,
+               serializedState ? "" : " (NULL)", qf_serialized_size());
+        return fmi3Error;
+    }
+    qf_serialize((const qf_state *)FMUState, (unsigned char *)serializedState);
+    return fmi3OK;
+}
+
+fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[], size_t size,
+                                   fmi3FMUState *FMUState) {
+    BEGIN("fmi3DeserializeFMUState", ANY_MODE);
+    if (!FMUState) {
+        qf_log(inst, QF_ERROR, "fmi3DeserializeFMUState: NULL FMUState pointer");
+        return fmi3Error;
+    }
+    qf_state *reuse = qf_state_valid((qf_state *)*FMUState) ? (qf_state *)*FMUState : NULL;
+    qf_state *s = qf_deserialize(inst, (const unsigned char *)serializedState, size, reuse);
+    if (!s) return fmi3Error;
+    *FMUState = s;
+    return fmi3OK;
+}
+
+/* ------------------------------------------------------------------ stepping */
+
+fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoint,
+                      fmi3Float64 communicationStepSize, fmi3Boolean noSetFMUStatePriorToCurrentPoint,
+                      fmi3Boolean *eventHandlingNeeded, fmi3Boolean *terminateSimulation, fmi3Boolean *earlyReturn,
+                      fmi3Float64 *lastSuccessfulTime) {
+    (void)noSetFMUStatePriorToCurrentPoint;
+    BEGIN("fmi3DoStep", QFM_STEP);
+    char a[40], b[40];
+    if (!eventHandlingNeeded || !terminateSimulation || !earlyReturn || !lastSuccessfulTime) {
+        qf_log(inst, QF_ERROR, "fmi3DoStep: NULL output pointer (eventHandlingNeeded, terminateSimulation, "
+               "earlyReturn and lastSuccessfulTime are required)");
+        return fmi3Error;
+    }
+    *eventHandlingNeeded = fmi3False;
+    *earlyReturn = fmi3False;
+    *terminateSimulation = inst->terminated ? fmi3True : fmi3False;
+    *lastSuccessfulTime = inst->last_successful_time;
+    if (inst->terminated) {
+        qf_log(inst, QF_ERROR, "fmi3DoStep: the model asked to end the simulation at t=%s; no further steps",
+               qf_repr(inst->last_successful_time, a));
+        return fmi3Error;
+    }
+    double t = currentCommunicationPoint, h = communicationStepSize;
+    if (!isfinite(t) || !isfinite(h) || !(h > 0.0)) {
+        qf_log(inst, QF_ERROR, "fmi3DoStep: rejected step from t=%s with h=%s (the communication point must "
+               "be finite and the step size positive and finite)", qf_repr(t, a), qf_repr(h, b));
+        return fmi3Error;
+    }
+    qf_status st = qf_call_do_step(inst, t, h);
+    switch (st) {
+        case QF_OK:
+        case QF_WARNING:
+            inst->time = t + h;
+            inst->last_successful_time = inst->time;
+            inst->env.time = inst->time;
+            *lastSuccessfulTime = inst->time;
+            return inst->error_logged ? fmi3Error : to_fmi3(st);
+        case QF_DISCARD:
+            inst->last_successful_time = t;
+            *lastSuccessfulTime = t;
+            return fmi3Discard;
+        case QF_TERMINATE:
+            inst->terminated = 1;
+            inst->last_successful_time = t;
+            *lastSuccessfulTime = t;
+            *terminateSimulation = fmi3True;
+            return fmi3OK;
+        case QF_ERROR:
+        default:
+            inst->mode = QFM_ERROR;
+            return fmi3Error;
+    }
+}
+
+/* ------------------------------------------------------------------ not supported */
+
+fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
+    
+    return unsupported(instance, "fmi3EnterEventMode");
+}
+
+fmi3Status fmi3GetFloat32(fmi3Instance instance,
+        const fmi3ValueReference valueReferences[],
+        size_t nValueReferences,
+        fmi3Float32 values[],
+        size_t nValues) {
+    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
+    return unsupported(instance, "fmi3GetFloat32");
+}
+
+fmi3Status fmi3GetInt8(fmi3Instance instance,
+        const fmi3ValueReference valueReferences[],
+        size_t nValueReferences,
+        fmi3Int8 values[],
+        size_t nValues) {
+    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
+    return unsupported(instance, "fmi3GetInt8");
+}
+
+fmi3Status fmi3GetUInt8(fmi3Instance instance,
+        const fmi3ValueReference valueReferences[],
+        size_t nValueReferences,
+        fmi3UInt8 values[],
+        size_t nValues) {
+    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
+    return unsupported(instance, "fmi3GetUInt8");
+}
+
+fmi3Status fmi3GetInt16(fmi3Instance instance,
+        const fmi3ValueReference valueReferences[],
+        size_t nValueReferences,
+        fmi3Int16 values[],
+        size_t nValues) {
+    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
+    return unsupported(instance, "fmi3GetInt16");
+}
+
+fmi3Status fmi3GetUInt16(fmi3Instance instance,
+        const fmi3ValueReference valueReferences[],
+        size_t nValueReferences,
+        fmi3UInt16 values[],
+        size_t nValues) {
+    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
+    return unsupported(instance, "fmi3GetUInt16");
+}
+
+fmi3Status fmi3GetUInt32(fmi3Instance instance,
+        const fmi3ValueReference valueReferences[],
+        size_t nValueReferences,
+        fmi3UInt32 values[],
+        size_t nValues) {
+    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
+    return unsupported(instance, "fmi3GetUInt32");
+}
+
+fmi3Status fmi3GetInt64(fmi3Instance instance,
+        const fmi3ValueReference valueReferences[],
+        size_t nValueReferences,
+        fmi3Int64 values[],
+        size_t nValues) {
+    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
+    return unsupported(instance, "fmi3GetInt64");
+}
+
+fmi3Status fmi3GetUInt64(fmi3Instance instance,
+        const fmi3ValueReference valueReferences[],
+        size_t nValueReferences,
+        fmi3UInt64 values[],
+        size_t nValues) {
+    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
+    return unsupported(instance, "fmi3GetUInt64");
+}
+
+fmi3Status fmi3GetBinary(fmi3Instance instance,
+        const fmi3ValueReference valueReferences[],
+        size_t nValueReferences,
+        size_t valueSizes[],
+        fmi3Binary values[],
+        size_t nValues) {
+    (void)valueReferences; (void)nValueReferences; (void)valueSizes; (void)values; (void)nValues;
+    return unsupported(instance, "fmi3GetBinary");
+}
+
+fmi3Status fmi3GetClock(fmi3Instance instance,
+        const fmi3ValueReference valueReferences[],
+        size_t nValueReferences,
+        fmi3Clock values[]) {
+    (void)valueReferences; (void)nValueReferences; (void)values;
+    return unsupported(instance, "fmi3GetClock");
+}
+
+fmi3Status fmi3SetFloat32(fmi3Instance instance,
+        const fmi3ValueReference valueReferences[],
+        size_t nValueReferences,
+        const fmi3Float32 values[],
+        size_t nValues) {
+    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
+    return unsupported(instance, "fmi3SetFloat32");
+}
+
+fmi3Status fmi3SetInt8(fmi3Instance instance,
+        const fmi3ValueReference valueReferences[],
+        size_t nValueReferences,
+        const fmi3Int8 values[],
+        size_t nValues) {
+    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
+    return unsupported(instance, "fmi3SetInt8");
+}
+
+fmi3Status fmi3SetUInt8(fmi3Instance instance,
+        const fmi3ValueReference valueReferences[],
+        size_t nValueReferences,
+        const fmi3UInt8 values[],
+        size_t nValues) {
+    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
+    return unsupported(instance, "fmi3SetUInt8");
+}
+
+fmi3Status fmi3SetInt16(fmi3Instance instance,
+        const fmi3ValueReference valueReferences[],
+        size_t nValueReferences,
+        const fmi3Int16 values[],
+        size_t nValues) {
+    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
+    return unsupported(instance, "fmi3SetInt16");
+}
+
+fmi3Status fmi3SetUInt16(fmi3Instance instance,
+        const fmi3ValueReference valueReferences[],
+        size_t nValueReferences,
+        const fmi3UInt16 values[],
+        size_t nValues) {
+    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
+    return unsupported(instance, "fmi3SetUInt16");
+}
+
+fmi3Status fmi3SetUInt32(fmi3Instance instance,
+        const fmi3ValueReference valueReferences[],
+        size_t nValueReferences,
+        const fmi3UInt32 values[],
+        size_t nValues) {
+    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
+    return unsupported(instance, "fmi3SetUInt32");
+}
+
+fmi3Status fmi3SetInt64(fmi3Instance instance,
+        const fmi3ValueReference valueReferences[],
+        size_t nValueReferences,
+        const fmi3Int64 values[],
+        size_t nValues) {
+    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
+    return unsupported(instance, "fmi3SetInt64");
+}
+
+fmi3Status fmi3SetUInt64(fmi3Instance instance,
+        const fmi3ValueReference valueReferences[],
+        size_t nValueReferences,
+        const fmi3UInt64 values[],
+        size_t nValues) {
+    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
+    return unsupported(instance, "fmi3SetUInt64");
+}
+
+fmi3Status fmi3SetBinary(fmi3Instance instance,
+        const fmi3ValueReference valueReferences[],
+        size_t nValueReferences,
+        const size_t valueSizes[],
+        const fmi3Binary values[],
+        size_t nValues) {
+    (void)valueReferences; (void)nValueReferences; (void)valueSizes; (void)values; (void)nValues;
+    return unsupported(instance, "fmi3SetBinary");
+}
+
+fmi3Status fmi3SetClock(fmi3Instance instance,
+        const fmi3ValueReference valueReferences[],
+        size_t nValueReferences,
+        const fmi3Clock values[]) {
+    (void)valueReferences; (void)nValueReferences; (void)values;
+    return unsupported(instance, "fmi3SetClock");
+}
+
+fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance instance,
+        fmi3ValueReference valueReference,
+        size_t* nDependencies) {
+    (void)valueReference; (void)nDependencies;
+    return unsupported(instance, "fmi3GetNumberOfVariableDependencies");
+}
+
+fmi3Status fmi3GetVariableDependencies(fmi3Instance instance,
+        fmi3ValueReference dependent,
+        size_t elementIndicesOfDependent[],
+        fmi3ValueReference independents[],
+        size_t elementIndicesOfIndependents[],
+        fmi3DependencyKind dependencyKinds[],
+        size_t nDependencies) {
+    (void)dependent; (void)elementIndicesOfDependent; (void)independents; (void)elementIndicesOfIndependents; (void)dependencyKinds; (void)nDependencies;
+    return unsupported(instance, "fmi3GetVariableDependencies");
+}
+
+fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance,
+        const fmi3ValueReference unknowns[],
+        size_t nUnknowns,
+        const fmi3ValueReference knowns[],
+        size_t nKnowns,
+        const fmi3Float64 seed[],
+        size_t nSeed,
+        fmi3Float64 sensitivity[],
+        size_t nSensitivity) {
+    (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed; (void)sensitivity; (void)nSensitivity;
+    return unsupported(instance, "fmi3GetDirectionalDerivative");
+}
+
+fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance,
+        const fmi3ValueReference unknowns[],
+        size_t nUnknowns,
+        const fmi3ValueReference knowns[],
+        size_t nKnowns,
+        const fmi3Float64 seed[],
+        size_t nSeed,
+        fmi3Float64 sensitivity[],
+        size_t nSensitivity) {
+    (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed; (void)sensitivity; (void)nSensitivity;
+    return unsupported(instance, "fmi3GetAdjointDerivative");
+}
+
+fmi3Status fmi3EnterConfigurationMode(fmi3Instance instance) {
+    
+    return unsupported(instance, "fmi3EnterConfigurationMode");
+}
+
+fmi3Status fmi3ExitConfigurationMode(fmi3Instance instance) {
+    
+    return unsupported(instance, "fmi3ExitConfigurationMode");
+}
+
+fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance,
+        const fmi3ValueReference valueReferences[],
+        size_t nValueReferences,
+        fmi3Float64 intervals[],
+        fmi3IntervalQualifier qualifiers[]) {
+    (void)valueReferences; (void)nValueReferences; (void)intervals; (void)qualifiers;
+    return unsupported(instance, "fmi3GetIntervalDecimal");
+}
+
+fmi3Status fmi3GetIntervalFraction(fmi3Instance instance,
+        const fmi3ValueReference valueReferences[],
+        size_t nValueReferences,
+        fmi3UInt64 counters[],
+        fmi3UInt64 resolutions[],
+        fmi3IntervalQualifier qualifiers[]) {
+    (void)valueReferences; (void)nValueReferences; (void)counters; (void)resolutions; (void)qualifiers;
+    return unsupported(instance, "fmi3GetIntervalFraction");
+}
+
+fmi3Status fmi3GetShiftDecimal(fmi3Instance instance,
+        const fmi3ValueReference valueReferences[],
+        size_t nValueReferences,
+        fmi3Float64 shifts[]) {
+    (void)valueReferences; (void)nValueReferences; (void)shifts;
+    return unsupported(instance, "fmi3GetShiftDecimal");
+}
+
+fmi3Status fmi3GetShiftFraction(fmi3Instance instance,
+        const fmi3ValueReference valueReferences[],
+        size_t nValueReferences,
+        fmi3UInt64 counters[],
+        fmi3UInt64 resolutions[]) {
+    (void)valueReferences; (void)nValueReferences; (void)counters; (void)resolutions;
+    return unsupported(instance, "fmi3GetShiftFraction");
+}
+
+fmi3Status fmi3SetIntervalDecimal(fmi3Instance instance,
+        const fmi3ValueReference valueReferences[],
+        size_t nValueReferences,
+        const fmi3Float64 intervals[]) {
+    (void)valueReferences; (void)nValueReferences; (void)intervals;
+    return unsupported(instance, "fmi3SetIntervalDecimal");
+}
+
+fmi3Status fmi3SetIntervalFraction(fmi3Instance instance,
+        const fmi3ValueReference valueReferences[],
+        size_t nValueReferences,
+        const fmi3UInt64 counters[],
+        const fmi3UInt64 resolutions[]) {
+    (void)valueReferences; (void)nValueReferences; (void)counters; (void)resolutions;
+    return unsupported(instance, "fmi3SetIntervalFraction");
+}
+
+fmi3Status fmi3SetShiftDecimal(fmi3Instance instance,
+        const fmi3ValueReference valueReferences[],
+        size_t nValueReferences,
+        const fmi3Float64 shifts[]) {
+    (void)valueReferences; (void)nValueReferences; (void)shifts;
+    return unsupported(instance, "fmi3SetShiftDecimal");
+}
+
+fmi3Status fmi3SetShiftFraction(fmi3Instance instance,
+        const fmi3ValueReference valueReferences[],
+        size_t nValueReferences,
+        const fmi3UInt64 counters[],
+        const fmi3UInt64 resolutions[]) {
+    (void)valueReferences; (void)nValueReferences; (void)counters; (void)resolutions;
+    return unsupported(instance, "fmi3SetShiftFraction");
+}
+
+fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance instance) {
+    
+    return unsupported(instance, "fmi3EvaluateDiscreteStates");
+}
+
+fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance,
+        fmi3Boolean* discreteStatesNeedUpdate,
+        fmi3Boolean* terminateSimulation,
+        fmi3Boolean* nominalsOfContinuousStatesChanged,
+        fmi3Boolean* valuesOfContinuousStatesChanged,
+        fmi3Boolean* nextEventTimeDefined,
+        fmi3Float64* nextEventTime) {
+    (void)discreteStatesNeedUpdate; (void)terminateSimulation; (void)nominalsOfContinuousStatesChanged; (void)valuesOfContinuousStatesChanged; (void)nextEventTimeDefined; (void)nextEventTime;
+    return unsupported(instance, "fmi3UpdateDiscreteStates");
+}
+
+fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance) {
+    
+    return unsupported(instance, "fmi3EnterContinuousTimeMode");
+}
+
+fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
+        fmi3Boolean noSetFMUStatePriorToCurrentPoint,
+        fmi3Boolean* enterEventMode,
+        fmi3Boolean* terminateSimulation) {
+    (void)noSetFMUStatePriorToCurrentPoint; (void)enterEventMode; (void)terminateSimulation;
+    return unsupported(instance, "fmi3CompletedIntegratorStep");
+}
+
+fmi3Status fmi3SetTime(fmi3Instance instance,
+        fmi3Float64 time) {
+    (void)time;
+    return unsupported(instance, "fmi3SetTime");
+}
+
+fmi3Status fmi3SetContinuousStates(fmi3Instance instance,
+        const fmi3Float64 continuousStates[],
+        size_t nContinuousStates) {
+    (void)continuousStates; (void)nContinuousStates;
+    return unsupported(instance, "fmi3SetContinuousStates");
+}
+
+fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance,
+        fmi3Float64 derivatives[],
+        size_t nContinuousStates) {
+    (void)derivatives; (void)nContinuousStates;
+    return unsupported(instance, "fmi3GetContinuousStateDerivatives");
+}
+
+fmi3Status fmi3GetEventIndicators(fmi3Instance instance,
+        fmi3Float64 eventIndicators[],
+        size_t nEventIndicators) {
+    (void)eventIndicators; (void)nEventIndicators;
+    return unsupported(instance, "fmi3GetEventIndicators");
+}
+
+fmi3Status fmi3GetContinuousStates(fmi3Instance instance,
+        fmi3Float64 continuousStates[],
+        size_t nContinuousStates) {
+    (void)continuousStates; (void)nContinuousStates;
+    return unsupported(instance, "fmi3GetContinuousStates");
+}
+
+fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance,
+        fmi3Float64 nominals[],
+        size_t nContinuousStates) {
+    (void)nominals; (void)nContinuousStates;
+    return unsupported(instance, "fmi3GetNominalsOfContinuousStates");
+}
+
+fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance,
+        size_t* nEventIndicators) {
+    (void)nEventIndicators;
+    return unsupported(instance, "fmi3GetNumberOfEventIndicators");
+}
+
+fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance,
+        size_t* nContinuousStates) {
+    (void)nContinuousStates;
+    return unsupported(instance, "fmi3GetNumberOfContinuousStates");
+}
+
+fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance,
+        const fmi3ValueReference valueReferences[],
+        size_t nValueReferences,
+        const fmi3Int32 orders[],
+        fmi3Float64 values[],
+        size_t nValues) {
+    (void)valueReferences; (void)nValueReferences; (void)orders; (void)values; (void)nValues;
+    return unsupported(instance, "fmi3GetOutputDerivatives");
+}
+
+fmi3Status fmi3ActivateModelPartition(fmi3Instance instance,
+        fmi3ValueReference clockReference,
+        fmi3Float64 activationTime) {
+    (void)clockReference; (void)activationTime;
+    return unsupported(instance, "fmi3ActivateModelPartition");
+}
+
