@@ -64,17 +64,22 @@ __all__ = [
 ]
 
 
-def load_system(path: str | Path) -> System:
+def load_system(path: str | Path, *, fmu_dir: str | Path | None = None) -> System:
     """Read a system file (``.ssd`` or ``.ssp``); see :mod:`cosim.ssp`.
+
+    With ``fmu_dir``, every component's FMU is the file of the same name in that
+    folder (`System.with_fmu_dir`): one system file runs on any FMU flavour.
 
     Raises
     ------
     SystemValidationError
-        If the file cannot be read or parsed (every problem listed).
+        If the file cannot be read or parsed (every problem listed), or an FMU
+        is missing from ``fmu_dir`` (naming the component and the file).
     """
     from .ssp import read_system
 
-    return read_system(path)
+    system = read_system(path)
+    return system.with_fmu_dir(fmu_dir) if fmu_dir is not None else system
 
 
 def simulate(
@@ -88,6 +93,7 @@ def simulate(
     plot: str | Path | None = None,
     variables: list[str] | None = None,
     every: int = 1,
+    fmu_dir: str | Path | None = None,
     **options,
 ) -> Result:
     """Run a system from start to stop time at a fixed communication step.
@@ -107,6 +113,10 @@ def simulate(
         Columns of the CSV (exact names or dotted suffixes, e.g. "pitch").
     every : int
         Write every ``every``-th row to the CSV (downsampling; last row kept).
+    fmu_dir : path-like, optional
+        Take every component's FMU from this folder, by file name (e.g.
+        ``fmus/native`` for the C flavour); a missing file is a
+        `SystemValidationError` naming the component.
     **options
         Passed to :class:`Simulation`: ``algebraic_loops``, ``loop_tolerance``,
         ``loop_max_iterations``, ``on_discard``, ``max_halvings``,
@@ -126,6 +136,8 @@ def simulate(
     """
     if not isinstance(system, System):
         system = load_system(system)
+    if fmu_dir is not None:
+        system = system.with_fmu_dir(fmu_dir)
     sim = Simulation(system, start_time=start_time, stop_time=stop_time, step=step, algorithm=algorithm,
                      **options)
     if variables:  # a typo must not cost the run (nor the partial CSV of a failed one)

@@ -8,6 +8,9 @@
     python -m cosim container SYSTEM --out loop.fmu [--sequential]
     python -m cosim ssp SYSTEM --out system.ssp [--external-parameters]
 
+``--fmu-dir DIR`` (run, validate, container, ssp): take every component's FMU
+from DIR by file name, e.g. ``--fmu-dir fmus/native`` for the C flavour.
+
 Exit codes: 0 success, 2 invalid system or failure during the run (the
 rows recorded up to the failure are still written to ``--out``).
 """
@@ -62,6 +65,9 @@ def _parser() -> argparse.ArgumentParser:
     ssp.add_argument("system")
     ssp.add_argument("--out", required=True, help=".ssp or .ssd file")
     ssp.add_argument("--external-parameters", action="store_true", help="parameter sets in .ssv files")
+    for sp in (run, val, cont, ssp):
+        sp.add_argument("--fmu-dir", default=None, metavar="DIR",
+                        help="take every component's FMU from DIR by file name (e.g. fmus/native, fmus/fmi3)")
     return p
 
 
@@ -83,7 +89,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"plotted {' '.join(args.variables)} -> {png}")
         return 0
     try:
-        system = load_system(args.system)
+        system = load_system(args.system, fmu_dir=args.fmu_dir)
         if args.command == "validate":
             problems = validate_system(system)
             for p in problems:

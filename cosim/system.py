@@ -135,6 +135,33 @@ class System:
             base_dir=None,
         )
 
+    def with_fmu_dir(self, fmu_dir: str | Path) -> "System":
+        """A copy whose every component uses the FMU of the same file name in ``fmu_dir``.
+
+        This runs one system file on any flavour of the FMUs (``fmus/``,
+        ``fmus/native/``, ``fmus/fmi3/``).
+
+        Raises
+        ------
+        SystemValidationError
+            Naming every component whose FMU file is missing from ``fmu_dir``.
+        """
+        folder = Path(fmu_dir).resolve()
+        problems = []
+        if not folder.is_dir():
+            problems.append(f"{self.label}: --fmu-dir {fmu_dir}: not a directory")
+        else:
+            for c in self.components:
+                if not (folder / c.source.name).is_file():
+                    problems.append(f"{self.label}: component '{c.name}': {c.source.name} not found in {folder}")
+        if problems:
+            raise SystemValidationError(problems)
+        return replace(
+            self,
+            components=[replace(c, source=folder / c.source.name, parameters=dict(c.parameters))
+                        for c in self.components],
+        )
+
     def with_connections_by_name(self) -> "System":
         """A copy whose connections are :func:`connect_by_name` of its components."""
         return replace(
