@@ -601,7 +601,9 @@ def build_native_fmu(model_identifier: str, variables: list[NativeVar], c_source
            *sorted({s.parent for s in c_sources}), *[Path(d).resolve() for d in include_dirs], fmi_dir]
     common = _common_sources()
     all_c = [*c_sources, *common, NATIVE_DIR / "layer" / "qf_layer.c", layer]
-    token = _token(model_identifier, variables, [*all_c, *_headers(inc[:-1])])
+    # the token does not depend on the FMI version: both flavours of one build share it
+    # (and a serialized state), a change of the model, the common code or the layer core changes it
+    token = _token(model_identifier, variables, [*all_c[:-1], *_headers(inc[:-1])])
     vars_name = f"{model_identifier}_vars.c"
     vars_c = generate_vars_c(model_identifier, variables, header.name, token)
 
