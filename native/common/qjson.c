@@ -79,7 +79,27 @@ static char *parse_string_raw(qj_parser *p) {
                     else { fail(p, "bad \\u escape"); free(out); return NULL; }
                 }
                 p->pos += 4;
-                /* UTF-8 encode (surrogate pairs are kept as two 3-byte sequences: names are ASCII) */
+                /* a surrogate pair \uD8xx\uDCxx is one code point (as Python's json reads it) */
+                if (cp >= 0xD800 && cp <= 0xDBFF && p->s[p->pos] == '\\' && p->s[p->pos + 1] == 'u') {
+                    unsigned lo = 0;
+                    int ok = 1;
+                    for (int i = 0; i < 4 && ok; i++) {
+                        char h = p->s[p->pos + 2 + i];
+                        lo <<= 4;
+                        if (h >= '0' && h <= '9') lo |= (unsigned)(h - '0');
+                        else if (h >= 'a' && h <= 'f') lo |= (unsigned)(h - 'a' + 10);
+                        else if (h >= 'A' && h <= 'F') lo |= (unsigned)(h - 'A' + 10);
+                        else ok = 0;
+                    }
+                    if (ok && lo >= 0xDC00 && lo <= 0xDFFF) {
+                        cp = 0x10000 + ((cp - 0xD800) << 10) + (lo - 0xDC00);
+                        p->pos += 6;
+                        out[len++] = (char)(0xF0 | (cp >> 18)); out[len++] = (char)(0x80 | ((cp >> 12) & 0x3F));
+                        out[len++] = (char)(0x80 | ((cp >> 6) & 0x3F)); out[len++] = (char)(0x80 | (cp & 0x3F));
+                        break;
+                    }
+                }
+                /* UTF-8 encode (a lone surrogate stays a 3-byte sequence) */
                 if (cp < 0x80) out[len++] = (char)cp;
                 else if (cp < 0x800) { out[len++] = (char)(0xC0 | (cp >> 6)); out[len++] = (char)(0x80 | (cp & 0x3F)); }
                 else { out[len++] = (char)(0xE0 | (cp >> 12)); out[len++] = (char)(0x80 | ((cp >> 6) & 0x3F));
