@@ -1,0 +1,66 @@
+"""Fuzz every native FMU (fmus/native/*.fmu, fmus/fmi3/*.fmu, and the layer's test model),
+each in its own process (tests/native_fuzz_worker.py): seeded random sequences of
+set/get/doStep/state/serialize calls with NaN, inf, huge values, odd step sizes,
+out-of-order calls and corrupted state bytes.
+
+Pass: the process never crashes (no signal, exit 0), no call returns fmi2Fatal/fmi3Fatal,
+and no Real output is non-finite after a step that returned OK.
+
+``FUZZ_SEQUENCES`` / ``FUZZ_CALLS`` (environment) scale the run (default 40 x 60);
+``FUZZ_SEED`` changes the seeds.
+"""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from fmu_support import native_build as nb
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+FIX = HERE / "native_fixtures"
+SEQUENCES = int(os.environ.get("FUZZ_SEQUENCES", "40"))
+CALLS = int(os.environ.get("FUZZ_CALLS", "60"))
+SEED = int(os.environ.get("FUZZ_SEED", "0"))
+
+BUILT = sorted([*(ROOT / "fmus" / "native").glob("*.fmu"), *(ROOT / "fmus" / "fmi3").glob("*.fmu")])
+
+
+@pytest.fixture(scope="module")
+def fixture_fmus(tmp_path_factory):
+    if nb.find_c_compiler() is None:
+        pytest.skip("no C compiler")
+    sys.path.insert(0, str(FIX))
+    from qfgain_vars import VARIABLES
+
+    return {v: nb.build_native_fmu("QfGain", VARIABLES, [FIX / "QfGain.c"], tmp_path_factory.mktemp(f"fz{v}"),
+                                   fmi_version=v, step_size=0.1) for v in (2, 3)}
+
+
+def fuzz(fmu: Path, seed: int) -> dict:
+    res = subprocess.run([sys.executable, str(HERE / "native_fuzz_worker.py"), str(fmu), str(seed), str(SEQUENCES),
+                          str(CALLS)], capture_output=True, text=True, timeout=600, cwd=str(ROOT))
+    assert res.returncode == 0, (f"{fmu}: the fuzz process died with status {res.returncode} "
+                                 f"(negative = signal)\n{res.stderr[-3000:]}")
+    report = json.loads(res.stdout.strip().splitlines()[-1])
+    print(f"fuzz {fmu.parent.name}/{fmu.name}: {report['sequences']} sequences, {report['calls']} calls, "
+          f"statuses OK/Warning/Discard/Error/Fatal = {report['statuses']}")
+    assert report["n_violations"] == 0, "\n".join(report["violations"])
+    return report
+
+
+@pytest.mark.parametrize("version", [2, 3], ids=["fmi2", "fmi3"])
+def test_fuzz_layer_test_model(fixture_fmus, version):
+    report = fuzz(fixture_fmus[version], SEED + version)
+    assert report["statuses"][3] > 0 and report["statuses"][0] > 0  # errors were provoked, steps were made
+
+
+@pytest.mark.skipif(not BUILT, reason="no native FMUs built (python build_fmus.py --flavour native fmi3)")
+@pytest.mark.parametrize("fmu", BUILT, ids=[f"{p.parent.name}/{p.stem}" for p in BUILT])
+def test_fuzz_built_native_fmu(fmu):
+    fuzz(fmu, SEED + sum(map(ord, fmu.stem)))
