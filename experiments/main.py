@@ -288,7 +288,11 @@ def main(argv: list[str] | None = None) -> int:
         t_start = progress.start(f"section {mod}")
         m = importlib.import_module(mod)
         if hasattr(m, "report_section"):
-            sec, res = m.report_section(a.out)
+            import inspect
+
+            # sections that run FMUs take them from --fmus too (any flavour: fmus/native, fmus/fmi3)
+            kw = {"fmu_dir": a.fmus} if "fmu_dir" in inspect.signature(m.report_section).parameters else {}
+            sec, res = m.report_section(a.out, **kw)
             sections.append(sec)
             all_results[mod.split(".")[-1]] = res
             progress.end(t_start)
