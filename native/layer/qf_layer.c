@@ -209,7 +209,16 @@ static void env_log(const qf_env *env, qf_status status, const char *fmt, ...) {
     va_start(ap, fmt);
     char *text = vformat(fmt, ap);
     va_end(ap);
-    emit_text(inst, status, status >= QF_ERROR ? inst->context : NULL, text ? text : fmt);
+    char context[128];
+    const char *ctx = NULL;
+    if (status >= QF_ERROR && inst->context == 1) ctx = "initialization failed: ";
+    if (status >= QF_ERROR && inst->context == 2) {
+        char a[40], b[40];
+        snprintf(context, sizeof context, "step from t=%s with h=%s failed: ", qf_repr(inst->context_t, a),
+                 qf_repr(inst->context_h, b));
+        ctx = context;
+    }
+    emit_text(inst, status, ctx, text ? text : fmt);
     free(text);
 }
 
@@ -289,7 +298,7 @@ void qf_inst_reset(qf_inst *inst) {
     inst->time = inst->start_time = inst->last_successful_time = 0.0;
     inst->stop_time = 0.0;
     inst->env.time = 0.0;
-    inst->context = NULL;
+    inst->context = 0;
 }
 
 /* ------------------------------------------------------------------ variables */
@@ -477,9 +486,9 @@ static qf_status check_outputs(qf_inst *inst, const char *what) {
 
 qf_status qf_call_initialize(qf_inst *inst) {
     inst->env.time = inst->time;
-    inst->context = "initialization failed: ";
+    inst->context = 1;
     qf_status st = qf_initialize(inst->data, inst->start_time, &inst->env);
-    inst->context = NULL;
+    inst->context = 0;
     if (st == QF_OK || st == QF_WARNING) {
         if (check_outputs(inst, "initialization failed") != QF_OK) return QF_ERROR;
     }
@@ -487,15 +496,21 @@ qf_status qf_call_initialize(qf_inst *inst) {
 }
 
 qf_status qf_call_do_step(qf_inst *inst, double t, double h) {
-    char context[128], a[40], b[40];
-    snprintf(context, sizeof context, "step from t=%s with h=%s failed: ", qf_repr(t, a), qf_repr(h, b));
     inst->env.time = inst->time;
-    inst->context = context;
+    inst->context = 2;
+    inst->context_t = t;
+    inst->context_h = h;
     qf_status st = qf_do_step(inst->data, t, h, &inst->env);
-    inst->context = NULL;
+    inst->context = 0;
     if (st == QF_OK || st == QF_WARNING) {
-        inst->env.time = t + h;
-        if (check_outputs(inst, context) != QF_OK) return QF_ERROR;
+        for (size_t i = 0; i < QF_NVARS; i++) {
+            const qf_var *v = &QF_VARS[i];
+            if (v->type == QF_REAL && v->causality == QF_OUTPUT && !isfinite(*FIELD(inst, v, double))) {
+                char context[128], a[40], b[40];
+                snprintf(context, sizeof context, "step from t=%s with h=%s failed", qf_repr(t, a), qf_repr(h, b));
+                return check_outputs(inst, context);
+            }
+        }
     }
     return st;
 }

@@ -38,7 +38,8 @@ struct qf_inst {
     double time;                 /* current communication point */
     double start_time, stop_time;
     double last_successful_time;
-    const char *context;         /* prepended to model error messages during a call, or NULL */
+    int context;                 /* call in progress, for model error messages: 0 none, 1 init, 2 step */
+    double context_t, context_h; /* the step's t and h (formatted only when an error is logged) */
     int error_logged;            /* an error message was logged during the current call */
     qf_emit_fn emit;
     void *host;                  /* the FMI layer's host data (callbacks) */
