@@ -476,3 +476,18 @@ def test_cosim_fmu_dir(fmus, tmp_path):
     assert len(r) == 11
     with pytest.raises(SystemValidationError, match=r"component 'g': QfGain.fmu not found in"):
         cosim.simulate(s, fmu_dir=tmp_path)
+
+
+# ---------------------------------------------------------------- no C compiler
+
+
+def test_build_fmus_without_c_compiler_builds_pythonfmu_only(tmp_path, monkeypatch, capsys):
+    import build_fmus
+
+    monkeypatch.setattr(nb, "find_c_compiler", lambda: None)
+    monkeypatch.setattr(build_fmus, "model_sources", lambda name: [FIX / "QfGain.c"], raising=False)
+    out = build_fmus.build(tmp_path, only=["Setpoints"], quiet=True)
+    assert [p.relative_to(tmp_path).as_posix() for p in out] == ["Setpoints.fmu"]
+    err = capsys.readouterr().err
+    assert "no C compiler" in err and "native flavours (native, fmi3) were skipped" in err
+    assert not (tmp_path / "native").exists()

@@ -17,6 +17,16 @@
  * The layer generates (at build time, from the pythonfmu twin's modelDescription
  * or from a Python declaration) <Model>_vars.c with QF_VARS, QF_NVARS,
  * QF_MODEL_IDENTIFIER, QF_TOKEN; the model file provides the functions below.
+ *
+ * Build (fmu_support/native_build.py): the generated file includes "<stem>.h", the
+ * header named after the model's C file (native/models/<Model>.c -> <Model>.h); every
+ * #include is by base name ("qfmu.h", "prng.h", "qjson.h"): the include path is
+ * native/include, native/common, the model's folder, and the FMU's sources/ is flat.
+ * The layer (not the model) checks set values against QF_VARS (finite, [lo, hi],
+ * causality, fixed after initialization, String length), checks every Real output is
+ * finite after qf_initialize / an OK qf_do_step, and prefixes model error messages with
+ * "initialization failed: " / "step from t=... with h=... failed: " as the Python shell does.
+ * qf_after_set is called only once initialized (step mode); a refusal restores the value.
  */
 #ifndef QFMU_H
 #define QFMU_H
