@@ -24,7 +24,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from native_host import FATAL, OK, WARNING, Host  # noqa: E402
+from native_host import ERROR, FATAL, OK, WARNING, Host  # noqa: E402
 
 ODD_REALS = [math.nan, math.inf, -math.inf, 1e308, -1e308, 5e-324, -0.0, 0.0, 1e20, -1e20, 1e6, -1e6, 1.0, -1.0,
              0.5, 100.0, -100.0, 3.0, 1e-300]
@@ -135,6 +135,11 @@ class Fuzzer:
         if self.rnd.random() < 0.05:
             t = self.rnd.choice([self.t - self.step, self.t + 5 * self.step, math.nan, -1.0])
         st = self.note(f"doStep t={t} h={h}", self.h.do_step(t, h))
+        if st == ERROR and self.rnd.random() < 0.5:  # go on exploring from a fresh start
+            self.note("reset", self.h.reset())
+            self.t = 0.0
+            self.note("init", self.h.init(0.0))
+            return
         if st in (OK, WARNING):
             self.t = t + h
             st2, outs = self.h.get_raw("Real", [v.vr for v in self.h.vars

@@ -7,7 +7,9 @@ Pass: the process never crashes (no signal, exit 0), no call returns fmi2Fatal/f
 and no Real output is non-finite after a step that returned OK.
 
 ``FUZZ_SEQUENCES`` / ``FUZZ_CALLS`` (environment) scale the run (default 40 x 60);
-``FUZZ_SEED`` changes the seeds.
+``FUZZ_SEED`` changes the seeds. ``FUZZ_ASAN=1`` rebuilds each FMU's binary from its
+``sources/`` with ``-fsanitize=address,undefined`` and runs the worker with the sanitizer
+runtimes preloaded: any invalid memory access or undefined behaviour then fails the test.
 """
 from __future__ import annotations
 
@@ -42,25 +44,54 @@ def fixture_fmus(tmp_path_factory):
                                    fmi_version=v, step_size=0.1) for v in (2, 3)}
 
 
-def fuzz(fmu: Path, seed: int) -> dict:
-    res = subprocess.run([sys.executable, str(HERE / "native_fuzz_worker.py"), str(fmu), str(seed), str(SEQUENCES),
-                          str(CALLS)], capture_output=True, text=True, timeout=600, cwd=str(ROOT))
+ASAN = os.environ.get("FUZZ_ASAN") == "1"
+
+
+def _sanitized(fmu: Path, work: Path) -> tuple[Path, dict]:
+    """The FMU extracted to ``work`` with its binary rebuilt under ASan + UBSan; env to run it."""
+    import zipfile
+
+    cc = nb.find_c_compiler()
+    with zipfile.ZipFile(fmu) as z:
+        z.extractall(work)
+    so = next((work / "binaries").glob("*/*.so"))
+    src = work / "sources"
+    subprocess.run([cc, "-std=c99", "-g", "-O1", "-fPIC", "-shared", "-fvisibility=hidden", "-fno-omit-frame-pointer",
+                    "-fsanitize=address,undefined", "-fno-sanitize-recover=undefined", f"-I{src}", "-o", str(so),
+                    *map(str, sorted(src.glob("*.c"))), "-lm"], check=True, capture_output=True)
+    libs = [subprocess.run([cc, f"-print-file-name={n}"], capture_output=True, text=True).stdout.strip()
+            for n in ("libasan.so", "libubsan.so")]
+    env = {**os.environ, "LD_PRELOAD": ":".join(libs), "ASAN_OPTIONS": "detect_leaks=0:abort_on_error=1",
+           "UBSAN_OPTIONS": "halt_on_error=1:print_stacktrace=1"}
+    return work, env
+
+
+def fuzz(fmu: Path, seed: int, tmp: Path | None = None) -> dict:
+    target, env = fmu, None
+    if ASAN:
+        import tempfile
+
+        target, env = _sanitized(fmu, Path(tmp or tempfile.mkdtemp(prefix="asan_")) / fmu.stem)
+    res = subprocess.run([sys.executable, str(HERE / "native_fuzz_worker.py"), str(target), str(seed),
+                          str(SEQUENCES), str(CALLS)], capture_output=True, text=True, timeout=1200, cwd=str(ROOT),
+                         env=env)
     assert res.returncode == 0, (f"{fmu}: the fuzz process died with status {res.returncode} "
                                  f"(negative = signal)\n{res.stderr[-3000:]}")
     report = json.loads(res.stdout.strip().splitlines()[-1])
-    print(f"fuzz {fmu.parent.name}/{fmu.name}: {report['sequences']} sequences, {report['calls']} calls, "
+    print(f"fuzz {fmu.parent.name}/{fmu.name}{' (ASan+UBSan)' if ASAN else ''}: {report['sequences']} sequences, "
+          f"{report['calls']} calls, "
           f"statuses OK/Warning/Discard/Error/Fatal = {report['statuses']}")
     assert report["n_violations"] == 0, "\n".join(report["violations"])
     return report
 
 
 @pytest.mark.parametrize("version", [2, 3], ids=["fmi2", "fmi3"])
-def test_fuzz_layer_test_model(fixture_fmus, version):
-    report = fuzz(fixture_fmus[version], SEED + version)
+def test_fuzz_layer_test_model(fixture_fmus, version, tmp_path):
+    report = fuzz(fixture_fmus[version], SEED + version, tmp_path)
     assert report["statuses"][3] > 0 and report["statuses"][0] > 0  # errors were provoked, steps were made
 
 
 @pytest.mark.skipif(not BUILT, reason="no native FMUs built (python build_fmus.py --flavour native fmi3)")
 @pytest.mark.parametrize("fmu", BUILT, ids=[f"{p.parent.name}/{p.stem}" for p in BUILT])
-def test_fuzz_built_native_fmu(fmu):
-    fuzz(fmu, SEED + sum(map(ord, fmu.stem)))
+def test_fuzz_built_native_fmu(fmu, tmp_path):
+    fuzz(fmu, SEED + sum(map(ord, fmu.stem)), tmp_path)
