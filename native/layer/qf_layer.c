@@ -233,6 +233,8 @@ static char *uri_to_path(const char *uri) {
         if (strncmp(p, "///", 3) == 0) p += 2;             /* file:///path */
         else if (strncmp(p, "//localhost/", 12) == 0) p += 11; /* file://localhost/path */
         else if (strncmp(p, "//", 2) == 0) return NULL;    /* remote host: not supported */
+        /* file:///C:/dir -> C:/dir (Windows drive letter) */
+        if (p[0] == '/' && ((p[1] >= 'A' && p[1] <= 'Z') || (p[1] >= 'a' && p[1] <= 'z')) && p[2] == ':') p++;
     } else if (strstr(p, "://")) {
         return NULL;
     }
@@ -241,7 +243,7 @@ static char *uri_to_path(const char *uri) {
     if (!out) return NULL;
     size_t o = 0;
     for (size_t i = 0; i < n; i++) {
-        if (p[i] == '%' && i + 2 < n + 0 + 1 && p[i + 1] && p[i + 2]) {
+        if (p[i] == '%' && i + 2 < n) {
             char hex[3] = {p[i + 1], p[i + 2], 0};
             char *end;
             long v = strtol(hex, &end, 16);
