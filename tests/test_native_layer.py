@@ -485,9 +485,64 @@ def test_build_fmus_without_c_compiler_builds_pythonfmu_only(tmp_path, monkeypat
     import build_fmus
 
     monkeypatch.setattr(nb, "find_c_compiler", lambda: None)
-    monkeypatch.setattr(build_fmus, "model_sources", lambda name: [FIX / "QfGain.c"], raising=False)
     out = build_fmus.build(tmp_path, only=["Setpoints"], quiet=True)
     assert [p.relative_to(tmp_path).as_posix() for p in out] == ["Setpoints.fmu"]
     err = capsys.readouterr().err
     assert "no C compiler" in err and "native flavours (native, fmi3) were skipped" in err
     assert not (tmp_path / "native").exists()
+
+
+# ---------------------------------------------------------------- through fmpy's own classes
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_fmpy_slave_state_serialization_replay(fmus, tmp_path, version):
+    """FMU2Slave / FMU3Slave: save, serialize, step on, deserialize into a new instance, same future."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    from fmpy.fmi3 import FMU3Slave
+
+    md = read_model_description(str(fmus[version]))
+    d = extract(str(fmus[version]), unzipdir=str(tmp_path / "x"))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+
+    def new(name):
+        if version == 2:
+            f = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier="QfGain", instanceName=name)
+            f.instantiate()
+            f.setupExperiment(startTime=0.0)
+            f.setReal([vr["u"]], [0.25])
+            f.enterInitializationMode()
+            f.exitInitializationMode()
+        else:
+            f = FMU3Slave(guid=md.guid, unzipDirectory=d, modelIdentifier="QfGain", instanceName=name)
+            f.instantiate()
+            f.setFloat64([vr["u"]], [0.25])
+            f.enterInitializationMode(startTime=0.0)
+            f.exitInitializationMode()
+        return f
+
+    get = (lambda f: f.getReal([vr["y"], vr["acc"], vr["noise"]])) if version == 2 else \
+        (lambda f: f.getFloat64([vr["y"], vr["acc"], vr["noise"]]))
+    a = new("a")
+    for k in range(5):
+        a.doStep(k * 0.1, 0.1)
+    s = a.getFMUstate() if version == 2 else a.getFMUState()
+    blob = a.serializeFMUstate(s) if version == 2 else a.serializeFMUState(s)
+    future = []
+    for k in range(5, 15):
+        a.doStep(k * 0.1, 0.1)
+        future.append(get(a))
+    b = new("b")
+    if version == 2:
+        b.setFMUstate(b.deSerializeFMUstate(blob))
+    else:
+        b.setFMUState(b.deserializeFMUState(blob))
+    replay = []
+    for k in range(5, 15):
+        b.doStep(k * 0.1, 0.1)
+        replay.append(get(b))
+    assert replay == future
+    for f in (a, b):
+        f.terminate()
+        f.freeInstance()
