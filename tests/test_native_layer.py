@@ -546,3 +546,20 @@ def test_fmpy_slave_state_serialization_replay(fmus, tmp_path, version):
     for f in (a, b):
         f.terminate()
         f.freeInstance()
+
+
+def test_state_serialized_by_fmi2_replays_in_fmi3(fmus, tmp_path):
+    """One build's two flavours share the token, so a serialized state moves between them."""
+    a = Host(fmus[2], unzipdir=tmp_path / "a")
+    a.instantiate()
+    started(a, u=0.3, seed=5)
+    run(a, 4)
+    _, s = a.get_state()
+    _, blob = a.serialize(s)
+    future = run(a, 6, 0.4)
+    b = Host(fmus[3], unzipdir=tmp_path / "b")
+    b.instantiate()
+    st, s3 = b.deserialize(blob)
+    assert st == OK and b.set_state(s3) == OK
+    assert run(b, 6, 0.4) == future
+    a.free(), b.free()
