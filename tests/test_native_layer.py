@@ -563,3 +563,19 @@ def test_state_serialized_by_fmi2_replays_in_fmi3(fmus, tmp_path):
     assert st == OK and b.set_state(s3) == OK
     assert run(b, 6, 0.4) == future
     a.free(), b.free()
+
+
+def test_cosim_cli_fmu_dir(fmus, tmp_path):
+    import cosim
+    from cosim import Component, System
+
+    ssd = tmp_path / "s.ssd"
+    cosim.write_ssd(System("t", [Component("g", fmus[2], {"u": 1.0})], stop_time=1.0, step_size=0.1), ssd)
+    (tmp_path / "other").mkdir()
+    r = subprocess.run([sys.executable, "-m", "cosim", "run", str(ssd), "--fmu-dir", str(fmus[2].parent), "--out",
+                        str(tmp_path / "o.csv")], capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert len((tmp_path / "o.csv").read_text().splitlines()) == 12
+    r = subprocess.run([sys.executable, "-m", "cosim", "ssp", str(ssd), "--fmu-dir", str(tmp_path / "other"),
+                        "--out", str(tmp_path / "s.ssp")], capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert r.returncode == 2 and "component 'g': QfGain.fmu not found in" in r.stderr
