@@ -521,6 +521,35 @@ def compile_native_library(sources: Sequence[Path], out: Path, include_dirs: Seq
     return out
 
 
+def _compile_cached(sources: Sequence[Path], out: Path, src_dir: Path) -> None:
+    """`compile_native_library` of the flat ``sources/`` folder, cached by content.
+
+    The key is the compiler, the flags and every file of ``src_dir`` (names and bytes),
+    so an unchanged model is not recompiled (``$FMU_SUPPORT_CACHE`` or
+    ``~/.cache/fmu_support/native``; ``QF_NO_BUILD_CACHE=1`` turns the cache off).
+    """
+    cc = find_c_compiler()
+    if not cc:
+        raise NativeBuildError("no C compiler (gcc, cc, clang or $CC) found")
+    from fmu_support.build import _cache_dir
+
+    h = hashlib.sha256("\0".join([cc, *CFLAGS, *map(str, [s.name for s in sources])]).encode())
+    for f in sorted(src_dir.iterdir()):
+        h.update(f.name.encode() + b"\0" + f.read_bytes() + b"\0")
+    cached = _cache_dir() / "native" / f"{out.stem}_{h.hexdigest()[:24]}.so"
+    if os.environ.get("QF_NO_BUILD_CACHE") != "1" and cached.is_file():
+        shutil.copyfile(cached, out)
+        return
+    compile_native_library(sources, out, [src_dir], cc=cc)
+    try:
+        cached.parent.mkdir(parents=True, exist_ok=True)
+        tmp = cached.with_suffix(f".{os.getpid()}.tmp")
+        shutil.copyfile(out, tmp)
+        os.replace(tmp, cached)  # atomic: concurrent builds never see a half-written file
+    except OSError:
+        pass  # a read-only cache only costs time
+
+
 def _check_no_python_symbols(so: Path) -> None:
     nm = shutil.which("nm")
     if not nm:
@@ -632,7 +661,7 @@ def build_native_fmu(model_identifier: str, variables: list[NativeVar], c_source
         bindir = tmp / "binaries" / plat
         bindir.mkdir(parents=True)
         so = bindir / f"{model_identifier}.so"
-        compile_native_library([src / n for n in c_names], so, [src])
+        _compile_cached([src / n for n in c_names], so, src)
         _check_no_python_symbols(so)
         _check_exports(so, f"fmi{fmi_version}")
 
