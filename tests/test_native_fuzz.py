@@ -95,3 +95,13 @@ def test_fuzz_layer_test_model(fixture_fmus, version, tmp_path):
 @pytest.mark.parametrize("fmu", BUILT, ids=[f"{p.parent.name}/{p.stem}" for p in BUILT])
 def test_fuzz_built_native_fmu(fmu, tmp_path):
     fuzz(fmu, SEED + sum(map(ord, fmu.stem)), tmp_path)
+
+
+@pytest.mark.skipif(bool(BUILT), reason="fmus/native and fmus/fmi3 exist: fuzzed one by one above")
+def test_fuzz_session_built_native_fmus(fmu_dir, tmp_path):
+    """Without a built fmus/ folder: fuzz the native FMUs the test session built (conftest fmu_dir)."""
+    found = sorted([*(fmu_dir / "native").glob("*.fmu"), *(fmu_dir / "fmi3").glob("*.fmu")])
+    if not found:
+        pytest.skip("no native models yet (native/models/*.c)")
+    for fmu in found:
+        fuzz(fmu, SEED + sum(map(ord, fmu.stem)), tmp_path / fmu.parent.name)
