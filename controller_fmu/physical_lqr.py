@@ -29,6 +29,8 @@ import numpy as np
 
 from plant_model.params import NominalParams
 
+from .plainla import lstsq, matvec
+
 DEG = math.pi / 180.0
 
 #: Default weights (SI units), see module docstring.
@@ -106,10 +108,11 @@ class PhysicalLQRController:
         """
         self.y_prev: list[float] | None = None
         self.rate = [0.0, 0.0, 0.0]
-        Ki = -np.asarray(self.design.K)[:, [2, 5, 8]]
-        z0 = np.linalg.lstsq(Ki, np.asarray(u_start, dtype=float), rcond=None)[0]
-        self.z = [float(v) for v in z0]
-        self.u = [float(v) for v in Ki @ z0]
+        # least squares in plain floats (controller_fmu.plainla), so the C twin
+        # native/models/PhysicalLQR.c gives the same bits
+        Ki = [[-row[2], -row[5], -row[8]] for row in self._K]
+        self.z = lstsq(Ki, [float(v) for v in u_start])
+        self.u = matvec(Ki, self.z)
 
     def get_state(self) -> dict[str, Any]:
         return {"y_prev": self.y_prev, "rate": list(self.rate), "z": list(self.z), "u": list(self.u)}

@@ -1,0 +1,120 @@
+/* ctlshell.h - C mirror of controller_fmu/shell.py (TestbedControllerShell): the sample
+ * clock every testbed controller shares (sample at t + EPS_T >= next_sample, the next
+ * sample on the grid start + k Ts, never accumulated), and Python-like number text for
+ * messages. Header only (static inline): each model includes it. */
+#ifndef QF_CTLSHELL_H
+#define QF_CTLSHELL_H
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include "qfmu.h"
+
+#define QF_CTL_EPS_T 1e-9
+
+typedef struct {
+    double start_time;
+    double Ts;
+    double next_sample;
+    long long n_samples;
+    int ready;               /* 1 after a successful qf_initialize */
+} qf_ctl_clock;
+
+static inline void qf_ctl_clock_init(qf_ctl_clock *c, double start_time, double Ts) {
+    c->start_time = start_time;
+    c->Ts = Ts;
+    c->n_samples = 0;
+    c->next_sample = start_time;
+    c->ready = 1;
+}
+
+/* Python repr() of a float (shortest text that reads back equal, ".0" on integers). */
+static inline const char *qf_repr(double v, char *buf, size_t len) {
+    if (isnan(v)) { snprintf(buf, len, "nan"); return buf; }
+    if (isinf(v)) { snprintf(buf, len, v > 0 ? "inf" : "-inf"); return buf; }
+    for (int p = 1; p <= 17; p++) {
+        snprintf(buf, len, "%.*g", p, v);
+        if (strtod(buf, NULL) == v) break;
+    }
+    if (!strpbrk(buf, ".en")) {
+        size_t n = strlen(buf);
+        if (n + 2 < len) { buf[n] = '.'; buf[n + 1] = '0'; buf[n + 2] = '\0'; }
+    }
+    return buf;
+}
+
+/* Start of TestbedControllerShell.step: refuse h > Ts; *due = 1 when this step samples. */
+static inline qf_status qf_ctl_begin(const qf_ctl_clock *c, double t, double h, const qf_env *env,
+                                     int *due) {
+    char bt[32], bh[32], bx[32], bts[32];
+    *due = 0;
+    if (!c->ready) {
+        env->log(env, QF_ERROR, "step from t=%s with h=%s failed: controller not initialised "
+                 "(initialization failed earlier)", qf_repr(t, bt, 32), qf_repr(h, bh, 32));
+        return QF_ERROR;
+    }
+    if (h > c->Ts + QF_CTL_EPS_T) {
+        env->log(env, QF_ERROR, "step from t=%s with h=%s failed: communication step %s s is longer "
+                 "than the sample period Ts = %s s", qf_repr(t, bt, 32), qf_repr(h, bh, 32),
+                 qf_repr(h, bx, 32), qf_repr(c->Ts, bts, 32));
+        return QF_ERROR;
+    }
+    *due = t + QF_CTL_EPS_T >= c->next_sample;
+    return QF_OK;
+}
+
+/* After a sample: refuse a non-finite command, else move the clock to the next grid point. */
+static inline qf_status qf_ctl_end(qf_ctl_clock *c, double t, double h, const double *u, int nu,
+                                   const qf_env *env) {
+    for (int i = 0; i < nu; i++) {
+        if (!isfinite(u[i])) {
+            char bt[32], bh[32], b[4][32];
+            env->log(env, QF_ERROR, "step from t=%s with h=%s failed: control law returned a non-finite "
+                     "command [%s, %s, %s, %s]", qf_repr(t, bt, 32), qf_repr(h, bh, 32),
+                     qf_repr(u[0], b[0], 32), qf_repr(u[1], b[1], 32), qf_repr(u[2], b[2], 32),
+                     qf_repr(u[3], b[3], 32));
+            return QF_ERROR;
+        }
+    }
+    /* n_samples = max(n_samples + 1, ceil((t + h - start) / Ts - 1e-9)) */
+    double k = ceil((t + h - c->start_time) / c->Ts - 1e-9);
+    long long kk = k > 9e18 ? (long long)9e18 : (long long)k;
+    c->n_samples = c->n_samples + 1 > kk ? c->n_samples + 1 : kk;
+    c->next_sample = c->start_time + (double)c->n_samples * c->Ts;
+    return QF_OK;
+}
+
+#endif
+
+#ifndef QF_CTLSHELL_RESOURCE
+#define QF_CTLSHELL_RESOURCE
+#include "qjson.h"
+/* TestbedControllerShell.read_resource + json.loads: parse resources/<name> into *out.
+ * On failure logs "initialization failed: ModelError: cannot read resource 'name' of Model: ..."
+ * (or the JSON error) and returns QF_ERROR; on success the caller qj_free()s *out. */
+static inline qf_status qf_ctl_read_json(const qf_env *env, const char *model, const char *name,
+                                         qj_value *out) {
+    char path[4096], err[512];
+    if (!env->resource_dir) {
+        env->log(env, QF_ERROR, "initialization failed: ModelError: cannot read resource '%s' of %s: "
+                 "resource '%s': the FMU instance has no resources folder", name, model, name);
+        return QF_ERROR;
+    }
+    snprintf(path, sizeof path, "%s/%s", env->resource_dir, name);
+    char *text = qj_read_file(path, err, sizeof err);
+    if (!text) {
+        env->log(env, QF_ERROR, "initialization failed: ModelError: cannot read resource '%s' of %s: "
+                 "resource '%s' not found in %s (%s)", name, model, name, env->resource_dir, err);
+        return QF_ERROR;
+    }
+    int rc = qj_parse(text, out, err, sizeof err);
+    free(text);
+    if (rc != 0) {
+        env->log(env, QF_ERROR, "initialization failed: ModelError: resource '%s' of %s is corrupt: "
+                 "not valid JSON (%s)", name, model, err);
+        return QF_ERROR;
+    }
+    return QF_OK;
+}
+#endif

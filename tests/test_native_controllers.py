@@ -1,0 +1,364 @@
+"""Native (C) testbed controllers vs their Python cores (issue 9, DESIGN.md section 7).
+
+``native/models/{PhysicalLQR,LQG,GainScheduledARX}.c`` are compiled with
+``native/common/*.c`` and a test-only shim into a shared library driven through
+ctypes (``qf_set_start_values`` / ``qf_initialize`` / ``qf_do_step``), beside the
+pythonfmu shell class of ``fmu_sources/`` instantiated in-process with the same
+resource JSON. Both are fed the same seeded random measurements and setpoints
+(steps through saturation, region crossings for the ARX set); the outputs must
+agree to 1e-9, and in practice are bit-identical (the cores use
+``controller_fmu.plainla``, mirrored by ``native/common/mat.c``).
+"""
+from __future__ import annotations
+
+import ctypes
+import importlib.util
+import math
+import shutil
+import struct
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+NATIVE = ROOT / "native"
+BOUND = 1e-9
+INPUTS = ("pitch", "roll", "yaw", "pitch_ref", "roll_ref", "yaw_ref")
+OUTPUTS = ("Vf", "Vr", "Vl", "Vb")
+U_START = ("u_start_Vf", "u_start_Vr", "u_start_Vl", "u_start_Vb")
+
+# FMU variables of each model: name -> C type ('d' double, 'i' int)
+FIELDS = {
+    "PhysicalLQR": {**{n: "d" for n in INPUTS + OUTPUTS + U_START}},
+    "LQG": {**{n: "d" for n in INPUTS + OUTPUTS + U_START}, "dof": "i"},
+    "GainScheduledARX": {**{n: "d" for n in INPUTS + OUTPUTS + U_START}, "threshold": "d", "region": "d"},
+}
+RESOURCE = {"PhysicalLQR": "physical_lqr_design.json", "LQG": "testbed_lqg_designs.json",
+            "GainScheduledARX": "gain_scheduled_arx_design.json"}
+
+SHIM = r"""
+#include <stdarg.h>
+#include <stdio.h>
+#include <string.h>
+#include <stddef.h>
+#include "%(model)s.h"
+static char LOG[1 << 16];
+static size_t LOGLEN;
+static void tlog(const qf_env *env, qf_status st, const char *fmt, ...) {
+    va_list ap;
+    (void)env;
+    if (LOGLEN + 8 >= sizeof LOG) return;
+    LOGLEN += (size_t)snprintf(LOG + LOGLEN, sizeof LOG - LOGLEN, "%%d|", (int)st);
+    va_start(ap, fmt);
+    if (LOGLEN < sizeof LOG) LOGLEN += (size_t)vsnprintf(LOG + LOGLEN, sizeof LOG - LOGLEN, fmt, ap);
+    va_end(ap);
+    if (LOGLEN + 1 < sizeof LOG) { LOG[LOGLEN++] = '\n'; LOG[LOGLEN] = 0; }
+}
+static qf_env ENV;
+void t_setup(const char *resdir) { ENV.instance_name = "c"; ENV.resource_dir = resdir; ENV.log = tlog; }
+const char *t_log(void) { return LOG; }
+void t_clear(void) { LOGLEN = 0; LOG[0] = 0; }
+size_t t_size(void) { return sizeof(ModelData); }
+int t_init(void *d, double t0) { ENV.time = t0; return (int)qf_initialize(d, t0, &ENV); }
+int t_step(void *d, double t, double h) { ENV.time = t; return (int)qf_do_step(d, t, h, &ENV); }
+long t_offset(const char *name) {
+%(table)s
+    return -1;
+}
+"""
+
+
+def _compile(model: str, out: Path) -> Path:
+    cc = shutil.which("gcc") or shutil.which("cc")
+    if cc is None:
+        pytest.skip("no C compiler")
+    table = "\n".join(f'    if (!strcmp(name, "{n}")) return (long)offsetof(ModelData, {n});'
+                      for n in FIELDS[model])
+    shim = out / f"shim_{model}.c"
+    shim.write_text(SHIM % {"model": model, "table": table})
+    lib = out / f"lib{model}.so"
+    srcs = [str(NATIVE / "models" / f"{model}.c"), *map(str, sorted((NATIVE / "common").glob("*.c"))), str(shim)]
+    cmd = [cc, "-std=c99", "-O2", "-fPIC", "-Wall", "-Wextra", "-Werror", "-shared",
+           "-I", str(NATIVE / "include"), "-I", str(NATIVE / "common"), "-I", str(NATIVE / "models"),
+           "-o", str(lib), *srcs, "-lm"]
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    return lib
+
+
+class NativeController:
+    """One instance of a C model through the test shim."""
+
+    def __init__(self, lib: ctypes.CDLL, model: str, resdir: Path) -> None:
+        self.lib, self.model = lib, model
+        lib.t_setup.argtypes = [ctypes.c_char_p]
+        lib.t_log.restype = ctypes.c_char_p
+        lib.t_size.restype = ctypes.c_size_t
+        lib.t_offset.restype = ctypes.c_long
+        lib.t_offset.argtypes = [ctypes.c_char_p]
+        self._resdir = str(resdir).encode()  # kept alive: the C env points at it
+        lib.t_setup(self._resdir)
+        self.size = lib.t_size()
+        self.buf = ctypes.create_string_buffer(self.size)
+        lib.qf_set_start_values(self.buf)
+        self.offsets = {n: lib.t_offset(n.encode()) for n in FIELDS[model]}
+        lib.t_clear()
+
+    def __setitem__(self, name: str, value) -> None:
+        kind = FIELDS[self.model][name]
+        struct.pack_into(kind, self.buf, self.offsets[name], int(value) if kind == "i" else float(value))
+
+    def __getitem__(self, name: str):
+        return struct.unpack_from(FIELDS[self.model][name], self.buf, self.offsets[name])[0]
+
+    def initialize(self, t0: float) -> int:
+        return self.lib.t_init(self.buf, ctypes.c_double(t0))
+
+    def step(self, t: float, h: float) -> int:
+        return self.lib.t_step(self.buf, ctypes.c_double(t), ctypes.c_double(h))
+
+    def log(self) -> str:
+        return self.lib.t_log().decode()
+
+    def save(self) -> bytes:
+        return self.buf.raw
+
+    def restore(self, raw: bytes) -> None:
+        ctypes.memmove(self.buf, raw, self.size)
+
+
+def _load_shell(model: str):
+    spec = importlib.util.spec_from_file_location(f"_shell_{model}", ROOT / "fmu_sources" / f"{model}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return getattr(mod, model)
+
+
+class PythonController:
+    """The pythonfmu shell class, in-process (no FMU), with the same resources."""
+
+    def __init__(self, model: str, resdir: Path) -> None:
+        self.s = _load_shell(model)(instance_name="py", resources=str(resdir))
+
+    def __setitem__(self, name, value):
+        setattr(self.s, name, value)
+
+    def __getitem__(self, name):
+        return getattr(self.s, name)
+
+    def initialize(self, t0: float) -> None:
+        self.s.setup_experiment(t0)
+        self.s.exit_initialization_mode()
+
+    def step(self, t: float, h: float) -> bool:
+        return self.s.do_step(t, h)
+
+    def errors(self) -> list[str]:
+        return [m.msg for m in self.s.log_queue if int(m.status) >= 3]
+
+
+@pytest.fixture(scope="module")
+def resources(tmp_path_factory) -> Path:
+    """The three design resources, made by build_fmus.py's own functions."""
+    sys.path.insert(0, str(ROOT))
+    import build_fmus
+
+    out = tmp_path_factory.mktemp("res")
+    for fn in (build_fmus._physical_lqr_resources, build_fmus._testbed_lqg_resources,
+               build_fmus._gain_scheduled_arx_resources):
+        for name, data in fn().items():
+            (out / name).write_bytes(data)
+    return out
+
+
+class _Libs(dict):
+    """Model name -> its compiled test library, built on first use."""
+
+    def __init__(self, out: Path) -> None:
+        super().__init__()
+        self.out = out
+
+    def __missing__(self, model: str) -> ctypes.CDLL:
+        lib = self[model] = ctypes.CDLL(str(_compile(model, self.out)))
+        return lib
+
+
+@pytest.fixture(scope="module")
+def libs(tmp_path_factory) -> dict[str, ctypes.CDLL]:
+    return _Libs(tmp_path_factory.mktemp("native"))
+
+
+def _resdir(resources: Path, model: str, tmp: Path) -> Path:
+    d = tmp / f"res_{model}"
+    d.mkdir(exist_ok=True)
+    shutil.copy(resources / RESOURCE[model], d / RESOURCE[model])
+    return d
+
+
+def random_inputs(seed: int, n: int, region_crossings: bool = False) -> np.ndarray:
+    """(n, 6) measurements and setpoints [deg]: a random walk around random setpoint steps.
+
+    Large setpoint steps drive the controllers into saturation; with
+    ``region_crossings`` pitch and roll sweep the whole envelope of eq. (15).
+    """
+    rng = np.random.default_rng(seed)
+    out = np.zeros((n, 6))
+    ref = np.array([22.0, 20.0, 0.0])
+    y = ref + rng.normal(0.0, 1.0, 3)
+    for k in range(n):
+        if rng.random() < 0.05:
+            ref = np.array([rng.uniform(-5, 50), rng.uniform(0, 40), rng.uniform(-60, 60)])
+        if region_crossings:
+            y = np.array([22.0 + 25.0 * math.sin(0.013 * k + seed), 20.0 + 19.0 * math.sin(0.021 * k),
+                          10.0 * math.sin(0.005 * k)]) + rng.normal(0.0, 0.3, 3)
+        else:
+            y = y + 0.3 * (ref - y) + rng.normal(0.0, 0.5, 3)
+        out[k, :3], out[k, 3:] = y, ref
+    return out
+
+
+def run_pair(py, c, seq: np.ndarray, t0: float, h: float, params: dict) -> tuple[np.ndarray, np.ndarray]:
+    for name, value in params.items():
+        py[name] = value
+        c[name] = value
+    py.initialize(t0)
+    assert c.initialize(t0) == 0, c.log()
+    out_names = OUTPUTS + (("region",) if "region" in FIELDS[c.model] else ())
+    ypy, yc = [], []
+    t = t0
+    for k, row in enumerate(seq):
+        for name, v in zip(INPUTS, row):
+            py[name] = float(v)
+            c[name] = float(v)
+        assert py.step(t, h), py.errors()
+        assert c.step(t, h) == 0, c.log()
+        t = t0 + (k + 1) * h
+        ypy.append([py[n] for n in out_names])
+        yc.append([c[n] for n in out_names])
+    return np.array(ypy), np.array(yc)
+
+
+CASES = [
+    ("PhysicalLQR", {}, 0.0, 0.1),
+    ("PhysicalLQR", {"u_start_Vf": 3.1, "u_start_Vr": 2.9, "u_start_Vl": 3.3, "u_start_Vb": 2.7}, 1.5, 0.05),
+    ("LQG", {"dof": 2}, 0.0, 0.1),
+    ("LQG", {"dof": 1, "u_start_Vf": 3.1, "u_start_Vr": 2.9, "u_start_Vl": 3.3, "u_start_Vb": 2.7}, 0.0, 0.1),
+    ("LQG", {"dof": 2, "u_start_Vf": 1.0, "u_start_Vb": -1.0}, 2.0, 0.025),
+    ("GainScheduledARX", {}, 0.0, 0.1),
+    ("GainScheduledARX", {"threshold": 0.0, "u_start_Vf": 3.1, "u_start_Vr": 2.9, "u_start_Vl": 3.3,
+                          "u_start_Vb": 2.7}, 0.0, 0.1),
+    ("GainScheduledARX", {"threshold": 3.0}, 0.7, 0.05),
+]
+
+
+@pytest.mark.parametrize("model,params,t0,h", CASES,
+                         ids=[f"{c[0]}-{i}" for i, c in enumerate(CASES)])
+def test_native_equals_python_core(libs, resources, tmp_path, model, params, t0, h):
+    seed = 1000 + CASES.index((model, params, t0, h))
+    seq = random_inputs(seed, 1500, region_crossings=model == "GainScheduledARX")
+    res = _resdir(resources, model, tmp_path)
+    ypy, yc = run_pair(PythonController(model, res), NativeController(libs[model], model, res), seq, t0, h, params)
+    diff = float(np.max(np.abs(ypy - yc)))
+    u = ypy[:, :4]
+    sat = int(np.sum(np.any(np.abs(u) >= 24.0 - 1e-12, axis=1)))
+    extra = ""
+    if model == "GainScheduledARX":
+        extra = f", regions visited {sorted(set(ypy[:, 4].astype(int)))}, switches {int(np.sum(np.diff(ypy[:, 4]) != 0))}"
+    print(f"\n{model} {params}: {len(seq)} steps of {h} s, max |C - Python| = {diff:.3g} V, "
+          f"saturated samples {sat}{extra}")
+    assert sat > 0, "the sequence should reach saturation"
+    assert diff <= BOUND
+    if model == "GainScheduledARX":
+        assert len(set(ypy[:, 4].astype(int))) >= 8
+
+
+@pytest.mark.parametrize("model", list(FIELDS))
+def test_saved_state_replays_the_same_future(libs, resources, tmp_path, model):
+    res = _resdir(resources, model, tmp_path)
+    c = NativeController(libs[model], model, res)
+    seq = random_inputs(7, 400, region_crossings=model == "GainScheduledARX")
+    assert c.initialize(0.0) == 0, c.log()
+    names = tuple(FIELDS[model])
+
+    def run(rows, k0):
+        out = []
+        for k, row in enumerate(rows):
+            for name, v in zip(INPUTS, row):
+                c[name] = float(v)
+            assert c.step((k0 + k) * 0.1, 0.1) == 0, c.log()
+            out.append([c[n] for n in names])
+        return np.array(out)
+
+    run(seq[:200], 0)
+    saved = c.save()
+    first = run(seq[200:], 200)
+    run(seq[:50], 400)  # wander off
+    c.restore(saved)
+    again = run(seq[200:], 200)
+    assert np.array_equal(first, again)
+
+
+def _init_error(libs, resources, tmp_path, model, params=None, resource_text=None):
+    res = _resdir(resources, model, tmp_path)
+    if resource_text is not None:
+        (res / RESOURCE[model]).write_text(resource_text)
+    c = NativeController(libs[model], model, res)
+    py = PythonController(model, res)
+    for k, v in (params or {}).items():
+        c[k] = v
+        py[k] = v
+    rc = c.initialize(0.0)
+    py.initialize(0.0)
+    return rc, c.log(), py.errors()
+
+
+@pytest.mark.parametrize("model", list(FIELDS))
+def test_missing_or_corrupt_resource_is_an_error_naming_it(libs, resources, tmp_path, model):
+    rc, log, pyerr = _init_error(libs, resources, tmp_path, model, resource_text="{not json")
+    assert rc == 3 and RESOURCE[model] in log and "not valid JSON" in log or "corrupt" in log
+    assert pyerr, "the Python flavour refuses it too"
+    res = _resdir(resources, model, tmp_path / "x") if False else None
+    (tmp_path / "empty").mkdir()
+    c = NativeController(libs[model], model, tmp_path / "empty")
+    assert c.initialize(0.0) == 3
+    assert f"cannot read resource '{RESOURCE[model]}' of {model}" in c.log()
+
+
+def test_lqg_bad_dof_is_refused_like_python(libs, resources, tmp_path):
+    rc, log, pyerr = _init_error(libs, resources, tmp_path, "LQG", {"dof": 3})
+    assert rc == 3 and "parameter dof = 3: expected 1 or 2" in log
+    assert any("parameter dof = 3: expected 1 or 2" in m for m in pyerr)
+
+
+def test_gain_scheduled_bad_threshold_is_refused_like_python(libs, resources, tmp_path):
+    rc, log, pyerr = _init_error(libs, resources, tmp_path, "GainScheduledARX", {"threshold": -1.0})
+    assert rc == 3 and "threshold must be finite and >= 0, got -1.0" in log
+    assert any("threshold must be finite and >= 0, got -1.0" in m for m in pyerr)
+
+
+@pytest.mark.parametrize("model", list(FIELDS))
+def test_step_longer_than_ts_is_refused_like_python(libs, resources, tmp_path, model):
+    res = _resdir(resources, model, tmp_path)
+    c = NativeController(libs[model], model, res)
+    py = PythonController(model, res)
+    py.initialize(0.0)
+    assert c.initialize(0.0) == 0
+    assert c.step(0.0, 0.25) == 3
+    assert not py.step(0.0, 0.25)
+    expected = "step from t=0.0 with h=0.25 failed: communication step 0.25 s is longer than the sample period Ts = 0.1 s"
+    assert expected in c.log()
+    assert any(expected in m for m in py.errors())
+
+
+def test_gain_scheduled_design_larger_than_the_arrays_is_refused(libs, resources, tmp_path):
+    import json
+
+    d = json.loads((resources / RESOURCE["GainScheduledARX"]).read_text())
+    for m in d["models"]:
+        m["ny"] = 40
+        m["A"] = [[[0.0] * 3] * 3] * 40
+    rc, log, _ = _init_error(libs, resources, tmp_path, "GainScheduledARX", resource_text=json.dumps(d))
+    assert rc == 3 and "larger than the native arrays" in log
