@@ -45,6 +45,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from controller_fmu.lqg import LQGDesign
+from controller_fmu.plainla import matvec, rows
 
 DEG = math.pi / 180.0
 #: Encoder zero: the horizontal posture reads (22, 20, 0) deg.
@@ -157,6 +158,11 @@ class TestbedLQGController:
         self.design = design
         self.Vmax = float(Vmax)
         self.u_op = np.asarray(u_start, dtype=float).reshape(4).copy()
+        # the design as lists of Python floats: the law runs in plain floats
+        # (controller_fmu.plainla), so the C twin native/models/LQG.c gives the same bits
+        d = design
+        self._m = {k: rows(getattr(d, k)) for k in ("Ad", "Bd", "C", "Kx", "Ki", "L", "M", "Cr")}
+        self._y_op = [float(v) for v in d.y_op]
         self.reset()
 
     def reset(self) -> None:
@@ -166,24 +172,31 @@ class TestbedLQGController:
         self.u = [float(v) for v in self.u_op]
 
     def step(self, y_deg: Sequence[float], ref_deg: Sequence[float]) -> list[float]:
-        d = self.design
-        dy = np.asarray(y_deg, dtype=float) * DEG - d.y_op
-        dr = np.asarray(ref_deg, dtype=float) * DEG - d.y_op
-        ym = dy if d.dof == 2 else -(dr - dy)
-        innov = ym - d.C @ self.xhat
-        xh = self.xhat + d.M @ innov if d.estimator == "current" else self.xhat
-        u = self.u_op - d.Kx @ xh - d.Ki @ self.xi
+        d, m = self.design, self._m
+        dy = [float(v) * DEG - o for v, o in zip(y_deg, self._y_op)]
+        dr = [float(v) * DEG - o for v, o in zip(ref_deg, self._y_op)]
+        ym = dy if d.dof == 2 else [-(a - b) for a, b in zip(dr, dy)]
+        xhat = [float(v) for v in self.xhat]
+        xi = [float(v) for v in self.xi]
+        u_op = [float(v) for v in self.u_op]
+        innov = [a - b for a, b in zip(ym, matvec(m["C"], xhat))]
+        current = d.estimator == "current"
+        xh = [a + b for a, b in zip(xhat, matvec(m["M"], innov))] if current else xhat
+        u = [(o - a) - b for o, a, b in zip(u_op, matvec(m["Kx"], xh), matvec(m["Ki"], xi))]
         vm = self.Vmax
-        saturated = bool(np.any(np.abs(u) > vm))
-        u = np.clip(u, -vm, vm)
-        du = u - self.u_op
-        if d.estimator == "current":
-            self.xhat = d.Ad @ xh + d.Bd @ du
+        saturated = any(abs(v) > vm for v in u)
+        u = [vm if v > vm else (-vm if v < -vm else v) for v in u]
+        du = [a - o for a, o in zip(u, u_op)]
+        if current:
+            xhat = [a + b for a, b in zip(matvec(m["Ad"], xh), matvec(m["Bd"], du))]
         else:
-            self.xhat = d.Ad @ self.xhat + d.Bd @ du + d.L @ innov
+            xhat = [(a + b) + c for a, b, c in zip(matvec(m["Ad"], xhat), matvec(m["Bd"], du),
+                                                   matvec(m["L"], innov))]
+        self.xhat = np.array(xhat)
         if not saturated:
-            self.xi = self.xi + d.Ts * (d.Cr @ (dr - dy))
-        self.u = [float(v) for v in u]
+            e = matvec(m["Cr"], [r - y for r, y in zip(dr, dy)])
+            self.xi = np.array([x + d.Ts * v for x, v in zip(xi, e)])
+        self.u = u
         return list(self.u)
 
     def get_state(self) -> dict[str, Any]:
