@@ -51,9 +51,11 @@ from typing import Any, Callable, Iterator, Sequence
 
 import numpy as np
 
-from sysid.arx import ArxModel
+from sysid.arx import ArxModel, SteadyStateError
 from sysid.regions import region_bounds, region_of  # noqa: F401 (region_of is part of this module's API)
 from sysid.statespace import dlqr, observer_state
+
+from .plainla import RankError, lstsq, matvec, rows
 
 DEFAULT_Q_Y = (1.0, 1.0, 1.0)
 DEFAULT_Q_I = (0.001, 0.001, 0.001)
@@ -305,6 +307,27 @@ class GainScheduledARXController(IncrementalLQRCore):
         self._G = [m.B for m in design.models]
         self._nk = [m.nk for m in design.models]
         self._K = [np.asarray(k) for k in design.K]
+        # The law runs in plain Python floats (controller_fmu.plainla), in the order of its
+        # C twin native/models/GainScheduledARX.c, so both give the same bits: per region
+        # the lag matrices F_k, G_k (k = 1..n, zero where the model has none), the gain, and
+        # the sums I + sum A_k and sum B_i of the steady state.
+        n = self.n
+        self._Fl, self._Gl, self._Kl, self._IA, self._Bsum, self._Y0 = [], [], [], [], [], []
+        for m in design.models:
+            zero3, zero4 = [[0.0] * 3 for _ in range(3)], [[0.0] * 4 for _ in range(3)]
+            self._Fl.append([rows(-m.A[k]) if k < m.ny else zero3 for k in range(n)])
+            self._Gl.append([rows(m.B[k - m.nk + 1]) if m.nk - 1 <= k < m.nk - 1 + m.nu else zero4
+                             for k in range(n)])
+            IA = [[0.0] * 3 for _ in range(3)]
+            Bs = [[0.0] * 4 for _ in range(3)]
+            for k in range(m.ny):
+                IA = [[a + float(b) for a, b in zip(ra, rb)] for ra, rb in zip(IA, m.A[k])]
+            for k in range(m.nu):
+                Bs = [[a + float(b) for a, b in zip(ra, rb)] for ra, rb in zip(Bs, m.B[k])]
+            self._IA.append([[(1.0 if r == c else 0.0) + IA[r][c] for c in range(3)] for r in range(3)])
+            self._Bsum.append(Bs)
+            self._Y0.append([float(v) for v in m.Y0])
+        self._Kl = [rows(k) for k in design.K]
         self.reset(u_start)
 
     def reset(self, u_start: Sequence[float] = (0.0, 0.0, 0.0, 0.0)) -> None:
@@ -320,10 +343,79 @@ class GainScheduledARXController(IncrementalLQRCore):
         self.n_switches = int(s["n_switches"])
         self._restore_history(s)
 
-    def steady_input(self, region: int, ref: Sequence[float]) -> np.ndarray:
+    def steady_input(self, region: int, ref: Sequence[float]) -> list[float]:
+        """Minimum-norm ``Us`` of region's model for ``Ys = ref`` (as ``ArxModel.steady_state``).
+
+        ``(I + sum A_k) Ys - Y0 = (sum B_i) Us``, solved by :func:`controller_fmu.plainla.lstsq`;
+        residual bound ``1e-6 max(1, max |rhs|)``.
+        """
         key = (region, tuple(float(v) for v in ref))
-        return self._cached_steady(
-            key, lambda: self.design.models[region - 1].steady_state(np.asarray(ref, dtype=float), atol=1e-6)[0])
+        return self._cached_steady(key, lambda: self._steady(region, list(key[1])))
+
+    def _steady(self, region: int, Ys: list[float]) -> list[float]:
+        i = region - 1
+        rhs = [a - y0 for a, y0 in zip(matvec(self._IA[i], Ys), self._Y0[i])]
+        Bsum = self._Bsum[i]
+        try:
+            Us = lstsq(Bsum, rhs)
+        except RankError:
+            raise SteadyStateError(f"steady state unreachable in region {region}: sum of B is rank "
+                                   "deficient") from None
+        err = [a - b for a, b in zip(matvec(Bsum, Us), rhs)]
+        if max(abs(v) for v in err) > 1e-6 * max(1.0, max(abs(v) for v in rhs)):
+            raise SteadyStateError(f"steady state unreachable in region {region}: equation residual "
+                                   f"{max(abs(v) for v in err)!r}")
+        return Us
+
+    def _state(self, F, G, nk, dY, Us) -> list[float]:
+        """X of :func:`sysid.statespace.observer_state` in plain floats (``F``, ``G``: the
+        region's padded ``n`` lag matrices; ``nk`` unused, kept for the base signature)::
+
+            x_1 = dY(t),  x_k = sum_{i=0}^{n-k} (F_{k+i} dY(t-1-i) + G_{k+i} dU(t-1-i)),  s
+        """
+        n = self.n
+        dU = [[a - b for a, b in zip(self.u_hist[i], Us)] for i in range(n - 1)]
+        X = [0.0] * (3 * (n + 1))
+        for l in range(3):
+            X[l * (n + 1)] = dY[0][l]
+        for k in range(2, n + 1):
+            acc = [0.0, 0.0, 0.0]
+            for i in range(n - k + 1):
+                f = matvec(F[k - 1 + i], dY[1 + i])
+                g = matvec(G[k - 1 + i], dU[i])
+                acc = [a + (b + c) for a, b, c in zip(acc, f, g)]
+            for l in range(3):
+                X[l * (n + 1) + k - 1] = acc[l]
+        for l in range(3):
+            X[l * (n + 1) + n] = self.s[l]
+        return X
+
+    def _apply(self, F, G, nk, K, Us, ref, x1_offset=None) -> list[float]:
+        """``U = Us - K X`` (eq. 23), bumpless start, saturation, anti-windup: the base
+        class's law in plain floats (``K``: the region's gain as lists)."""
+        n = self.n
+        dY = [[y - r for y, r in zip(row, ref)] for row in self.y_hist]
+        X = self._state(F, G, nk, dY, Us)
+        idx = self._integral_index()
+        if self._init_integral:
+            # bumpless start: integral states so that U equals the start command
+            Ki = [[row[j] for j in idx] for row in K]
+            rest = [(us - a) + b for us, a, b in zip(Us, matvec(K, X), matvec(Ki, [X[j] for j in idx]))]
+            z = lstsq([[-v for v in row] for row in Ki], [u - r for u, r in zip(self.u, rest)])
+            for j, v in zip(idx, z):
+                X[j] = v
+            self.s = list(z)
+            self._init_integral = False
+        u = [us - a for us, a in zip(Us, matvec(K, X))]
+        vm = self.Vmax
+        saturated = any(abs(v) > vm for v in u)
+        u = [vm if v > vm else (-vm if v < -vm else v) for v in u]
+        if not saturated:
+            self.s = [self.s[l] + dY[0][l] for l in range(3)]
+        self.u = u
+        if n > 1:
+            self.u_hist = [self.u] + self.u_hist[:n - 2] if n > 2 else [self.u]
+        return self.u
 
     def schedule(self, pitch: float, roll: float) -> int:
         """Relay with hysteresis: keep the region until the posture leaves its widened box."""
@@ -347,22 +439,21 @@ class GainScheduledARXController(IncrementalLQRCore):
         i = self.schedule(float(y_deg[0]), float(y_deg[1]))
         if old and i != old:
             self._bumpless(old, i, ref_deg)
-        return self._apply(self._F[i - 1], self._G[i - 1], self._nk[i - 1], self._K[i - 1],
+        return self._apply(self._Fl[i - 1], self._Gl[i - 1], self._nk[i - 1], self._Kl[i - 1],
                            self.steady_input(i, ref_deg), ref_deg)
 
     def _bumpless(self, old: int, new: int, ref) -> None:
         """Reset the integral states so the new region's law gives the old law's command."""
-        Ys = np.asarray(ref, dtype=float)
-        dY = np.asarray(self.y_hist, dtype=float) - Ys
+        dY = [[y - r for y, r in zip(row, ref)] for row in self.y_hist]
 
         def law(i):
             Us = self.steady_input(i, ref)
-            X = self._state(self._F[i - 1], self._G[i - 1], self._nk[i - 1], dY, Us)
-            return Us - self._K[i - 1] @ X
+            X = self._state(self._Fl[i - 1], self._Gl[i - 1], self._nk[i - 1], dY, Us)
+            return [us - a for us, a in zip(Us, matvec(self._Kl[i - 1], X))]
 
         u_old = law(old)
         u_new = law(new)
-        Ki = self._K[new - 1][:, self._integral_index()]
+        Ki = [[row[j] for j in self._integral_index()] for row in self._Kl[new - 1]]
         # u_new(s') = u_new - Ki (s' - s) = u_old  ->  least squares in s'
-        ds = np.linalg.lstsq(-Ki, u_old - u_new, rcond=None)[0]
-        self.s = [float(a + b) for a, b in zip(self.s, ds)]
+        ds = lstsq([[-v for v in row] for row in Ki], [a - b for a, b in zip(u_old, u_new)])
+        self.s = [a + b for a, b in zip(self.s, ds)]
