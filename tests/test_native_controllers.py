@@ -320,7 +320,6 @@ def test_missing_or_corrupt_resource_is_an_error_naming_it(libs, resources, tmp_
     rc, log, pyerr = _init_error(libs, resources, tmp_path, model, resource_text="{not json")
     assert rc == 3 and RESOURCE[model] in log and "not valid JSON" in log or "corrupt" in log
     assert pyerr, "the Python flavour refuses it too"
-    res = _resdir(resources, model, tmp_path / "x") if False else None
     (tmp_path / "empty").mkdir()
     c = NativeController(libs[model], model, tmp_path / "empty")
     assert c.initialize(0.0) == 3
@@ -362,3 +361,134 @@ def test_gain_scheduled_design_larger_than_the_arrays_is_refused(libs, resources
         m["A"] = [[[0.0] * 3] * 3] * 40
     rc, log, _ = _init_error(libs, resources, tmp_path, "GainScheduledARX", resource_text=json.dumps(d))
     assert rc == 3 and "larger than the native arrays" in log
+
+
+def test_lqg_delayed_estimator_reading_equals_python(libs, resources, tmp_path):
+    """The design's other estimator reading ("delayed", MATLAB's default) in both flavours."""
+    import json
+
+    d = json.loads((resources / RESOURCE["LQG"]).read_text())
+    for v in d.values():
+        v["estimator"] = "delayed"
+    res = tmp_path / "res_delayed"
+    res.mkdir()
+    (res / RESOURCE["LQG"]).write_text(json.dumps(d))
+    for dof in (1, 2):
+        ypy, yc = run_pair(PythonController("LQG", res), NativeController(libs["LQG"], "LQG", res),
+                           random_inputs(50 + dof, 800), 0.0, 0.1, {"dof": dof, "u_start_Vf": 2.0})
+        diff = float(np.max(np.abs(ypy - yc)))
+        print(f"\nLQG delayed estimator, dof {dof}: max |C - Python| = {diff:.3g} V")
+        assert diff <= BOUND
+
+
+# ---------------------------------------------------------------------- through real FMUs (fmpy)
+FLAVOUR_DIRS = {"pythonfmu": ".", "native": "native", "fmi3": "fmi3"}
+
+
+@pytest.fixture(scope="module")
+def fmus(tmp_path_factory) -> Path:
+    """The three controllers in all three flavours (build_fmus.py), in a temporary fmus/."""
+    sys.path.insert(0, str(ROOT))
+    import build_fmus
+
+    out = tmp_path_factory.mktemp("build") / "fmus"
+    build_fmus.build(out, only=list(FIELDS), quiet=True)
+    return out
+
+
+class FmuRunner:
+    """One FMU instance (FMI 2.0 or 3.0) through fmpy."""
+
+    def __init__(self, path: Path, params: dict, t0: float) -> None:
+        from fmpy import extract, read_model_description
+        from fmpy.fmi2 import FMU2Slave
+        from fmpy.fmi3 import FMU3Slave
+
+        md = read_model_description(str(path))
+        self.vr = {v.name: v.valueReference for v in md.modelVariables}
+        self.types = {v.name: v.type for v in md.modelVariables}
+        self.fmi3 = md.fmiVersion.startswith("3")
+        unz = extract(str(path))
+        cls = FMU3Slave if self.fmi3 else FMU2Slave
+        self.fmu = cls(guid=md.guid, unzipDirectory=unz, modelIdentifier=md.coSimulation.modelIdentifier,
+                       instanceName="x")
+        self.fmu.instantiate()
+        if self.fmi3:
+            self._set_params(params)
+            self.fmu.enterInitializationMode(startTime=t0)
+        else:
+            self.fmu.setupExperiment(startTime=t0)
+            self._set_params(params)
+            self.fmu.enterInitializationMode()
+        self.fmu.exitInitializationMode()
+
+    def _set_params(self, params):
+        for k, v in params.items():
+            if self.types[k] in ("Integer", "Int32"):
+                (self.fmu.setInt32 if self.fmi3 else self.fmu.setInteger)([self.vr[k]], [int(v)])
+            else:
+                self.set({k: v})
+
+    def set(self, values: dict) -> None:
+        f = self.fmu.setFloat64 if self.fmi3 else self.fmu.setReal
+        f([self.vr[k] for k in values], [float(v) for v in values.values()])
+
+    def get(self, names) -> list[float]:
+        f = self.fmu.getFloat64 if self.fmi3 else self.fmu.getReal
+        return list(f([self.vr[k] for k in names]))
+
+    def step(self, t, h):
+        self.fmu.doStep(t, h)
+
+    def save(self) -> bytes:
+        if self.fmi3:
+            return self.fmu.serializeFMUState(self.fmu.getFMUState())
+        return self.fmu.serializeFMUstate(self.fmu.getFMUstate())
+
+    def restore(self, raw: bytes) -> None:
+        if self.fmi3:
+            self.fmu.setFMUState(self.fmu.deserializeFMUState(raw))
+        else:
+            self.fmu.setFMUstate(self.fmu.deSerializeFMUstate(raw))
+
+    def close(self):
+        self.fmu.terminate()
+        self.fmu.freeInstance()
+
+
+def _run_fmu(path: Path, seq, params, t0, h, out_names, save_at=None):
+    r = FmuRunner(path, params, t0)
+    ys, saved, k_saved = [], None, None
+    for k, row in enumerate(seq):
+        if save_at is not None and k == save_at:
+            saved, k_saved = r.save(), k
+        r.set(dict(zip(INPUTS, row)))
+        r.step(t0 + k * h, h)
+        ys.append(r.get(out_names))
+    replay = None
+    if saved is not None:
+        r.restore(saved)
+        replay = []
+        for k in range(k_saved, len(seq)):
+            r.set(dict(zip(INPUTS, seq[k])))
+            r.step(t0 + k * h, h)
+            replay.append(r.get(out_names))
+    r.close()
+    return np.array(ys), (None if replay is None else np.array(replay))
+
+
+@pytest.mark.parametrize("model,params,t0,h", CASES, ids=[f"{c[0]}-{i}" for i, c in enumerate(CASES)])
+def test_native_fmus_equal_pythonfmu_and_replay_saved_state(fmus, model, params, t0, h):
+    seq = random_inputs(2000 + CASES.index((model, params, t0, h)), 400,
+                        region_crossings=model == "GainScheduledARX")
+    out_names = OUTPUTS + (("region",) if model == "GainScheduledARX" else ())
+    runs = {}
+    for flavour, sub in FLAVOUR_DIRS.items():
+        ys, replay = _run_fmu(fmus / sub / f"{model}.fmu", seq, params, t0, h, out_names, save_at=150)
+        assert np.array_equal(replay, ys[150:]), f"{flavour}: the saved state does not replay the same future"
+        runs[flavour] = ys
+    d2 = float(np.max(np.abs(runs["native"] - runs["pythonfmu"])))
+    d3 = float(np.max(np.abs(runs["fmi3"] - runs["pythonfmu"])))
+    print(f"\n{model} {params}: FMUs, {len(seq)} steps, max |native - pythonfmu| = {d2:.3g}, "
+          f"|fmi3 - pythonfmu| = {d3:.3g}")
+    assert d2 <= BOUND and d3 <= BOUND
