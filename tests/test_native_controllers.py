@@ -47,11 +47,12 @@ SHIM = r"""
 #include "%(model)s.h"
 static char LOG[1 << 16];
 static size_t LOGLEN;
+static const char *CONTEXT = "";
 static void tlog(const qf_env *env, qf_status st, const char *fmt, ...) {
     va_list ap;
     (void)env;
     if (LOGLEN + 8 >= sizeof LOG) return;
-    LOGLEN += (size_t)snprintf(LOG + LOGLEN, sizeof LOG - LOGLEN, "%%d|", (int)st);
+    LOGLEN += (size_t)snprintf(LOG + LOGLEN, sizeof LOG - LOGLEN, "%%d|%%s", (int)st, st >= QF_ERROR ? CONTEXT : "");
     va_start(ap, fmt);
     if (LOGLEN < sizeof LOG) LOGLEN += (size_t)vsnprintf(LOG + LOGLEN, sizeof LOG - LOGLEN, fmt, ap);
     va_end(ap);
@@ -62,8 +63,23 @@ void t_setup(const char *resdir) { ENV.instance_name = "c"; ENV.resource_dir = r
 const char *t_log(void) { return LOG; }
 void t_clear(void) { LOGLEN = 0; LOG[0] = 0; }
 size_t t_size(void) { return sizeof(ModelData); }
-int t_init(void *d, double t0) { ENV.time = t0; return (int)qf_initialize(d, t0, &ENV); }
-int t_step(void *d, double t, double h) { ENV.time = t; return (int)qf_do_step(d, t, h, &ENV); }
+/* the layer's context prefixes (native/layer/qf_layer.c), %%.17g for the numbers */
+int t_init(void *d, double t0) {
+    ENV.time = t0;
+    CONTEXT = "initialization failed: ";
+    int st = (int)qf_initialize(d, t0, &ENV);
+    CONTEXT = "";
+    return st;
+}
+int t_step(void *d, double t, double h) {
+    static char ctx[128];
+    snprintf(ctx, sizeof ctx, "step from t=%%.17g with h=%%.17g failed: ", t, h);
+    ENV.time = t;
+    CONTEXT = ctx;
+    int st = (int)qf_do_step(d, t, h, &ENV);
+    CONTEXT = "";
+    return st;
+}
 long t_offset(const char *name) {
 %(table)s
     return -1;
@@ -347,8 +363,8 @@ def test_step_longer_than_ts_is_refused_like_python(libs, resources, tmp_path, m
     assert c.initialize(0.0) == 0
     assert c.step(0.0, 0.25) == 3
     assert not py.step(0.0, 0.25)
-    expected = "step from t=0.0 with h=0.25 failed: communication step 0.25 s is longer than the sample period Ts = 0.1 s"
-    assert expected in c.log()
+    expected = "communication step 0.25 s is longer than the sample period Ts = 0.1 s"
+    assert "step from t=0 with h=0.25 failed: " + expected in c.log()
     assert any(expected in m for m in py.errors())
 
 
@@ -492,3 +508,53 @@ def test_native_fmus_equal_pythonfmu_and_replay_saved_state(fmus, model, params,
     print(f"\n{model} {params}: FMUs, {len(seq)} steps, max |native - pythonfmu| = {d2:.3g}, "
           f"|fmi3 - pythonfmu| = {d3:.3g}")
     assert d2 <= BOUND and d3 <= BOUND
+
+
+def _fmi2_errors(path: Path, param: str | None, value, h: float = 0.1) -> tuple[list[str], list[tuple[int, str]]]:
+    """Set one bad value (or none), initialise, step once with h; (what failed, logged errors)."""
+    from fmpy import calloc, extract, free, read_model_description
+    from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+
+    msgs: list[tuple[int, str]] = []
+    md = read_model_description(str(path))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)),
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="x")
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(lambda env, inst, status, cat, msg: msgs.append((status, msg.decode())))
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    fmu.instantiate(callbacks=cb, loggingOn=True)
+    fmu.setupExperiment(startTime=0.0)
+    failed = []
+    for what, call in (("set", lambda: param and (fmu.setInteger if isinstance(value, int) else fmu.setReal)(
+                            [vr[param]], [value])),
+                       ("init", lambda: (fmu.enterInitializationMode(), fmu.exitInitializationMode())),
+                       ("step", lambda: fmu.doStep(0.0, h))):
+        try:
+            call()
+        except Exception:
+            failed.append(what)
+    fmu.freeInstance()
+    return failed, [(s, m) for s, m in msgs if s >= 3]
+
+
+@pytest.mark.parametrize("model,param,value,h", [
+    ("GainScheduledARX", "threshold", -1.0, 0.1),
+    ("GainScheduledARX", "threshold", math.nan, 0.1),
+    ("LQG", "dof", 3, 0.1),
+    ("LQG", "dof", 0, 0.1),
+    ("PhysicalLQR", "pitch", math.nan, 0.1),
+    ("PhysicalLQR", "yaw_ref", 400.0, 0.1),
+    ("PhysicalLQR", "u_start_Vb", math.inf, 0.1),
+    ("PhysicalLQR", None, None, 0.25),
+    ("LQG", None, None, 0.3),
+    ("GainScheduledARX", None, None, 0.2),
+])
+def test_bad_values_give_the_same_fmi2_errors_as_pythonfmu(fmus, model, param, value, h):
+    py = _fmi2_errors(fmus / f"{model}.fmu", param, value, h)
+    c = _fmi2_errors(fmus / "native" / f"{model}.fmu", param, value, h)
+    print(f"\n{model} {param}={value} h={h}: {c}")
+    assert c[0] == py[0] and c[0]
+    assert [m for _, m in c[1]] == [m for _, m in py[1]]

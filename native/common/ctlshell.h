@@ -30,7 +30,7 @@ static inline void qf_ctl_clock_init(qf_ctl_clock *c, double start_time, double 
 }
 
 /* Python repr() of a float (shortest text that reads back equal, ".0" on integers). */
-static inline const char *qf_repr(double v, char *buf, size_t len) {
+static inline const char *qf_ctl_repr(double v, char *buf, size_t len) {
     if (isnan(v)) { snprintf(buf, len, "nan"); return buf; }
     if (isinf(v)) { snprintf(buf, len, v > 0 ? "inf" : "-inf"); return buf; }
     for (int p = 1; p <= 17; p++) {
@@ -47,17 +47,16 @@ static inline const char *qf_repr(double v, char *buf, size_t len) {
 /* Start of TestbedControllerShell.step: refuse h > Ts; *due = 1 when this step samples. */
 static inline qf_status qf_ctl_begin(const qf_ctl_clock *c, double t, double h, const qf_env *env,
                                      int *due) {
-    char bt[32], bh[32], bx[32], bts[32];
+    char bx[32], bts[32];
+    (void)t;
     *due = 0;
     if (!c->ready) {
-        env->log(env, QF_ERROR, "step from t=%s with h=%s failed: controller not initialised "
-                 "(initialization failed earlier)", qf_repr(t, bt, 32), qf_repr(h, bh, 32));
+        env->log(env, QF_ERROR, "controller not initialised (initialization failed earlier)");
         return QF_ERROR;
     }
     if (h > c->Ts + QF_CTL_EPS_T) {
-        env->log(env, QF_ERROR, "step from t=%s with h=%s failed: communication step %s s is longer "
-                 "than the sample period Ts = %s s", qf_repr(t, bt, 32), qf_repr(h, bh, 32),
-                 qf_repr(h, bx, 32), qf_repr(c->Ts, bts, 32));
+        env->log(env, QF_ERROR, "communication step %s s is longer than the sample period Ts = %s s",
+                 qf_ctl_repr(h, bx, 32), qf_ctl_repr(c->Ts, bts, 32));
         return QF_ERROR;
     }
     *due = t + QF_CTL_EPS_T >= c->next_sample;
@@ -69,11 +68,10 @@ static inline qf_status qf_ctl_end(qf_ctl_clock *c, double t, double h, const do
                                    const qf_env *env) {
     for (int i = 0; i < nu; i++) {
         if (!isfinite(u[i])) {
-            char bt[32], bh[32], b[4][32];
-            env->log(env, QF_ERROR, "step from t=%s with h=%s failed: control law returned a non-finite "
-                     "command [%s, %s, %s, %s]", qf_repr(t, bt, 32), qf_repr(h, bh, 32),
-                     qf_repr(u[0], b[0], 32), qf_repr(u[1], b[1], 32), qf_repr(u[2], b[2], 32),
-                     qf_repr(u[3], b[3], 32));
+            char b[4][32];
+            env->log(env, QF_ERROR, "control law returned a non-finite command [%s, %s, %s, %s]",
+                     qf_ctl_repr(u[0], b[0], 32), qf_ctl_repr(u[1], b[1], 32), qf_ctl_repr(u[2], b[2], 32),
+                     qf_ctl_repr(u[3], b[3], 32));
             return QF_ERROR;
         }
     }
@@ -91,27 +89,27 @@ static inline qf_status qf_ctl_end(qf_ctl_clock *c, double t, double h, const do
 #define QF_CTLSHELL_RESOURCE
 #include "qjson.h"
 /* TestbedControllerShell.read_resource + json.loads: parse resources/<name> into *out.
- * On failure logs "initialization failed: ModelError: cannot read resource 'name' of Model: ..."
+ * On failure logs "ModelError: cannot read resource 'name' of Model: ..."
  * (or the JSON error) and returns QF_ERROR; on success the caller qj_free()s *out. */
 static inline qf_status qf_ctl_read_json(const qf_env *env, const char *model, const char *name,
                                          qj_value *out) {
     char path[4096], err[512];
     if (!env->resource_dir) {
-        env->log(env, QF_ERROR, "initialization failed: ModelError: cannot read resource '%s' of %s: "
+        env->log(env, QF_ERROR, "ModelError: cannot read resource '%s' of %s: "
                  "resource '%s': the FMU instance has no resources folder", name, model, name);
         return QF_ERROR;
     }
     snprintf(path, sizeof path, "%s/%s", env->resource_dir, name);
     char *text = qj_read_file(path, err, sizeof err);
     if (!text) {
-        env->log(env, QF_ERROR, "initialization failed: ModelError: cannot read resource '%s' of %s: "
+        env->log(env, QF_ERROR, "ModelError: cannot read resource '%s' of %s: "
                  "resource '%s' not found in %s (%s)", name, model, name, env->resource_dir, err);
         return QF_ERROR;
     }
     int rc = qj_parse(text, out, err, sizeof err);
     free(text);
     if (rc != 0) {
-        env->log(env, QF_ERROR, "initialization failed: ModelError: resource '%s' of %s is corrupt: "
+        env->log(env, QF_ERROR, "ModelError: resource '%s' of %s is corrupt: "
                  "not valid JSON (%s)", name, model, err);
         return QF_ERROR;
     }

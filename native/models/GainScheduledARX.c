@@ -43,7 +43,7 @@ void qf_set_start_values(void *data) {
 
 /* ------------------------------------------------------------------ design resource */
 static void corrupt(const qf_env *env, const char *what) {
-    env->log(env, QF_ERROR, "initialization failed: ModelError: resource '%s' of GainScheduledARX is "
+    env->log(env, QF_ERROR, "ModelError: resource '%s' of GainScheduledARX is "
              "corrupt: %s", DESIGN_FILE, what);
 }
 
@@ -236,7 +236,7 @@ static int steady(const ModelData *m, int region, const double Ys[3], double Us[
     }
     if (emax > 1e-6 * (rmax > 1.0 ? rmax : 1.0)) {
         char b[32];
-        snprintf(why, len, "steady state unreachable in region %d: equation residual %s", region, qf_repr(emax, b, 32));
+        snprintf(why, len, "steady state unreachable in region %d: equation residual %s", region, qf_ctl_repr(emax, b, 32));
         return -1;
     }
     return 0;
@@ -406,8 +406,8 @@ qf_status qf_initialize(void *data, double start_time, const qf_env *env) {
     if (st != QF_OK) return st;
     if (!(isfinite(m->threshold) && m->threshold >= 0.0)) {
         char b[32];
-        env->log(env, QF_ERROR, "initialization failed: ValueError: threshold must be finite and >= 0, got %s",
-                 qf_repr(m->threshold, b, 32));
+        env->log(env, QF_ERROR, "ValueError: threshold must be finite and >= 0, got %s",
+                 qf_ctl_repr(m->threshold, b, 32));
         return QF_ERROR;
     }
     double u0[4] = {m->u_start_Vf, m->u_start_Vr, m->u_start_Vl, m->u_start_Vb};
@@ -425,9 +425,7 @@ qf_status qf_do_step(void *data, double t, double h, const qf_env *env) {
     if (st != QF_OK || !due) return st;
     double y[3] = {m->pitch, m->roll, m->yaw}, r[3] = {m->pitch_ref, m->roll_ref, m->yaw_ref};
     if (control_step(m, y, r, why, sizeof why) != 0) {
-        char bt[32], bh[32];
-        env->log(env, QF_ERROR, "step from t=%s with h=%s failed: SteadyStateError: %s",
-                 qf_repr(t, bt, 32), qf_repr(h, bh, 32), why);
+        env->log(env, QF_ERROR, "SteadyStateError: %s", why);
         return QF_ERROR;
     }
     st = qf_ctl_end(&m->clock, t, h, m->u, 4, env);

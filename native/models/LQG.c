@@ -35,7 +35,7 @@ void qf_set_start_values(void *data) {
 }
 
 static qf_status corrupt(const qf_env *env, const char *what) {
-    env->log(env, QF_ERROR, "initialization failed: resource '%s' of LQG is corrupt: %s", DESIGN_FILE, what);
+    env->log(env, QF_ERROR, "resource '%s' of LQG is corrupt: %s", DESIGN_FILE, what);
     return QF_ERROR;
 }
 
@@ -76,7 +76,7 @@ static qf_status read_design(ModelData *m, const qf_env *env) {
     const qj_value *d = root.kind == QJ_OBJECT ? qj_get(&root, key) : NULL;
     if (!d) {
         qj_free(&root);
-        env->log(env, QF_ERROR, "initialization failed: ModelError: parameter dof = %d: expected 1 or 2", m->dof);
+        env->log(env, QF_ERROR, "ModelError: parameter dof = %d: expected 1 or 2", m->dof);
         return QF_ERROR;
     }
     st = QF_ERROR;
@@ -108,38 +108,38 @@ static qf_status read_design(ModelData *m, const qf_env *env) {
         goto done;
     v = qj_get(d, "dof");
     if (!v || v->kind != QJ_NUMBER || (v->number != 1.0 && v->number != 2.0)) {
-        env->log(env, QF_ERROR, "initialization failed: LQGDesignError: dof must be 1 or 2");
+        env->log(env, QF_ERROR, "LQGDesignError: dof must be 1 or 2");
         goto done;
     }
     m->design_dof = (int)v->number;
     v = qj_get(d, "estimator");
     if (!v || v->kind != QJ_STRING || (strcmp(v->string, "current") && strcmp(v->string, "delayed"))) {
-        env->log(env, QF_ERROR, "initialization failed: LQGDesignError: estimator must be 'delayed' or 'current'");
+        env->log(env, QF_ERROR, "LQGDesignError: estimator must be 'delayed' or 'current'");
         goto done;
     }
     m->current = !strcmp(v->string, "current");
     v = qj_get(d, "reference");
     if (v && (v->kind != QJ_STRING || (strcmp(v->string, "integrator") && strcmp(v->string, "state")))) {
-        env->log(env, QF_ERROR, "initialization failed: LQGDesignError: reference must be one of "
+        env->log(env, QF_ERROR, "LQGDesignError: reference must be one of "
                  "('integrator', 'state')");
         goto done;
     }
     if (v && !strcmp(v->string, "state") && m->design_dof != 2) {
-        env->log(env, QF_ERROR, "initialization failed: LQGDesignError: reference='state' is a 2-DOF structure "
+        env->log(env, QF_ERROR, "LQGDesignError: reference='state' is a 2-DOF structure "
                  "(dof=1 feeds the error to the estimator); use reference='integrator' with dof=1");
         goto done;
     }
     if (m->current)
         for (int i = 0; i < LQG_NY * LQG_NU; i++)
             if (D[i / LQG_NU][i % LQG_NU] != 0.0) {
-                env->log(env, QF_ERROR, "initialization failed: LQGDesignError: estimator='current' needs D = 0 "
+                env->log(env, QF_ERROR, "LQGDesignError: estimator='current' needs D = 0 "
                          "(no algebraic loop)");
                 goto done;
             }
     if (!(m->Ts > 0.0)) {
         char b[32];
-        env->log(env, QF_ERROR, "initialization failed: LQGDesignError: Ts must be positive, got %s",
-                 qf_repr(m->Ts, b, 32));
+        env->log(env, QF_ERROR, "LQGDesignError: Ts must be positive, got %s",
+                 qf_ctl_repr(m->Ts, b, 32));
         goto done;
     }
     st = QF_OK;

@@ -31,7 +31,7 @@ void qf_set_start_values(void *data) {
 }
 
 static qf_status design_error(const qf_env *env, const char *what) {
-    env->log(env, QF_ERROR, "initialization failed: resource '%s' of PhysicalLQR is corrupt: %s",
+    env->log(env, QF_ERROR, "resource '%s' of PhysicalLQR is corrupt: %s",
              DESIGN_FILE, what);
     return QF_ERROR;
 }
@@ -79,7 +79,7 @@ static qf_status reset(ModelData *m, const double u_start[4], const qf_env *env)
     m->have_y_prev = 0;
     for (int i = 0; i < 3; i++) { m->y_prev[i] = 0.0; m->rate[i] = 0.0; }
     if (qf_lstsq(Ki, 4, 3, u_start, m->z) != 0) {
-        env->log(env, QF_ERROR, "initialization failed: the integral columns of K are rank deficient "
+        env->log(env, QF_ERROR, "the integral columns of K are rank deficient "
                  "(no bumpless start)");
         return QF_ERROR;
     }
