@@ -558,3 +558,52 @@ def test_bad_values_give_the_same_fmi2_errors_as_pythonfmu(fmus, model, param, v
     print(f"\n{model} {param}={value} h={h}: {c}")
     assert c[0] == py[0] and c[0]
     assert [m for _, m in c[1]] == [m for _, m in py[1]]
+
+
+# ---------------------------------------------------------------------- closed loops (systems/*.ssd)
+SYSTEMS = {"PhysicalLQR": ["testbed_physical_lqr", "testbed_physicallqr_anti_disturbance",
+                           "testbed_physicallqr_one_by_one", "testbed_physicallqr_simultaneous",
+                           "testbed_physicallqr_sweep"],
+           "LQG": [f"testbed_lqg{d}_{s}" for d in (1, 2)
+                   for s in ("anti_disturbance", "one_by_one", "simultaneous", "sweep")],
+           "GainScheduledARX": [f"testbed_gainscheduledarx_{s}" for s in
+                                ("anti_disturbance", "one_by_one", "simultaneous", "sweep")]}
+LOOP_FMUS = ("QuadrotorTestbed", "Setpoints", "Disturbance")
+
+
+@pytest.fixture(scope="module")
+def loop_dirs(fmus, tmp_path_factory) -> dict[str, Path]:
+    """FMU folders for cosim.simulate(fmu_dir=...): all pythonfmu; native controllers with the
+    rest of the loop in the native flavour where it exists (else pythonfmu)."""
+    import build_fmus
+
+    build_fmus.build(fmus, only=list(LOOP_FMUS), quiet=True)
+    out = {"pythonfmu": fmus}
+    for flavour in ("native",):  # the master runs FMI 2.0 only (fmi3: the open-loop test above)
+        d = tmp_path_factory.mktemp(f"loop_{flavour}")
+        for name in LOOP_FMUS + tuple(FIELDS):
+            src = fmus / flavour / f"{name}.fmu"
+            shutil.copy(src if src.exists() else fmus / f"{name}.fmu", d / f"{name}.fmu")
+        out[flavour] = d
+    return out
+
+
+@pytest.mark.parametrize("system", [s for v in SYSTEMS.values() for s in v])
+def test_closed_loops_native_controllers_equal_pythonfmu(loop_dirs, system):
+    """Every shipped testbed system of the three controllers, noise and turbulence on: the
+    controller's native FMU (FMI 2.0) in the loop gives the trajectories of the
+    pythonfmu one to 1e-9 (the rest of the loop: native where built, else pythonfmu)."""
+    import cosim
+
+    path = ROOT / "systems" / f"{system}.ssd"
+    runs = {f: cosim.simulate(path, fmu_dir=d) for f, d in loop_dirs.items()}
+    ref = runs["pythonfmu"]
+    for flavour in ("native",):
+        r = runs[flavour]
+        assert r.data.dtype.names == ref.data.dtype.names and len(r.data) == len(ref.data)
+        diff = max(float(np.max(np.abs(r.data[n] - ref.data[n]))) for n in ref.data.dtype.names)
+        plant_native = (loop_dirs[flavour] / "QuadrotorTestbed.fmu").read_bytes() != \
+            (loop_dirs["pythonfmu"] / "QuadrotorTestbed.fmu").read_bytes()
+        print(f"\n{system} ({len(ref.data)} rows, plant {'native' if plant_native else 'pythonfmu'}): "
+              f"max |{flavour} - pythonfmu| = {diff:.3g}")
+        assert diff <= BOUND
