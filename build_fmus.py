@@ -85,10 +85,10 @@ def _rbfarx_lqr_resources() -> dict[str, bytes]:
 
 
 FMUS: tuple[FmuSpec, ...] = (
-    FmuSpec("QuadrotorTestbed", ("plant_model",)),
+    FmuSpec("QuadrotorTestbed", ("plant_model", "prng")),
     FmuSpec("PhysicalLQR", ("controller_fmu", "plant_model"), _physical_lqr_resources),
-    FmuSpec("Setpoints", ("signals",)),
-    FmuSpec("Disturbance", ("signals",)),
+    FmuSpec("Setpoints", ("signals", "prng")),
+    FmuSpec("Disturbance", ("signals", "prng")),
     FmuSpec("GainScheduledARX", ("controller_fmu", "sysid"), _gain_scheduled_arx_resources),
     FmuSpec("RBFARXLQR", ("controller_fmu", "sysid"), _rbfarx_lqr_resources),
     FmuSpec("LQG", ("controller_fmu", "plant_model"), _testbed_lqg_resources),

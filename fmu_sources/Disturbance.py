@@ -17,8 +17,8 @@ class Disturbance(Fmi2Slave):
                            "('' for none)", "", type="String")
         self.add_parameter("noise_std", "V", "std of seeded white noise added to every channel, held over "
                            "noise_period (0: off)", 0.0, lo=0.0)
-        self.add_parameter("noise_seed", None, "seed of the white noise (sample k drawn from "
-                           "default_rng([seed, k]))", 0, type="Integer")
+        self.add_parameter("noise_seed", None, "seed of the white noise (sample k: 4 normals of the "
+                           "portable counter-based stream prng.Stream(seed, 1, k))", 0, type="Integer")
         self.add_parameter("noise_period", "s", "hold time of each noise sample", 0.1, lo=1e-6)
         self.sched = None
 

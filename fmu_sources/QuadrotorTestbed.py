@@ -1,12 +1,18 @@
 """QuadrotorTestbed.fmu: truth model of the Wu et al. 2013 3-DOF testbed (thin shell).
 
 Physics: ``plant_model.testbed.TestbedPlant``; parameters: ``plant_model.params``.
+The native twin (native/models/QuadrotorTestbed.c) gives the same values and messages.
 """
 import json
 
 from fmu_support.shell import ModelError, ShellSlave as Fmi2Slave
 from plant_model.params import ENCODER_ZERO_DEG, TestbedParams
 from plant_model.testbed import PlantDivergedError, TestbedPlant
+
+
+def _no_constant(name):
+    # json accepts NaN and Infinity, strict JSON (and the native flavour) does not
+    raise ValueError(f"{name} is not allowed")
 
 VOLT_ABSURD = 1000.0  # |V| beyond this is a bad input, not a saturating command
 _DEFAULT = TestbedParams()
@@ -33,7 +39,8 @@ class QuadrotorTestbed(Fmi2Slave):
         for name, z0 in zip(("pitch", "roll", "yaw"), z):
             self.add_output(name + "_true", "deg", f"true {name} angle, noise-free (for analysis)", z0)
         self.add_output("stop_contact", "1", "1 while any axis is beyond a mechanical stop, else 0", 0.0)
-        self.add_parameter("seed", None, "seed of sensor noise and turbulence (numpy PCG64)", 0, type="Integer")
+        self.add_parameter("seed", None, "seed of sensor noise and turbulence (portable generator "
+                           "prng.Stream(seed, purpose): purpose 1 sensor noise, 2 turbulence)", 0, type="Integer")
         for name, z0 in zip(("pitch0", "roll0", "yaw0"), z):
             self.add_parameter(name, "deg", f"initial {name[:-1]} angle (encoder degrees)", z0)
         self.add_parameter("noise_std", "deg", "std of the Gaussian angle-sensor noise",
@@ -49,7 +56,8 @@ class QuadrotorTestbed(Fmi2Slave):
 
     def initialize(self):
         try:
-            overrides = json.loads(self.params_json) if self.params_json.strip() else {}
+            text = self.params_json.strip(" \t\n\r")
+            overrides = json.loads(text, parse_constant=_no_constant) if text else {}
         except ValueError as e:
             raise ModelError(f"parameter params_json is not valid JSON: {e}") from None
         if not isinstance(overrides, dict):
@@ -62,8 +70,11 @@ class QuadrotorTestbed(Fmi2Slave):
             params = TestbedParams.from_dict(fields)
         except (TypeError, ValueError) as e:
             raise ModelError(f"parameters (params_json, noise_std, quantization, turbulence_rms, Vmax): {e}") from None
-        self.plant = TestbedPlant(params, seed=self.seed, initial_deg=(self.pitch0, self.roll0, self.yaw0))
-        self.plant.t = self.start_time
+        try:
+            self.plant = TestbedPlant(params, seed=self.seed, initial_deg=(self.pitch0, self.roll0, self.yaw0),
+                                      t0=self.start_time)
+        except (ValueError, PlantDivergedError) as e:
+            raise ModelError(str(e)) from None
         self._publish()
 
     def _publish(self):

@@ -176,7 +176,7 @@ class TestbedParams:
             if getattr(self, name) < 0:
                 problems.append(f"{name} must not be negative, got {getattr(self, name)!r}")
         if self.thrust_law not in ("quadratic", "linear"):
-            problems.append(f"thrust_law must be 'quadratic' or 'linear', got {self.thrust_law!r}")
+            problems.append(f"thrust_law must be 'quadratic' or 'linear', got {ascii(self.thrust_law)}")
         for name in ("kf_bias", "kf_yaw"):  # thrust slopes: zero makes the rotor useless
             if getattr(self, name) <= 0:
                 problems.append(f"{name} must be positive, got {getattr(self, name)!r}")
@@ -195,6 +195,23 @@ class TestbedParams:
                 problems.append(f"{name} must be (low, high) with low < high, got {(lo, hi)!r}")
         if self.Vmax <= 0:
             problems.append(f"Vmax must be positive, got {self.Vmax!r}")
+        # values that would divide by zero later (derive): a soft dead zone that swallows the
+        # bias (2 g(V) g'(V) = 0), and an inertia matrix that is not positive definite
+        if self.thrust_law == "quadratic":
+            for v_name, w_name, k_name in (("V_bias", "v_deadzone", "kf_bias"),
+                                           ("yaw_ref_voltage", "v_deadzone_yaw", "kf_yaw")):
+                v, w, k = getattr(self, v_name), getattr(self, w_name), getattr(self, k_name)
+                if v > 0 and w >= 0 and k > 0 and math.isfinite(v) and math.isfinite(w) and math.isfinite(k):
+                    den = thrust_slope_denominator(v, w)
+                    if not (den > 0.0 and math.isfinite(k / den)):
+                        problems.append(f"{v_name} = {v!r} with {w_name} = {w!r}: the soft dead zone leaves "
+                                        f"no thrust slope at {v_name} (2 g g' = {den!r})")
+        inertia = (self.Jr, self.Jp, self.Jy, self.Jxy, self.Jxz, self.Jyz)
+        if all(isinstance(v, (int, float)) and math.isfinite(v) for v in inertia) and min(inertia[:3]) > 0:
+            m2, det = inertia_minors(*inertia)
+            if not (m2 > 0.0 and det > 0.0):
+                problems.append(f"the inertia matrix is not positive definite: products Jxy = {self.Jxy!r}, "
+                                f"Jxz = {self.Jxz!r}, Jyz = {self.Jyz!r} are too large for Jr, Jp, Jy")
         if problems:
             raise ValueError("invalid TestbedParams: " + "; ".join(problems))
 
@@ -237,9 +254,98 @@ class TestbedParams:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "TestbedParams":
+        """Parameters from JSON-like data (``to_dict`` output, a ``params_json`` object).
+
+        Unknown fields are refused first (all named, sorted); then each field's type
+        (numbers as floats, an int taken as the float it converts to, a too large int as
+        +-inf; ``thrust_law`` a string, ``body_gyro`` a boolean, stops 2 numbers); then
+        the values (``__post_init__``). The native QuadrotorTestbed.c gives the same
+        messages in the same order.
+        """
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(d) - known)
         if unknown:
             raise ValueError(f"unknown TestbedParams fields: {', '.join(unknown)}")
-        kw = {k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items()}
+        kw: dict[str, Any] = {}
+        problems = []
+        for f in fields(cls):
+            if f.name not in d:
+                continue
+            v = d[f.name]
+            if f.name == "thrust_law":
+                if not isinstance(v, str):
+                    problems.append(f"thrust_law must be a string, got {_json_kind(v)}")
+            elif f.name == "body_gyro":
+                if not isinstance(v, bool):
+                    problems.append(f"body_gyro must be true or false, got {_json_kind(v)}")
+            elif f.name.endswith("_stops_deg"):
+                if (isinstance(v, (list, tuple)) and len(v) == 2
+                        and all(_json_kind(x) == "a number" for x in v)):
+                    v = (_to_float(v[0]), _to_float(v[1]))
+                else:
+                    problems.append(f"{f.name} must be an array of 2 numbers [low, high], got {_json_kind(v)}")
+            elif _json_kind(v) == "a number":
+                v = _to_float(v)
+            else:
+                problems.append(f"{f.name} must be a number, got {_json_kind(v)}")
+            kw[f.name] = v
+        if problems:
+            raise ValueError("invalid TestbedParams: " + "; ".join(problems))
         return cls(**kw)
+
+
+def _json_kind(v: Any) -> str:
+    """What a JSON value is, for messages (the C twin names them the same way)."""
+    if isinstance(v, bool):
+        return "a boolean"
+    if isinstance(v, (int, float)):
+        return "a number"
+    if isinstance(v, str):
+        return "a string"
+    if isinstance(v, (list, tuple)):
+        return "an array"
+    if isinstance(v, dict):
+        return "an object"
+    return "null"
+
+
+def _to_float(v: Any) -> float:
+    """A JSON number as a float: a huge int becomes +-inf, as C's strtod reads it."""
+    try:
+        return float(v)
+    except OverflowError:
+        return math.inf if v > 0 else -math.inf
+
+
+def thrust_slope_denominator(v: float, w: float) -> float:
+    """``2 g(v) g'(v)`` of the soft dead zone ``g(v) = v - w tanh(v/w)`` (``g = v`` for w = 0):
+    the thrust slope of ``F = ct g|g|`` at ``v`` is ``ct`` times this."""
+    if w <= 0.0:
+        return 2.0 * v * 1.0
+    t = math.tanh(v / w)
+    return 2.0 * (v - w * t) * (t * t)
+
+
+def inertia_minors(Jr: float, Jp: float, Jy: float, Jxy: float, Jxz: float, Jyz: float
+                   ) -> tuple[float, float]:
+    """Second leading minor and determinant of the inertia matrix
+    ``[[Jr, -Jxy, -Jxz], [-Jxy, Jp, -Jyz], [-Jxz, -Jyz, Jy]]`` (XYZ order), computed as in
+    :func:`inertia_inverse`."""
+    c = inertia_cofactors(Jr, Jp, Jy, Jxy, Jxz, Jyz)
+    return Jr * Jp - Jxy * Jxy, c[6]
+
+
+def inertia_cofactors(Jr: float, Jp: float, Jy: float, Jxy: float, Jxz: float, Jyz: float
+                      ) -> tuple[float, float, float, float, float, float, float]:
+    """Cofactors ``(c00, c01, c02, c11, c12, c22)`` and determinant of the symmetric inertia
+    matrix; plain floats in a fixed order (the C twin does the same operations)."""
+    a, b, c = Jr, -Jxy, -Jxz
+    d, e, f = Jp, -Jyz, Jy
+    c00 = d * f - e * e
+    c01 = c * e - b * f
+    c02 = b * e - c * d
+    c11 = a * f - c * c
+    c12 = b * c - a * e
+    c22 = a * d - b * b
+    det = a * c00 + b * c01 + c * c02
+    return c00, c01, c02, c11, c12, c22, det

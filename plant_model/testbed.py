@@ -25,6 +25,19 @@ model, not an error of it. Integration: classic RK4 with the inputs held over
 the communication step (zero-order hold), at most ``max_substep`` per
 substep; ``tests/test_plant_testbed.py`` shows the error against
 ``solve_ivp(rtol=1e-10)`` stays below 1e-3 deg.
+
+Noise: the portable generator :class:`prng.Stream` (bit-identical in C), one
+stream per purpose, keyed by the ``seed``:
+
+* purpose 1 (:data:`PURPOSE_SENSOR`), sensor noise: 3 normals per measurement,
+  in the order pitch, roll, yaw; one measurement at reset (t0) and one after
+  every step (drawn only while ``noise_std_deg > 0``);
+* purpose 2 (:data:`PURPOSE_TURBULENCE`), turbulence: 4 normals per step, in
+  the order Vf, Vr, Vl, Vb (drawn only while ``turbulence_rms > 0``), after the
+  state has advanced (the new value acts over the next step).
+
+The native twin ``native/models/QuadrotorTestbed.c`` runs the same floating-point
+operations in the same order (same libm), so both give identical trajectories.
 """
 from __future__ import annotations
 
@@ -32,14 +45,18 @@ import math
 from dataclasses import dataclass
 from typing import Any, Sequence
 
-import numpy as np
+from prng import Stream
 
-from .params import ENCODER_ZERO_DEG, TestbedParams
+from .params import ENCODER_ZERO_DEG, TestbedParams, inertia_cofactors, thrust_slope_denominator
 
 DEG = math.pi / 180.0
 STATE_NAMES = ("pitch", "roll", "yaw", "pitch_rate", "roll_rate", "yaw_rate",
                "F_f", "F_r", "F_l", "F_b")
 INPUT_NAMES = ("Vf", "Vr", "Vl", "Vb")
+ANGLE_NAMES = ("pitch", "roll", "yaw")
+PURPOSE_SENSOR = 1  #: prng purpose of the sensor noise stream
+PURPOSE_TURBULENCE = 2  #: prng purpose of the turbulence stream
+MAX_SUBSTEPS = 1000000  #: a step needing more RK4 substeps is refused (it would never end)
 
 
 class PlantDivergedError(ArithmeticError):
@@ -89,30 +106,27 @@ class _Derived:
 
 def derive(p: TestbedParams) -> _Derived:
     if p.thrust_law == "quadratic":
-        gb = _softdz(p.V_bias, p.v_deadzone)
-        sb = _softdz_slope(p.V_bias, p.v_deadzone)
-        ct = p.kf_bias / (2.0 * gb * sb)
-        gy = _softdz(p.yaw_ref_voltage, p.v_deadzone_yaw)
-        sy = _softdz_slope(p.yaw_ref_voltage, p.v_deadzone_yaw)
-        ctb = p.kf_yaw / (2.0 * gy * sy)
+        # slope kf at the bias of F = ct g|g|, g = soft dead zone: ct = kf / (2 g g')
+        ct = p.kf_bias / thrust_slope_denominator(p.V_bias, p.v_deadzone)
+        ctb = p.kf_yaw / thrust_slope_denominator(p.yaw_ref_voltage, p.v_deadzone_yaw)
     else:
         ct, ctb = p.kf_bias, p.kf_yaw
-    # inertia in XYZ order: X roll, Y pitch, Z yaw
-    J = np.array([[p.Jr, -p.Jxy, -p.Jxz],
-                  [-p.Jxy, p.Jp, -p.Jyz],
-                  [-p.Jxz, -p.Jyz, p.Jy]])
+    # inverse inertia in XYZ order (X roll, Y pitch, Z yaw) of
+    # J = [[Jr, -Jxy, -Jxz], [-Jxy, Jp, -Jyz], [-Jxz, -Jyz, Jy]]: adjugate / determinant,
+    # plain floats in a fixed order (C runs the same; numpy's LAPACK inverse it could not)
     if p.Jxy == 0.0 and p.Jxz == 0.0 and p.Jyz == 0.0:
-        Ji = np.diag([1.0 / p.Jr, 1.0 / p.Jp, 1.0 / p.Jy])
+        Ji = ((1.0 / p.Jr, 0.0, 0.0), (0.0, 1.0 / p.Jp, 0.0), (0.0, 0.0, 1.0 / p.Jy))
     else:
-        Ji = np.linalg.inv(J)
+        c00, c01, c02, c11, c12, c22, det = inertia_cofactors(p.Jr, p.Jp, p.Jy, p.Jxy, p.Jxz, p.Jyz)
+        Ji = ((c00 / det, c01 / det, c02 / det), (c01 / det, c11 / det, c12 / det),
+              (c02 / det, c12 / det, c22 / det))
     z0p, z0r, z0y = ENCODER_ZERO_DEG
     stops = tuple(((lo - z) * DEG, (hi - z) * DEG) for (lo, hi), z in
                   ((p.pitch_stops_deg, z0p), (p.roll_stops_deg, z0r), (p.yaw_stops_deg, z0y)))
     mg = p.mass * p.g
     return _Derived(
         ct=ct, ctb=ctb, quadratic=p.thrust_law == "quadratic", rev=p.reverse_ratio,
-        i00=float(Ji[0, 0]), i01=float(Ji[0, 1]), i02=float(Ji[0, 2]),
-        i11=float(Ji[1, 1]), i12=float(Ji[1, 2]), i22=float(Ji[2, 2]),
+        i00=Ji[0][0], i01=Ji[0][1], i02=Ji[0][2], i11=Ji[1][1], i12=Ji[1][2], i22=Ji[2][2],
         Jxx=p.Jr, Jyy=p.Jp, Jzz=p.Jy, Jxy=-p.Jxy, Jxz=-p.Jxz, Jyz=-p.Jyz,
         mgx=mg * p.cg_x, mgy=mg * p.cg_y, mgz=mg * p.cg_z,
         stops=stops, inv_tau=(1.0 / p.tau_motor) if p.tau_motor > 0 else 0.0,
@@ -154,14 +168,18 @@ def thrust_command(v_motor: Sequence[float], p: TestbedParams, d: _Derived) -> l
 
 
 def _stop_torque(angle: float, rate: float, lo: float, hi: float, k: float, lam: float) -> float:
-    """Hunt-Crossley contact torque of a mechanical stop (0 when not in contact)."""
+    """Hunt-Crossley contact torque of a mechanical stop (0 when not in contact).
+
+    ``k dlt^1.5 (1 +- lam rate)``, with ``dlt^1.5`` as ``dlt sqrt(dlt)`` (same in C; never
+    raises on overflow as ``**`` does: a diverging state ends in the non-finite check).
+    """
     if angle > hi:
         dlt = angle - hi
-        f = k * dlt ** 1.5 * (1.0 + lam * rate)
+        f = k * (dlt * math.sqrt(dlt)) * (1.0 + lam * rate)
         return -f if f > 0.0 else 0.0
     if angle < lo:
         dlt = lo - angle
-        f = k * dlt ** 1.5 * (1.0 - lam * rate)
+        f = k * (dlt * math.sqrt(dlt)) * (1.0 - lam * rate)
         return f if f > 0.0 else 0.0
     return 0.0
 
@@ -176,8 +194,9 @@ def body_rhs(x: Sequence[float], F: Sequence[float], p: TestbedParams, d: _Deriv
     tz = p.Lb * Fb - p.kappa * (p.spin_f * Ff + p.spin_r * Fr + p.spin_l * Fl)
     # gravity: r_cg x m g_body, g_body = g (sin th, -cos th sin ph, -cos th cos ph)
     if d.mgx != 0.0 or d.mgy != 0.0 or d.mgz != 0.0:
-        sth, cth = math.sin(th), math.cos(th)
-        sph, cph = math.sin(ph), math.cos(ph)
+        # (sin/cos of inf raise in Python; C gives nan: do the same, so divergence is one check)
+        sth, cth = (math.sin(th), math.cos(th)) if th - th == 0.0 else (math.nan, math.nan)
+        sph, cph = (math.sin(ph), math.cos(ph)) if ph - ph == 0.0 else (math.nan, math.nan)
         gx, gy, gz = sth, -cth * sph, -cth * cph
         tx += d.mgy * gz - d.mgz * gy
         ty += d.mgz * gx - d.mgx * gz
@@ -297,15 +316,16 @@ def motor_voltages(V: Sequence[float], dV: Sequence[float], turb: Sequence[float
     return out
 
 
-def turbulence_step(turb: Sequence[float], h: float, p: TestbedParams,
-                    rng: np.random.Generator) -> list[float]:
+def turbulence_step(turb: Sequence[float], h: float, p: TestbedParams, rng: Stream) -> list[float]:
     """Exact discretisation over ``h`` of first-order filtered white noise
     (Ornstein-Uhlenbeck) with stationary rms ``turbulence_rms`` and time
-    constant ``turbulence_tau``; one value per motor, held over the step."""
+    constant ``turbulence_tau``; one value per motor, held over the step.
+
+    ``turb_i <- a turb_i + s e_i``, ``a = exp(-h/tau)``, ``s = rms sqrt(1 - a^2)``,
+    ``e_i`` four normals of ``rng`` in motor order."""
     a = math.exp(-h / p.turbulence_tau) if p.turbulence_tau > 0 else 0.0
     s = p.turbulence_rms * math.sqrt(1.0 - a * a)
-    e = rng.normal(0.0, 1.0, 4)
-    return [a * tb + s * float(ei) for tb, ei in zip(turb, e)]
+    return [a * tb + s * rng.normal() for tb in turb]
 
 
 class TestbedPlant:
@@ -316,17 +336,20 @@ class TestbedPlant:
     params : TestbedParams
         Truth parameters.
     seed : int
-        Seed of the sensor-noise and turbulence generator (numpy PCG64).
+        Seed of the sensor-noise and turbulence streams (``prng.Stream(seed, purpose)``,
+        purposes :data:`PURPOSE_SENSOR` and :data:`PURPOSE_TURBULENCE`).
     initial_deg : 3 floats
         Initial (pitch, roll, yaw) in encoder degrees.
+    t0 : float
+        Initial time [s] (for messages).
     """
 
     def __init__(self, params: TestbedParams | None = None, seed: int = 0,
-                 initial_deg: Sequence[float] = ENCODER_ZERO_DEG) -> None:
+                 initial_deg: Sequence[float] = ENCODER_ZERO_DEG, t0: float = 0.0) -> None:
         self.params = params or TestbedParams()
         self._d = derive(self.params)
         self.seed = int(seed)
-        self.reset(initial_deg)
+        self.reset(initial_deg, t0)
 
     # -- state --------------------------------------------------------------
     def reset(self, initial_deg: Sequence[float] = ENCODER_ZERO_DEG, t0: float = 0.0) -> None:
@@ -337,22 +360,26 @@ class TestbedPlant:
         F0 = thrust_command([p.V_bias, p.V_bias, p.V_bias, 0.0], p, self._d)
         self.x = ang + [0.0, 0.0, 0.0] + F0
         self.turb = [0.0, 0.0, 0.0, 0.0]
-        self.rng = np.random.default_rng(self.seed)
+        self.rng_sensor = Stream(self.seed, PURPOSE_SENSOR)
+        self.rng_turbulence = Stream(self.seed, PURPOSE_TURBULENCE)
         self.t = float(t0)
         self.y_meas = self._measure()
 
     def get_state(self) -> dict[str, Any]:
-        """Complete internal state as JSON-able data."""
+        """Complete internal state as JSON-able data (the generator streams included)."""
         return {"x": list(self.x), "turb": list(self.turb), "t": self.t,
-                "y_meas": list(self.y_meas), "rng": self.rng.bit_generator.state}
+                "y_meas": list(self.y_meas), "rng_sensor": self.rng_sensor.get_state(),
+                "rng_turbulence": self.rng_turbulence.get_state()}
 
     def set_state(self, s: dict[str, Any]) -> None:
         self.x = [float(v) for v in s["x"]]
         self.turb = [float(v) for v in s["turb"]]
         self.t = float(s["t"])
         self.y_meas = [float(v) for v in s["y_meas"]]
-        self.rng = np.random.default_rng()
-        self.rng.bit_generator.state = s["rng"]
+        self.rng_sensor = Stream()
+        self.rng_sensor.set_state(s["rng_sensor"])
+        self.rng_turbulence = Stream()
+        self.rng_turbulence.set_state(s["rng_turbulence"])
 
     # -- outputs ------------------------------------------------------------
     @property
@@ -366,14 +393,26 @@ class TestbedPlant:
         return any(not (lo <= self.x[i] <= hi) for i, (lo, hi) in enumerate(self._d.stops))
 
     def _measure(self) -> list[float]:
+        """``y = q floor((angle + std e) / q + 0.5)`` (e: 3 normals of the sensor stream).
+
+        Raises PlantDivergedError if a measurement would not be finite (absurd noise or
+        quantization parameters): an output is never inf or nan.
+        """
         p = self.params
         ang = list(self.angles_deg)
-        if p.noise_std_deg > 0.0:
-            ang = [a + e for a, e in zip(ang, self.rng.normal(0.0, p.noise_std_deg, 3))]
+        s = p.noise_std_deg
+        if s > 0.0:
+            rng = self.rng_sensor
+            ang = [a + s * rng.normal() for a in ang]
         q = p.quantization_deg
-        if q > 0.0:
-            ang = [q * math.floor(a / q + 0.5) for a in ang]
-        return [float(a) for a in ang]
+        out = []
+        for name, a in zip(ANGLE_NAMES, ang):
+            r = a / q + 0.5 if q > 0.0 else a
+            if not math.isfinite(r):
+                raise PlantDivergedError(f"measured {name} = {a!r} (quantization {q!r} deg) is not finite "
+                                         f"at t = {self.t:.6g} s")
+            out.append(q * math.floor(r) if q > 0.0 else a)
+        return out
 
     # -- dynamics -----------------------------------------------------------
     def step(self, V: Sequence[float], dV: Sequence[float], h: float) -> list[float]:
@@ -395,16 +434,20 @@ class TestbedPlant:
             if not math.isfinite(v):
                 raise ValueError(f"input d{name} = {v!r} is not finite at t = {self.t:.6g} s")
         p = self.params
+        r = h / p.max_substep - 1e-9
+        if not r <= MAX_SUBSTEPS:
+            raise ValueError(f"step size h = {h!r} would need more than {MAX_SUBSTEPS} RK4 substeps "
+                             f"of max_substep = {p.max_substep!r} s")
         vm = motor_voltages(V, dV, self.turb, p)
         Fcmd = thrust_command(vm, p, self._d)
-        n = max(1, math.ceil(h / p.max_substep - 1e-9))
+        n = max(1, math.ceil(r))
         x = rk4(self.x, Fcmd, h, n, p, self._d)
         for name, v in zip(STATE_NAMES, x):
             if not math.isfinite(v):
                 raise PlantDivergedError(f"state {name} = {v!r} is not finite at t = {self.t + h:.6g} s")
         self.x = x
         if p.turbulence_rms > 0.0:
-            self.turb = turbulence_step(self.turb, h, p, self.rng)
+            self.turb = turbulence_step(self.turb, h, p, self.rng_turbulence)
         self.t += h
         self.y_meas = self._measure()
         return self.y_meas
@@ -420,6 +463,7 @@ def trim(params: TestbedParams, pitch_deg: float, roll_deg: float,
     system is square). Returns ``(V, residual_norm)``. Used by tests and for
     documenting the calibration.
     """
+    import numpy as np
     from scipy.optimize import least_squares
 
     d = derive(params)

@@ -10,14 +10,31 @@ Setpoints and Disturbance FMUs (and so in SSP parameter sets):
 
 Times are compared with a tolerance of 1e-9 s so that a switch at 5.0 s is seen
 at the communication point ``t0 + 50 * 0.1`` even after rounding.
+
+Grammar (the native Setpoints.c / Disturbance.c parse the same, with the same
+messages, in ``native/common/schedule.c``): newlines count as ``;``; rows are
+separated by ``;`` (empty rows are skipped but counted in "row N"); inside a
+row, items are separated by runs of spaces, tabs, ``\r``, ``\f``, ``\v`` and
+commas; an item is an ASCII decimal number ``[+-](digits[.digits]|.digits)[e[+-]digits]``
+or ``inf``/``infinity``/``nan`` (any case; refused later as not finite).
+Messages quote text with Python's ``ascii()``.
 """
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 from typing import Sequence
 
+from prng import Stream
+
 EPS_T = 1e-9
+#: prng purpose of the Disturbance white noise (counter-based: one stream per sample k)
+PURPOSE_WHITE_NOISE = 1
+_WS = " \t\r\f\v"
+_SEP = re.compile(r"[ \t\r\f\v,]+")
+_NUMBER = re.compile(r"[+-]?(?:(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?|inf|infinity|nan)",
+                     re.IGNORECASE | re.ASCII)
 
 
 class ScheduleError(ValueError):
@@ -26,18 +43,20 @@ class ScheduleError(ValueError):
 
 def _parse_rows(text: str, width: int, what: str) -> list[tuple[float, ...]]:
     rows = []
-    for i, chunk in enumerate(part for part in text.replace("\n", ";").split(";")):
-        if not chunk.strip():
+    for i, chunk in enumerate(text.replace("\n", ";").split(";")):
+        body = chunk.strip(_WS)
+        if not body:
             continue
-        items = chunk.replace(",", " ").split()
+        items = [v for v in _SEP.split(body) if v]
         if len(items) != width:
-            raise ScheduleError(f"{what} row {i + 1} {chunk.strip()!r}: expected {width} numbers, got {len(items)}")
-        try:
-            vals = tuple(float(v) for v in items)
-        except ValueError as exc:
-            raise ScheduleError(f"{what} row {i + 1} {chunk.strip()!r}: {exc}") from None
+            raise ScheduleError(f"{what} row {i + 1} {ascii(body)}: expected {width} numbers, got {len(items)}")
+        for v in items:
+            if not _NUMBER.fullmatch(v):
+                raise ScheduleError(f"{what} row {i + 1} {ascii(body)}: could not convert string to float: "
+                                    f"{ascii(v)}")
+        vals = tuple(float(v) for v in items)
         if not all(math.isfinite(v) for v in vals):
-            raise ScheduleError(f"{what} row {i + 1} {chunk.strip()!r}: values must be finite")
+            raise ScheduleError(f"{what} row {i + 1} {ascii(body)}: values must be finite")
         rows.append(vals)
     return rows
 
@@ -117,11 +136,13 @@ class PulseSchedule:
 class WhiteNoise:
     """Seeded zero-mean Gaussian noise on (dVf, dVr, dVl, dVb) [V], held per sample.
 
-    The value on ``[k T, (k+1) T)`` is ``std * N(0, 1)`` drawn from
-    ``numpy.random.default_rng([seed, k])``: a pure function of the sample
-    index, so an FMU built on it has no hidden state and any run (or a run
-    resumed from a saved FMU state) reproduces the same sequence. ``std`` of
-    zero (the default) switches a channel off.
+    The value on ``[k T, (k+1) T)`` is ``std_i * e_i``, ``e`` the 4 normals (in the
+    order dVf, dVr, dVl, dVb) of the portable counter-based stream
+    ``prng.Stream(seed, PURPOSE_WHITE_NOISE, k)``, ``k = floor(t / T + 1e-6)``: a pure
+    function of the sample index, so an FMU built on it has no hidden state and any
+    run (or a run resumed from a saved FMU state) reproduces the same sequence; the
+    native Disturbance.c draws the same numbers. ``std`` of zero (the default)
+    switches a channel off; before t = 0 (k < 0) the noise is 0.
     """
 
     std: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
@@ -144,11 +165,9 @@ class WhiteNoise:
         k = int(math.floor(t / self.period + 1e-6))
         if k < 0:
             return (0.0, 0.0, 0.0, 0.0)
-        import numpy as np  # signals stays importable without numpy unless noise is used
-
-        e = np.random.default_rng([int(self.seed) & 0xFFFFFFFF, k]).standard_normal(4)
-        return (self.std[0] * float(e[0]), self.std[1] * float(e[1]),
-                self.std[2] * float(e[2]), self.std[3] * float(e[3]))
+        g = Stream(int(self.seed), PURPOSE_WHITE_NOISE, k)
+        e0, e1, e2, e3 = g.normal(), g.normal(), g.normal(), g.normal()
+        return (self.std[0] * e0, self.std[1] * e1, self.std[2] * e2, self.std[3] * e3)
 
 
 @dataclass(frozen=True)

@@ -7,8 +7,9 @@ from scipy.integrate import solve_ivp
 
 from controller_fmu.physical_model import eq5_accelerations
 from plant_model.params import ENCODER_ZERO_DEG, NominalParams, TestbedParams
-from plant_model.testbed import (DEG, TestbedPlant, derive, motor_voltages, rhs, rk4,
+from plant_model.testbed import (DEG, PURPOSE_TURBULENCE, TestbedPlant, derive, motor_voltages, rhs, rk4,
                                  thrust_command, trim, turbulence_step)
+from prng import Stream
 
 
 def test_ideal_parameters_recover_eq5_exactly():
@@ -158,7 +159,7 @@ def test_sensor_noise_std_and_quantization_grid():
 
 def test_turbulence_is_first_order_with_the_stated_rms():
     p = TestbedParams()
-    rng = np.random.default_rng(5)
+    rng = Stream(5, PURPOSE_TURBULENCE)  # the plant's own generator and stream
     tb, x = [], [0.0] * 4
     for _ in range(40000):
         x = turbulence_step(x, 0.1, p, rng)
