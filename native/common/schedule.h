@@ -1,0 +1,29 @@
+/* schedule - text helpers shared by the signal models (Setpoints, Disturbance) and the
+ * testbed plant's messages, equal to their Python counterparts:
+ *  - qf_repr_double: Python's repr() of a float ("0.1", "1e-05", "inf", "nan", "-0.0");
+ *  - qf_ascii_repr: Python's ascii() of a str given as UTF-8 (quotes chosen as Python does);
+ *  - qf_parse_rows: the row grammar of signals/schedule.py (_parse_rows), same messages. */
+#ifndef QF_SCHEDULE_H
+#define QF_SCHEDULE_H
+#include <stddef.h>
+
+/* longest ascii() text of a row (a 4096-byte String, every byte escaped as \xNN, quotes) */
+#define QF_ROW_REPR_MAX (4 * 4096 + 8)
+/* a buffer that holds any message of qf_parse_rows (the row quoted twice, at most) */
+#define QF_MESSAGE_MAX (2 * QF_ROW_REPR_MAX + 256)
+
+/* Python repr(x): shortest digits that read back as x (via printf/strtod), Python's layout. */
+void qf_repr_double(double x, char *out, size_t outlen);
+/* Python ascii(s) of the len bytes at s, read as UTF-8 (an invalid byte is written \xNN). */
+void qf_ascii_repr(const char *s, size_t len, char *out, size_t outlen);
+/* Append printf-formatted text to a NUL-terminated buffer (truncating at outlen). */
+void qf_appendf(char *out, size_t outlen, const char *fmt, ...);
+
+/* Parse rows of `width` numbers (signals.schedule._parse_rows): rows separated by ';' or
+ * '\n', items by runs of " \t\r\f\v,"; each item an ASCII decimal number or inf/infinity/nan.
+ * Writes up to max_rows rows (row-major) to rows and their count to *nrows; returns 0, or -1
+ * with Python's message in err ("<what> row N '<row>': expected 4 numbers, got 3", ...). */
+int qf_parse_rows(const char *text, int width, const char *what, double *rows, int max_rows,
+                  int *nrows, char *err, size_t errlen);
+
+#endif

@@ -1,0 +1,640 @@
+/* QuadrotorTestbed - the truth model of the Wu et al. 2013 3-DOF testbed, native twin of
+ * plant_model/testbed.py + plant_model/params.py + fmu_sources/QuadrotorTestbed.py.
+ *
+ * Same floating-point operations in the same order as the Python core (Python floats and
+ * math.* are C doubles and glibc), so both flavours give identical trajectories; each
+ * function names its Python original. Noise: qf_prng streams (seed, purpose 1) for the
+ * sensors, (seed, purpose 2) for the turbulence, drawn in the same order as Python. */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include "QuadrotorTestbed.h"
+#include "../common/qjson.h"
+#include "../common/schedule.h"
+
+#define PURPOSE_SENSOR 1
+#define PURPOSE_TURBULENCE 2
+#define MAX_SUBSTEPS 1000000
+#define ERRMAX 8192
+
+#define PI 3.141592653589793  /* math.pi */
+static const double DEG = PI / 180.0;
+static const double ENCODER_ZERO_DEG[3] = {22.0, 20.0, 0.0};
+static const char *const STATE_NAMES[10] = {"pitch", "roll", "yaw", "pitch_rate", "roll_rate", "yaw_rate",
+                                            "F_f", "F_r", "F_l", "F_b"};
+static const char *const INPUT_NAMES[4] = {"Vf", "Vr", "Vl", "Vb"};
+static const char *const ANGLE_NAMES[3] = {"pitch", "roll", "yaw"};
+
+const size_t QF_DATA_SIZE = sizeof(ModelData);
+
+/* ------------------------------------------------------------------ parameters (params.py) */
+void tb_params_default(tb_params *p) {
+    memset(p, 0, sizeof *p);
+    p->Jp = 0.068; p->Jr = 0.072; p->Jy = 0.135; p->Jxy = 0.002; p->Jxz = 0.001; p->Jyz = 0.0015;
+    p->Lf = 0.203; p->Lc = 0.0925; p->La = 0.1706; p->Lb = 0.191;
+    p->quadratic = 1;
+    p->V_bias = 12.0; p->kf_bias = 0.130; p->v_deadzone = 1.0; p->reverse_ratio = 0.6;
+    p->kf_yaw = 0.105; p->yaw_ref_voltage = 4.0; p->v_deadzone_yaw = 0.5; p->Vmax = 24.0;
+    p->tau_motor = 0.04;
+    p->mass = 2.6; p->cg_x = 0.002; p->cg_y = -0.0015; p->cg_z = -0.011; p->g = 9.81;
+    p->b_pitch = 0.010; p->b_roll = 0.010; p->b_yaw = 0.015;
+    p->tc_pitch = 0.006; p->tc_roll = 0.006; p->tc_yaw = 0.008; p->coulomb_width = 0.02;
+    p->kappa = 0.05; p->kappa_yaw = 0.05;
+    p->spin_f = 1.0; p->spin_r = -1.0; p->spin_l = 1.0; p->spin_b = 1.0; p->h_rotor = 1.5e-3;
+    p->body_gyro = 1;
+    p->quantization_deg = 360.0 / 4096.0; p->noise_std_deg = 0.02;
+    p->pitch_stops_deg[0] = 0.0; p->pitch_stops_deg[1] = 44.0;
+    p->roll_stops_deg[0] = 3.0; p->roll_stops_deg[1] = 37.0;
+    p->yaw_stops_deg[0] = -90.0; p->yaw_stops_deg[1] = 90.0;
+    p->stop_stiffness = 800.0; p->stop_damping = 1.5;
+    p->turbulence_rms = 0.3; p->turbulence_tau = 0.5;
+    p->max_substep = 0.0125;
+}
+
+enum { F_NUM, F_LAW, F_BOOL, F_STOPS };
+typedef struct { const char *name; int kind; size_t off; } field;
+#define NUM(n) {#n, F_NUM, offsetof(tb_params, n)}
+/* the fields of TestbedParams in declaration order (the order of Python's messages) */
+static const field FIELDS[] = {
+    NUM(Jp), NUM(Jr), NUM(Jy), NUM(Jxy), NUM(Jxz), NUM(Jyz), NUM(Lf), NUM(Lc), NUM(La), NUM(Lb),
+    {"thrust_law", F_LAW, offsetof(tb_params, quadratic)},
+    NUM(V_bias), NUM(kf_bias), NUM(v_deadzone), NUM(reverse_ratio), NUM(kf_yaw), NUM(yaw_ref_voltage),
+    NUM(v_deadzone_yaw), NUM(Vmax), NUM(tau_motor), NUM(mass), NUM(cg_x), NUM(cg_y), NUM(cg_z), NUM(g),
+    NUM(b_pitch), NUM(b_roll), NUM(b_yaw), NUM(tc_pitch), NUM(tc_roll), NUM(tc_yaw), NUM(coulomb_width),
+    NUM(kappa), NUM(kappa_yaw), NUM(spin_f), NUM(spin_r), NUM(spin_l), NUM(spin_b), NUM(h_rotor),
+    {"body_gyro", F_BOOL, offsetof(tb_params, body_gyro)},
+    NUM(quantization_deg), NUM(noise_std_deg),
+    {"pitch_stops_deg", F_STOPS, offsetof(tb_params, pitch_stops_deg)},
+    {"roll_stops_deg", F_STOPS, offsetof(tb_params, roll_stops_deg)},
+    {"yaw_stops_deg", F_STOPS, offsetof(tb_params, yaw_stops_deg)},
+    NUM(stop_stiffness), NUM(stop_damping), NUM(turbulence_rms), NUM(turbulence_tau), NUM(max_substep),
+};
+#define NFIELDS (sizeof FIELDS / sizeof FIELDS[0])
+#define FD(p, f) (*(double *)((char *)(p) + (f)->off))
+
+static const field *find_field(const char *name) {
+    for (size_t i = 0; i < NFIELDS; i++) if (strcmp(FIELDS[i].name, name) == 0) return &FIELDS[i];
+    return NULL;
+}
+
+static double pget(const tb_params *p, const char *name) {
+    return *(const double *)((const char *)p + find_field(name)->off);
+}
+
+static const char *json_kind(const qj_value *v) {  /* params._json_kind */
+    switch (v->kind) {
+    case QJ_BOOL: return "a boolean";
+    case QJ_NUMBER: return "a number";
+    case QJ_STRING: return "a string";
+    case QJ_ARRAY: return "an array";
+    case QJ_OBJECT: return "an object";
+    default: return "null";
+    }
+}
+
+/* "; " between problems, as "; ".join(problems) */
+static void problem(char *buf, size_t len, const char *fmt, const char *name, double v) {
+    char r[40];
+    qf_repr_double(v, r, sizeof r);
+    if (buf[0]) qf_appendf(buf, len, "; ");
+    qf_appendf(buf, len, fmt, name, r);
+}
+
+/* params.thrust_slope_denominator: 2 g(v) g'(v) of the soft dead zone */
+static double thrust_slope_denominator(double v, double w) {
+    if (w <= 0.0) return 2.0 * v * 1.0;
+    double t = tanh(v / w);
+    return 2.0 * (v - w * t) * (t * t);
+}
+
+/* params.inertia_cofactors: c00, c01, c02, c11, c12, c22, det */
+static void inertia_cofactors(const tb_params *p, double c[7]) {
+    double a = p->Jr, b = -p->Jxy, cc = -p->Jxz;
+    double d = p->Jp, e = -p->Jyz, f = p->Jy;
+    c[0] = d * f - e * e;
+    c[1] = cc * e - b * f;
+    c[2] = b * e - cc * d;
+    c[3] = a * f - cc * cc;
+    c[4] = b * cc - a * e;
+    c[5] = a * d - b * b;
+    c[6] = a * c[0] + b * c[1] + cc * c[2];
+}
+
+/* TestbedParams.__post_init__: all problems, in Python's order; law_text is the thrust_law given */
+static void validate(const tb_params *p, int law_ok, const char *law_text, char *out, size_t len) {
+    static const char *positive[] = {"Jp", "Jr", "Jy", "mass", "max_substep"};
+    static const char *nonneg[] = {"tau_motor", "turbulence_rms", "noise_std_deg", "quantization_deg",
+                                   "v_deadzone", "v_deadzone_yaw", "coulomb_width", "turbulence_tau"};
+    char r1[40], r2[40], r3[40];
+    out[0] = '\0';
+    for (size_t i = 0; i < NFIELDS; i++)
+        if (FIELDS[i].kind == F_NUM && !isfinite(FD(p, &FIELDS[i])))
+            problem(out, len, "%s = %s is not finite", FIELDS[i].name, FD(p, &FIELDS[i]));
+    for (size_t i = 0; i < 5; i++)
+        if (pget(p, positive[i]) <= 0) problem(out, len, "%s must be positive, got %s", positive[i], pget(p, positive[i]));
+    for (size_t i = 0; i < 8; i++)
+        if (pget(p, nonneg[i]) < 0) problem(out, len, "%s must not be negative, got %s", nonneg[i], pget(p, nonneg[i]));
+    if (!law_ok) {
+        char a[QF_ROW_REPR_MAX];
+        qf_ascii_repr(law_text, strlen(law_text), a, sizeof a);
+        if (out[0]) qf_appendf(out, len, "; ");
+        qf_appendf(out, len, "thrust_law must be 'quadratic' or 'linear', got %s", a);
+    }
+    if (p->kf_bias <= 0) problem(out, len, "%s must be positive, got %s", "kf_bias", p->kf_bias);
+    if (p->kf_yaw <= 0) problem(out, len, "%s must be positive, got %s", "kf_yaw", p->kf_yaw);
+    if (p->reverse_ratio < 0) problem(out, len, "%s must not be negative, got %s", "reverse_ratio", p->reverse_ratio);
+    int quadratic = law_ok && p->quadratic;
+    if (quadratic) {
+        if (p->V_bias <= 0)
+            problem(out, len, "%s must be positive with thrust_law='quadratic' (the thrust slope is zero at 0 V), "
+                    "got %s", "V_bias", p->V_bias);
+        if (p->yaw_ref_voltage <= 0)
+            problem(out, len, "%s must be positive with thrust_law='quadratic' (the thrust slope is zero at 0 V), "
+                    "got %s", "yaw_ref_voltage", p->yaw_ref_voltage);
+    }
+    const char *stop_names[3] = {"pitch_stops_deg", "roll_stops_deg", "yaw_stops_deg"};
+    const double *stops[3] = {p->pitch_stops_deg, p->roll_stops_deg, p->yaw_stops_deg};
+    for (int i = 0; i < 3; i++) {
+        if (!(stops[i][0] < stops[i][1])) {
+            qf_repr_double(stops[i][0], r1, sizeof r1);
+            qf_repr_double(stops[i][1], r2, sizeof r2);
+            if (out[0]) qf_appendf(out, len, "; ");
+            qf_appendf(out, len, "%s must be (low, high) with low < high, got (%s, %s)", stop_names[i], r1, r2);
+        }
+    }
+    if (p->Vmax <= 0) problem(out, len, "%s must be positive, got %s", "Vmax", p->Vmax);
+    if (quadratic) {
+        const char *vn[2] = {"V_bias", "yaw_ref_voltage"}, *wn[2] = {"v_deadzone", "v_deadzone_yaw"};
+        double vs[2] = {p->V_bias, p->yaw_ref_voltage}, ws[2] = {p->v_deadzone, p->v_deadzone_yaw};
+        double ks[2] = {p->kf_bias, p->kf_yaw};
+        for (int i = 0; i < 2; i++) {
+            double v = vs[i], w = ws[i], k = ks[i];
+            if (v > 0 && w >= 0 && k > 0 && isfinite(v) && isfinite(w) && isfinite(k)) {
+                double den = thrust_slope_denominator(v, w);
+                if (!(den > 0.0 && isfinite(k / den))) {
+                    qf_repr_double(v, r1, sizeof r1);
+                    qf_repr_double(w, r2, sizeof r2);
+                    qf_repr_double(den, r3, sizeof r3);
+                    if (out[0]) qf_appendf(out, len, "; ");
+                    qf_appendf(out, len, "%s = %s with %s = %s: the soft dead zone leaves no thrust slope at %s "
+                               "(2 g g' = %s)", vn[i], r1, wn[i], r2, vn[i], r3);
+                }
+            }
+        }
+    }
+    double in[6] = {p->Jr, p->Jp, p->Jy, p->Jxy, p->Jxz, p->Jyz};
+    int fin = 1;
+    for (int i = 0; i < 6; i++) fin = fin && isfinite(in[i]);
+    double mn = in[0] < in[1] ? in[0] : in[1];  /* min(Jr, Jp, Jy) */
+    mn = mn < in[2] ? mn : in[2];
+    if (fin && mn > 0) {
+        double c[7];
+        inertia_cofactors(p, c);
+        double m2 = p->Jr * p->Jp - p->Jxy * p->Jxy;
+        if (!(m2 > 0.0 && c[6] > 0.0)) {
+            qf_repr_double(p->Jxy, r1, sizeof r1);
+            qf_repr_double(p->Jxz, r2, sizeof r2);
+            qf_repr_double(p->Jyz, r3, sizeof r3);
+            if (out[0]) qf_appendf(out, len, "; ");
+            qf_appendf(out, len, "the inertia matrix is not positive definite: products Jxy = %s, Jxz = %s, "
+                       "Jyz = %s are too large for Jr, Jp, Jy", r1, r2, r3);
+        }
+    }
+}
+
+static int cmp_str(const void *a, const void *b) { return strcmp(*(char *const *)a, *(char *const *)b); }
+
+#define PREFIX "parameters (params_json, noise_std, quantization, turbulence_rms, Vmax): "
+
+/* fmu_sources/QuadrotorTestbed.py initialize() up to TestbedParams.from_dict */
+int tb_params_build(const ModelData *m, tb_params *p, char *err, size_t errlen) {
+    tb_params_default(p);
+    p->noise_std_deg = m->noise_std;
+    p->quantization_deg = m->quantization;
+    p->turbulence_rms = m->turbulence_rms;
+    p->Vmax = m->Vmax;
+    int law_ok = 1;
+    char law_text[QF_STRING_MAX] = "quadratic";
+    /* strip(" \t\n\r") */
+    const char *s = m->params_json;
+    const char *nul = memchr(s, '\0', QF_STRING_MAX);
+    size_t n = nul ? (size_t)(nul - s) : QF_STRING_MAX - 1;
+    while (n && (*s == ' ' || *s == '\t' || *s == '\n' || *s == '\r')) { s++; n--; }
+    while (n && (s[n - 1] == ' ' || s[n - 1] == '\t' || s[n - 1] == '\n' || s[n - 1] == '\r')) n--;
+    if (n == 0) goto values;
+    char *text = malloc(n + 1);
+    if (!text) { snprintf(err, errlen, "out of memory"); return -1; }
+    memcpy(text, s, n);
+    text[n] = '\0';
+    qj_value root;
+    char jerr[256];
+    if (qj_parse(text, &root, jerr, sizeof jerr) != 0) {
+        free(text);
+        snprintf(err, errlen, "parameter params_json is not valid JSON: %s", jerr);
+        return -1;
+    }
+    free(text);
+    if (root.kind != QJ_OBJECT) {
+        qj_free(&root);
+        snprintf(err, errlen, "parameter params_json must be a JSON object");
+        return -1;
+    }
+    /* unknown fields: sorted, each once */
+    char **unknown = malloc((root.n + 1) * sizeof *unknown);
+    size_t nu = 0;
+    if (!unknown) { qj_free(&root); snprintf(err, errlen, "out of memory"); return -1; }
+    for (size_t i = 0; i < root.n; i++) if (!find_field(root.keys[i])) unknown[nu++] = root.keys[i];
+    if (nu) {
+        qsort(unknown, nu, sizeof *unknown, cmp_str);
+        snprintf(err, errlen, PREFIX "unknown TestbedParams fields: ");
+        for (size_t i = 0; i < nu; i++) {
+            if (i && strcmp(unknown[i], unknown[i - 1]) == 0) continue;
+            qf_appendf(err, errlen, "%s%s", i ? ", " : "", unknown[i]);
+        }
+        free(unknown);
+        qj_free(&root);
+        return -1;
+    }
+    free(unknown);
+    /* types, in field order; the last of duplicate keys wins (as in a Python dict) */
+    char types[ERRMAX] = "";
+    for (size_t f = 0; f < NFIELDS; f++) {
+        const qj_value *v = NULL;
+        for (size_t i = 0; i < root.n; i++) if (strcmp(root.keys[i], FIELDS[f].name) == 0) v = &root.items[i];
+        if (!v) continue;
+        const char *name = FIELDS[f].name;
+        int bad = 0;
+        switch (FIELDS[f].kind) {
+        case F_LAW:
+            if (v->kind != QJ_STRING) { bad = 1; break; }
+            snprintf(law_text, sizeof law_text, "%s", v->string);
+            if (strcmp(v->string, "quadratic") == 0) p->quadratic = 1;
+            else if (strcmp(v->string, "linear") == 0) p->quadratic = 0;
+            else law_ok = 0;
+            break;
+        case F_BOOL:
+            if (v->kind != QJ_BOOL) { bad = 1; break; }
+            p->body_gyro = v->number != 0;
+            break;
+        case F_STOPS:
+            if (v->kind == QJ_ARRAY && v->n == 2 && v->items[0].kind == QJ_NUMBER && v->items[1].kind == QJ_NUMBER) {
+                double *st = (double *)((char *)p + FIELDS[f].off);
+                st[0] = v->items[0].number;
+                st[1] = v->items[1].number;
+            } else bad = 1;
+            break;
+        default:
+            if (v->kind != QJ_NUMBER) { bad = 1; break; }
+            FD(p, &FIELDS[f]) = v->number;
+        }
+        if (bad) {
+            if (types[0]) qf_appendf(types, sizeof types, "; ");
+            if (FIELDS[f].kind == F_LAW) qf_appendf(types, sizeof types, "thrust_law must be a string, got %s", json_kind(v));
+            else if (FIELDS[f].kind == F_BOOL) qf_appendf(types, sizeof types, "body_gyro must be true or false, got %s", json_kind(v));
+            else if (FIELDS[f].kind == F_STOPS)
+                qf_appendf(types, sizeof types, "%s must be an array of 2 numbers [low, high], got %s", name, json_kind(v));
+            else qf_appendf(types, sizeof types, "%s must be a number, got %s", name, json_kind(v));
+        }
+    }
+    qj_free(&root);
+    if (types[0]) { snprintf(err, errlen, PREFIX "invalid TestbedParams: %s", types); return -1; }
+values:;
+    char *probs = malloc(ERRMAX + QF_ROW_REPR_MAX);
+    if (!probs) { snprintf(err, errlen, "out of memory"); return -1; }
+    validate(p, law_ok, law_text, probs, ERRMAX + QF_ROW_REPR_MAX);
+    if (probs[0]) { snprintf(err, errlen, PREFIX "invalid TestbedParams: %s", probs); free(probs); return -1; }
+    free(probs);
+    return 0;
+}
+
+/* ------------------------------------------------------------------ physics (testbed.py) */
+/* _softdz: v - w tanh(v/w) */
+static double softdz(double v, double w) {
+    if (w <= 0.0) return v;
+    return v - w * tanh(v / w);
+}
+
+/* derive() */
+static void derive(const tb_params *p, tb_derived *d) {
+    memset(d, 0, sizeof *d);
+    if (p->quadratic) {
+        d->ct = p->kf_bias / thrust_slope_denominator(p->V_bias, p->v_deadzone);
+        d->ctb = p->kf_yaw / thrust_slope_denominator(p->yaw_ref_voltage, p->v_deadzone_yaw);
+    } else {
+        d->ct = p->kf_bias;
+        d->ctb = p->kf_yaw;
+    }
+    if (p->Jxy == 0.0 && p->Jxz == 0.0 && p->Jyz == 0.0) {
+        d->i00 = 1.0 / p->Jr; d->i01 = 0.0; d->i02 = 0.0;
+        d->i11 = 1.0 / p->Jp; d->i12 = 0.0; d->i22 = 1.0 / p->Jy;
+    } else {  /* adjugate / determinant */
+        double c[7];
+        inertia_cofactors(p, c);
+        d->i00 = c[0] / c[6]; d->i01 = c[1] / c[6]; d->i02 = c[2] / c[6];
+        d->i11 = c[3] / c[6]; d->i12 = c[4] / c[6]; d->i22 = c[5] / c[6];
+    }
+    d->quadratic = p->quadratic;
+    d->rev = p->reverse_ratio;
+    d->Jxx = p->Jr; d->Jyy = p->Jp; d->Jzz = p->Jy;
+    d->Jxy = -p->Jxy; d->Jxz = -p->Jxz; d->Jyz = -p->Jyz;
+    double mg = p->mass * p->g;
+    d->mgx = mg * p->cg_x; d->mgy = mg * p->cg_y; d->mgz = mg * p->cg_z;
+    const double *st[3] = {p->pitch_stops_deg, p->roll_stops_deg, p->yaw_stops_deg};
+    for (int i = 0; i < 3; i++) {
+        d->stops[i][0] = (st[i][0] - ENCODER_ZERO_DEG[i]) * DEG;
+        d->stops[i][1] = (st[i][1] - ENCODER_ZERO_DEG[i]) * DEG;
+    }
+    d->inv_tau = p->tau_motor > 0 ? 1.0 / p->tau_motor : 0.0;
+}
+
+/* thrust(): F = c w |w| (reverse: rev times that), or c w */
+static double thrust(double w, double c, const tb_derived *d) {
+    if (!d->quadratic) return c * w;
+    double f = c * w * fabs(w);
+    return w >= 0.0 ? f : d->rev * f;
+}
+
+/* rotor_speed(): F / sqrt(k (|F| + k/4)) */
+static double rotor_speed(double F, double c, const tb_derived *d) {
+    if (!d->quadratic) return F / c;
+    double k = F >= 0.0 ? c : d->rev * c;
+    return F / sqrt(k * (fabs(F) + 0.25 * k));
+}
+
+/* thrust_command() of motor_speed_command() */
+static void thrust_command(const double vm[4], const tb_params *p, const tb_derived *d, double F[4]) {
+    double w0 = softdz(vm[0], p->v_deadzone), w1 = softdz(vm[1], p->v_deadzone);
+    double w2 = softdz(vm[2], p->v_deadzone), w3 = softdz(vm[3], p->v_deadzone_yaw);
+    F[0] = thrust(w0, d->ct, d);
+    F[1] = thrust(w1, d->ct, d);
+    F[2] = thrust(w2, d->ct, d);
+    F[3] = thrust(w3, d->ctb, d);
+}
+
+/* _stop_torque(): Hunt-Crossley k dlt^1.5 (1 +- lam rate), dlt^1.5 = dlt sqrt(dlt) */
+static double stop_torque(double angle, double rate, double lo, double hi, double k, double lam) {
+    if (angle > hi) {
+        double dlt = angle - hi;
+        double f = k * (dlt * sqrt(dlt)) * (1.0 + lam * rate);
+        return f > 0.0 ? -f : 0.0;
+    }
+    if (angle < lo) {
+        double dlt = lo - angle;
+        double f = k * (dlt * sqrt(dlt)) * (1.0 - lam * rate);
+        return f > 0.0 ? f : 0.0;
+    }
+    return 0.0;
+}
+
+/* body_rhs(): derivative of [theta, phi, psi, rates] at thrusts F */
+static void body_rhs(const double x[6], const double F[4], const tb_params *p, const tb_derived *d, double out[6]) {
+    double th = x[0], ph = x[1], ps = x[2], thd = x[3], phd = x[4], psd = x[5];
+    double Ff = F[0], Fr = F[1], Fl = F[2], Fb = F[3];
+    double tx = p->La * (Fr - Fl);
+    double ty = p->Lc * (Fr + Fl) - p->Lf * Ff + p->spin_b * p->kappa_yaw * Fb;
+    double tz = p->Lb * Fb - p->kappa * (p->spin_f * Ff + p->spin_r * Fr + p->spin_l * Fl);
+    if (d->mgx != 0.0 || d->mgy != 0.0 || d->mgz != 0.0) {
+        /* r_cg x m g_body, g_body = g (sin th, -cos th sin ph, -cos th cos ph) */
+        double sth = sin(th), cth = cos(th), sph = sin(ph), cph = cos(ph);
+        double gx = sth, gy = -cth * sph, gz = -cth * cph;
+        tx += d->mgy * gz - d->mgz * gy;
+        ty += d->mgz * gx - d->mgx * gz;
+        tz += d->mgx * gy - d->mgy * gx;
+    }
+    double cw = p->coulomb_width;
+    if (cw > 0.0) {
+        ty -= p->b_pitch * thd + p->tc_pitch * tanh(thd / cw);
+        tx -= p->b_roll * phd + p->tc_roll * tanh(phd / cw);
+        tz -= p->b_yaw * psd + p->tc_yaw * tanh(psd / cw);
+    } else {
+        ty -= p->b_pitch * thd;
+        tx -= p->b_roll * phd;
+        tz -= p->b_yaw * psd;
+    }
+    double k = p->stop_stiffness, lam = p->stop_damping;
+    ty += stop_torque(th, thd, d->stops[0][0], d->stops[0][1], k, lam);
+    tx += stop_torque(ph, phd, d->stops[1][0], d->stops[1][1], k, lam);
+    tz += stop_torque(ps, psd, d->stops[2][0], d->stops[2][1], k, lam);
+    /* gyroscopic torques: -Omega x (J Omega + H_rotor) */
+    double ox = phd, oy = thd, oz = psd;
+    double hx = 0.0, hy = 0.0, hz = 0.0;
+    if (p->body_gyro) {
+        hx = d->Jxx * ox + d->Jxy * oy + d->Jxz * oz;
+        hy = d->Jxy * ox + d->Jyy * oy + d->Jyz * oz;
+        hz = d->Jxz * ox + d->Jyz * oy + d->Jzz * oz;
+    }
+    if (p->h_rotor != 0.0) {
+        double ct = d->ct;
+        hy -= p->h_rotor * p->spin_b * rotor_speed(Fb, d->ctb, d);
+        hz += p->h_rotor * (p->spin_f * rotor_speed(Ff, ct, d) + p->spin_r * rotor_speed(Fr, ct, d)
+                            + p->spin_l * rotor_speed(Fl, ct, d));
+    }
+    if (hx != 0.0 || hy != 0.0 || hz != 0.0) {
+        tx -= oy * hz - oz * hy;
+        ty -= oz * hx - ox * hz;
+        tz -= ox * hy - oy * hx;
+    }
+    double ax = d->i00 * tx + d->i01 * ty + d->i02 * tz;
+    double ay = d->i01 * tx + d->i11 * ty + d->i12 * tz;
+    double az = d->i02 * tx + d->i12 * ty + d->i22 * tz;
+    out[0] = thd; out[1] = phd; out[2] = psd; out[3] = ay; out[4] = ax; out[5] = az;
+}
+
+/* rk4(): n uniform RK4 substeps of the body, rotor lag from its exact exponential solution */
+static void rk4(double x[10], const double wcmd[4], double h, long n, const tb_params *p, const tb_derived *d) {
+    double body[6], dev[4], w0[4], wm[4], w1[4], k1[6], k2[6], k3[6], k4[6], tmp[6];
+    double it = d->inv_tau;
+    for (int i = 0; i < 6; i++) body[i] = x[i];
+    for (int i = 0; i < 4; i++) dev[i] = it > 0.0 ? x[6 + i] - wcmd[i] : 0.0;
+    for (int i = 0; i < 4; i++) w0[i] = wcmd[i] + dev[i];
+    double dt = h / (double)n;
+    for (long s = 0; s < n; s++) {
+        double half = 0.5 * dt;
+        if (it > 0.0) {
+            double e_half = exp(-half * it);
+            for (int i = 0; i < 4; i++) { dev[i] = dev[i] * e_half; wm[i] = wcmd[i] + dev[i]; }
+            for (int i = 0; i < 4; i++) { dev[i] = dev[i] * e_half; w1[i] = wcmd[i] + dev[i]; }
+        } else {
+            for (int i = 0; i < 4; i++) { wm[i] = w0[i]; w1[i] = w0[i]; }
+        }
+        body_rhs(body, w0, p, d, k1);
+        for (int i = 0; i < 6; i++) tmp[i] = body[i] + half * k1[i];
+        body_rhs(tmp, wm, p, d, k2);
+        for (int i = 0; i < 6; i++) tmp[i] = body[i] + half * k2[i];
+        body_rhs(tmp, wm, p, d, k3);
+        for (int i = 0; i < 6; i++) tmp[i] = body[i] + dt * k3[i];
+        body_rhs(tmp, w1, p, d, k4);
+        double sixth = dt / 6.0;
+        for (int i = 0; i < 6; i++) body[i] = body[i] + sixth * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+        for (int i = 0; i < 4; i++) w0[i] = w1[i];
+    }
+    for (int i = 0; i < 6; i++) x[i] = body[i];
+    for (int i = 0; i < 4; i++) x[6 + i] = w0[i];
+}
+
+/* motor_voltages(): bias + clip(V + dV, +-Vmax) + turbulence */
+static void motor_voltages(const double V[4], const double dV[4], const double turb[4], const tb_params *p,
+                           double out[4]) {
+    double vm = p->Vmax;
+    for (int i = 0; i < 4; i++) {
+        double u = V[i] + dV[i];
+        u = u > vm ? vm : (u < -vm ? -vm : u);
+        double bias = i < 3 ? p->V_bias : 0.0;
+        out[i] = bias + u + turb[i];
+    }
+}
+
+/* TestbedPlant.angles_deg */
+static void angles_deg(const ModelData *m, double a[3]) {
+    for (int i = 0; i < 3; i++) a[i] = m->x[i] / DEG + ENCODER_ZERO_DEG[i];
+}
+
+/* TestbedPlant._measure(): y = q floor((angle + std e) / q + 0.5); -1 with a message if not finite */
+static int measure(ModelData *m, double y[3], char *err, size_t errlen) {
+    double ang[3];
+    angles_deg(m, ang);
+    double s = m->p.noise_std_deg;
+    if (s > 0.0)
+        for (int i = 0; i < 3; i++) ang[i] = ang[i] + s * qf_prng_normal(&m->rng_sensor);
+    double q = m->p.quantization_deg;
+    for (int i = 0; i < 3; i++) {
+        double r = q > 0.0 ? ang[i] / q + 0.5 : ang[i];
+        if (!isfinite(r)) {
+            char ra[40], rq[40];
+            qf_repr_double(ang[i], ra, sizeof ra);
+            qf_repr_double(q, rq, sizeof rq);
+            snprintf(err, errlen, "measured %s = %s (quantization %s deg) is not finite at t = %.6g s",
+                     ANGLE_NAMES[i], ra, rq, m->t);
+            return -1;
+        }
+        y[i] = q > 0.0 ? q * floor(r) : ang[i];
+    }
+    return 0;
+}
+
+/* QuadrotorTestbed._publish() */
+static void publish(ModelData *m) {
+    double a[3];
+    m->pitch = m->y_meas[0]; m->roll = m->y_meas[1]; m->yaw = m->y_meas[2];
+    angles_deg(m, a);
+    m->pitch_true = a[0]; m->roll_true = a[1]; m->yaw_true = a[2];
+    int contact = 0;  /* stop_contact(): any axis outside [lo, hi] */
+    for (int i = 0; i < 3; i++) if (!(m->d.stops[i][0] <= m->x[i] && m->x[i] <= m->d.stops[i][1])) contact = 1;
+    m->stop_contact = contact ? 1.0 : 0.0;
+}
+
+/* ------------------------------------------------------------------ the qfmu contract */
+void qf_set_start_values(void *data) {
+    ModelData *m = data;
+    m->Vf = m->Vr = m->Vl = m->Vb = 0.0;
+    m->dVf = m->dVr = m->dVl = m->dVb = 0.0;
+    m->pitch = m->pitch_true = m->pitch0 = ENCODER_ZERO_DEG[0];
+    m->roll = m->roll_true = m->roll0 = ENCODER_ZERO_DEG[1];
+    m->yaw = m->yaw_true = m->yaw0 = ENCODER_ZERO_DEG[2];
+    m->stop_contact = 0.0;
+    m->seed = 0;
+    m->noise_std = 0.02;
+    m->quantization = 360.0 / 4096.0;
+    m->turbulence_rms = 0.3;
+    m->Vmax = 24.0;
+    m->params_json[0] = '\0';
+    m->initialized = 0;
+}
+
+qf_status qf_initialize(void *data, double start_time, const qf_env *env) {
+    ModelData *m = data;
+    char err[ERRMAX + QF_ROW_REPR_MAX];
+    m->initialized = 0;
+    if (tb_params_build(m, &m->p, err, sizeof err) != 0) {
+        env->log(env, QF_ERROR, "%s", err);
+        return QF_ERROR;
+    }
+    derive(&m->p, &m->d);
+    /* TestbedPlant.reset(initial_deg, t0) */
+    double init[3] = {m->pitch0, m->roll0, m->yaw0};
+    for (int i = 0; i < 3; i++) m->x[i] = (init[i] - ENCODER_ZERO_DEG[i]) * DEG;
+    for (int i = 3; i < 6; i++) m->x[i] = 0.0;
+    double vb[4] = {m->p.V_bias, m->p.V_bias, m->p.V_bias, 0.0};
+    thrust_command(vb, &m->p, &m->d, m->x + 6);  /* rotors spinning at the driver bias */
+    for (int i = 0; i < 4; i++) m->turb[i] = 0.0;
+    qf_prng_init(&m->rng_sensor, (int64_t)m->seed, PURPOSE_SENSOR, 0);
+    qf_prng_init(&m->rng_turbulence, (int64_t)m->seed, PURPOSE_TURBULENCE, 0);
+    m->t = start_time;
+    if (measure(m, m->y_meas, err, sizeof err) != 0) {
+        env->log(env, QF_ERROR, "%s", err);
+        return QF_ERROR;
+    }
+    m->initialized = 1;
+    publish(m);
+    return QF_OK;
+}
+
+qf_status qf_do_step(void *data, double t, double h, const qf_env *env) {
+    ModelData *m = data;
+    char err[512], r1[40], r2[40];
+    (void)t;
+    if (!m->initialized) {
+        env->log(env, QF_ERROR, "plant not initialised (initialization failed earlier)");
+        return QF_ERROR;
+    }
+    /* TestbedPlant.step() */
+    if (!(h > 0.0 && isfinite(h))) {
+        qf_repr_double(h, r1, sizeof r1);
+        env->log(env, QF_ERROR, "step size h = %s must be positive and finite", r1);
+        return QF_ERROR;
+    }
+    double V[4] = {m->Vf, m->Vr, m->Vl, m->Vb}, dV[4] = {m->dVf, m->dVr, m->dVl, m->dVb};
+    for (int i = 0; i < 4; i++)
+        if (!isfinite(V[i])) {
+            qf_repr_double(V[i], r1, sizeof r1);
+            env->log(env, QF_ERROR, "input %s = %s is not finite at t = %.6g s", INPUT_NAMES[i], r1, m->t);
+            return QF_ERROR;
+        }
+    for (int i = 0; i < 4; i++)
+        if (!isfinite(dV[i])) {
+            qf_repr_double(dV[i], r1, sizeof r1);
+            env->log(env, QF_ERROR, "input d%s = %s is not finite at t = %.6g s", INPUT_NAMES[i], r1, m->t);
+            return QF_ERROR;
+        }
+    const tb_params *p = &m->p;
+    double r = h / p->max_substep - 1e-9;
+    if (!(r <= MAX_SUBSTEPS)) {
+        qf_repr_double(h, r1, sizeof r1);
+        qf_repr_double(p->max_substep, r2, sizeof r2);
+        env->log(env, QF_ERROR, "step size h = %s would need more than %d RK4 substeps of max_substep = %s s",
+                 r1, MAX_SUBSTEPS, r2);
+        return QF_ERROR;
+    }
+    double vm[4], Fcmd[4], x[10];
+    motor_voltages(V, dV, m->turb, p, vm);
+    thrust_command(vm, p, &m->d, Fcmd);
+    long n = (long)ceil(r);
+    if (n < 1) n = 1;
+    memcpy(x, m->x, sizeof x);
+    rk4(x, Fcmd, h, n, p, &m->d);
+    for (int i = 0; i < 10; i++)
+        if (!isfinite(x[i])) {
+            qf_repr_double(x[i], r1, sizeof r1);
+            env->log(env, QF_ERROR, "state %s = %s is not finite at t = %.6g s", STATE_NAMES[i], r1, m->t + h);
+            return QF_ERROR;  /* state unchanged, as in Python */
+        }
+    memcpy(m->x, x, sizeof x);
+    if (p->turbulence_rms > 0.0) {  /* turbulence_step(): exact Ornstein-Uhlenbeck step */
+        double a = p->turbulence_tau > 0 ? exp(-h / p->turbulence_tau) : 0.0;
+        double s = p->turbulence_rms * sqrt(1.0 - a * a);
+        for (int i = 0; i < 4; i++) m->turb[i] = a * m->turb[i] + s * qf_prng_normal(&m->rng_turbulence);
+    }
+    m->t += h;
+    if (measure(m, m->y_meas, err, sizeof err) != 0) {
+        env->log(env, QF_ERROR, "%s", err);
+        return QF_ERROR;
+    }
+    publish(m);
+    return QF_OK;
+}
+
+qf_status qf_after_set(void *data, const qf_var *var, const qf_env *env) {
+    (void)data; (void)var; (void)env;
+    return QF_OK;
+}

@@ -1,0 +1,67 @@
+/* QuadrotorTestbed - native twin of plant_model/testbed.py (TestbedPlant) and its shell
+ * fmu_sources/QuadrotorTestbed.py: the truth model of the Wu et al. 2013 3-DOF testbed. */
+#ifndef QF_QUADROTORTESTBED_H
+#define QF_QUADROTORTESTBED_H
+#include "../include/qfmu.h"
+#include "../common/prng.h"
+
+/* plant_model.params.TestbedParams (same names, same units) */
+typedef struct {
+    double Jp, Jr, Jy, Jxy, Jxz, Jyz;
+    double Lf, Lc, La, Lb;
+    int quadratic;              /* thrust_law: 1 "quadratic", 0 "linear" */
+    double V_bias, kf_bias, v_deadzone, reverse_ratio;
+    double kf_yaw, yaw_ref_voltage, v_deadzone_yaw, Vmax;
+    double tau_motor;
+    double mass, cg_x, cg_y, cg_z, g;
+    double b_pitch, b_roll, b_yaw, tc_pitch, tc_roll, tc_yaw, coulomb_width;
+    double kappa, kappa_yaw, spin_f, spin_r, spin_l, spin_b, h_rotor;
+    int body_gyro;
+    double quantization_deg, noise_std_deg;
+    double pitch_stops_deg[2], roll_stops_deg[2], yaw_stops_deg[2];
+    double stop_stiffness, stop_damping;
+    double turbulence_rms, turbulence_tau;
+    double max_substep;
+} tb_params;
+
+/* plant_model.testbed._Derived */
+typedef struct {
+    double ct, ctb;
+    int quadratic;
+    double rev;
+    double i00, i01, i02, i11, i12, i22;
+    double Jxx, Jyy, Jzz, Jxy, Jxz, Jyz;
+    double mgx, mgy, mgz;
+    double stops[3][2];         /* (lo, hi) rad for pitch, roll, yaw */
+    double inv_tau;
+} tb_derived;
+
+typedef struct {
+    /* FMU variables (names as in the pythonfmu twin) */
+    double Vf, Vr, Vl, Vb;
+    double dVf, dVr, dVl, dVb;
+    double pitch, roll, yaw;
+    double pitch_true, roll_true, yaw_true;
+    double stop_contact;
+    int seed;
+    double pitch0, roll0, yaw0;
+    double noise_std, quantization, turbulence_rms, Vmax;
+    char params_json[QF_STRING_MAX];
+    /* the core (TestbedPlant) */
+    int initialized;
+    tb_params p;
+    tb_derived d;
+    double x[10];               /* theta, phi, psi, rates, F_f, F_r, F_l, F_b */
+    double turb[4];
+    double t;                   /* the plant's own clock (start time + sum of h) */
+    double y_meas[3];
+    qf_prng rng_sensor;         /* prng purpose 1 */
+    qf_prng rng_turbulence;     /* prng purpose 2 */
+} ModelData;
+
+/* For tests and tools: the default TestbedParams, and params from a params_json text and the
+ * FMU parameters (0, or -1 with the Python flavour's message in err). */
+void tb_params_default(tb_params *p);
+int tb_params_build(const ModelData *m, tb_params *p, char *err, size_t errlen);
+
+#endif
