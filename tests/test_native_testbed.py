@@ -448,3 +448,141 @@ def test_report_the_largest_difference():
     """(Runs last in this module: prints the largest |C - Python| seen by the equality tests.)"""
     print("largest |C - Python| seen: " + ", ".join(f"{k} {v:.3g}" for k, v in sorted(WORST.items())))
     assert all(v <= 1e-9 for v in WORST.values())
+
+
+# ---------------------------------------------------------------------- through the FMUs (fmpy)
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    """The three FMUs in all flavours (and PhysicalLQR, pythonfmu) in a fresh fmus/ folder."""
+    import build_fmus
+
+    out = tmp_path_factory.mktemp("native_build") / "fmus"
+    build_fmus.build(out, only=["QuadrotorTestbed", "Setpoints", "Disturbance", "PhysicalLQR"], quiet=True)
+    return out
+
+
+def _open_fmu(path, name):
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    from fmpy.fmi3 import FMU3Slave
+
+    md = read_model_description(str(path))
+    cls = FMU3Slave if md.fmiVersion.startswith("3") else FMU2Slave
+    f = cls(guid=md.guid, unzipDirectory=extract(str(path)), modelIdentifier=md.coSimulation.modelIdentifier,
+            instanceName=name)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    if cls is FMU3Slave:
+        f.instantiate()
+        f.enterInitializationMode(startTime=0.0)
+        f.setReal = f.setFloat64
+        f.getReal = f.getFloat64
+        f.setInteger = f.setInt32
+    else:
+        f.instantiate()
+        f.setupExperiment(startTime=0.0)
+        f.enterInitializationMode()
+    return f, vr
+
+
+@pytest.mark.parametrize("flavour", ["native", "fmi3"])
+def test_native_plant_fmu_equals_the_pythonfmu_plant_fmu(built, flavour):
+    """Same parameters and the same inputs each step: identical outputs over 300 steps."""
+    rng = random.Random(77)
+    fmus = [_open_fmu(built / "QuadrotorTestbed.fmu", "py"), _open_fmu(built / flavour / "QuadrotorTestbed.fmu", "c")]
+    pj = json.dumps({"tau_motor": 0.05, "Jxy": 0.003, "pitch_stops_deg": [10.0, 34.0], "reverse_ratio": 0.5})
+    for f, vr in fmus:
+        f.setInteger([vr["seed"]], [12345])
+        f.setReal([vr["turbulence_rms"], vr["noise_std"]], [0.6, 0.05])
+        f.setString([vr["params_json"]], [pj])
+        f.exitInitializationMode()
+    outs = list(PLANT_OUT)
+    worst = 0.0
+    for k in range(300):
+        V = [rng.gauss(0, 8) for _ in range(4)] + [rng.gauss(0, 1) for _ in range(4)]
+        res = []
+        for f, vr in fmus:
+            f.setReal([vr[n] for n in V_NAMES + tuple("d" + n for n in V_NAMES)], V)
+            f.doStep(k * 0.1, 0.1)
+            res.append(f.getReal([vr[n] for n in outs]))
+        worst = max(worst, float(np.max(np.abs(np.subtract(res[0], res[1])))))
+    for f, _ in fmus:
+        f.terminate()
+        f.freeInstance()
+    WORST[f"plant FMU ({flavour})"] = worst
+    assert worst <= 1e-9
+
+
+def test_native_signal_fmus_equal_the_pythonfmu_ones(built):
+    cases = [("Setpoints", {"schedule": "0 22 20 0; 3 30 25 10; 8 22 20 0"},
+              {"pitch_amplitude": 2.0, "pitch_period": 7.0}, ("pitch_ref", "roll_ref", "yaw_ref")),
+             ("Disturbance", {"pulses": "5 1 20 0 0 0; 5.5 2 0 -3 1 0"}, {"noise_std": 0.4, "noise_period": 0.2},
+              ("dVf", "dVr", "dVl", "dVb"))]
+    for name, strings, reals, outs in cases:
+        fmus = [_open_fmu(built / f"{name}.fmu", "py"), _open_fmu(built / "native" / f"{name}.fmu", "c")]
+        for f, vr in fmus:
+            for k, v in strings.items():
+                f.setString([vr[k]], [v])
+            f.setReal([vr[k] for k in reals], list(reals.values()))
+            if name == "Disturbance":
+                f.setInteger([vr["noise_seed"]], [-7])
+            f.exitInitializationMode()
+        for k in range(150):
+            res = []
+            for f, vr in fmus:
+                f.doStep(k * 0.1, 0.1)
+                res.append(f.getReal([vr[n] for n in outs]))
+            assert res[0] == res[1], (name, k)
+        for f, _ in fmus:
+            f.terminate()
+            f.freeInstance()
+
+
+def test_native_fmu_reports_a_bad_params_json_with_the_python_text(built):
+    from fmpy.fmi1 import FMICallException
+
+    from conftest import LOG_SINKS, fmi_callbacks
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    path = built / "native" / "QuadrotorTestbed.fmu"
+    md = read_model_description(str(path))
+    f = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)), modelIdentifier="QuadrotorTestbed",
+                  instanceName="native_bad")
+    f.instantiate(callbacks=fmi_callbacks("native_bad"), loggingOn=True)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    f.setupExperiment(startTime=0.0)
+    f.enterInitializationMode()
+    f.setString([vr["params_json"]], ['{"V_bias": 0.0, "bogus": 1}'])
+    with pytest.raises(FMICallException):
+        f.exitInitializationMode()
+    text = "\n".join(m for _, m in LOG_SINKS["native_bad"])
+    assert "unknown TestbedParams fields: bogus" in text and "QuadrotorTestbed/native_bad" in text
+    f.freeInstance()
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_shipped_loop_with_native_plant_and_signals_equals_the_pythonfmu_loop(built, algorithm):
+    """systems/testbed_physical_lqr.ssd with plant, setpoints and disturbance native (PhysicalLQR
+    stays pythonfmu until its C model lands): the same results as the all-pythonfmu run."""
+    import cosim
+    from conftest import ROOT
+
+    def run(native):
+        system = cosim.load_system(ROOT / "systems" / "testbed_physical_lqr.ssd")
+        for c in system.components:
+            name = c.source.name
+            c.source = (built / "native" / name) if native and name != "PhysicalLQR.fmu" else built / name
+        system.component("disturbance").parameters["pulses"] = "4 1 15 0 0 0"
+        return cosim.simulate(system, stop_time=20.0, algorithm=algorithm)
+
+    a, b = run(False), run(True)
+    worst = 0.0
+    for f in a.data.dtype.names:
+        worst = max(worst, float(np.max(np.abs(a.data[f] - b.data[f]))))
+    WORST[f"closed loop ({algorithm})"] = worst
+    assert worst <= 1e-9
+
+
+def test_report_the_largest_difference_through_fmus():
+    print("largest |C - Python| seen: " + ", ".join(f"{k} {v:.3g}" for k, v in sorted(WORST.items())))
+    assert all(v <= 1e-9 for v in WORST.values())

@@ -8,8 +8,8 @@
 #include <stdio.h>
 #include <string.h>
 #include "Disturbance.h"
-#include "../common/prng.h"
-#include "../common/schedule.h"
+#include "prng.h"
+#include "schedule.h"
 
 #define EPS_T 1e-9
 #define PURPOSE_WHITE_NOISE 1

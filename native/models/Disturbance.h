@@ -1,7 +1,7 @@
 /* Disturbance - native twin of fmu_sources/Disturbance.py (signals.schedule.PulseSchedule + WhiteNoise). */
 #ifndef QF_DISTURBANCE_H
 #define QF_DISTURBANCE_H
-#include "../include/qfmu.h"
+#include "qfmu.h"
 
 #define DI_MAX_ROWS 350  /* a row takes at least 12 characters of the 4096 of the String */
 

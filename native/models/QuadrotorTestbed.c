@@ -10,8 +10,8 @@
 #include <stdlib.h>
 #include <string.h>
 #include "QuadrotorTestbed.h"
-#include "../common/qjson.h"
-#include "../common/schedule.h"
+#include "qjson.h"
+#include "schedule.h"
 
 #define PURPOSE_SENSOR 1
 #define PURPOSE_TURBULENCE 2

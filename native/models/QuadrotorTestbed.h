@@ -2,8 +2,8 @@
  * fmu_sources/QuadrotorTestbed.py: the truth model of the Wu et al. 2013 3-DOF testbed. */
 #ifndef QF_QUADROTORTESTBED_H
 #define QF_QUADROTORTESTBED_H
-#include "../include/qfmu.h"
-#include "../common/prng.h"
+#include "qfmu.h"
+#include "prng.h"
 
 /* plant_model.params.TestbedParams (same names, same units) */
 typedef struct {

@@ -6,7 +6,7 @@
 #include <stdio.h>
 #include <string.h>
 #include "Setpoints.h"
-#include "../common/schedule.h"
+#include "schedule.h"
 
 #define EPS_T 1e-9
 #define PI 3.141592653589793  /* math.pi */

@@ -1,7 +1,7 @@
 /* Setpoints - native twin of fmu_sources/Setpoints.py (signals.schedule.SetpointSchedule + SineWave). */
 #ifndef QF_SETPOINTS_H
 #define QF_SETPOINTS_H
-#include "../include/qfmu.h"
+#include "qfmu.h"
 
 #define SP_MAX_ROWS 520  /* a row takes at least 8 characters of the 4096 of the String */
 
