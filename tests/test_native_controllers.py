@@ -607,3 +607,28 @@ def test_closed_loops_native_controllers_equal_pythonfmu(loop_dirs, system):
         print(f"\n{system} ({len(ref.data)} rows, plant {'native' if plant_native else 'pythonfmu'}): "
               f"max |{flavour} - pythonfmu| = {diff:.3g}")
         assert diff <= BOUND
+
+
+@pytest.mark.parametrize("model", list(FIELDS))
+def test_random_step_sizes_sample_on_the_same_grid(libs, resources, tmp_path, model):
+    """Variable communication steps (0 < h <= Ts, off the sample grid): both flavours sample
+    at the same points (start + k Ts) and give the same commands."""
+    res = _resdir(resources, model, tmp_path)
+    py, c = PythonController(model, res), NativeController(libs[model], model, res)
+    rng = np.random.default_rng(11)
+    seq = random_inputs(12, 1200, region_crossings=model == "GainScheduledARX")
+    t0 = 0.3
+    py.initialize(t0)
+    assert c.initialize(t0) == 0, c.log()
+    t, diff = t0, 0.0
+    for row in seq:
+        h = float(rng.choice([rng.uniform(0.001, 0.1), 0.1, 0.05, 0.1 - 1e-10]))
+        for name, v in zip(INPUTS, row):
+            py[name] = float(v)
+            c[name] = float(v)
+        assert py.step(t, h), py.errors()
+        assert c.step(t, h) == 0, c.log()
+        t += h
+        diff = max(diff, max(abs(py[n] - c[n]) for n in OUTPUTS))
+    print(f"\n{model}: {len(seq)} random steps, max |C - Python| = {diff:.3g}")
+    assert diff <= BOUND
