@@ -11,6 +11,9 @@ substeps per step, random commands around the yaw trim):
 
 Goal (issue 9): native ``fmi2DoStep`` <= 5 us per 0.1 s step.
 
+Times are CPU time of the process per step (robust to other processes sharing the
+machine), best of 3 runs; the C host also prints the wall-clock time.
+
 Usage: ``python -m benchmarks.bench_native_plant`` (builds the FMUs into a temporary
 folder when ``fmus/`` has none).
 """
@@ -59,17 +62,20 @@ int main(int argc, char **argv) {
     double *u = malloc(sizeof(double) * 4 * steps), y[3], sum = 0.0;
     srand(1);
     for (int k = 0; k < 4 * steps; k++) u[k] = 4.0 * ((double)rand() / RAND_MAX - 0.5) + ((k % 4) == 3 ? 4.9 : 0.0);
-    struct timespec t0, t1;
+    struct timespec t0, t1, c0, c1;
     clock_gettime(CLOCK_MONOTONIC, &t0);
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &c0);
     for (int k = 0; k < steps; k++) {
         fmi2SetReal(c, vr_in, 4, u + 4 * k);
         if (fmi2DoStep(c, k * 0.1, 0.1, fmi2True) != fmi2OK) { printf("step %d failed\n", k); return 1; }
         fmi2GetReal(c, vr_out, 3, y);
         sum += y[0];
     }
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &c1);
     clock_gettime(CLOCK_MONOTONIC, &t1);
     double us = ((t1.tv_sec - t0.tv_sec) * 1e9 + (t1.tv_nsec - t0.tv_nsec)) / 1e3 / steps;
-    printf("%.4f %.6f\n", us, sum / steps);
+    double cpu = ((c1.tv_sec - c0.tv_sec) * 1e9 + (c1.tv_nsec - c0.tv_nsec)) / 1e3 / steps;
+    printf("%.4f %.4f %.6f\n", cpu, us, sum / steps);
     fmi2FreeInstance(c);
     free(u);
     return 0;
@@ -88,7 +94,7 @@ def _fmus() -> Path:
     return out
 
 
-def _c_host(fmu: Path, steps: int) -> float:
+def _c_host(fmu: Path, steps: int) -> tuple[float, float]:
     from fmpy import extract, read_model_description
 
     from fmu_support.native_build import compile_native_library, find_c_compiler, fmi_headers_dir
@@ -108,7 +114,8 @@ def _c_host(fmu: Path, steps: int) -> float:
     args = [str(exe), str(so), md.guid, (unz / "resources").as_uri(), str(steps),
             *[str(vr[n]) for n in ("Vf", "Vr", "Vl", "Vb")], *[str(vr[n]) for n in ("pitch", "roll", "yaw")]]
     res = subprocess.run(args, capture_output=True, text=True, check=True, timeout=600)
-    return float(res.stdout.split()[0])
+    cpu, wall = res.stdout.split()[:2]
+    return float(cpu), float(wall)
 
 
 def _fmpy(fmu: Path, steps: int) -> float:
@@ -127,12 +134,12 @@ def _fmpy(fmu: Path, steps: int) -> float:
     vin = [vr[n] for n in ("Vf", "Vr", "Vl", "Vb")]
     vout = [vr[n] for n in ("pitch", "roll", "yaw")]
     u = [[rng.uniform(-2, 2), rng.uniform(-2, 2), rng.uniform(-2, 2), 4.9 + rng.uniform(-2, 2)] for _ in range(steps)]
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     for k in range(steps):
         f.setReal(vin, u[k])
         f.doStep(k * 0.1, 0.1)
         f.getReal(vout)
-    dt = (time.perf_counter() - t0) / steps * 1e6
+    dt = (time.process_time() - t0) / steps * 1e6
     f.terminate()
     f.freeInstance()
     return dt
@@ -146,22 +153,24 @@ def _core(steps: int) -> float:
     rng = random.Random(1)
     u = [[rng.uniform(-2, 2), rng.uniform(-2, 2), rng.uniform(-2, 2), 4.9 + rng.uniform(-2, 2)] for _ in range(steps)]
     z = [0.0] * 4
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     for k in range(steps):
         pl.step(u[k], z, 0.1)
-    return (time.perf_counter() - t0) / steps * 1e6
+    return (time.process_time() - t0) / steps * 1e6
 
 
 def main() -> None:
     fmus = _fmus()
     native = fmus / "native" / "QuadrotorTestbed.fmu"
     print("QuadrotorTestbed, one 0.1 s step (8 RK4 substeps, noise + turbulence on)")
-    c_us = min(_c_host(native, STEPS) for _ in range(3))
-    print(f"  native FMU, fmi2SetReal + fmi2DoStep + fmi2GetReal in a C host : {c_us:8.2f} us  (goal <= 5 us)")
-    print(f"  native FMU through fmpy (ctypes)                               : {_fmpy(native, STEPS // 4):8.2f} us")
-    core = _core(STEPS // 10)
+    c_us, wall = min(_c_host(native, STEPS) for _ in range(3))
+    print(f"  native FMU, fmi2SetReal + fmi2DoStep + fmi2GetReal in a C host : {c_us:8.2f} us  (goal <= 5 us; "
+          f"wall clock {wall:.2f} us)")
+    nat = min(_fmpy(native, STEPS // 4) for _ in range(3))
+    print(f"  native FMU through fmpy (ctypes)                               : {nat:8.2f} us")
+    core = min(_core(STEPS // 10) for _ in range(3))
     print(f"  Python core TestbedPlant.step                                  : {core:8.2f} us")
-    py = _fmpy(fmus / "QuadrotorTestbed.fmu", STEPS // 20)
+    py = min(_fmpy(fmus / "QuadrotorTestbed.fmu", STEPS // 20) for _ in range(3))
     print(f"  pythonfmu FMU through fmpy                                     : {py:8.2f} us")
     print(f"  native (C host) vs Python core: {core / c_us:.0f}x faster")
 

@@ -387,13 +387,31 @@ static double stop_torque(double angle, double rate, double lo, double hi, doubl
     return 0.0;
 }
 
-/* body_rhs(): derivative of [theta, phi, psi, rates] at thrusts F */
-static void body_rhs(const double x[6], const double F[4], const tb_params *p, const tb_derived *d, double out[6]) {
-    double th = x[0], ph = x[1], ps = x[2], thd = x[3], phd = x[4], psd = x[5];
+/* The parts of body_rhs() that depend on the thrusts only: computed once per distinct thrust
+ * vector of an RK4 substep (k2 and k3 share theirs, k1 reuses the previous k4's); the same
+ * operations on the same values as Python's body_rhs, so the same results. */
+typedef struct { double tx, ty, tz, hy_rotor, hz_rotor; } thrust_part;
+
+static void thrust_part_of(const double F[4], const tb_params *p, const tb_derived *d, thrust_part *o) {
     double Ff = F[0], Fr = F[1], Fl = F[2], Fb = F[3];
-    double tx = p->La * (Fr - Fl);
-    double ty = p->Lc * (Fr + Fl) - p->Lf * Ff + p->spin_b * p->kappa_yaw * Fb;
-    double tz = p->Lb * Fb - p->kappa * (p->spin_f * Ff + p->spin_r * Fr + p->spin_l * Fl);
+    /* thrust torques (XYZ: X roll, Y pitch, Z yaw) */
+    o->tx = p->La * (Fr - Fl);
+    o->ty = p->Lc * (Fr + Fl) - p->Lf * Ff + p->spin_b * p->kappa_yaw * Fb;
+    o->tz = p->Lb * Fb - p->kappa * (p->spin_f * Ff + p->spin_r * Fr + p->spin_l * Fl);
+    o->hy_rotor = o->hz_rotor = 0.0;
+    if (p->h_rotor != 0.0) {  /* rotor angular momentum (from the speeds behind the thrusts) */
+        double ct = d->ct;
+        o->hy_rotor = p->h_rotor * p->spin_b * rotor_speed(Fb, d->ctb, d);
+        o->hz_rotor = p->h_rotor * (p->spin_f * rotor_speed(Ff, ct, d) + p->spin_r * rotor_speed(Fr, ct, d)
+                                    + p->spin_l * rotor_speed(Fl, ct, d));
+    }
+}
+
+/* body_rhs(): derivative of [theta, phi, psi, rates] at thrusts F (given as their thrust_part) */
+static void body_rhs(const double x[6], const thrust_part *fp, const tb_params *p, const tb_derived *d,
+                     double out[6]) {
+    double th = x[0], ph = x[1], ps = x[2], thd = x[3], phd = x[4], psd = x[5];
+    double tx = fp->tx, ty = fp->ty, tz = fp->tz;
     if (d->mgx != 0.0 || d->mgy != 0.0 || d->mgz != 0.0) {
         /* r_cg x m g_body, g_body = g (sin th, -cos th sin ph, -cos th cos ph) */
         double sth = sin(th), cth = cos(th), sph = sin(ph), cph = cos(ph);
@@ -425,10 +443,8 @@ static void body_rhs(const double x[6], const double F[4], const tb_params *p, c
         hz = d->Jxz * ox + d->Jyz * oy + d->Jzz * oz;
     }
     if (p->h_rotor != 0.0) {
-        double ct = d->ct;
-        hy -= p->h_rotor * p->spin_b * rotor_speed(Fb, d->ctb, d);
-        hz += p->h_rotor * (p->spin_f * rotor_speed(Ff, ct, d) + p->spin_r * rotor_speed(Fr, ct, d)
-                            + p->spin_l * rotor_speed(Fl, ct, d));
+        hy -= fp->hy_rotor;  /* hy -= h_rotor spin_b rotor_speed(Fb) */
+        hz += fp->hz_rotor;  /* hz += h_rotor (spin_f w_f + spin_r w_r + spin_l w_l) */
     }
     if (hx != 0.0 || hy != 0.0 || hz != 0.0) {
         tx -= oy * hz - oz * hy;
@@ -448,26 +464,33 @@ static void rk4(double x[10], const double wcmd[4], double h, long n, const tb_p
     for (int i = 0; i < 6; i++) body[i] = x[i];
     for (int i = 0; i < 4; i++) dev[i] = it > 0.0 ? x[6 + i] - wcmd[i] : 0.0;
     for (int i = 0; i < 4; i++) w0[i] = wcmd[i] + dev[i];
-    double dt = h / (double)n;
+    double dt = h / (double)n;  /* [h / n] * n */
+    double half = 0.5 * dt;
+    double e_half = it > 0.0 ? exp(-half * it) : 0.0;  /* the same in every substep */
+    thrust_part f0, fm, f1;
+    thrust_part_of(w0, p, d, &f0);
     for (long s = 0; s < n; s++) {
-        double half = 0.5 * dt;
         if (it > 0.0) {
-            double e_half = exp(-half * it);
             for (int i = 0; i < 4; i++) { dev[i] = dev[i] * e_half; wm[i] = wcmd[i] + dev[i]; }
             for (int i = 0; i < 4; i++) { dev[i] = dev[i] * e_half; w1[i] = wcmd[i] + dev[i]; }
-        } else {
+            thrust_part_of(wm, p, d, &fm);
+            thrust_part_of(w1, p, d, &f1);
+        } else {  /* wm = w1 = w0 */
             for (int i = 0; i < 4; i++) { wm[i] = w0[i]; w1[i] = w0[i]; }
+            fm = f0;
+            f1 = f0;
         }
-        body_rhs(body, w0, p, d, k1);
+        body_rhs(body, &f0, p, d, k1);
         for (int i = 0; i < 6; i++) tmp[i] = body[i] + half * k1[i];
-        body_rhs(tmp, wm, p, d, k2);
+        body_rhs(tmp, &fm, p, d, k2);
         for (int i = 0; i < 6; i++) tmp[i] = body[i] + half * k2[i];
-        body_rhs(tmp, wm, p, d, k3);
+        body_rhs(tmp, &fm, p, d, k3);
         for (int i = 0; i < 6; i++) tmp[i] = body[i] + dt * k3[i];
-        body_rhs(tmp, w1, p, d, k4);
+        body_rhs(tmp, &f1, p, d, k4);
         double sixth = dt / 6.0;
         for (int i = 0; i < 6; i++) body[i] = body[i] + sixth * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
         for (int i = 0; i < 4; i++) w0[i] = w1[i];
+        f0 = f1;
     }
     for (int i = 0; i < 6; i++) x[i] = body[i];
     for (int i = 0; i < 4; i++) x[6 + i] = w0[i];
