@@ -70,13 +70,6 @@ def _softdz(v: float, w: float) -> float:
     return v - w * math.tanh(v / w)
 
 
-def _softdz_slope(v: float, w: float) -> float:
-    if w <= 0.0:
-        return 1.0
-    t = math.tanh(v / w)
-    return t * t
-
-
 @dataclass(frozen=True)
 class _Derived:
     """Constants derived once from :class:`TestbedParams` (plain floats for speed)."""

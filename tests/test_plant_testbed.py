@@ -262,3 +262,48 @@ def test_fmu_names_a_bad_params_json_and_refuses_to_step_uninitialised(fmu_dir):
             assert any("plant not initialised" in m for m in _texts(msgs)), _texts(msgs)
         finally:
             fmu.freeInstance()
+
+
+def test_from_dict_refuses_wrong_json_types_by_name():
+    """params_json values of the wrong JSON type are named (the native flavour says the same)."""
+    with pytest.raises(ValueError, match=r"invalid TestbedParams: Jp must be a number, got a string; "
+                                         r"thrust_law must be a string, got a number; body_gyro must be true or "
+                                         r"false, got a number; pitch_stops_deg must be an array of 2 numbers"):
+        TestbedParams.from_dict({"Jp": "x", "thrust_law": 1, "body_gyro": 1, "pitch_stops_deg": [1]})
+    p = TestbedParams.from_dict({"Jp": 1, "pitch_stops_deg": [0, 40]})
+    assert p.Jp == 1.0 and isinstance(p.Jp, float) and p.pitch_stops_deg == (0.0, 40.0)
+    with pytest.raises(ValueError, match="Lf = inf is not finite"):
+        TestbedParams.from_dict({"Lf": 10 ** 400})
+
+
+def test_values_that_would_divide_by_zero_later_are_named():
+    with pytest.raises(ValueError, match="inertia matrix is not positive definite"):
+        TestbedParams(Jxy=0.1)
+    with pytest.raises(ValueError, match="V_bias = 1e-300 with v_deadzone = 1.0: the soft dead zone leaves no "
+                                         "thrust slope"):
+        TestbedParams(V_bias=1e-300)
+    # a valid inertia with products: derive's cofactor inverse is the matrix inverse
+    p = TestbedParams()
+    d = derive(p)
+    J = np.array([[p.Jr, -p.Jxy, -p.Jxz], [-p.Jxy, p.Jp, -p.Jyz], [-p.Jxz, -p.Jyz, p.Jy]])
+    Ji = np.array([[d.i00, d.i01, d.i02], [d.i01, d.i11, d.i12], [d.i02, d.i12, d.i22]])
+    assert np.abs(Ji @ J - np.eye(3)).max() < 1e-14
+
+
+def test_a_step_that_would_never_end_and_absurd_noise_are_errors():
+    from plant_model.testbed import PlantDivergedError
+
+    pl = TestbedPlant(TestbedParams())
+    with pytest.raises(ValueError, match="would need more than 1000000 RK4 substeps"):
+        pl.step([0.0] * 4, [0.0] * 4, 1e5)
+    with pytest.raises(PlantDivergedError, match="measured pitch = .* is not finite at t = 0"):
+        TestbedPlant(TestbedParams(quantization_deg=1e-320))
+
+
+def test_noise_streams_are_the_portable_generator_by_purpose():
+    """Sensor noise: prng.Stream(seed, 1), 3 normals per measurement; turbulence: Stream(seed, 2)."""
+    p = TestbedParams().with_(quantization_deg=0.0, turbulence_rms=0.0)
+    pl = TestbedPlant(p, seed=-3)
+    g = Stream(-3, 1)
+    e = g.normals(3)
+    assert pl.y_meas == [a + p.noise_std_deg * x for a, x in zip(pl.angles_deg, e)]
