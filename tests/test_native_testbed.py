@@ -537,6 +537,48 @@ def test_native_signal_fmus_equal_the_pythonfmu_ones(built):
             f.freeInstance()
 
 
+@pytest.mark.parametrize("flavour", ["native", "fmi3"])
+def test_native_plant_fmu_state_replays_the_same_future(built, flavour):
+    """get/set and serialized FMU state of the native plant (integrator, turbulence, both generator
+    streams) replay the identical future, and equal the pythonfmu plant's future."""
+    fmus = {"c": _open_fmu(built / flavour / "QuadrotorTestbed.fmu", "c"),
+            "py": _open_fmu(built / "QuadrotorTestbed.fmu", "py")}
+    for f, vr in fmus.values():
+        f.setInteger([vr["seed"]], [31])
+        f.exitInitializationMode()
+    f, vr = fmus["c"]
+    rng = random.Random(5)
+    u = [[rng.gauss(0, 6) for _ in range(4)] for _ in range(80)]
+
+    def run(fmu, vr, k0, k1):
+        out = []
+        for k in range(k0, k1):
+            fmu.setReal([vr[n] for n in V_NAMES], u[k])
+            fmu.doStep(k * 0.1, 0.1)
+            out.append(fmu.getReal([vr[n] for n in PLANT_OUT]))
+        return out
+
+    if flavour == "native":
+        get, put, ser, deser = f.getFMUstate, f.setFMUstate, f.serializeFMUstate, f.deSerializeFMUstate
+    else:
+        get, put, ser, deser = f.getFMUState, f.setFMUState, f.serializeFMUState, f.deserializeFMUState
+    run(f, vr, 0, 30)
+    state = get()
+    blob = ser(state)
+    first = run(f, vr, 30, 80)
+    put(state)
+    second = run(f, vr, 30, 80)
+    put(deser(blob))
+    third = run(f, vr, 30, 80)
+    assert first == second == third
+    fp, vrp = fmus["py"]
+    run(fp, vrp, 0, 30)
+    assert run(fp, vrp, 30, 80) == first
+    for f, _ in fmus.values():
+        f.terminate()
+        f.freeInstance()
+
+
 def test_native_fmu_reports_a_bad_params_json_with_the_python_text(built):
     from fmpy.fmi1 import FMICallException
 
