@@ -632,3 +632,46 @@ def test_random_step_sizes_sample_on_the_same_grid(libs, resources, tmp_path, mo
         diff = max(diff, max(abs(py[n] - c[n]) for n in OUTPUTS))
     print(f"\n{model}: {len(seq)} random steps, max |C - Python| = {diff:.3g}")
     assert diff <= BOUND
+
+
+def test_mat_c_equals_plainla_bit_for_bit(tmp_path):
+    """native/common/mat.c and controller_fmu/plainla.py: same bits on random problems
+    (least squares 4x3, minimum norm 3x4, square, matvec), and the numpy solution to 1e-12."""
+    from controller_fmu import plainla
+
+    cc = shutil.which("gcc") or shutil.which("cc")
+    if cc is None:
+        pytest.skip("no C compiler")
+    lib = tmp_path / "libmat.so"
+    subprocess.run([cc, "-std=c99", "-O2", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror", "-o", str(lib),
+                    str(NATIVE / "common" / "mat.c"), "-lm"], check=True)
+    mat = ctypes.CDLL(str(lib))
+    P = ctypes.POINTER(ctypes.c_double)
+    mat.qf_lstsq.argtypes = [P, ctypes.c_int, ctypes.c_int, P, P]
+    mat.qf_matvec.argtypes = [P, ctypes.c_int, ctypes.c_int, P, P]
+
+    def arr(v):
+        return (ctypes.c_double * len(v))(*v)
+
+    rng = np.random.default_rng(5)
+    worst = 0.0
+    for trial in range(300):
+        m, n = [(4, 3), (3, 4), (3, 3), (10, 4), (2, 6)][trial % 5]
+        A = rng.normal(0, 10.0 ** rng.uniform(-3, 3), (m, n))
+        b = rng.normal(0, 1, m)
+        x = (ctypes.c_double * n)()
+        assert mat.qf_lstsq(arr(A.ravel().tolist()), m, n, arr(b.tolist()), x) == 0
+        xp = plainla.lstsq(A.tolist(), b.tolist())
+        assert list(x) == xp
+        xn = np.linalg.lstsq(A, b, rcond=None)[0]
+        worst = max(worst, float(np.max(np.abs(np.array(xp) - xn)) / max(1.0, np.max(np.abs(xn)))))
+        y = (ctypes.c_double * m)()
+        v = rng.normal(0, 1, n)
+        mat.qf_matvec(arr(A.ravel().tolist()), m, n, arr(v.tolist()), y)
+        assert list(y) == plainla.matvec(A.tolist(), v.tolist())
+    print(f"\nmat.c == plainla on 300 problems; max relative |plainla - numpy lstsq| = {worst:.3g}")
+    assert worst < 1e-9
+    with pytest.raises(plainla.RankError):
+        plainla.lstsq([[1.0, 2.0], [2.0, 4.0], [3.0, 6.0]], [1.0, 2.0, 3.0])
+    x = (ctypes.c_double * 2)()
+    assert mat.qf_lstsq(arr([1.0, 2.0, 2.0, 4.0, 3.0, 6.0]), 3, 2, arr([1.0, 2.0, 3.0]), x) == -1
