@@ -282,7 +282,8 @@ def test_native_equals_python_core(libs, resources, tmp_path, model, params, t0,
     sat = int(np.sum(np.any(np.abs(u) >= 24.0 - 1e-12, axis=1)))
     extra = ""
     if model == "GainScheduledARX":
-        extra = f", regions visited {sorted(set(ypy[:, 4].astype(int).tolist()))}, switches {int(np.sum(np.diff(ypy[:, 4]) != 0))}"
+        visited = sorted(set(ypy[:, 4].astype(int).tolist()))
+        extra = f", regions visited {visited}, switches {int(np.sum(np.diff(ypy[:, 4]) != 0))}"
     print(f"\n{model} {params}: {len(seq)} steps of {h} s, max |C - Python| = {diff:.3g} V, "
           f"saturated samples {sat}{extra}")
     assert sat > 0, "the sequence should reach saturation"
