@@ -1,0 +1,271 @@
+"""The native RBFARXLQR model (native/models/RBFARXLQR.c) equals the Python core to 1e-9.
+
+Until the FMI layers exist on this branch, the model is compiled with native/common/*.c and a
+small test shim (a qf_env whose log collects messages, field offsets of ModelData) into a shared
+library and driven through ctypes: qf_set_start_values, qf_initialize, qf_do_step, exactly as the
+FMI 2.0 layer calls them. The Python side is controller_fmu.rbfarx_lqr.RbfArxLQRController behind
+the sampling logic of controller_fmu.shell.TestbedControllerShell.step, reading the same design
+resource (the JSON text build_fmus.py puts into RBFARXLQR.fmu).
+"""
+from __future__ import annotations
+
+import ctypes
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from controller_fmu.rbfarx_lqr import RbfArxLqrDesign, RbfArxLQRController
+from sysid.experiments import identify
+from test_native_dare import NATIVE, build_native_lib
+
+pytestmark = pytest.mark.skipif(__import__("shutil").which("gcc") is None, reason="needs gcc")
+
+DESIGN_FILE = "rbfarx_lqr_design.json"
+VARIABLES = ("pitch", "roll", "yaw", "pitch_ref", "roll_ref", "yaw_ref", "Vf", "Vr", "Vl", "Vb",
+             "u_start_Vf", "u_start_Vr", "u_start_Vl", "u_start_Vb")
+INTERNAL = ("n_calls", "n_fallback", "nx", "n", "P", "K", "s", "have_P", "dare_info")
+
+SHIM = r"""
+#include <stdarg.h>
+#include <stdio.h>
+#include <stddef.h>
+#include <string.h>
+#include "qfmu.h"
+#include "RBFARXLQR.h"
+
+static char log_buf[1 << 16];
+static void t_log(const qf_env *env, qf_status status, const char *fmt, ...)
+{
+    (void)env;
+    size_t l = strlen(log_buf);
+    if (l + 600 > sizeof log_buf) { l = 0; log_buf[0] = 0; }
+    l += snprintf(log_buf + l, sizeof log_buf - l, "%d|", (int)status);
+    va_list ap;
+    va_start(ap, fmt);
+    l += vsnprintf(log_buf + l, sizeof log_buf - l, fmt, ap);
+    va_end(ap);
+    snprintf(log_buf + l, sizeof log_buf - l, "\n");
+}
+static qf_env env = {"test", NULL, 0.0, t_log, NULL};
+void t_set_resource_dir(const char *dir) { env.resource_dir = dir; }
+const char *t_log_text(void) { return log_buf; }
+void t_log_clear(void) { log_buf[0] = 0; }
+qf_status t_initialize(void *d, double t0) { env.time = t0; return qf_initialize(d, t0, &env); }
+qf_status t_do_step(void *d, double t, double h) { env.time = t; return qf_do_step(d, t, h, &env); }
+size_t t_size(void) { return sizeof(ModelData); }
+#define OFF(name) if (!strcmp(n, #name)) return (long)offsetof(ModelData, name);
+long t_offset(const char *n)
+{
+    OFF(pitch) OFF(roll) OFF(yaw) OFF(pitch_ref) OFF(roll_ref) OFF(yaw_ref) OFF(Vf) OFF(Vr) OFF(Vl) OFF(Vb)
+    OFF(u_start_Vf) OFF(u_start_Vr) OFF(u_start_Vl) OFF(u_start_Vb)
+    OFF(n_calls) OFF(n_fallback) OFF(nx) OFF(n) OFF(P) OFF(K) OFF(s) OFF(have_P) OFF(dare_info)
+    return -1;
+}
+"""
+
+
+class NativeRbfArx:
+    """One ModelData instance of the compiled model, driven like the FMI layer does."""
+
+    def __init__(self, lib: ctypes.CDLL, resource_dir: Path, u_start=(0.0, 0.0, 0.0, 0.0)) -> None:
+        self.lib = lib
+        self._dir = ctypes.c_char_p(str(resource_dir).encode())
+        lib.t_set_resource_dir(self._dir)
+        self.buf = ctypes.create_string_buffer(lib.t_size())
+        self.addr = ctypes.addressof(self.buf)
+        lib.qf_set_start_values(self.buf)
+        for name, v in zip(("u_start_Vf", "u_start_Vr", "u_start_Vl", "u_start_Vb"), u_start):
+            self[name] = v
+
+    def _off(self, name: str) -> int:
+        off = self.lib.t_offset(name.encode())
+        assert off >= 0, name
+        return off
+
+    def __getitem__(self, name: str) -> float:
+        return ctypes.c_double.from_address(self.addr + self._off(name)).value
+
+    def __setitem__(self, name: str, value: float) -> None:
+        ctypes.c_double.from_address(self.addr + self._off(name)).value = float(value)
+
+    def long(self, name: str) -> int:
+        return ctypes.c_long.from_address(self.addr + self._off(name)).value
+
+    def int(self, name: str) -> int:
+        return ctypes.c_int.from_address(self.addr + self._off(name)).value
+
+    def doubles(self, name: str, count: int) -> np.ndarray:
+        return np.array((ctypes.c_double * count).from_address(self.addr + self._off(name)))
+
+    def initialize(self, t0: float = 0.0) -> int:
+        self.lib.t_log_clear()
+        return self.lib.t_initialize(self.buf, ctypes.c_double(t0))
+
+    def do_step(self, t: float, h: float) -> int:
+        return self.lib.t_do_step(self.buf, ctypes.c_double(t), ctypes.c_double(h))
+
+    def log(self) -> str:
+        return self.lib.t_log_text().decode()
+
+    def outputs(self) -> list[float]:
+        return [self[n] for n in ("Vf", "Vr", "Vl", "Vb")]
+
+
+class PythonShell:
+    """controller_fmu.shell.TestbedControllerShell's sampling around the Python core."""
+
+    def __init__(self, design: RbfArxLqrDesign, u_start, t0: float = 0.0) -> None:
+        self.core = RbfArxLQRController(design, u_start=u_start)
+        self.Ts, self.start, self.n_samples, self.next_sample = design.Ts, t0, 0, t0
+        self.u = list(self.core.u)
+
+    def do_step(self, t: float, h: float, y, ref) -> list[float]:
+        if h > self.Ts + 1e-9:
+            raise ValueError("step longer than Ts")
+        if t + 1e-9 >= self.next_sample:
+            self.u = self.core.step(y, ref)
+            self.n_samples = max(self.n_samples + 1, math.ceil((t + h - self.start) / self.Ts - 1e-9))
+            self.next_sample = self.start + self.n_samples * self.Ts
+        return self.u
+
+
+@pytest.fixture(scope="module")
+def design_text() -> str:
+    return RbfArxLqrDesign(identify().rbfarx).to_json()  # what build_fmus.py writes into the FMU
+
+
+@pytest.fixture(scope="module")
+def native(tmp_path_factory, design_text):
+    out = tmp_path_factory.mktemp("rbfarx")
+    sources = sorted((NATIVE / "common").glob("*.c")) + [NATIVE / "models" / "RBFARXLQR.c"]
+    lib = build_native_lib(out, sources, SHIM)
+    lib.t_offset.restype = ctypes.c_long
+    lib.t_size.restype = ctypes.c_size_t
+    lib.t_log_text.restype = ctypes.c_char_p
+    res = out / "resources"
+    res.mkdir()
+    (res / DESIGN_FILE).write_text(design_text)
+    return lib, res
+
+
+def random_sequences(seed: int, n: int):
+    """Measurements: a random walk over the envelope (pitch 2..42, roll 5..35 deg) with noise;
+    setpoints: piecewise constant, a new random one every 2..6 s."""
+    rng = np.random.default_rng(seed)
+    lo, hi = np.array([2.0, 5.0, -20.0]), np.array([42.0, 35.0, 20.0])
+    y = np.empty((n, 3))
+    ref = np.empty((n, 3))
+    cur = rng.uniform(lo, hi)
+    r = rng.uniform(lo, hi)
+    next_change = 0
+    for k in range(n):
+        if k >= next_change:
+            r = rng.uniform(lo, hi)
+            next_change = k + int(rng.integers(20, 60))
+        cur = np.clip(cur + 0.15 * (r - cur) * rng.uniform(0, 1) + rng.normal(0.0, 0.4, 3), lo - 3, hi + 3)
+        y[k] = cur + rng.normal(0.0, 0.05, 3)
+        ref[k] = r
+    return y, ref
+
+
+def run_both(lib, res, design, y, ref, u_start, h: float, t0: float = 0.0):
+    nat = NativeRbfArx(lib, res, u_start)
+    assert nat.initialize(t0) == 0, nat.log()
+    py = PythonShell(design, u_start, t0)
+    uc, up = [nat.outputs()], [list(py.u)]
+    for k in range(y.shape[0]):
+        t = t0 + k * h
+        for name, v in zip(VARIABLES[:6], (*y[k], *ref[k])):
+            nat[name] = v
+        assert nat.do_step(t, h) == 0, nat.log()
+        uc.append(nat.outputs())
+        up.append(list(py.do_step(t, h, list(y[k]), list(ref[k]))))
+    return np.array(uc), np.array(up), nat, py
+
+
+def test_native_equals_the_python_core_on_random_sequences(native, design_text):
+    lib, res = native
+    design = RbfArxLqrDesign.from_json(design_text)
+    from test_gain_scheduled_arx import U_HOME
+
+    worst, worst_K, fallbacks = 0.0, 0.0, []
+    for seed in range(6):
+        y, ref = random_sequences(seed, 300)
+        u_start = tuple(float(v) for v in U_HOME) if seed % 2 == 0 else (0.0, 0.0, 0.0, 0.0)
+        h = 0.1 if seed < 4 else 0.05  # two communication steps per sample
+        uc, up, nat, py = run_both(lib, res, design, y if h == 0.1 else np.repeat(y, 2, 0),
+                                   ref if h == 0.1 else np.repeat(ref, 2, 0), u_start, h)
+        assert np.all(np.isfinite(uc))
+        worst = max(worst, float(np.abs(uc - up).max()))
+        nx = nat.int("nx")
+        K = nat.doubles("K", 4 * nx).reshape(4, nx)
+        worst_K = max(worst_K, float(np.abs(K - py.core.K).max() / np.abs(py.core.K).max()))
+        assert nat.long("n_calls") == py.core.solver.n_calls
+        fallbacks.append((nat.long("n_fallback"), py.core.solver.n_fallback))
+    print(f"\nnative vs Python core: max |dU| {worst:.2e} V, max relative dK {worst_K:.2e}; "
+          f"cold starts (C, Python) per run {fallbacks}")
+    assert worst <= 1e-9
+
+
+def test_resource_errors_are_reported(native, tmp_path, design_text):
+    import json
+
+    lib, _ = native
+    cases = {"missing": (None, "not found"), "garbage": ("\x00{not json", "not valid JSON"),
+             "wrong": (json.dumps({"kind": "Other"}), "not an RbfArxLqrDesign")}
+    d = json.loads(design_text)
+    d["model"]["lam_Y"] = [[-1.0, 1.0]]
+    cases["lambda"] = (json.dumps(d), "lambda must be positive")
+    d = json.loads(design_text)
+    d["model"]["h"] = 20
+    cases["too large"] = (json.dumps(d), "too large for the native FMU")
+    d = json.loads(design_text)
+    del d["Vmax"]
+    cases["no Vmax"] = (json.dumps(d), "KeyError: 'Vmax'")
+    for name, (text, match) in cases.items():
+        res = tmp_path / name.replace(" ", "_")
+        res.mkdir()
+        if text is not None:
+            (res / DESIGN_FILE).write_bytes(text.encode())
+        nat = NativeRbfArx(lib, res)
+        assert nat.initialize() == 3, name
+        log = nat.log()
+        assert DESIGN_FILE in log and match in log, (name, log)
+        assert nat.do_step(0.0, 0.1) == 3 and "not initialised" in nat.log()
+
+
+def test_step_longer_than_ts_is_an_error(native):
+    lib, res = native
+    nat = NativeRbfArx(lib, res)
+    assert nat.initialize() == 0
+    assert nat.do_step(0.0, 0.25) == 3
+    assert "communication step 0.25 s is longer than the sample period Ts = 0.1 s" in nat.log()
+
+
+def test_state_is_one_memcpy(native, design_text):
+    """A copy of ModelData replays the same future (what fmi2Get/SetFMUstate do)."""
+    lib, res = native
+    y, ref = random_sequences(11, 80)
+    nat = NativeRbfArx(lib, res)
+    assert nat.initialize() == 0
+    for k in range(40):
+        for name, v in zip(VARIABLES[:6], (*y[k], *ref[k])):
+            nat[name] = v
+        assert nat.do_step(0.1 * k, 0.1) == 0
+    saved = ctypes.create_string_buffer(bytes(nat.buf), len(nat.buf))
+    first = []
+    for k in range(40, 80):
+        for name, v in zip(VARIABLES[:6], (*y[k], *ref[k])):
+            nat[name] = v
+        nat.do_step(0.1 * k, 0.1)
+        first.append(nat.outputs())
+    ctypes.memmove(nat.buf, saved, len(saved))
+    again = []
+    for k in range(40, 80):
+        for name, v in zip(VARIABLES[:6], (*y[k], *ref[k])):
+            nat[name] = v
+        nat.do_step(0.1 * k, 0.1)
+        again.append(nat.outputs())
+    assert first == again
