@@ -177,71 +177,126 @@ double qf_dare_residual(int n, int m, const double *A, const double *B, const do
     return isfinite(r) ? r : INFINITY;
 }
 
-/* X = Acl' X Acl + M by Smith doubling (Python _stein_doubling): X <- X + Ak' X Ak, Ak <- Ak^2
- * until max |Ak| < tol. X is kept exactly symmetric (upper triangle computed, mirrored).
- * With At = Ak' kept beside Ak, every product is a matrix of row dot products:
- *   T = Ak' X          T[i][p] = At[i] . X[p]        (X symmetric: X[p] is column p)
- *   X += T Ak          X[i][j] += T[i] . At[j]      (j >= i)
- *   Ak <- Ak Ak        Ak[i][j] = Ak[i] . At[j] */
-static int stein(int n, const double *Acl, const double *M, const qf_dare_opts *o, double *X, int *doublings)
-{
-    double Ak[NN], At[NN], T[NN], A2[NN];
-    memcpy(X, M, sizeof(double) * (size_t)(n * n));
-    symmetrize(n, X);
-    memcpy(Ak, Acl, sizeof(double) * (size_t)(n * n));
-    transpose(n, n, Ak, At);
-    for (int it = 0; it < o->max_doublings; it++) {
-        dots(n, n, n, At, X, T, 0);
-        dots(n, n, n, T, At, X, 1);
-        for (int i = 0; i < n; i++)
-            for (int j = 0; j < i; j++) X[i * n + j] = X[j * n + i];
-        dots(n, n, n, Ak, At, A2, 0);
-        memcpy(Ak, A2, sizeof(double) * (size_t)(n * n));
-        transpose(n, n, Ak, At);
-        (*doublings)++;
-        double big = 0.0;
-        for (int i = 0; i < n * n; i++) { double v = fabs(Ak[i]); if (!(v <= big)) big = v; }
-        if (big < o->stein_tol) return all_finite(n * n, X) ? QF_DARE_OK : QF_DARE_NOT_FINITE;
-        if (!(big < 1e150)) return QF_DARE_NO_CONVERGENCE;   /* unstable Acl (or NaN): diverges */
-    }
-    return QF_DARE_NO_CONVERGENCE;
-}
-
 static int check_sizes(int n, int m)
 {
     return n >= 1 && n <= QF_DARE_MAX_N && m >= 1 && m <= QF_DARE_MAX_M;
 }
 
+/* Riccati residual and gain at a symmetric P, with At = A':
+ *   K = S^-1 B'PA, S = R + B'PB,   N = Q + A'PA - (B'PA)' K - P   (N symmetric)
+ * Products as row dot products (P symmetric: row p of P is its column p). */
+static int riccati(int n, int m, const double *At, const double *B, const double *Q,
+                   const double *R, const double *P, double *N, double *K)
+{
+    double Bt[NM], BtP[NM], S[MM], W[NN], G[NM], work[MM];
+    transpose(n, m, B, Bt);
+    dots(m, n, n, Bt, P, BtP, 0);       /* B'P:   [i][p] = B[:,i] . P[p] */
+    dots(m, m, n, BtP, Bt, S, 0);       /* B'PB */
+    for (int i = 0; i < m * m; i++) S[i] += R[i];
+    dots(m, n, n, BtP, At, K, 0);       /* B'PA:  [i][j] = B'P[i] . A[:,j] */
+    memcpy(G, K, sizeof(double) * (size_t)(m * n));   /* B'PA */
+    if (qf_solve(m, S, n, K, work)) return QF_DARE_SINGULAR;
+    dots(n, n, n, At, P, W, 0);         /* A'P:   [j][p] = A[:,j] . P[p] */
+    for (int i = 0; i < n * n; i++) N[i] = 0.0;
+    dots(n, n, n, W, At, N, 1);         /* A'PA, upper triangle */
+    for (int i = 0; i < n; i++)         /* N = Q + A'PA - (B'PA)' K - P */
+        for (int j = i; j < n; j++) {
+            double s = 0.0;
+            for (int r = 0; r < m; r++) s += G[r * n + i] * K[r * n + j];
+            double v = Q[i * n + j] + N[i * n + j] - s - P[i * n + j];
+            N[i * n + j] = v; N[j * n + i] = v;
+        }
+    return all_finite(m * n, K) && all_finite(n * n, N) ? QF_DARE_OK : QF_DARE_NOT_FINITE;
+}
+
+/* Newton correction D = Acl' D Acl + N by Smith doubling, D <- D + Ak' D Ak with Ak = Acl^(2^j),
+ * stopped when the rest of the series is below eta max(1, ||P||): ||Ak||_F^2 ||D||_F <= eta ... .
+ * pw[j n^2 ..] holds Ak' of level j; *npw levels are valid. fresh: compute the levels from
+ * Acl (stored as far as they fit); else reuse the stored ones (the Acl of an earlier Newton step,
+ * once the gain has stopped moving: a chord step, exact to second order). */
+#define POW_STORE 6144
+static int stein_correction(int n, const double *Acl, const double *N, double pnorm, int fresh,
+                            double *pw, int *npw, const qf_dare_opts *o, double *D, int *doublings)
+{
+    const double eta = 1e-17;
+    double Ak[NN], At[NN], T[NN], A2[NN];
+    int nn = n * n, fit = POW_STORE / nn;
+    double scale = pnorm > 1.0 ? pnorm : 1.0;
+    memcpy(D, N, sizeof(double) * (size_t)nn);
+    if (fresh) {
+        memcpy(Ak, Acl, sizeof(double) * (size_t)nn);
+        transpose(n, n, Ak, At);
+        *npw = 0;
+        if (fit > 0) { memcpy(pw, At, sizeof(double) * (size_t)nn); *npw = 1; }
+    } else {
+        memcpy(At, pw, sizeof(double) * (size_t)nn);
+    }
+    for (int j = 0; j < o->max_doublings; j++) {
+        dots(n, n, n, At, D, T, 0);     /* T = Ak' D      [i][p] = Ak[:,i] . D[p] */
+        dots(n, n, n, T, At, D, 1);     /* D += T Ak      [i][j] += T[i] . Ak[:,j], upper */
+        for (int i = 0; i < n; i++)
+            for (int k = 0; k < i; k++) D[i * n + k] = D[k * n + i];
+        (*doublings)++;
+        /* the next level Ak^2 */
+        if (!fresh && j + 1 < *npw) {
+            memcpy(At, pw + (size_t)(j + 1) * (size_t)nn, sizeof(double) * (size_t)nn);
+        } else {
+            if (!fresh) transpose(n, n, At, Ak);   /* stored levels exhausted: continue from the last */
+            fresh = 1;
+            dots(n, n, n, Ak, At, A2, 0);          /* Ak Ak: [i][j] = Ak[i] . Ak[:,j] */
+            memcpy(Ak, A2, sizeof(double) * (size_t)nn);
+            transpose(n, n, Ak, At);
+            if (j + 1 == *npw && *npw < fit) {
+                memcpy(pw + (size_t)(*npw) * (size_t)nn, At, sizeof(double) * (size_t)nn);
+                (*npw)++;
+            }
+        }
+        double a = fro(nn, At);
+        if (!(a < 1e150) || !all_finite(nn, D)) return QF_DARE_NO_CONVERGENCE;   /* unstable Acl, or NaN */
+        if (a * a * fro(nn, D) <= eta * scale) return QF_DARE_OK;
+    }
+    return QF_DARE_NO_CONVERGENCE;
+}
+
 int qf_dare_newton(int n, int m, const double *A, const double *B, const double *Q, const double *R,
                    const double *P0, const qf_dare_opts *o, double *P, double *K, qf_dare_info *info)
 {
-    double Kc[NM], Pprev[NN], Pn[NN], Acl[NN], M[NN], RK[NM];
+    /* Newton-Kleinman (Hewer) in correction form: K_k = gain(P_k), Acl = A - B K_k,
+     * P_k+1 = P_k + D with D = Acl' D Acl + Res(P_k): the same P_k+1 as the Stein equation
+     * P = Acl' P Acl + Q + K'RK of sysid.statespace._newton_from, the correction's series summed
+     * only as far as it matters. Converged when ||D||_F <= tol max(1, ||P||_F); then the DARE
+     * residual must be <= 1e3 tol, as in Python. */
+    double At[NN], Pk[NN], N[NN], Kc[NM], Acl[NN], D[NN], pw[POW_STORE];
+    int npw = 0;
     if (!check_sizes(n, m)) return QF_DARE_BAD_SIZE;
-    int rc = gain(n, m, A, B, R, P0, Kc);
+    if (!all_finite(n * n, P0)) return QF_DARE_NOT_FINITE;
+    transpose(n, n, A, At);
+    memcpy(Pk, P0, sizeof(double) * (size_t)(n * n));
+    symmetrize(n, Pk);
+    int rc = riccati(n, m, At, B, Q, R, Pk, N, Kc);
     if (rc) return rc;
-    memcpy(Pprev, P0, sizeof(double) * (size_t)(n * n));
+    double prev_rel = INFINITY;
     for (int it = 0; it < o->max_newton; it++) {
-        /* Acl = A - B K;  M = Q + K'RK;  P = Acl' P Acl + M */
         mm(n, m, n, B, Kc, Acl);
         for (int i = 0; i < n * n; i++) Acl[i] = A[i] - Acl[i];
-        mm(m, m, n, R, Kc, RK);
-        mtm(n, m, n, Kc, RK, M);
-        for (int i = 0; i < n * n; i++) M[i] = Q[i] + M[i];
         info->newton_steps++;
-        rc = stein(n, Acl, M, o, Pn, &info->doublings);
+        int fresh = !(prev_rel <= 1e-5 && npw > 0);
+        rc = stein_correction(n, Acl, N, fro(n * n, Pk), fresh, pw, &npw, o, D, &info->doublings);
         if (rc) return rc;
-        rc = gain(n, m, A, B, R, Pn, Kc);
+        for (int i = 0; i < n * n; i++) Pk[i] += D[i];
+        double np = fro(n * n, Pk), scale = np > 1.0 ? np : 1.0;
+        double rel = fro(n * n, D) / scale;
+        rc = riccati(n, m, At, B, Q, R, Pk, N, Kc);
         if (rc) return rc;
-        double np = fro(n * n, Pn);
-        if (fro_diff(n * n, Pn, Pprev) <= o->tol * (np > 1.0 ? np : 1.0)) {
-            double res = qf_dare_residual(n, m, A, B, Q, R, Pn);
+        if (rel <= o->tol) {
+            double res = fro(n * n, N) / scale;
             if (!(res <= 1e3 * o->tol)) return QF_DARE_NO_CONVERGENCE;
             info->residual = res;
-            memcpy(P, Pn, sizeof(double) * (size_t)(n * n));
+            memcpy(P, Pk, sizeof(double) * (size_t)(n * n));
             memcpy(K, Kc, sizeof(double) * (size_t)(m * n));
             return QF_DARE_OK;
         }
-        memcpy(Pprev, Pn, sizeof(double) * (size_t)(n * n));
+        prev_rel = rel;
     }
     return QF_DARE_NO_CONVERGENCE;
 }
