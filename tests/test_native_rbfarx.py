@@ -269,3 +269,82 @@ def test_state_is_one_memcpy(native, design_text):
         nat.do_step(0.1 * k, 0.1)
         again.append(nat.outputs())
     assert first == again
+
+
+# ---------------------------------------------------------------------- the FMUs (fmpy)
+@pytest.fixture(scope="module")
+def rbfarx_fmus(tmp_path_factory) -> Path:
+    """RBFARXLQR in the three flavours: fmus/, fmus/native/ (FMI 2.0), fmus/fmi3/."""
+    import build_fmus
+
+    out = tmp_path_factory.mktemp("rbfarx_fmus") / "fmus"
+    build_fmus.build(out, only=["RBFARXLQR"], quiet=True)
+    return out
+
+
+def run_fmu(path: Path, y: np.ndarray, ref: np.ndarray, u_start, h: float = 0.1, save_at: int | None = None):
+    """Drive one FMU with fmpy through the input sequences; returns the (N + 1, 4) outputs (and,
+    with save_at, the outputs after restoring the FMU state saved before step save_at)."""
+    import shutil as _sh
+
+    from fmpy import extract, read_model_description
+    md = read_model_description(str(path))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    unzip = extract(str(path))
+    names_in = list(VARIABLES[:6])
+    outs = ["Vf", "Vr", "Vl", "Vb"]
+    try:
+        if md.fmiVersion.startswith("3"):
+            from fmpy.fmi3 import FMU3Slave
+            fmu = FMU3Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
+                            instanceName="rbfarx")
+            fmu.instantiate()
+            fmu.enterInitializationMode(startTime=0.0)
+            setr, getr = fmu.setFloat64, fmu.getFloat64
+        else:
+            from fmpy.fmi2 import FMU2Slave
+            fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
+                            instanceName="rbfarx")
+            fmu.instantiate()
+            fmu.setupExperiment(startTime=0.0)
+            fmu.enterInitializationMode()
+            setr, getr = fmu.setReal, fmu.getReal
+        setr([vr["u_start_" + n] for n in outs], list(u_start))
+        fmu.exitInitializationMode()
+        res = [getr([vr[n] for n in outs])]
+        state, again = None, []
+        for k in range(y.shape[0]):
+            if k == save_at:
+                state = fmu.getFMUState() if hasattr(fmu, "getFMUState") else fmu.getFMUstate()
+            setr([vr[n] for n in names_in], [*y[k], *ref[k]])
+            fmu.doStep(currentCommunicationPoint=k * h, communicationStepSize=h)
+            res.append(getr([vr[n] for n in outs]))
+        if state is not None:
+            (fmu.setFMUState if hasattr(fmu, "setFMUState") else fmu.setFMUstate)(state)
+            for k in range(save_at, y.shape[0]):
+                setr([vr[n] for n in names_in], [*y[k], *ref[k]])
+                fmu.doStep(currentCommunicationPoint=k * h, communicationStepSize=h)
+                again.append(getr([vr[n] for n in outs]))
+        fmu.terminate()
+        fmu.freeInstance()
+    finally:
+        _sh.rmtree(unzip, ignore_errors=True)
+    return (np.array(res), np.array(again)) if save_at is not None else np.array(res)
+
+
+def test_native_fmus_equal_the_pythonfmu_fmu(rbfarx_fmus):
+    from test_gain_scheduled_arx import U_HOME
+
+    u0 = tuple(float(v) for v in U_HOME)
+    worst = {}
+    for seed in (21, 22):
+        y, ref = random_sequences(seed, 200)
+        base = run_fmu(rbfarx_fmus / "RBFARXLQR.fmu", y, ref, u0)
+        for flavour in ("native", "fmi3"):
+            out, replay = run_fmu(rbfarx_fmus / flavour / "RBFARXLQR.fmu", y, ref, u0, save_at=120)
+            assert np.all(np.isfinite(out))
+            worst[flavour] = max(worst.get(flavour, 0.0), float(np.abs(out - base).max()))
+            assert np.array_equal(replay, out[121:])  # the saved state replays the same future
+    print(f"\nRBFARXLQR.fmu native FMI 2.0 / FMI 3.0 vs pythonfmu: max |dU| {worst['native']:.2e} / "
+          f"{worst['fmi3']:.2e} V")
+    assert max(worst.values()) <= 1e-9

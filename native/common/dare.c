@@ -152,7 +152,7 @@ static int gain(int n, int m, const double *A, const double *B, const double *R,
     mm(m, n, m, BtP, B, S);             /* B'PB */
     for (int i = 0; i < m * m; i++) S[i] += R[i];
     mm(m, n, n, BtP, A, K);             /* B'PA */
-    if (qf_solve(m, S, n, K, work)) return QF_DARE_SINGULAR;
+    if (qf_lu_solve_dense(m, S, n, K, work)) return QF_DARE_SINGULAR;
     return all_finite(m * n, K) ? QF_DARE_OK : QF_DARE_NOT_FINITE;
 }
 
@@ -166,7 +166,7 @@ double qf_dare_residual(int n, int m, const double *A, const double *B, const do
     for (int i = 0; i < m * m; i++) S[i] += R[i];
     mm(m, n, n, BtP, A, BtPA);
     memcpy(X, BtPA, sizeof(double) * (size_t)(m * n));
-    if (qf_solve(m, S, n, X, work)) return INFINITY;
+    if (qf_lu_solve_dense(m, S, n, X, work)) return INFINITY;
     mtm(n, n, n, A, P, T);              /* A'P */
     mm(n, n, n, T, A, res);             /* A'PA */
     double G[NN];
@@ -195,7 +195,7 @@ static int riccati(int n, int m, const double *At, const double *B, const double
     for (int i = 0; i < m * m; i++) S[i] += R[i];
     dots(m, n, n, BtP, At, K, 0);       /* B'PA:  [i][j] = B'P[i] . A[:,j] */
     memcpy(G, K, sizeof(double) * (size_t)(m * n));   /* B'PA */
-    if (qf_solve(m, S, n, K, work)) return QF_DARE_SINGULAR;
+    if (qf_lu_solve_dense(m, S, n, K, work)) return QF_DARE_SINGULAR;
     dots(n, n, n, At, P, W, 0);         /* A'P:   [j][p] = A[:,j] . P[p] */
     for (int i = 0; i < n * n; i++) N[i] = 0.0;
     dots(n, n, n, W, At, N, 1);         /* A'PA, upper triangle */
@@ -311,7 +311,7 @@ int qf_dare_sda(int n, int m, const double *A, const double *B, const double *Q,
     /* G = B R^-1 B' */
     for (int i = 0; i < m; i++)
         for (int j = 0; j < n; j++) RB[i * n + j] = B[j * m + i];
-    if (qf_solve(m, R, n, RB, work)) return QF_DARE_SINGULAR;
+    if (qf_lu_solve_dense(m, R, n, RB, work)) return QF_DARE_SINGULAR;
     mm(n, m, n, B, RB, G);
     symmetrize(n, G);
     memcpy(H, Q, sizeof(double) * (size_t)(n * n));

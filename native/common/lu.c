@@ -62,7 +62,7 @@ void qf_lu_solve(int n, const double *lu, const int *piv, int nrhs, double *b)
     }
 }
 
-int qf_solve(int n, const double *a, int nrhs, double *b, double *work)
+int qf_lu_solve_dense(int n, const double *a, int nrhs, double *b, double *work)
 {
     int piv[QF_LU_MAX];
     if (n < 1 || n > QF_LU_MAX) return -2;
@@ -98,7 +98,7 @@ static int householder(int r, int n, double *q, double *rdiag, double *tau)
     return 0;
 }
 
-int qf_lstsq(int r, int n, const double *a, const double *b, double *x)
+int qf_lu_lstsq(int r, int n, const double *a, const double *b, double *x)
 {
     double q[QF_LU_MAX * QF_LU_MAX], y[QF_LU_MAX], rdiag[QF_LU_MAX], tau[QF_LU_MAX];
     if (n < 1 || r < n || r > QF_LU_MAX) return -2;
@@ -120,7 +120,7 @@ int qf_lstsq(int r, int n, const double *a, const double *b, double *x)
     return 0;
 }
 
-int qf_minnorm(int r, int n, const double *a, const double *b, double *x)
+int qf_lu_minnorm(int r, int n, const double *a, const double *b, double *x)
 {
     /* a' = Q R (n x r), a = R' Q': solve R' z = b, x = Q [z; 0] */
     double q[QF_LU_MAX * QF_LU_MAX], rdiag[QF_LU_MAX], tau[QF_LU_MAX], z[QF_LU_MAX];

@@ -18,13 +18,13 @@ int qf_lu_factor(int n, double *a, int *piv);
 void qf_lu_solve(int n, const double *lu, const int *piv, int nrhs, double *b);
 /* x = a^-1 b (a n x n, b n x nrhs): copies a into work (n*n doubles), factors and solves in b.
  * Returns as qf_lu_factor. */
-int qf_solve(int n, const double *a, int nrhs, double *b, double *work);
+int qf_lu_solve_dense(int n, const double *a, int nrhs, double *b, double *work);
 
 /* Least squares: x (n) minimising ||a x - b|| for the r x n matrix a, r >= n, full column rank
  * (Householder QR). Returns 0, -1 if rank deficient (a zero diagonal of R), -2 for bad sizes. */
-int qf_lstsq(int r, int n, const double *a, const double *b, double *x);
+int qf_lu_lstsq(int r, int n, const double *a, const double *b, double *x);
 /* Minimum-norm solution x (n) of a x = b for the r x n matrix a, r <= n, full row rank
- * (Householder QR of a'). Returns as qf_lstsq. */
-int qf_minnorm(int r, int n, const double *a, const double *b, double *x);
+ * (Householder QR of a'). Returns as qf_lu_lstsq. */
+int qf_lu_minnorm(int r, int n, const double *a, const double *b, double *x);
 
 #endif

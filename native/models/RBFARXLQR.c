@@ -392,7 +392,7 @@ static int steady(ModelData *d, const double *ref, char *msg, size_t len)
         rhs[l] = s - loc.C[l];
         if (fabs(rhs[l]) > rmax) rmax = fabs(rhs[l]);
     }
-    int rc = qf_minnorm(RBFARX_P, RBFARX_M, Bsum, rhs, Us);
+    int rc = qf_lu_minnorm(RBFARX_P, RBFARX_M, Bsum, rhs, Us);
     double emax = 0.0, err[RBFARX_P];
     for (int l = 0; l < RBFARX_P; l++) {
         double s = 0.0;
@@ -463,7 +463,7 @@ static int apply(ModelData *d, const local_arx *loc, const double *offset, char 
             double rest = Us[i] - kx + kix;
             b[i] = d->u[i] - rest;
         }
-        if (qf_lstsq(RBFARX_M, RBFARX_P, mKi, b, z) != 0) {
+        if (qf_lu_lstsq(RBFARX_M, RBFARX_P, mKi, b, z) != 0) {
             snprintf(msg, len, "LinAlgError: bumpless start: the integral gains are rank deficient");
             return -1;
         }
@@ -532,21 +532,21 @@ qf_status qf_initialize(void *data, double start_time, const qf_env *env)
     char path[4096], err[256];
     d->initialized = 0;
     if (!env->resource_dir) {
-        env->log(env, QF_ERROR, "initialization failed: cannot read resource '%s' of RBFARXLQR: resource '%s': "
+        env->log(env, QF_ERROR, "cannot read resource '%s' of RBFARXLQR: resource '%s': "
                  "the FMU instance has no resources folder", DESIGN_FILE, DESIGN_FILE);
         return QF_ERROR;
     }
     snprintf(path, sizeof path, "%s/%s", env->resource_dir, DESIGN_FILE);
     FILE *f = fopen(path, "rb");
     if (!f) {
-        env->log(env, QF_ERROR, "initialization failed: cannot read resource '%s' of RBFARXLQR: resource '%s' "
+        env->log(env, QF_ERROR, "cannot read resource '%s' of RBFARXLQR: resource '%s' "
                  "not found in %s", DESIGN_FILE, DESIGN_FILE, env->resource_dir);
         return QF_ERROR;
     }
     fclose(f);
     char *text = qj_read_file(path, err, sizeof err);
     if (!text) {
-        env->log(env, QF_ERROR, "initialization failed: cannot read resource '%s' of RBFARXLQR: %s", DESIGN_FILE, err);
+        env->log(env, QF_ERROR, "cannot read resource '%s' of RBFARXLQR: %s", DESIGN_FILE, err);
         return QF_ERROR;
     }
     qj_value root;
@@ -554,7 +554,7 @@ qf_status qf_initialize(void *data, double start_time, const qf_env *env)
     int rc = qj_parse(text, &root, err, sizeof err);
     free(text);
     if (rc) {
-        env->log(env, QF_ERROR, "initialization failed: resource '%s' of RBFARXLQR is corrupt: not valid JSON (%s)",
+        env->log(env, QF_ERROR, "resource '%s' of RBFARXLQR is corrupt: not valid JSON (%s)",
                  DESIGN_FILE, err);
         return QF_ERROR;
     }
@@ -563,7 +563,7 @@ qf_status qf_initialize(void *data, double start_time, const qf_env *env)
     rc = read_design(d, &root, &e);
     qj_free(&root);
     if (rc) {
-        env->log(env, QF_ERROR, "initialization failed: resource '%s' of RBFARXLQR is corrupt: %s", DESIGN_FILE, e.msg);
+        env->log(env, QF_ERROR, "resource '%s' of RBFARXLQR is corrupt: %s", DESIGN_FILE, e.msg);
         return QF_ERROR;
     }
     /* RbfArxLQRController(design, u_start): solver reset, K None, history */
@@ -587,30 +587,26 @@ qf_status qf_initialize(void *data, double start_time, const qf_env *env)
 qf_status qf_do_step(void *data, double t, double h, const qf_env *env)
 {
     ModelData *d = (ModelData *)data;
-    char bt[32], bh[32], msg[600];
+    char msg[600];
     if (!d->initialized) {
-        env->log(env, QF_ERROR, "step from t=%s with h=%s failed: controller not initialised (initialization "
-                 "failed earlier)", repr(t, bt, sizeof bt), repr(h, bh, sizeof bh));
+        env->log(env, QF_ERROR, "controller not initialised (initialization failed earlier)");
         return QF_ERROR;
     }
     if (h > d->Ts + EPS_T) {
         char b1[32], b2[32];
-        env->log(env, QF_ERROR, "step from t=%s with h=%s failed: communication step %s s is longer than the "
-                 "sample period Ts = %s s", repr(t, bt, sizeof bt), repr(h, bh, sizeof bh), repr(h, b1, sizeof b1),
-                 repr(d->Ts, b2, sizeof b2));
+        env->log(env, QF_ERROR, "communication step %s s is longer than the sample period Ts = %s s",
+                 repr(h, b1, sizeof b1), repr(d->Ts, b2, sizeof b2));
         return QF_ERROR;
     }
     if (t + EPS_T >= d->next_sample) {
         double y[RBFARX_P] = {d->pitch, d->roll, d->yaw}, ref[RBFARX_P] = {d->pitch_ref, d->roll_ref, d->yaw_ref};
         if (controller_step(d, y, ref, msg, sizeof msg)) {
-            env->log(env, QF_ERROR, "step from t=%s with h=%s failed: %s", repr(t, bt, sizeof bt),
-                     repr(h, bh, sizeof bh), msg);
+            env->log(env, QF_ERROR, "%s", msg);
             return QF_ERROR;
         }
         if (!all_finite(d->u, RBFARX_M)) {
             char b[4][32];
-            env->log(env, QF_ERROR, "step from t=%s with h=%s failed: control law returned a non-finite command "
-                     "[%s, %s, %s, %s]", repr(t, bt, sizeof bt), repr(h, bh, sizeof bh), repr(d->u[0], b[0], 32),
+            env->log(env, QF_ERROR, "control law returned a non-finite command [%s, %s, %s, %s]", repr(d->u[0], b[0], 32),
                      repr(d->u[1], b[1], 32), repr(d->u[2], b[2], 32), repr(d->u[3], b[3], 32));
             return QF_ERROR;
         }
