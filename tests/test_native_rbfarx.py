@@ -348,3 +348,31 @@ def test_native_fmus_equal_the_pythonfmu_fmu(rbfarx_fmus):
     print(f"\nRBFARXLQR.fmu native FMI 2.0 / FMI 3.0 vs pythonfmu: max |dU| {worst['native']:.2e} / "
           f"{worst['fmi3']:.2e} V")
     assert max(worst.values()) <= 1e-9
+
+
+# ---------------------------------------------------------------------- closed loops (shipped systems)
+@pytest.fixture(scope="module")
+def loop_fmus(tmp_path_factory) -> Path:
+    """The FMUs of the testbed RBF-ARX systems, pythonfmu and native FMI 2.0."""
+    import build_fmus
+
+    out = tmp_path_factory.mktemp("rbfarx_loop") / "fmus"
+    build_fmus.build(out, only=["QuadrotorTestbed", "Setpoints", "Disturbance", "RBFARXLQR"], quiet=True,
+                     flavours=("pythonfmu", "native"))
+    return out
+
+
+SYSTEMS = sorted(p.name for p in (Path(__file__).resolve().parent.parent / "systems").glob("testbed_rbfarx*.ssd"))
+
+
+@pytest.mark.parametrize("name", SYSTEMS)
+def test_shipped_rbfarx_systems_natively_equal_the_pythonfmu_run(loop_fmus, name):
+    import cosim
+    from conftest import ROOT
+
+    base = cosim.simulate(ROOT / "systems" / name, fmu_dir=loop_fmus)
+    res = cosim.simulate(ROOT / "systems" / name, fmu_dir=loop_fmus / "native")  # the master is FMI 2.0
+    assert res.data.dtype.names == base.data.dtype.names and res.data.shape == base.data.shape
+    worst = max(float(np.max(np.abs(res.data[f] - base.data[f]))) for f in base.data.dtype.names)
+    print(f"\n{name}: {base.data.shape[0]} rows, max |native - pythonfmu| {worst:.2e}")
+    assert worst <= 1e-9
