@@ -46,8 +46,10 @@ const char *b_last(void) { return last; }
 size_t b_size(void) { return sizeof(ModelData); }
 
 /* n samples of h = Ts: inputs (n x 6: pitch roll yaw pitch_ref roll_ref yaw_ref) -> out (n x 4),
- * dt[k] = seconds spent in qf_do_step of sample k. Returns 0 or the failing status. */
-int b_run(const char *resource_dir, int n, const double *inp, double *out, double *dt, const double *u_start)
+ * dt[k] = seconds spent in qf_do_step of sample k, steps[2k], steps[2k+1] = its DARE's Newton steps and
+ * Smith doublings. Returns 0 or the failing status. */
+int b_run(const char *resource_dir, int n, const double *inp, double *out, double *dt, const double *u_start,
+          int *steps)
 {
     static ModelData d;
     qf_env env = {"bench", resource_dir, 0.0, b_log, NULL};
@@ -66,6 +68,7 @@ int b_run(const char *resource_dir, int n, const double *inp, double *out, doubl
         clock_gettime(CLOCK_MONOTONIC, &b);
         if (rc) return rc;
         dt[k] = (double)(b.tv_sec - a.tv_sec) + 1e-9 * (double)(b.tv_nsec - a.tv_nsec);
+        steps[2 * k] = d.dare_info.newton_steps; steps[2 * k + 1] = d.dare_info.doublings;
         out[4 * k] = d.Vf; out[4 * k + 1] = d.Vr; out[4 * k + 2] = d.Vl; out[4 * k + 3] = d.Vb;
     }
     return 0;
@@ -122,11 +125,12 @@ def bench_native_rbfarx(stop: float = 60.0, repeats: int = 5) -> dict[str, float
         (res / DESIGN_FILE).write_text(design.to_json())
         out = np.zeros((n, 4))
         dts = []
+        steps = np.zeros((n, 2), dtype=np.intc)
         for _ in range(repeats):
             dt = np.zeros(n)
             rc = lib.b_run(str(res).encode(), n, inp.ctypes.data_as(ctypes.c_void_p),
                            out.ctypes.data_as(ctypes.c_void_p), dt.ctypes.data_as(ctypes.c_void_p),
-                           np.asarray(u0).ctypes.data_as(ctypes.c_void_p))
+                           np.asarray(u0).ctypes.data_as(ctypes.c_void_p), steps.ctypes.data_as(ctypes.c_void_p))
             if rc:
                 raise RuntimeError(f"native RBFARXLQR failed ({rc}): {lib.b_last().decode()}")
             dts.append(dt)
@@ -135,7 +139,9 @@ def bench_native_rbfarx(stop: float = 60.0, repeats: int = 5) -> dict[str, float
     return {"samples": float(n), "py_median_us": float(np.median(py_us)), "py_p95_us": float(np.percentile(py_us, 95)),
             "c_median_us": float(np.median(c_us)), "c_p95_us": float(np.percentile(c_us, 95)),
             "c_first_us": float(c_us[0]), "max_abs_du": float(np.abs(out - np.array(outputs)).max()),
-            "py_cold": float(ctrl.solver.n_fallback)}
+            "py_cold": float(ctrl.solver.n_fallback),
+            "newton_hist": {int(v): int(c) for v, c in zip(*np.unique(steps[1:, 0], return_counts=True))},
+            "doublings_median": float(np.median(steps[1:, 1]))}
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -147,6 +153,8 @@ def main(argv: list[str] | None = None) -> None:
           f"(first, cold: {r['c_first_us']:.0f} us); goal <= 50 us; "
           f"{r['py_median_us'] / r['c_median_us']:.1f}x faster")
     print(f"  max |U_C - U_Python| on the same inputs: {r['max_abs_du']:.1e} V")
+    hist = ", ".join(f"{k}: {v}" for k, v in r["newton_hist"].items())
+    print(f"  warm DARE: Newton steps per sample (count) {hist}; median {r['doublings_median']:.0f} Smith doublings")
 
 
 if __name__ == "__main__":

@@ -15,7 +15,7 @@ void qf_dare_default_opts(qf_dare_opts *o)
     o->max_newton = 4;
     o->tol = 1e-10;
     o->max_doublings = 40;
-    o->stein_tol = 1e-15;
+    o->stein_tol = 1e-17;
     o->max_sda = 60;
     o->sda_tol = 1e-14;
 }
@@ -210,7 +210,7 @@ static int riccati(int n, int m, const double *At, const double *B, const double
 }
 
 /* Newton correction D = Acl' D Acl + N by Smith doubling, D <- D + Ak' D Ak with Ak = Acl^(2^j),
- * stopped when the rest of the series is below eta max(1, ||P||): ||Ak||_F^2 ||D||_F <= eta ... .
+ * stopped when the rest of the series is below stein_tol max(1, ||P||): ||Ak||_F^2 ||D||_F <= ... .
  * pw[j n^2 ..] holds Ak' of level j; *npw levels are valid. fresh: compute the levels from
  * Acl (stored as far as they fit); else reuse the stored ones (the Acl of an earlier Newton step,
  * once the gain has stopped moving: a chord step, exact to second order). */
@@ -218,7 +218,6 @@ static int riccati(int n, int m, const double *At, const double *B, const double
 static int stein_correction(int n, const double *Acl, const double *N, double pnorm, int fresh,
                             double *pw, int *npw, const qf_dare_opts *o, double *D, int *doublings)
 {
-    const double eta = 1e-17;
     double Ak[NN], At[NN], T[NN], A2[NN];
     int nn = n * n, fit = POW_STORE / nn;
     double scale = pnorm > 1.0 ? pnorm : 1.0;
@@ -253,7 +252,7 @@ static int stein_correction(int n, const double *Acl, const double *N, double pn
         }
         double a = fro(nn, At);
         if (!(a < 1e150) || !all_finite(nn, D)) return QF_DARE_NO_CONVERGENCE;   /* unstable Acl, or NaN */
-        if (a * a * fro(nn, D) <= eta * scale) return QF_DARE_OK;
+        if (a * a * fro(nn, D) <= o->stein_tol * scale) return QF_DARE_OK;
     }
     return QF_DARE_NO_CONVERGENCE;
 }

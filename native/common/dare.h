@@ -4,12 +4,17 @@
  *     P = Q + A'PA - A'PB (R + B'PB)^-1 B'PA,     K = (R + B'PB)^-1 B'PA,    dU = -K X
  *
  * Warm start (qf_dare_newton): Newton-Kleinman (Hewer) from the gain of the previous P on the
- * new (A, B); each step solves the Stein equation P = Acl' P Acl + Q + K'RK by Smith doubling.
- * Exactly the algorithm, tolerances and order of sysid/statespace.py (_newton_from,
- * _stein_doubling): convergence when ||P - P_prev||_F <= tol max(1, ||P||_F) and then a DARE
- * residual <= 1e3 tol; at most max_newton steps.
+ * new (A, B), as sysid/statespace.py _newton_from: P_k+1 solves the Stein equation
+ * P = Acl' P Acl + Q + K'RK, Acl = A - B K_k. Here in correction form, P_k+1 = P_k + D with
+ * D = Acl' D Acl + Res(P_k), D by Smith doubling (D <- D + Ak' D Ak, Ak <- Ak^2) summed only as far
+ * as it changes P at the 1e-17 level, and once the gain has settled (previous step's relative change
+ * <= 1e-5) the last step reuses the previous step's powers of Acl (a chord step, exact to second
+ * order). Same solution as Python's to rounding (no bit equality: numpy's products round
+ * differently anyway); about 20% fewer flops. Convergence: ||D||_F <= tol max(1, ||P||_F), then the
+ * relative DARE residual must be <= 1e3 tol; at most max_newton steps.
  * Cold start (qf_dare_sda): structure-preserving doubling (Chu, Fan, Lin 2005) from
- * A_0 = A, G_0 = B R^-1 B', H_0 = Q; H_k -> P quadratically; then one Newton step polishes it.
+ * A_0 = A, G_0 = B R^-1 B', H_0 = Q; H_k -> P quadratically; then Newton polishes it (one step).
+ * Python's cold start is scipy.linalg.solve_discrete_are (Schur); both agree to ~1e-13.
  * qf_dare_solve: warm when a previous P is given, cold when there is none or the warm start fails.
  *
  * Failure (no convergence within the caps, singular R + B'PB, non-finite numbers) is reported
@@ -26,12 +31,13 @@ typedef struct {
     int max_newton;        /* Newton-Kleinman steps of a warm start (Python: 4) */
     double tol;            /* relative change of P that ends Newton (Python: 1e-10) */
     int max_doublings;     /* Smith doublings per Stein equation (Python: 40) */
-    double stein_tol;      /* Smith doubling ends when max |Acl^(2^k)| < stein_tol (Python: 1e-15) */
+    double stein_tol;      /* a correction's Smith doubling ends when ||Ak||_F^2 ||D||_F <= stein_tol max(1, ||P||_F)
+                            * (1e-17; Python's Stein test is max |Acl^(2^k)| < 1e-15) */
     int max_sda;           /* SDA iterations of a cold start */
     double sda_tol;        /* SDA ends when ||H_k+1 - H_k||_F <= sda_tol ||H_k+1||_F */
 } qf_dare_opts;
 
-/* The defaults above (Python's DareSolver: 4, 1e-10, 40, 1e-15; SDA: 60, 1e-14). */
+/* The defaults: 4, 1e-10, 40 (Python's DareSolver), 1e-17; SDA: 60, 1e-14. */
 void qf_dare_default_opts(qf_dare_opts *o);
 
 typedef struct {
@@ -54,7 +60,8 @@ enum {
 /* Text of a return code. */
 const char *qf_dare_strerror(int rc);
 
-/* Newton-Kleinman from P0 (sysid.statespace._newton_from). On success P, K are set. */
+/* Newton-Kleinman from P0 (the iteration of sysid.statespace._newton_from). On success P, K are set;
+ * P may alias P0. */
 int qf_dare_newton(int n, int m, const double *A, const double *B, const double *Q, const double *R,
                    const double *P0, const qf_dare_opts *o, double *P, double *K, qf_dare_info *info);
 /* Cold start: SDA, symmetrised, polished by Newton-Kleinman from it. */

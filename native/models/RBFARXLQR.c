@@ -16,7 +16,14 @@
  *      Python calls scipy.linalg.solve_discrete_are);
  *   5. U = Us - K X (eq. 29-31), X rebuilt from the last outputs and inputs, x1 = Y - Ys - dC with
  *      dC = C(w) - C(w_s) (fold_dc), integral states frozen while the command saturates.
- * Design data: resources/rbfarx_lqr_design.json (the pythonfmu flavour's file), read by qjson. */
+ * Design data: resources/rbfarx_lqr_design.json (the pythonfmu flavour's file), read by qjson.
+ *
+ * Where C cannot follow numpy's rounding, it solves the same equations: the DARE (Newton-Kleinman
+ * warm start, SDA cold start where Python uses scipy's Schur solver), Us (Householder QR for the
+ * minimum-norm solution where numpy's lstsq uses the SVD), the bumpless start (QR least squares).
+ * Measured: commands equal to the Python core's to about 1e-12 V (tests/test_native_rbfarx.py).
+ * Stricter than Python: Ts <= 0 or a non-finite Ts/Vmax/ref_tau/weight in the design is refused
+ * at initialization (Python would fail, or misbehave, later). */
 #include "RBFARXLQR.h"
 
 #include <math.h>
