@@ -46,7 +46,7 @@ const char *b_last(void) { return last; }
 size_t b_size(void) { return sizeof(ModelData); }
 
 /* n samples of h = Ts: inputs (n x 6: pitch roll yaw pitch_ref roll_ref yaw_ref) -> out (n x 4),
- * dt[k] = seconds spent in qf_do_step of sample k, steps[2k], steps[2k+1] = its DARE's Newton steps and
+ * dt[2k], dt[2k+1] = wall and thread CPU seconds spent in qf_do_step of sample k, steps[2k], steps[2k+1] = its DARE's Newton steps and
  * Smith doublings. Returns 0 or the failing status. */
 int b_run(const char *resource_dir, int n, const double *inp, double *out, double *dt, const double *u_start,
           int *steps)
@@ -61,13 +61,16 @@ int b_run(const char *resource_dir, int n, const double *inp, double *out, doubl
     for (int k = 0; k < n; k++) {
         const double *x = inp + 6 * k;
         d.pitch = x[0]; d.roll = x[1]; d.yaw = x[2]; d.pitch_ref = x[3]; d.roll_ref = x[4]; d.yaw_ref = x[5];
-        struct timespec a, b;
+        struct timespec a, b, ca, cb;
         env.time = k * d.Ts;
+        clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ca);
         clock_gettime(CLOCK_MONOTONIC, &a);
         rc = qf_do_step(&d, k * d.Ts, d.Ts, &env);
         clock_gettime(CLOCK_MONOTONIC, &b);
+        clock_gettime(CLOCK_THREAD_CPUTIME_ID, &cb);
         if (rc) return rc;
-        dt[k] = (double)(b.tv_sec - a.tv_sec) + 1e-9 * (double)(b.tv_nsec - a.tv_nsec);
+        dt[2 * k] = (double)(b.tv_sec - a.tv_sec) + 1e-9 * (double)(b.tv_nsec - a.tv_nsec);
+        dt[2 * k + 1] = (double)(cb.tv_sec - ca.tv_sec) + 1e-9 * (double)(cb.tv_nsec - ca.tv_nsec);
         steps[2 * k] = d.dare_info.newton_steps; steps[2 * k + 1] = d.dare_info.doublings;
         out[4 * k] = d.Vf; out[4 * k + 1] = d.Vr; out[4 * k + 2] = d.Vl; out[4 * k + 3] = d.Vb;
     }
@@ -127,18 +130,19 @@ def bench_native_rbfarx(stop: float = 60.0, repeats: int = 5) -> dict[str, float
         dts = []
         steps = np.zeros((n, 2), dtype=np.intc)
         for _ in range(repeats):
-            dt = np.zeros(n)
+            dt = np.zeros((n, 2))
             rc = lib.b_run(str(res).encode(), n, inp.ctypes.data_as(ctypes.c_void_p),
                            out.ctypes.data_as(ctypes.c_void_p), dt.ctypes.data_as(ctypes.c_void_p),
                            np.asarray(u0).ctypes.data_as(ctypes.c_void_p), steps.ctypes.data_as(ctypes.c_void_p))
             if rc:
                 raise RuntimeError(f"native RBFARXLQR failed ({rc}): {lib.b_last().decode()}")
             dts.append(dt)
-    c_us = 1e6 * np.min(dts, axis=0)  # best of the repeats per sample: the machine is shared
+    c_us = 1e6 * np.min([d[:, 0] for d in dts], axis=0)  # best of the repeats per sample: the machine is shared
+    c_cpu = 1e6 * np.min([d[:, 1] for d in dts], axis=0)
     py_us = 1e6 * np.array(times)
     return {"samples": float(n), "py_median_us": float(np.median(py_us)), "py_p95_us": float(np.percentile(py_us, 95)),
             "c_median_us": float(np.median(c_us)), "c_p95_us": float(np.percentile(c_us, 95)),
-            "c_first_us": float(c_us[0]), "max_abs_du": float(np.abs(out - np.array(outputs)).max()),
+            "c_first_us": float(c_us[0]), "c_cpu_median_us": float(np.median(c_cpu)), "max_abs_du": float(np.abs(out - np.array(outputs)).max()),
             "py_cold": float(ctrl.solver.n_fallback),
             "newton_hist": {int(v): int(c) for v, c in zip(*np.unique(steps[1:, 0], return_counts=True))},
             "doublings_median": float(np.median(steps[1:, 1]))}
@@ -152,6 +156,7 @@ def main(argv: list[str] | None = None) -> None:
     print(f"  native C:    median {r['c_median_us']:.0f} us, p95 {r['c_p95_us']:.0f} us "
           f"(first, cold: {r['c_first_us']:.0f} us); goal <= 50 us; "
           f"{r['py_median_us'] / r['c_median_us']:.1f}x faster")
+    print(f"               thread CPU time median {r['c_cpu_median_us']:.0f} us")
     print(f"  max |U_C - U_Python| on the same inputs: {r['max_abs_du']:.1e} V")
     hist = ", ".join(f"{k}: {v}" for k, v in r["newton_hist"].items())
     print(f"  warm DARE: Newton steps per sample (count) {hist}; median {r['doublings_median']:.0f} Smith doublings")

@@ -210,7 +210,8 @@ static int riccati(int n, int m, const double *At, const double *B, const double
 }
 
 /* Newton correction D = Acl' D Acl + N by Smith doubling, D <- D + Ak' D Ak with Ak = Acl^(2^j),
- * stopped when the rest of the series is below stein_tol max(1, ||P||): ||Ak||_F^2 ||D||_F <= ... .
+ * stopped when the rest of the series is below stein_tol max(1, ||P||) (estimated from the decay of
+ * the added terms, or bounded by ||Ak||_F^2 ||D||_F).
  * pw[j n^2 ..] holds Ak' of level j; *npw levels are valid. fresh: compute the levels from
  * Acl (stored as far as they fit); else reuse the stored ones (the Acl of an earlier Newton step,
  * once the gain has stopped moving: a chord step, exact to second order). */
@@ -218,7 +219,7 @@ static int riccati(int n, int m, const double *At, const double *B, const double
 static int stein_correction(int n, const double *Acl, const double *N, double pnorm, int fresh,
                             double *pw, int *npw, const qf_dare_opts *o, double *D, int *doublings)
 {
-    double Ak[NN], At[NN], T[NN], A2[NN];
+    double Ak[NN], At[NN], T[NN], A2[NN], E[NN];
     int nn = n * n, fit = POW_STORE / nn;
     double scale = pnorm > 1.0 ? pnorm : 1.0;
     memcpy(D, N, sizeof(double) * (size_t)nn);
@@ -230,12 +231,27 @@ static int stein_correction(int n, const double *Acl, const double *N, double pn
     } else {
         memcpy(At, pw, sizeof(double) * (size_t)nn);
     }
+    double e_prev = INFINITY;
     for (int j = 0; j < o->max_doublings; j++) {
         dots(n, n, n, At, D, T, 0);     /* T = Ak' D      [i][p] = Ak[:,i] . D[p] */
-        dots(n, n, n, T, At, D, 1);     /* D += T Ak      [i][j] += T[i] . Ak[:,j], upper */
+        for (int i = 0; i < n; i++)     /* E = T Ak: D += E (upper triangle, mirrored) */
+            for (int k = 0; k < n; k++) E[i * n + k] = 0.0;
+        dots(n, n, n, T, At, E, 1);
+        double e = 0.0;
         for (int i = 0; i < n; i++)
-            for (int k = 0; k < i; k++) D[i * n + k] = D[k * n + i];
+            for (int k = i; k < n; k++) {
+                double v = E[i * n + k];
+                D[i * n + k] += v;
+                if (k > i) D[k * n + i] = D[i * n + k];
+                e += (k > i ? 2.0 : 1.0) * v * v;
+            }
+        e = sqrt(e);                    /* ||E||_F: the 2^j terms just added */
         (*doublings)++;
+        if (!all_finite(nn, D)) return QF_DARE_NO_CONVERGENCE;
+        /* Once the terms fall super-exponentially, E_j+1 ~ E_j (E_j / E_j-1)^2 (measured here: within
+         * a factor 2); stop when that is below the cut, without squaring Ak once more. */
+        if (j > 0 && e <= 0.5 * e_prev && e * (e / e_prev) * (e / e_prev) <= o->stein_tol * scale) return QF_DARE_OK;
+        e_prev = e;
         /* the next level Ak^2 */
         if (!fresh && j + 1 < *npw) {
             memcpy(At, pw + (size_t)(j + 1) * (size_t)nn, sizeof(double) * (size_t)nn);
@@ -250,8 +266,9 @@ static int stein_correction(int n, const double *Acl, const double *N, double pn
                 (*npw)++;
             }
         }
+        /* the rigorous cut: the rest of the series is at most about ||Ak||_F^2 ||D||_F */
         double a = fro(nn, At);
-        if (!(a < 1e150) || !all_finite(nn, D)) return QF_DARE_NO_CONVERGENCE;   /* unstable Acl, or NaN */
+        if (!(a < 1e150)) return QF_DARE_NO_CONVERGENCE;   /* unstable Acl, or NaN */
         if (a * a * fro(nn, D) <= o->stein_tol * scale) return QF_DARE_OK;
     }
     return QF_DARE_NO_CONVERGENCE;
