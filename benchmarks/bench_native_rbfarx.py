@@ -46,8 +46,8 @@ const char *b_last(void) { return last; }
 size_t b_size(void) { return sizeof(ModelData); }
 
 /* n samples of h = Ts: inputs (n x 6: pitch roll yaw pitch_ref roll_ref yaw_ref) -> out (n x 4),
- * dt[2k], dt[2k+1] = wall and thread CPU seconds spent in qf_do_step of sample k, steps[2k], steps[2k+1] = its DARE's Newton steps and
- * Smith doublings. Returns 0 or the failing status. */
+ * dt[2k], dt[2k+1] = wall and thread CPU seconds spent in qf_do_step of sample k,
+ * steps[2k], steps[2k+1] = its DARE's Newton steps and Smith doublings. Returns 0 or the failing status. */
 int b_run(const char *resource_dir, int n, const double *inp, double *out, double *dt, const double *u_start,
           int *steps)
 {
@@ -142,7 +142,8 @@ def bench_native_rbfarx(stop: float = 60.0, repeats: int = 5) -> dict[str, float
     py_us = 1e6 * np.array(times)
     return {"samples": float(n), "py_median_us": float(np.median(py_us)), "py_p95_us": float(np.percentile(py_us, 95)),
             "c_median_us": float(np.median(c_us)), "c_p95_us": float(np.percentile(c_us, 95)),
-            "c_first_us": float(c_us[0]), "c_cpu_median_us": float(np.median(c_cpu)), "max_abs_du": float(np.abs(out - np.array(outputs)).max()),
+            "c_first_us": float(c_us[0]), "c_cpu_median_us": float(np.median(c_cpu)),
+            "max_abs_du": float(np.abs(out - np.array(outputs)).max()),
             "py_cold": float(ctrl.solver.n_fallback),
             "newton_hist": {int(v): int(c) for v, c in zip(*np.unique(steps[1:, 0], return_counts=True))},
             "doublings_median": float(np.median(steps[1:, 1]))}
