@@ -92,9 +92,9 @@ FMUS: tuple[FmuSpec, ...] = (
     FmuSpec("GainScheduledARX", ("controller_fmu", "sysid"), _gain_scheduled_arx_resources),
     FmuSpec("RBFARXLQR", ("controller_fmu", "sysid"), _rbfarx_lqr_resources),
     FmuSpec("LQG", ("controller_fmu", "plant_model"), _testbed_lqg_resources),
-    FmuSpec("Quadrotor6DOF", ("plant_model",)),
-    FmuSpec("Quad6LQR", ("controller_fmu", "plant_model", "signals"), _quad6_lqr_resources),
-    FmuSpec("Quad6LQG", ("controller_fmu", "plant_model", "signals"), _quad6_lqg_resources),
+    FmuSpec("Quadrotor6DOF", ("plant_model", "prng")),
+    FmuSpec("Quad6LQR", ("controller_fmu", "plant_model", "signals", "prng"), _quad6_lqr_resources),
+    FmuSpec("Quad6LQG", ("controller_fmu", "plant_model", "signals", "prng"), _quad6_lqg_resources),
     FmuSpec("Trajectory", ("signals",)),
 )
 

@@ -338,6 +338,18 @@ def design_lqg(A, B, C, D, QXU, QWV, QI, Ts: float, *, dof: int = 2,
 
 
 # --------------------------------------------------------------------------- runtime
+def matvec(M: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``M @ v`` summed in a fixed order: ``y[i] = ((M[i,0] v[0] + M[i,1] v[1]) + ...)``.
+
+    ``numpy.matmul`` hands small products to BLAS, whose summation order (and use of
+    fused multiply-add) depends on the CPU kernel it picks; the native FMUs
+    (``native/common/quad6_util.c``, ``qf6_matvec``) add the products left to right, and
+    so does this (``cumsum`` is sequential by definition), so both flavours give the
+    same doubles on every machine.
+    """
+    return np.cumsum(M * v, axis=1)[:, -1]
+
+
 class LQGController:
     """Discrete LQG servo controller; one :meth:`step` per sample ``Ts``.
 
@@ -381,7 +393,7 @@ class LQGController:
         dy = np.asarray(y, dtype=float).reshape(d.ny) - d.y_op
         r = np.asarray(r, dtype=float).ravel()
         if r.size == d.nr:
-            r_full = d.Cr.T @ (r - d.Cr @ d.y_op)
+            r_full = matvec(d.Cr.T, r - matvec(d.Cr, d.y_op))
         elif r.size == d.ny:
             r_full = r - d.y_op
         else:
@@ -391,15 +403,16 @@ class LQGController:
         else:
             e = r_full - dy  # the 1-DOF controller's only input
             ym = -e
-        track_err = d.Cr @ (r_full - dy)  # r - Cr y
+        track_err = matvec(d.Cr, r_full - dy)  # r - Cr y
         x_ref = self.state_reference(r_full)
         if d.estimator == "current":
-            xh = self.xhat + d.M @ (ym - d.C @ self.xhat)  # xhat[n|n]
-            du = -d.Kx @ (xh - x_ref) - d.Ki @ self.xi
-            self.xhat = d.Ad @ xh + d.Bd @ du
+            xh = self.xhat + matvec(d.M, ym - matvec(d.C, self.xhat))  # xhat[n|n]
+            du = -matvec(d.Kx, xh - x_ref) - matvec(d.Ki, self.xi)
+            self.xhat = matvec(d.Ad, xh) + matvec(d.Bd, du)
         else:
-            du = -d.Kx @ (self.xhat - x_ref) - d.Ki @ self.xi
-            self.xhat = d.Ad @ self.xhat + d.Bd @ du + d.L @ (ym - d.C @ self.xhat - d.D @ du)
+            du = -matvec(d.Kx, self.xhat - x_ref) - matvec(d.Ki, self.xi)
+            self.xhat = (matvec(d.Ad, self.xhat) + matvec(d.Bd, du)
+                         + matvec(d.L, ym - matvec(d.C, self.xhat) - matvec(d.D, du)))
         self.xi = self.xi + d.Ts * track_err
         return d.u_op + du
 
@@ -407,7 +420,7 @@ class LQGController:
         """``x_ref`` the regulator subtracts from the estimate: ``C^+ r_full`` or 0 (MATLAB)."""
         if self._Cpinv is None:
             return np.zeros(self.design.nx)
-        return self._Cpinv @ r_full
+        return matvec(self._Cpinv, r_full)
 
     def get_state(self) -> dict[str, Any]:
         """JSON-able controller state."""

@@ -46,7 +46,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from controller_fmu.lqg import LQGController, LQGDesign, c2d_zoh, design_lqg, dlqr, lqr
+from controller_fmu.lqg import LQGController, LQGDesign, c2d_zoh, design_lqg, dlqr, lqr, matvec
 from plant_model import quadrotor6dof as qp
 from signals.trajectory import Trajectory  # noqa: F401  (re-exported: the study's trajectories)
 
@@ -121,6 +121,37 @@ def embed_reference(r: np.ndarray) -> np.ndarray:
     xr = np.zeros(12)
     xr[list(TRACKED)] = np.asarray(r, dtype=float).reshape(4)
     return xr
+
+
+def solve_small(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``A^-1 b`` for a small square ``A`` by Gaussian elimination in plain floats.
+
+    Partial pivoting (the first row of largest ``|pivot|``), row operations on
+    ``[A | b]``, back substitution: the order the native Quad6LQG uses
+    (``native/models/Quad6LQG.c``), so both give the same doubles.  A non-square or
+    singular ``A`` falls back to least squares (``numpy.linalg.lstsq``).
+    """
+    A = np.asarray(A, dtype=float)
+    n = len(b)
+    if A.shape != (n, n):
+        return np.linalg.lstsq(A, b, rcond=None)[0]
+    M = [[float(A[i, j]) for j in range(n)] + [float(b[i])] for i in range(n)]
+    for k in range(n):
+        p = max(range(k, n), key=lambda i: abs(M[i][k]))
+        if M[p][k] == 0.0:
+            return np.linalg.lstsq(A, b, rcond=None)[0]
+        M[k], M[p] = M[p], M[k]
+        for i in range(k + 1, n):
+            f = M[i][k] / M[k][k]
+            for j in range(k, n + 1):
+                M[i][j] -= f * M[k][j]
+    x = [0.0] * n
+    for i in reversed(range(n)):
+        s = M[i][n]
+        for j in range(i + 1, n):
+            s -= M[i][j] * x[j]
+        x[i] = s / M[i][i]
+    return np.array(x)
 
 
 class ReferenceFeedforward:
@@ -221,7 +252,7 @@ class Quad6LQR:
     def step(self, y: np.ndarray, r: np.ndarray) -> np.ndarray:
         """Control from the 12-state measurement ``y`` and ``r = [x_ref, y_ref, z_ref, psi_ref]``."""
         d = self.design
-        return d.u_ss - d.K @ (np.asarray(y, dtype=float) - self.ref(r))
+        return d.u_ss - matvec(d.K, np.asarray(y, dtype=float) - self.ref(r))
 
     def bumpless_start(self, y0: np.ndarray, r0: np.ndarray) -> None:
         """Nothing to initialise (no integrator)."""
@@ -311,18 +342,19 @@ class Quad6LQG(LQGController):
 
         The estimate is what the estimator would see (``y0 - y_op`` for 2-DOF, the
         negated error for 1-DOF, pseudo-inverse of ``C``); the integrators are chosen
-        (least squares) so that the first control equals ``u_op``
+        (:func:`solve_small`; least squares if ``Ki`` is not square and regular) so that the
+        first control equals ``u_op``
         (``Ki xi = -Kx (xhat - x_ref)``, ``x_ref`` the embedded first reference for
         ``reference="state"``, else 0).  This is the "start integrators at trim" rule;
         MATLAB/Simulink would start both at zero.
         """
         d = self.design
         dy = np.asarray(y0, dtype=float) - d.y_op
-        r_dev = np.asarray(r0, dtype=float) - d.Cr @ d.y_op
+        r_dev = np.asarray(r0, dtype=float) - matvec(d.Cr, d.y_op)
         ym = dy if d.dof == 2 else dy - embed_reference(r_dev)
         self.xhat = np.linalg.lstsq(d.C, ym, rcond=None)[0]
         x_ref = self.state_reference(embed_reference(r_dev))
-        self.xi = np.linalg.lstsq(d.Ki, -d.Kx @ (self.xhat - x_ref), rcond=None)[0]
+        self.xi = solve_small(d.Ki, -matvec(d.Kx, self.xhat - x_ref))
 
 
 # --------------------------------------------------------------------------- study

@@ -51,7 +51,7 @@ class Quadrotor6DOF(Fmi2Slave):
             start = 1.0 if name == "z0" else 0.0
             self.add_parameter(name, "rad" if name == "psi0" else "m",
                                f"initial {name[:-1]} (the craft starts hovering at rest)", start)
-        self.add_parameter("seed", None, "seed of the measurement noise (numpy PCG64)", 0, type="Integer")
+        self.add_parameter("seed", None, "seed of the measurement noise (portable stream prng.Stream(seed, 1): xoshiro256** + Box-Muller, same draws in the Python and native FMUs)", 0, type="Integer")
         self.add_parameter("noise_pos", "m", "noise std on x_meas, y_meas, z_meas", 0.0, lo=0.0)
         self.add_parameter("noise_vel", "m/s", "noise std on xdot_meas, ydot_meas, zdot_meas", 0.0, lo=0.0)
         self.add_parameter("noise_angle", "rad", "noise std on phi_meas, theta_meas, psi_meas", 0.0, lo=0.0)

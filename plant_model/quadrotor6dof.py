@@ -1,6 +1,6 @@
 """Nonlinear 12-state quadrotor of Islam et al., eq. (1)-(13), and its hover linearisation.
 
-Runtime code: depends only on numpy (and the standard library).
+Runtime code: depends only on numpy, the standard library and :mod:`prng`.
 
 State order (the paper's, ``xs = [x, y, z, xdot, ydot, zdot, phi, theta, psi, p, q, r]``,
 so that the diagonal of the paper's Table 2 ``Q`` maps onto it one to one)::
@@ -43,6 +43,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+
+import prng
 
 STATE_NAMES: tuple[str, ...] = (
     "x", "y", "z", "xdot", "ydot", "zdot", "phi", "theta", "psi", "p", "q", "r",
@@ -127,6 +129,15 @@ class QuadrotorParams:
     krz: float = 0.15
     z_floor: float = 0.0
     max_tilt: float = math.radians(80.0)
+
+    #: parameters that divide in eq. (1)-(13): must be > 0
+    POSITIVE = ("Jx", "Jy", "Jz", "l", "kf", "kM", "m")
+
+    def __post_init__(self) -> None:
+        bad = [f"{k} must be > 0 (it divides in the model), got {getattr(self, k)!r}"
+               for k in self.POSITIVE if not getattr(self, k) > 0.0]
+        if bad:
+            raise ValueError("QuadrotorParams: " + "; ".join(bad))
 
     @property
     def u_hover(self) -> np.ndarray:
@@ -258,12 +269,15 @@ def step(x: np.ndarray, u: np.ndarray, dt: float, params: QuadrotorParams | None
     if not (np.all(np.isfinite(uk)) and (d is None or np.all(np.isfinite(d)))):
         raise QuadrotorCrash("u", float("nan"), t, "non-finite input or disturbance")
     with np.errstate(all="ignore"):
-        for _ in range(substeps):
-            k1 = f(t, xk, uk, P, d)
-            k2 = f(t, xk + 0.5 * h * k1, uk, P, d)
-            k3 = f(t, xk + 0.5 * h * k2, uk, P, d)
-            k4 = f(t, xk + h * k3, uk, P, d)
-            xk = xk + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        try:
+            for _ in range(substeps):
+                k1 = f(t, xk, uk, P, d)
+                k2 = f(t, xk + 0.5 * h * k1, uk, P, d)
+                k3 = f(t, xk + 0.5 * h * k2, uk, P, d)
+                k4 = f(t, xk + h * k3, uk, P, d)
+                xk = xk + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        except ValueError:  # math.cos/sin of an infinite angle: the state blew up within the step
+            xk = np.full(12, np.nan)  # (the native plant does the same)
     check_envelope(xk, t + dt, P)
     return xk
 
@@ -311,11 +325,20 @@ def linearize_hover(params: QuadrotorParams | None = None, psi_ss: float = 0.0
     return A, B
 
 
+#: Purpose number of the sensor-noise stream ``prng.Stream(seed, SENSOR_NOISE_PURPOSE)``
+#: (the 6-DOF plant's only stream; ``native/models/Quadrotor6DOF.c`` uses the same number).
+SENSOR_NOISE_PURPOSE = 1
+
+
 @dataclass
 class QuadSensor:
     """Seeded additive Gaussian measurement noise on the 12 states.
 
-    ``y = x + noise_std * n``, ``n ~ N(0, I)`` from ``numpy.random.default_rng(seed)``.
+    ``y = x + noise_std * n``, ``n ~ N(0, I)``: 12 normals per measurement, drawn in
+    state order from the portable stream ``prng.Stream(seed, SENSOR_NOISE_PURPOSE)``
+    (bit-identical to the native FMU's ``native/common/prng.c``).  The draws happen
+    even where ``noise_std`` is zero, so a stream does not depend on which states are
+    noisy.
 
     Attributes
     ----------
@@ -329,23 +352,23 @@ class QuadSensor:
 
     def __post_init__(self) -> None:
         self.noise_std = np.broadcast_to(np.asarray(self.noise_std, dtype=float), (12,)).copy()
-        self._rng = np.random.default_rng(self.seed)
+        self._rng = prng.Stream(self.seed, SENSOR_NOISE_PURPOSE)
 
     def measure(self, x: np.ndarray) -> np.ndarray:
         """Noisy measurement of the full state."""
-        n = self._rng.standard_normal(12)
+        n = np.array(self._rng.normals(12))
         return np.asarray(x, dtype=float) + self.noise_std * n
 
     def get_state(self) -> dict[str, Any]:
-        """JSON-able generator state (numpy's bit-generator dict)."""
+        """JSON-able generator state (the stream's four state words)."""
         return {"noise_std": self.noise_std.tolist(), "seed": self.seed,
-                "rng": self._rng.bit_generator.state}
+                "rng": self._rng.get_state()}
 
     def set_state(self, state: dict[str, Any]) -> None:
         self.noise_std = np.asarray(state["noise_std"], dtype=float)
         self.seed = int(state["seed"])
-        self._rng = np.random.default_rng(self.seed)
-        self._rng.bit_generator.state = state["rng"]
+        self._rng = prng.Stream(self.seed, SENSOR_NOISE_PURPOSE)
+        self._rng.set_state(state["rng"])
 
 
 class QuadrotorPlant:
