@@ -133,3 +133,37 @@ def test_sensor_is_seeded_and_restorable():
 def test_params_round_trip():
     d = json.loads(json.dumps(P.to_dict()))
     assert qp.QuadrotorParams.from_dict(d) == P
+
+
+def test_sensor_draws_the_portable_stream():
+    """The noise is prng.Stream(seed, SENSOR_NOISE_PURPOSE): 12 normals per measurement in
+    state order, drawn also where the std is zero (the native plant draws the same)."""
+    import prng
+
+    std = np.array([0.1, 0.0] * 6)
+    s = qp.QuadSensor(std, seed=-3)
+    ref = prng.Stream(-3, qp.SENSOR_NOISE_PURPOSE)
+    x = qp.hover_state(1.0, 2.0, 3.0)
+    for _ in range(3):
+        n = np.array(ref.normals(12))
+        np.testing.assert_array_equal(s.measure(x), x + std * n)
+    state = json.loads(json.dumps(s.get_state()))
+    assert len(state["rng"]) == 4
+    again = qp.QuadSensor()
+    again.set_state(state)
+    np.testing.assert_array_equal(again.measure(x), s.measure(x))
+
+
+def test_params_that_divide_must_be_positive():
+    with pytest.raises(ValueError, match=r"QuadrotorParams: kf must be > 0 \(it divides in the model\), "
+                                         r"got 0\.0; m must be > 0"):
+        qp.QuadrotorParams(kf=0.0, m=-1.0)
+
+
+def test_blow_up_inside_the_step_is_a_non_finite_state_crash():
+    """h = 50 s is far beyond RK4's stability: an angle becomes infinite inside the step
+    (math.cos would raise ValueError); the step reports a non-finite state instead."""
+    x = qp.hover_state()
+    with pytest.raises(qp.QuadrotorCrash, match=r"non-finite state \(x = nan\)"):
+        for k in range(100):
+            x = qp.step(x, P.u_hover + np.array([0.0, 0.0, 0.0, 1.0]), 50.0, P, t=50.0 * k)

@@ -180,7 +180,7 @@ def test_headline_claim_main_configuration(full_study):
 
     Main configuration (reading 'state_reference': Kalman filter on u and y, regulator on
     x_hat - x_ref, integral action on r - y; Islam's weights; disturbance 0.01 x [4;4;4;4] in the
-    paper's input units, 1 cm noise on x, y, z): reproduced, with little margin: 3.7 % on
+    paper's input units, 1 cm noise on x, y, z): reproduced, with little margin: 3.8 % on
     x with disturbance + noise, 4.0 % with the disturbance alone (not a paper's condition
     with a 5 % claim, but it shows the margin)."""
     for traj in st.TRAJECTORIES:
