@@ -75,11 +75,11 @@ size_t shim_offset(int i) { return OFFSETS[i]; }
 # ---------------------------------------------------------------------------------- harness
 @pytest.fixture(scope="module")
 def py_fmus(tmp_path_factory) -> Path:
-    """The pythonfmu twins (their modelDescription gives the variables)."""
+    """The four FMUs in every flavour (the pythonfmu modelDescription gives the variables)."""
     import build_fmus
 
     out = tmp_path_factory.mktemp("q6py") / "fmus"
-    build_fmus.build(out, only=list(MODELS), quiet=True)
+    build_fmus.build(out, only=list(MODELS), quiet=True)  # every flavour: fmus/, fmus/native/, fmus/fmi3/
     return out
 
 
@@ -625,3 +625,165 @@ def test_shipped_closed_loops_native_equal_core(native, traj, case, label):
             f"{diff:.3g}; vs simulate()", dsim)
     assert diff == 0.0
     assert dsim <= TOL
+
+
+# ---------------------------------------------------------------------------------- through FMUs
+def test_shipped_systems_native_fmus_equal_pythonfmu(py_fmus):
+    """All 36 systems/quad6_*.ssd through cosim.simulate, 5 s each (the crashing readings crash
+    before): the native FMI 2.0 FMUs give the pythonfmu flavour's results bit for bit, and
+    the same crash at the same time with the same message."""
+    import time
+    import warnings
+
+    import cosim
+
+    shipped = sorted((ROOT / "systems").glob("quad6_*.ssd"))
+    assert len(shipped) == 36
+    worst, crashes, seconds = 0.0, 0, {"fmus": 0.0, "native": 0.0}
+    for path in shipped:
+        out = {}
+        for flavour, folder in (("fmus", py_fmus), ("native", py_fmus / "native")):
+            t0 = time.perf_counter()
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                try:
+                    res, err = cosim.simulate(str(path), fmu_dir=folder, stop_time=5.0), None
+                except cosim.FmuCallError as e:
+                    res, err = e.result, str(e)
+            seconds[flavour] += time.perf_counter() - t0
+            out[flavour] = (res, err)
+        (a, ea), (b, eb) = out["fmus"], out["native"]
+        assert (ea is None) == (eb is None), (path.name, ea, eb)
+        if ea is not None:
+            crashes += 1
+            crash = ea[ea.index("quadrotor crash"):].split("\n")[0]
+            assert crash in eb, (crash, eb)
+        assert a.names == b.names and len(a) == len(b), path.name
+        worst = max(worst, max(float(np.max(np.abs(a[n] - b[n]))) for n in a.names))
+    print(f"\n  36 systems x 5 s, native FMI 2.0 vs pythonfmu: max |difference| = {worst:.3g} "
+          f"({crashes} crashed alike); cosim time pythonfmu {seconds['fmus']:.1f} s, native {seconds['native']:.1f} s")
+    assert worst <= TOL
+    assert worst == 0.0
+    assert crashes == 4
+
+
+class _Fmu:
+    """One FMU instance through fmpy, FMI 2.0 or 3.0, with by-name get/set."""
+
+    def __init__(self, path: Path, instance: str, params: dict):
+        from fmpy import extract, read_model_description
+        from fmpy.fmi2 import FMU2Slave
+        from fmpy.fmi3 import FMU3Slave
+
+        md = read_model_description(str(path))
+        self.fmi3 = md.fmiVersion.startswith("3")
+        self.vr = {v.name: v.valueReference for v in md.modelVariables}
+        self.type = {v.name: v.type for v in md.modelVariables}
+        cls = FMU3Slave if self.fmi3 else FMU2Slave
+        token = md.instantiationToken if self.fmi3 else md.guid
+        self.f = cls(guid=token, unzipDirectory=extract(str(path)), modelIdentifier=md.coSimulation.modelIdentifier,
+                     instanceName=instance)
+        self.f.instantiate()
+        if self.fmi3:
+            self.f.enterInitializationMode(startTime=0.0)
+        else:
+            self.f.setupExperiment(startTime=0.0)
+            self.f.enterInitializationMode()
+        for k, v in params.items():
+            self.set(k, v)
+        self.f.exitInitializationMode()
+
+    def set(self, name, value):
+        t, vr = self.type[name], [self.vr[name]]
+        if t in ("Real", "Float64"):
+            (self.f.setFloat64 if self.fmi3 else self.f.setReal)(vr, [float(value)])
+        elif t in ("Integer", "Int32"):
+            (self.f.setInt32 if self.fmi3 else self.f.setInteger)(vr, [int(value)])
+        elif t == "Boolean":
+            self.f.setBoolean(vr, [bool(value)])
+        else:
+            self.f.setString(vr, [str(value)])
+
+    def get(self, names):
+        vrs = [self.vr[n] for n in names]
+        return list(self.f.getFloat64(vrs) if self.fmi3 else self.f.getReal(vrs))
+
+    def put(self, names, values):
+        vrs = [self.vr[n] for n in names]
+        (self.f.setFloat64 if self.fmi3 else self.f.setReal)(vrs, [float(v) for v in values])
+
+    def step(self, t, h):
+        self.f.doStep(t, h)
+
+    def close(self):
+        self.f.terminate()
+        self.f.freeInstance()
+
+
+def _fmu_loop(folder: Path, traj, case, label, k0, n, comps=None):
+    """Hand-stepped Gauss-Seidel loop (trajectory, plant, controller) of one study case."""
+    from experiments import quad6_study as st
+
+    if comps is None:
+        system = st.quad6_system(traj, case, label, fmu_dir=folder)
+        comps = [_Fmu(folder / c.source.name, c.name, c.parameters) for c in system.components]
+    tr, pl, ct = comps
+    rows = []
+    for k in range(k0, k0 + n):
+        t = 0.01 * k
+        tr.step(t, 0.01)
+        r = tr.get(REFS)
+        pl.put(UNAMES, ct.get(UNAMES))
+        pl.step(t, 0.01)
+        ct.put(MEAS + REFS, pl.get(MEAS) + r)
+        ct.step(t, 0.01)
+        rows.append(pl.get(STATE + MEAS) + ct.get(UNAMES) + r)
+    return comps, rows
+
+
+@pytest.mark.parametrize("label", ["LQR", "LQG-1DOF", "LQG-2DOF", "LQG-2DOF matlab"])
+def test_fmi3_equals_fmi2_equals_pythonfmu_and_states_replay(py_fmus, label):
+    """2.5 s of the noisy helix hand-stepped through fmpy in the three flavours: the same
+    numbers; in each flavour the FMU states saved at 1.5 s (also serialized to bytes and
+    back) replay the same 1 s of future."""
+    runs = {}
+    for folder in (py_fmus, py_fmus / "native", py_fmus / "fmi3"):
+        comps, rows = _fmu_loop(folder, "helix", "disturbance+noise", label, 0, 150)
+        try:
+            saved = [c.f.getFMUState() for c in comps]
+            _, first = _fmu_loop(folder, None, None, None, 150, 100, comps)
+            for c, s_ in zip(comps, saved):
+                c.f.setFMUState(s_)
+            _, again = _fmu_loop(folder, None, None, None, 150, 100, comps)
+            assert again == first, folder.name
+            for c, s_ in zip(comps, saved):  # serialized to bytes and back
+                if c.fmi3:
+                    c.f.setFMUState(c.f.deserializeFMUState(c.f.serializeFMUState(s_)))
+                else:
+                    c.f.setFMUstate(c.f.deSerializeFMUstate(c.f.serializeFMUstate(s_)))
+            _, again = _fmu_loop(folder, None, None, None, 150, 100, comps)
+            assert again == first, folder.name
+        finally:
+            for c in comps:
+                c.close()
+        runs[folder.name] = np.array(rows + first)
+    assert np.std(runs["fmus"][:, 12]) > 0  # noisy measurements
+    d_native = float(np.max(np.abs(runs["native"] - runs["fmus"])))
+    d_fmi3 = float(np.max(np.abs(runs["fmi3"] - runs["native"])))
+    print(f"\n  {label}, 2.5 s through fmpy: max |native FMI 2.0 - pythonfmu| = {d_native:.3g}, "
+          f"max |FMI 3.0 - FMI 2.0| = {d_fmi3:.3g}")
+    assert d_native == 0.0 and d_fmi3 == 0.0
+
+
+def test_native_fmu_crash_is_fmi2_error_with_the_message(py_fmus):
+    """The thrust-cut crash of test_quad6_study through the native FMUs: fmi2Error, same message."""
+    import cosim
+    from experiments import quad6_study as st
+
+    s = st.quad6_system("circle", "disturbance+noise", "LQG-1DOF", fmu_dir=py_fmus / "native", duration=3.0)
+    s.component("plant").parameters["dU1"] = -20.0
+    with pytest.warns(UserWarning), pytest.raises(
+            cosim.FmuCallError, match=r"(?s)fmi2DoStep failed for component 'plant'.*returned fmi2Error.*"
+                                      r"quadrotor crash at t = 0\.27 s: below the floor z_floor = 0 m \(z = -") as ei:
+        cosim.simulate(s)
+    assert ei.value.result is not None and len(ei.value.result) > 10
