@@ -46,6 +46,8 @@ SHIM = r"""
 
 static char LOG[1 << 16];
 static size_t LOGN;
+static char CONTEXT[256];  /* as the FMI layer (native/layer): errors get the call's context */
+void shim_set_context(const char *c) { snprintf(CONTEXT, sizeof CONTEXT, "%%s", c); }
 
 static void shim_log(const qf_env *env, qf_status status, const char *fmt, ...) {
     char buf[1 << 14];
@@ -54,7 +56,9 @@ static void shim_log(const qf_env *env, qf_status status, const char *fmt, ...) 
     va_start(ap, fmt);
     vsnprintf(buf, sizeof buf, fmt, ap);
     va_end(ap);
-    if (LOGN < sizeof LOG) LOGN += (size_t)snprintf(LOG + LOGN, sizeof LOG - LOGN, "%%d|%%s\n", (int)status, buf);
+    if (LOGN < sizeof LOG)
+        LOGN += (size_t)snprintf(LOG + LOGN, sizeof LOG - LOGN, "%%d|%%s%%s\n", (int)status,
+                                 status >= QF_ERROR ? CONTEXT : "", buf);
     if (LOGN > sizeof LOG) LOGN = sizeof LOG;
 }
 const char *shim_log_text(void) { return LOG; }
@@ -134,9 +138,11 @@ class NativeModel:
         return [self[n] for n in names]
 
     def initialize(self, t0: float = 0.0) -> int:
+        self.lib.shim_set_context(b"initialization failed: ")
         return self.lib.qf_initialize(self.buf, ctypes.c_double(t0), self.env)
 
     def step(self, t: float, h: float) -> int:
+        self.lib.shim_set_context(f"step from t={t!r} with h={h!r} failed: ".encode())
         return self.lib.qf_do_step(self.buf, ctypes.c_double(t), ctypes.c_double(h), self.env)
 
     def log(self) -> str:
@@ -173,6 +179,7 @@ def native(py_fmus, resources, tmp_path_factory):
         lib = ctypes.CDLL(str(so))
         lib.shim_log_text.restype = ctypes.c_char_p
         lib.shim_env_size.restype = ctypes.c_size_t
+        lib.shim_set_context.argtypes = [ctypes.c_char_p]
         lib.shim_env_init.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
         lib.shim_data_size.restype = ctypes.c_size_t
         lib.shim_offset.restype = ctypes.c_size_t
@@ -787,3 +794,31 @@ def test_native_fmu_crash_is_fmi2_error_with_the_message(py_fmus):
                                       r"quadrotor crash at t = 0\.27 s: below the floor z_floor = 0 m \(z = -") as ei:
         cosim.simulate(s)
     assert ei.value.result is not None and len(ei.value.result) > 10
+
+
+@pytest.mark.parametrize("component,params,text", [
+    ("controller", {"reading": "fancy"},
+     "parameter reading = 'fancy': expected one of ['matlab', 'matlab_qxu_neg', 'state_reference']"),
+    ("controller", {"dof": 1, "reading": "nope"}, "parameter reading = 'nope': expected one of"),
+    ("trajectory", {"kind": "spiral"}, "parameters: kind must be one of ('circle', 'helix'), got 'spiral'"),
+    ("plant", {"kf": 0.0}, "QuadrotorParams: kf must be > 0 (it divides in the model), got 0.0"),
+    ("plant", {"z0": -1.0}, "initial state: quadrotor crash at t = 0 s: below the floor z_floor = 0 m (z = -1)"),
+])
+def test_bad_parameters_native_fmu_error_as_pythonfmu(py_fmus, component, params, text):
+    """fmi2ExitInitializationMode fails in both flavours with the same text (pythonfmu adds the
+    exception's class name and a traceback)."""
+    import warnings
+
+    import cosim
+    from experiments import quad6_study as st
+
+    msgs = {}
+    for folder in (py_fmus, py_fmus / "native"):
+        s = st.quad6_system("circle", "clean", "LQG-2DOF", fmu_dir=folder, duration=0.1)
+        s.component(component).parameters.update(params)
+        with warnings.catch_warnings(), pytest.raises(cosim.FmuCallError, match="fmi2ExitInitializationMode") as ei:
+            warnings.simplefilter("ignore")
+            cosim.simulate(s)
+        msgs[folder.name] = str(ei.value)
+    assert f"initialization failed: {text}" in msgs["native"], msgs["native"]
+    assert text in msgs["fmus"], msgs["fmus"]

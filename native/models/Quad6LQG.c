@@ -89,8 +89,8 @@ static int read_lqg_design(ModelData *d, const qj_value *o, char *err, size_t n)
     for (int i = 0; i < NY; i++)
         for (int j = 0; j < NX; j++)
             if (d->C[i * NX + j] != (i == j ? 1.0 : 0.0)) {
-                snprintf(err, n, "design C must be the 12 x 12 identity (full-state measurement) in the native "
-                         "Quad6LQG");
+                snprintf(err, n, "design C must be the 12 x 12 identity (full-state measurement) in the "
+                         "native Quad6LQG");
                 return -1;
             }
     return 0;
@@ -145,7 +145,7 @@ qf_status qf_initialize(void *data, double start_time, const qf_env *env) {
     char err[2 * QF_STRING_MAX];
     d->ready = 0;
     if (read_design(d, env, err, sizeof err)) {
-        env->log(env, QF_ERROR, "initialization failed: %s", err);
+        env->log(env, QF_ERROR, "%s", err);
         return QF_ERROR;
     }
     /* Quad6LQG(design, feedforward): ReferenceFeedforward, LQGController.reset() */
@@ -245,19 +245,16 @@ static void law_step(ModelData *d, const double y[NY], const double r[NR], doubl
 
 qf_status qf_do_step(void *data, double t, double h, const qf_env *env) {
     ModelData *d = (ModelData *)data;
-    char ts[40], hs[40];
-    qf6_repr(t, ts, sizeof ts);
+    char hs[40];
     qf6_repr(h, hs, sizeof hs);
     if (!d->ready) {
-        env->log(env, QF_ERROR, "step from t=%s with h=%s failed: controller not initialised (initialization "
-                 "failed earlier)", ts, hs);
+        env->log(env, QF_ERROR, "controller not initialised (initialization failed earlier)");
         return QF_ERROR;
     }
     if (h > d->sampled.Ts + QF6_EPS_T) {
         char Ts[40];
         qf6_repr(d->sampled.Ts, Ts, sizeof Ts);
-        env->log(env, QF_ERROR, "step from t=%s with h=%s failed: communication step %s s is longer than the "
-                 "sample period Ts = %s s", ts, hs, hs, Ts);
+        env->log(env, QF_ERROR, "communication step %s s is longer than the sample period Ts = %s s", hs, Ts);
         return QF_ERROR;
     }
     const double y[12] = {d->x_meas, d->y_meas, d->z_meas, d->xdot_meas, d->ydot_meas, d->zdot_meas,
@@ -267,8 +264,7 @@ qf_status qf_do_step(void *data, double t, double h, const qf_env *env) {
         double u[4];
         if (!d->sampled.started) {
             if (bumpless_start(d, y, r)) {
-                env->log(env, QF_ERROR, "step from t=%s with h=%s failed: bumpless start: the integrator gain Ki "
-                         "is singular", ts, hs);
+                env->log(env, QF_ERROR, "bumpless start: the integrator gain Ki is singular");
                 return QF_ERROR;
             }
             d->sampled.started = 1;
@@ -278,8 +274,7 @@ qf_status qf_do_step(void *data, double t, double h, const qf_env *env) {
             if (!isfinite(u[j])) {
                 char list[256];
                 qf6_repr_list(u, 4, list, sizeof list);
-                env->log(env, QF_ERROR, "step from t=%s with h=%s failed: control law returned a non-finite "
-                         "command %s", ts, hs, list);
+                env->log(env, QF_ERROR, "control law returned a non-finite command %s", list);
                 return QF_ERROR;
             }
         qf6_sampled_commit(&d->sampled, t, u);

@@ -54,7 +54,7 @@ qf_status qf_initialize(void *data, double start_time, const qf_env *env) {
     char err[1024];
     d->ready = 0;
     if (read_design(d, env, err, sizeof err)) {
-        env->log(env, QF_ERROR, "initialization failed: %s", err);
+        env->log(env, QF_ERROR, "%s", err);
         return QF_ERROR;
     }
     qf6_ref_ff_init(&d->ref, d->Ts, d->feedforward);              /* Quad6LQR(design, feedforward) */
@@ -75,19 +75,16 @@ static void law_step(ModelData *d, const double y[12], const double r[4], double
 
 qf_status qf_do_step(void *data, double t, double h, const qf_env *env) {
     ModelData *d = (ModelData *)data;
-    char ts[40], hs[40];
-    qf6_repr(t, ts, sizeof ts);
+    char hs[40];
     qf6_repr(h, hs, sizeof hs);
     if (!d->ready) {
-        env->log(env, QF_ERROR, "step from t=%s with h=%s failed: controller not initialised (initialization "
-                 "failed earlier)", ts, hs);
+        env->log(env, QF_ERROR, "controller not initialised (initialization failed earlier)");
         return QF_ERROR;
     }
     if (h > d->sampled.Ts + QF6_EPS_T) {
         char Ts[40];
         qf6_repr(d->sampled.Ts, Ts, sizeof Ts);
-        env->log(env, QF_ERROR, "step from t=%s with h=%s failed: communication step %s s is longer than the "
-                 "sample period Ts = %s s", ts, hs, hs, Ts);
+        env->log(env, QF_ERROR, "communication step %s s is longer than the sample period Ts = %s s", hs, Ts);
         return QF_ERROR;
     }
     const double y[12] = {d->x_meas, d->y_meas, d->z_meas, d->xdot_meas, d->ydot_meas, d->zdot_meas,
@@ -101,8 +98,7 @@ qf_status qf_do_step(void *data, double t, double h, const qf_env *env) {
             if (!isfinite(u[j])) {
                 char list[256];
                 qf6_repr_list(u, 4, list, sizeof list);
-                env->log(env, QF_ERROR, "step from t=%s with h=%s failed: control law returned a non-finite "
-                         "command %s", ts, hs, list);
+                env->log(env, QF_ERROR, "control law returned a non-finite command %s", list);
                 return QF_ERROR;
             }
         qf6_sampled_commit(&d->sampled, t, u);

@@ -199,10 +199,10 @@ qf_status qf_initialize(void *data, double start_time, const qf_env *env) {
                                           bad ? "; " : "", names[i], r);
                 bad = 1;
             }
-        if (bad) { env->log(env, QF_ERROR, "initialization failed: %s", msg); return QF_ERROR; }
+        if (bad) { env->log(env, QF_ERROR, "%s", msg); return QF_ERROR; }
     }
     if (d->substeps < 1) {
-        env->log(env, QF_ERROR, "initialization failed: parameter substeps = %d: must be >= 1", d->substeps);
+        env->log(env, QF_ERROR, "parameter substeps = %d: must be >= 1", d->substeps);
         return QF_ERROR;
     }
     /* noise = [noise_pos] * 3 + [noise_vel] * 3 + [noise_angle] * 3 + [noise_rate] * 3 */
@@ -218,7 +218,7 @@ qf_status qf_initialize(void *data, double start_time, const qf_env *env) {
     qf_prng_init(&d->rng, (int64_t)d->seed, Q6_SENSOR_NOISE_PURPOSE, 0);
     d->t = start_time;
     if (check_envelope(d->xs, d->t, d, msg, sizeof msg)) {
-        env->log(env, QF_ERROR, "initialization failed: initial state: %s", msg);
+        env->log(env, QF_ERROR, "initial state: %s", msg);
         return QF_ERROR;
     }
     measure(d);  /* the first measurement, at t0 */
@@ -229,19 +229,16 @@ qf_status qf_initialize(void *data, double start_time, const qf_env *env) {
 
 qf_status qf_do_step(void *data, double t, double h, const qf_env *env) {
     ModelData *d = (ModelData *)data;
-    char ts[40], hs[40], msg[MSG];
-    qf6_repr(t, ts, sizeof ts);
-    qf6_repr(h, hs, sizeof hs);
+    char msg[MSG];
     if (!d->ready) {
-        env->log(env, QF_ERROR, "step from t=%s with h=%s failed: plant not initialised (initialization failed "
-                 "earlier)", ts, hs);
+        env->log(env, QF_ERROR, "plant not initialised (initialization failed earlier)");
         return QF_ERROR;
     }
     const double u[4] = {d->U1, d->U2, d->U3, d->U4};
     const double dist[4] = {d->dU1, d->dU2, d->dU3, d->dU4};
     d->t = t;  /* QuadrotorPlant.step(u, d, h, t=t) */
     if (rk4_step(d->xs, u, dist, h, d, d->t, d->substeps, msg, sizeof msg)) {
-        env->log(env, QF_ERROR, "step from t=%s with h=%s failed: %s", ts, hs, msg);
+        env->log(env, QF_ERROR, "%s", msg);
         return QF_ERROR;
     }
     d->t += h;

@@ -75,7 +75,7 @@ qf_status qf_initialize(void *data, double start_time, const qf_env *env) {
     char msg[2 * QF_STRING_MAX + 512];
     d->ready = 0;
     if (check(d, msg, sizeof msg)) {
-        env->log(env, QF_ERROR, "initialization failed: parameters: %s", msg);
+        env->log(env, QF_ERROR, "parameters: %s", msg);
         return QF_ERROR;
     }
     d->ready = 1;
@@ -86,10 +86,7 @@ qf_status qf_initialize(void *data, double start_time, const qf_env *env) {
 qf_status qf_do_step(void *data, double t, double h, const qf_env *env) {
     ModelData *d = (ModelData *)data;
     if (!d->ready) {
-        char ts[40], hs[40];
-        qf6_repr(t, ts, sizeof ts);
-        qf6_repr(h, hs, sizeof hs);
-        env->log(env, QF_ERROR, "step from t=%s with h=%s failed: not initialised (parameters were invalid)", ts, hs);
+        env->log(env, QF_ERROR, "not initialised (parameters were invalid)");
         return QF_ERROR;
     }
     publish(d, t + h);
