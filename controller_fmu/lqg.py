@@ -344,10 +344,10 @@ def matvec(M: np.ndarray, v: np.ndarray) -> np.ndarray:
     ``numpy.matmul`` hands small products to BLAS, whose summation order (and use of
     fused multiply-add) depends on the CPU kernel it picks; the native FMUs
     (``native/common/quad6_util.c``, ``qf6_matvec``) add the products left to right, and
-    so does this (``cumsum`` is sequential by definition), so both flavours give the
-    same doubles on every machine.
+    so does this (an accumulation is sequential by definition), so both flavours give
+    the same doubles on every machine.
     """
-    return np.cumsum(M * v, axis=1)[:, -1]
+    return np.add.accumulate(M * v, axis=1)[:, -1]
 
 
 class LQGController:

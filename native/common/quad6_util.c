@@ -140,7 +140,7 @@ void qf6_sampled_commit(qf6_sampled *s, double t, const double u[4]) {
 }
 
 void qf6_matvec(const double *M, int rows, int cols, const double *v, double *y) {
-    /* controller_fmu.lqg.matvec: np.cumsum(M * v, axis=1)[:, -1], i.e. sequential sums
+    /* controller_fmu.lqg.matvec: np.add.accumulate(M * v, axis=1)[:, -1], i.e. sequential sums
      * s = M[i,0] v[0]; s += M[i,j] v[j] for j = 1.. (cols >= 1) */
     for (int i = 0; i < rows; i++) {
         double s = M[i * cols] * v[0];
