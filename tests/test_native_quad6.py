@@ -193,6 +193,8 @@ def native(py_fmus, resources, tmp_path_factory):
         return NativeModel(lib, variables, resources)
 
     make.variables = {k: v[1] for k, v in libs.items()}
+    make.library = {k: build / f"lib{k}.so" for k in libs}
+    make.resources = resources
     return make
 
 
@@ -822,3 +824,88 @@ def test_bad_parameters_native_fmu_error_as_pythonfmu(py_fmus, component, params
         msgs[folder.name] = str(ei.value)
     assert f"initialization failed: {text}" in msgs["native"], msgs["native"]
     assert text in msgs["fmus"], msgs["fmus"]
+
+
+# ---------------------------------------------------------------------------------- fuzz
+def fuzz(name: str, library: str, fmu: str, resources: str, seed: int, episodes: int) -> str:
+    """Random parameters (declared ranges and their edges), inputs and step sizes on one
+    native model; returns a summary.  Run in a subprocess: a crash fails the test, not pytest."""
+    from fmpy import read_model_description
+
+    variables = list(read_model_description(fmu).modelVariables)
+    lib = ctypes.CDLL(library)
+    for fn, res, args in (("shim_log_text", ctypes.c_char_p, None), ("shim_data_size", ctypes.c_size_t, None),
+                          ("shim_offset", ctypes.c_size_t, None), ("shim_env_size", ctypes.c_size_t, None),
+                          ("shim_env_init", None, [ctypes.c_void_p, ctypes.c_void_p]),
+                          ("shim_set_context", None, [ctypes.c_char_p]),
+                          ("qf_set_start_values", None, [ctypes.c_void_p]),
+                          ("qf_initialize", ctypes.c_int, [ctypes.c_void_p, ctypes.c_double, ctypes.c_void_p]),
+                          ("qf_do_step", ctypes.c_int, [ctypes.c_void_p, ctypes.c_double, ctypes.c_double,
+                                                        ctypes.c_void_p])):
+        f = getattr(lib, fn)
+        f.restype = res
+        if args is not None:
+            f.argtypes = args
+    rng = np.random.default_rng(seed)
+    outputs = [v.name for v in variables if v.causality == "output"]
+    counts = {"ok": 0, "init_error": 0, "step_error": 0, "steps": 0}
+    strings = ["circle", "helix", "", "x" * 4000, "state_reference", "matlab", "matlab_qxu_neg", "\x01'\"\\", "é"]
+
+    def value(v):
+        lo = float(v.min) if v.min is not None else -1e6
+        hi = float(v.max) if v.max is not None else 1e6
+        if v.type == "Real":
+            if rng.random() < 0.8:  # mostly a plausible value, sometimes an edge
+                return float(np.clip(float(v.start or 0.0) * rng.uniform(0.5, 2.0) + 0.01 * rng.normal(), lo, hi))
+            return float(np.clip(rng.choice([lo, hi, 0.0, rng.uniform(lo, hi), 1e-300, -1e-300]), lo, hi))
+        if v.type == "Integer":
+            lo, hi = max(int(lo), -2**31), min(int(hi), 2**31 - 1)
+            return int(rng.choice([lo, hi, int(rng.integers(lo, hi, endpoint=True))]))
+        if v.type == "Boolean":
+            return int(rng.integers(0, 2))
+        return str(rng.choice(strings))
+
+    for _ in range(episodes):
+        m = NativeModel(lib, variables, Path(resources))
+        for v in variables:
+            if v.causality == "parameter" and rng.random() < 0.15:
+                if v.name == "substeps":
+                    m[v.name] = int(rng.integers(1, 20))
+                else:
+                    m[v.name] = value(v)
+        if m.initialize(float(rng.choice([0.0, 1e-3, -5.0, 1e6]))) != 0:
+            counts["init_error"] += 1
+            assert m.step(0.0, 0.01) == 3
+            continue
+        t = 0.0
+        for _k in range(int(rng.integers(1, 200))):
+            for v in variables:
+                if v.causality == "input" and rng.random() < 0.5:
+                    m[v.name] = value(v) if rng.random() < 0.02 else float(v.start or 0.0) + 0.01 * rng.normal()
+            h = float(rng.choice([0.01] * 150 + [0.005, 0.0, 1e-9, 0.02, 1.0, rng.uniform(0, 0.01)]))
+            st = m.step(t, h)
+            counts["steps"] += 1
+            assert st in (0, 3), st
+            if st:
+                counts["step_error"] += 1
+                assert m.log().strip(), "an error without a message"
+                break
+            vals = m.get(outputs)
+            assert all(np.isfinite(vals)), (name, dict(zip(outputs, vals)))
+            t += h
+        else:
+            counts["ok"] += 1
+    return f"{name}: {episodes} episodes, {counts}"
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_fuzz_native_model_in_its_own_process(native, py_fmus, name):
+    import sys
+
+    code = ("import sys; sys.path[:0] = [%r, %r]; import test_native_quad6 as t; "
+            "print(t.fuzz(%r, %r, %r, %r, 5, 60))" % (str(ROOT), str(ROOT / "tests"), name,
+                                                      str(native.library[name]), str(py_fmus / f"{name}.fmu"),
+                                                      str(native.resources)))
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600, cwd=ROOT)
+    assert r.returncode == 0, f"fuzz of {name} failed (exit {r.returncode}):\n{r.stdout}\n{r.stderr[-3000:]}"
+    print("\n  fuzz " + r.stdout.strip())
