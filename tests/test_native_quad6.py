@@ -909,3 +909,31 @@ def test_fuzz_native_model_in_its_own_process(native, py_fmus, name):
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600, cwd=ROOT)
     assert r.returncode == 0, f"fuzz of {name} failed (exit {r.returncode}):\n{r.stdout}\n{r.stderr[-3000:]}"
     print("\n  fuzz " + r.stdout.strip())
+
+
+@pytest.mark.skipif(shutil.which("cmake") is None, reason="cmake not installed")
+@pytest.mark.parametrize("name,flavour,start", [
+    ("Quadrotor6DOF", "native", {"noise_pos": 0.01, "noise_rate": 0.02, "seed": 9, "U2": 1e-3}),
+    ("Quad6LQG", "fmi3", {"dof": 1, "z_meas": 1.1, "x_ref": 0.3}),
+])
+def test_source_only_copy_rebuilds_and_runs_equal(py_fmus, tmp_path, name, flavour, start):
+    """The FMU's sources/ (model, quad6_util, prng, qjson, layer) rebuild with
+    fmpy.build.build_platform_binary and give the same results."""
+    import zipfile
+
+    import fmpy
+    from fmpy.build import build_platform_binary
+
+    fmu = py_fmus / flavour / f"{name}.fmu"
+    d = tmp_path / "src"
+    with zipfile.ZipFile(fmu) as z:
+        z.extractall(d)
+    shutil.rmtree(d / "binaries")
+    (tmp_path / "build").mkdir()
+    build_platform_binary(str(d), build_dir=str(tmp_path / "build"))
+    kw = dict(stop_time=1.0, output_interval=0.01, start_values=start)
+    rebuilt = fmpy.simulate_fmu(str(d), **kw)
+    original = fmpy.simulate_fmu(str(fmu), **kw)
+    assert len(original) == 101
+    for n in original.dtype.names:
+        assert np.array_equal(rebuilt[n], original[n]), n
