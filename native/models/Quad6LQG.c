@@ -245,14 +245,13 @@ static void law_step(ModelData *d, const double y[NY], const double r[NR], doubl
 
 qf_status qf_do_step(void *data, double t, double h, const qf_env *env) {
     ModelData *d = (ModelData *)data;
-    char hs[40];
-    qf6_repr(h, hs, sizeof hs);
     if (!d->ready) {
         env->log(env, QF_ERROR, "controller not initialised (initialization failed earlier)");
         return QF_ERROR;
     }
     if (h > d->sampled.Ts + QF6_EPS_T) {
-        char Ts[40];
+        char hs[40], Ts[40];
+        qf6_repr(h, hs, sizeof hs);
         qf6_repr(d->sampled.Ts, Ts, sizeof Ts);
         env->log(env, QF_ERROR, "communication step %s s is longer than the sample period Ts = %s s", hs, Ts);
         return QF_ERROR;
