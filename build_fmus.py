@@ -108,9 +108,9 @@ FMUS: tuple[FmuSpec, ...] = (
     FmuSpec("GainScheduledARX", ("controller_fmu", "sysid"), _gain_scheduled_arx_resources),
     FmuSpec("RBFARXLQR", ("controller_fmu", "sysid"), _rbfarx_lqr_resources),
     FmuSpec("LQG", ("controller_fmu", "plant_model"), _testbed_lqg_resources),
-    FmuSpec("Quadrotor6DOF", ("plant_model",), step_size=0.01),
-    FmuSpec("Quad6LQR", ("controller_fmu", "plant_model", "signals"), _quad6_lqr_resources, step_size=0.01),
-    FmuSpec("Quad6LQG", ("controller_fmu", "plant_model", "signals"), _quad6_lqg_resources, step_size=0.01),
+    FmuSpec("Quadrotor6DOF", ("plant_model", "prng"), step_size=0.01),
+    FmuSpec("Quad6LQR", ("controller_fmu", "plant_model", "signals", "prng"), _quad6_lqr_resources, step_size=0.01),
+    FmuSpec("Quad6LQG", ("controller_fmu", "plant_model", "signals", "prng"), _quad6_lqg_resources, step_size=0.01),
     FmuSpec("Trajectory", ("signals",), step_size=0.01),
 )
 
