@@ -8,8 +8,10 @@
     python -m cosim container SYSTEM --out loop.fmu [--sequential]
     python -m cosim ssp SYSTEM --out system.ssp [--external-parameters]
 
-Exit codes: 0 success, 2 invalid system or failure during the run (the
-rows recorded up to the failure are still written to ``--out``).
+Exit codes: 0 success (also when a component asked to end the simulation
+early: a note names it and the time, every row is written), 2 invalid system
+or failure during the run (the rows recorded up to the failure are still
+written to ``--out``).
 """
 from __future__ import annotations
 
@@ -24,7 +26,7 @@ EXIT_FAILURE = 2
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m cosim", description="FMI 2.0 co-simulation master")
+    p = argparse.ArgumentParser(prog="python -m cosim", description="FMI 2.0 / 3.0 co-simulation master")
     sub = p.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="run a system file (.ssd or .ssp)")
     run.add_argument("system", help="system file (.ssd or .ssp)")
@@ -139,7 +141,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (RuntimeError, ValueError, KeyError) as err:  # container build, bad option
         print(f"error: {err}", file=sys.stderr)
         return EXIT_FAILURE
+    if result.termination is not None:
+        print(f"note: {result.termination.message}", file=sys.stderr)
     extra = f", {len(result.rejections)} rejected steps" if result.rejections else ""
+    if result.termination is not None:
+        extra += f", ended early at t = {result.termination.time:g} by '{result.termination.component}'"
     print(
         f"{result.system}: {len(result)} rows, {result.algorithm}, h = {result.step:g} s{extra}, "
         f"{result.wall_time:.3f} s wall -> {args.out}"

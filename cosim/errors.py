@@ -12,7 +12,8 @@ from typing import TYPE_CHECKING, Sequence
 if TYPE_CHECKING:  # pragma: no cover
     from .results import Result
 
-__all__ = ["SystemValidationError", "FmuCallError", "AlgebraicLoopError", "UnconnectedInputWarning"]
+__all__ = ["SystemValidationError", "FmuCallError", "AlgebraicLoopError", "UnconnectedInputWarning",
+           "UndeclaredDependencyWarning"]
 
 
 class SystemValidationError(ValueError):
@@ -120,3 +121,8 @@ class AlgebraicLoopError(RuntimeError):
 
 class UnconnectedInputWarning(UserWarning):
     """An input of a component is fed by no connection: its start value is used."""
+
+
+class UndeclaredDependencyWarning(UserWarning):
+    """A loop exists only because outputs declare no dependencies (so, by the
+    FMI standard, depend on every input); Gauss-Seidel iterates it."""

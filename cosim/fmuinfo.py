@@ -19,20 +19,41 @@ from pathlib import Path
 from fmpy import extract, read_model_description
 from fmpy.model_description import ModelDescription
 
-__all__ = ["VariableInfo", "FmuInfo", "fmu_info", "extracted_dir"]
+__all__ = ["VariableInfo", "FmuInfo", "fmu_info", "extracted_dir", "BASE_TYPES"]
+
+#: FMI 2.0 and 3.0 type -> the kind of value it carries ("Real", "Integer",
+#: "Boolean", "String"; SSP 1.0 connector types).  Connections join the same kind.
+BASE_TYPES = {
+    "Real": "Real", "Float64": "Real", "Float32": "Real",
+    "Integer": "Integer", "Enumeration": "Integer",
+    **{f"{u}Int{n}": "Integer" for u in ("", "U") for n in (8, 16, 32, 64)},
+    "Boolean": "Boolean", "String": "String",
+}
 
 
 @dataclass(frozen=True)
 class VariableInfo:
-    """One scalar variable: name, value reference, FMI type and causality."""
+    """One variable: name, value reference, FMI type and causality.
+
+    ``type`` is the FMI type as written in the model description ("Real",
+    "Integer", "Enumeration", ... in FMI 2.0; "Float64", "Int8", ... in FMI
+    3.0); ``base`` its kind (:data:`BASE_TYPES`; the type itself for
+    Binary and Clock).  ``unsupported`` says why the master cannot connect
+    or record it (an FMI 3.0 array, clock, clocked or Binary variable), else
+    None.  ``items`` are the (name, value) pairs of an Enumeration type.
+    """
 
     name: str
     value_reference: int
-    type: str  # "Real", "Integer", "Boolean", "String", "Enumeration"
+    type: str
     causality: str
     variability: str
     unit: str | None
     start: str | None
+    base: str = ""
+    unsupported: str | None = None
+    declared_type: str | None = None
+    items: tuple[tuple[str, int], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -66,11 +87,25 @@ class FmuInfo:
     def model_identifier(self) -> str:
         return self.model_description.coSimulation.modelIdentifier
 
-    def feedthrough_inputs(self) -> frozenset[str]:
-        """Inputs on which at least one output depends directly."""
+    @property
+    def fmi_major(self) -> int:
+        """2 or 3."""
+        return 3 if self.model_description.fmiVersion.startswith("3") else 2
+
+    def feedthrough_inputs(self, *, declared_only: bool = False) -> frozenset[str]:
+        """Inputs on which at least one output depends directly.
+
+        An output without a ``dependencies`` attribute depends on every input
+        (FMI 2.0, 3.0); with ``declared_only`` such outputs count for nothing
+        (only declared dependencies).
+        """
         deps: set[str] = set()
         for d in self.output_dependencies.values():
-            deps |= set(self.inputs) if d is None else d
+            if d is None:
+                if not declared_only:
+                    deps |= set(self.inputs)
+            else:
+                deps |= d
         return frozenset(deps)
 
 
@@ -84,6 +119,25 @@ def _key(path: Path) -> tuple[str, int, int]:
     return (str(path), st.st_size, st.st_mtime_ns)
 
 
+def _unsupported(v) -> str | None:
+    if v.dimensions:
+        return f"an array ({len(v.dimensions)} dimension{'s' if len(v.dimensions) > 1 else ''})"
+    if v.type == "Clock":
+        return "a Clock (clocks need event mode, which the master does not use)"
+    if v.clocks:
+        return "clocked (clocked variables need event mode, which the master does not use)"
+    if v.type not in BASE_TYPES:
+        return f"of type {v.type}"
+    return None
+
+
+def _items(v) -> tuple[tuple[str, int], ...]:
+    dt = v.declaredType
+    if v.type != "Enumeration" or dt is None or not getattr(dt, "items", None):
+        return ()
+    return tuple((it.name, int(it.value)) for it in dt.items)
+
+
 def _summarise(path: Path, md: ModelDescription) -> FmuInfo:
     variables = {
         v.name: VariableInfo(
@@ -94,6 +148,10 @@ def _summarise(path: Path, md: ModelDescription) -> FmuInfo:
             variability=v.variability,
             unit=v.unit if v.unit is not None else (v.declaredType.unit if v.declaredType is not None else None),
             start=v.start,
+            base=BASE_TYPES.get(v.type, v.type),
+            unsupported=_unsupported(v),
+            declared_type=v.declaredType.name if v.declaredType is not None else None,
+            items=_items(v),
         )
         for v in md.modelVariables
     }

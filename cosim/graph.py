@@ -5,6 +5,12 @@ that an output of the receiving component depends on (declared in
 ``ModelStructure/Outputs``; an output without a ``dependencies`` attribute
 depends on every input).  A cycle made only of direct edges is an algebraic
 loop: at a communication point its outputs are defined only implicitly.
+
+With ``declared_only=True`` only declared dependencies make an edge direct.
+pythonfmu declares none, so every loop of plain pythonfmu FMUs is an
+algebraic loop by the standard's default; one that is no loop with
+``declared_only`` exists only through undeclared dependencies
+(:func:`undeclared_only_loops`).
 """
 from __future__ import annotations
 
@@ -15,7 +21,7 @@ from .errors import SystemValidationError
 from .fmuinfo import FmuInfo
 from .system import Connection
 
-__all__ = ["stepping_order", "algebraic_loops", "loop_connections"]
+__all__ = ["stepping_order", "algebraic_loops", "undeclared_only_loops", "loop_connections"]
 
 
 def stepping_order(
@@ -25,6 +31,7 @@ def stepping_order(
     *,
     label: str = "system",
     refuse_loops: bool = True,
+    declared_only: bool = False,
 ) -> list[str]:
     """Gauss-Seidel stepping order of the components.
 
@@ -40,6 +47,9 @@ def stepping_order(
         True (default): an algebraic loop raises.  False: its members are
         stepped in file order (the caller iterates the loop, see
         :func:`algebraic_loops`).
+    declared_only : bool
+        Only declared output dependencies make a connection direct (see
+        the module docstring).
 
     Returns
     -------
@@ -53,18 +63,18 @@ def stepping_order(
     """
     index = {n: i for i, n in enumerate(names)}
     # edges[b] = list of (a, connection, direct) for connections a -> b
-    edges = _edges(infos, connections)
+    edges = _edges(infos, connections, declared_only)
     sources = {n for n in names if not any(e[1] == n for e in edges)}
     return _order(list(names), edges, index, sources, label if refuse_loops else None)
 
 
-def _edges(infos, connections) -> set[tuple[str, str, bool, Connection]]:
+def _edges(infos, connections, declared_only=False) -> set[tuple[str, str, bool, Connection]]:
     edges: set[tuple[str, str, bool, Connection]] = set()
     for c in connections:
         a, b = c.start_element, c.end_element
         if a == b:
             continue
-        direct = c.end_connector in infos[b].feedthrough_inputs()
+        direct = c.end_connector in infos[b].feedthrough_inputs(declared_only=declared_only)
         edges.add((a, b, direct, c))
     return edges
 
@@ -73,19 +83,22 @@ def algebraic_loops(
     names: Sequence[str],
     infos: dict[str, FmuInfo],
     connections: Sequence[Connection],
+    *,
+    declared_only: bool = False,
 ) -> list[list[str]]:
     """The algebraic loops of a system: groups of components, each group a
     strongly connected component of the graph of direct-feedthrough
     connections (members in file order; groups by first member).
 
     A component feeding itself through a direct input is a loop of one.
+    ``declared_only``: see the module docstring.
     """
     index = {n: i for i, n in enumerate(names)}
     succ: dict[str, list[str]] = {n: [] for n in names}
     self_loops = set()
     for c in connections:
         a, b = c.start_element, c.end_element
-        if a not in succ or b not in succ or c.end_connector not in infos[b].feedthrough_inputs():
+        if a not in succ or b not in succ or c.end_connector not in infos[b].feedthrough_inputs(declared_only=declared_only):
             continue
         if a == b:
             self_loops.add(a)
@@ -96,6 +109,19 @@ def algebraic_loops(
         if len(comp) > 1 or comp[0] in self_loops:
             groups.append(sorted(comp, key=index.__getitem__))
     return sorted(groups, key=lambda g: index[g[0]])
+
+
+def undeclared_only_loops(
+    names: Sequence[str],
+    infos: dict[str, FmuInfo],
+    connections: Sequence[Connection],
+) -> list[list[str]]:
+    """The algebraic loops that contain no loop through declared dependencies:
+    loops only because some member's outputs declare no dependencies (and so,
+    by the standard, depend on every input)."""
+    declared = algebraic_loops(names, infos, connections, declared_only=True)
+    return [g for g in algebraic_loops(names, infos, connections)
+            if not any(set(d) <= set(g) for d in declared)]
 
 
 def loop_connections(group: Sequence[str], connections: Sequence[Connection]) -> list[Connection]:

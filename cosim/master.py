@@ -61,6 +61,7 @@ per-call wrapper.
 """
 from __future__ import annotations
 
+import ctypes
 import math
 import sys
 import time as _time
@@ -77,14 +78,18 @@ from fmpy.fmi2 import (
     fmi2Boolean,
     fmi2Integer,
     fmi2Real,
+    fmi2String,
+    fmi2Terminated,
     fmi2ValueReference,
 )
+from fmpy.fmi3 import FMU3Slave
 
-from .errors import AlgebraicLoopError, FmuCallError, SystemValidationError, UnconnectedInputWarning
+from .errors import (AlgebraicLoopError, FmuCallError, SystemValidationError, UnconnectedInputWarning,
+                     UndeclaredDependencyWarning)
 from .fmilog import make_callbacks, release
 from .fmuinfo import FmuInfo, extracted_dir, fmu_info
-from .graph import algebraic_loops as _loops, stepping_order
-from .results import Result, StepRejection
+from .graph import algebraic_loops as _loops, stepping_order, undeclared_only_loops
+from .results import Result, StepRejection, Termination
 from .system import System
 from .validation import check_system, unconnected_inputs
 from .watchdog import CallTimeout, Watchdog
@@ -103,14 +108,42 @@ _STATUS = ["OK", "Warning", "Discard", "Error", "Fatal", "Pending"]
 _LOG_LINES = 200  # per instance; older lines are dropped
 _MAX_PROPAGATION = 100  # bound on initial-value propagation sweeps
 
+# FMI type of a variable -> (type in the name of its get/set functions, ctypes type)
+_FMI2_TYPES = {
+    "Real": ("Real", fmi2Real), "Integer": ("Integer", fmi2Integer), "Enumeration": ("Integer", fmi2Integer),
+    "Boolean": ("Boolean", fmi2Boolean), "String": ("String", fmi2String),
+}
+_FMI3_TYPES = {
+    "Float64": ("Float64", ctypes.c_double), "Float32": ("Float32", ctypes.c_float),
+    **{f"{u}Int{n}": (f"{u}Int{n}", getattr(ctypes, f"c_{u.lower()}int{n}")) for u in ("", "U") for n in (8, 16, 32, 64)},
+    "Enumeration": ("Int64", ctypes.c_int64), "Boolean": ("Boolean", ctypes.c_bool), "String": ("String", ctypes.c_char_p),
+}
+_TYPES = {"fmi2": _FMI2_TYPES, "fmi3": _FMI3_TYPES}
+_REAL_CALL = {"fmi2": "Real", "fmi3": "Float64"}  # the fast path: written straight into the buffer
+# FMI 2.0 function names used in messages -> their FMI 3.0 names
+_FMI3_NAMES = {"GetReal": "GetFloat64", "SetReal": "SetFloat64", "GetFMUstate": "GetFMUState",
+               "SetFMUstate": "SetFMUState", "FreeFMUstate": "FreeFMUState",
+               "Instantiate": "InstantiateCoSimulation", "SetupExperiment": "EnterInitializationMode"}
+_ABANDONED: list = []  # FMI 3.0 slaves left allocated after fmi3Fatal: keep their log callbacks alive
 
-def _status_name(status: int | None) -> str:
+
+def _status_name(status: int | None, prefix: str = "fmi2") -> str:
     if status is None:
         return "no status"
-    return f"fmi2{_STATUS[status]}" if 0 <= status < len(_STATUS) else f"illegal status {status}"
+    return f"{prefix}{_STATUS[status]}" if 0 <= status < len(_STATUS) else f"illegal status {status}"
 
 
 # ----------------------------------------------------------------------------- runtime
+
+
+def _undeclared_message(label: str, loops: list[list[str]]) -> str:
+    shown = "; ".join(" -> ".join(g + g[:1]) for g in loops)
+    many = len(loops) > 1
+    return (f"{label}: the loop{'s' if many else ''} {shown} exist{'' if many else 's'} only through undeclared "
+            "output dependencies (an output without a 'dependencies' attribute depends on every input by the "
+            "FMI standard, and pythonfmu declares none): Gauss-Seidel iterates "
+            f"{'them' if many else 'it'} to a fixed point at every communication point (one sweep when there "
+            "is no real feedthrough); declare the dependencies (ModelStructure/Outputs) to avoid this")
 
 
 def _dedupe_sys_path() -> None:
@@ -153,13 +186,35 @@ class StepControl:
 
 
 @dataclass(eq=False, slots=True)
+class _Port:
+    """Values of one FMI type passed between an instance and the shared
+    buffer: every type except the Real (FMI 3.0: Float64) fast path.
+
+    Outputs: ``where`` is the buffer slice the values go to; inputs: the
+    buffer indices they are gathered from.  Strings travel through the
+    buffer as ids of the simulation's string table; ``view`` is then None.
+    """
+
+    type: str  # FMI type of the call: "Integer", "Boolean", "String", "Int8", "Float32", ...
+    get_call: str  # function names for messages, e.g. "fmi2GetInteger"
+    set_call: str
+    func: Callable  # raw C function (get for outputs, set for inputs)
+    vr: object
+    n: int
+    vals: object  # ctypes array
+    view: np.ndarray | None
+    where: object  # slice (outputs) or np.ndarray of indices (inputs)
+    fmi3: bool  # FMI 3.0 get/set take nValues after the values
+
+
+@dataclass(eq=False, slots=True)
 class _Instance:
     """Runtime data of one component (precomputed for the stepping loop)."""
 
     name: str
     path: Path
     info: FmuInfo
-    fmu: FMU2Slave | None = None
+    fmu: object = None  # FMU2Slave or FMU3Slave
     log: deque = field(default_factory=lambda: deque(maxlen=_LOG_LINES))
     callbacks: object = None
     log_key: int = 0  # cosim.fmilog routing key of this instance's messages
@@ -167,46 +222,40 @@ class _Instance:
     failed_status: int | None = None
     multiple: int = 1  # step multiple of the base step
     states: list = field(default_factory=list)  # saved FMU states by depth
-    # outputs: buffer slices
+    fmi: str = "fmi2"  # prefix of the FMI functions: "fmi2" or "fmi3"
+    errors_logged: int = 0  # messages with status Error or Fatal
+    errors_seen: int = 0  # errors_logged at the last termination check
+    # Real (FMI 3.0: Float64) outputs: written by the FMU straight into the buffer
     out_real_vr: object = None
     out_real_vals: object = None
     n_out_real: int = 0
     out_real_slice: slice = field(default_factory=lambda: slice(0, 0))
-    out_int_vr: object = None
-    out_int_vals: object = None
-    out_int_view: np.ndarray | None = None
-    n_out_int: int = 0
-    out_int_slice: slice = field(default_factory=lambda: slice(0, 0))
-    out_bool_vr: object = None
-    out_bool_vals: object = None
-    out_bool_view: np.ndarray | None = None
-    n_out_bool: int = 0
-    out_bool_slice: slice = field(default_factory=lambda: slice(0, 0))
-    # inputs: gathered from the buffer
+    out_slice: slice = field(default_factory=lambda: slice(0, 0))  # all outputs
+    # Real inputs: gathered from the buffer
     in_real_vr: object = None
     in_real_vals: object = None
     in_real_view: np.ndarray | None = None
     in_real_idx: np.ndarray | None = None
     n_in_real: int = 0
-    in_int_vr: object = None
-    in_int_vals: object = None
-    in_int_view: np.ndarray | None = None
-    in_int_idx: np.ndarray | None = None
-    n_in_int: int = 0
-    in_bool_vr: object = None
-    in_bool_vals: object = None
-    in_bool_view: np.ndarray | None = None
-    in_bool_idx: np.ndarray | None = None
-    n_in_bool: int = 0
-    # raw C functions
+    # every other type
+    out_ports: list = field(default_factory=list)
+    in_ports: list = field(default_factory=list)
+    # raw C functions (FMI 3.0: adapted to the FMI 2.0 argument lists)
     c: object = None
     do_step: Callable | None = None
     get_real: Callable | None = None
     set_real: Callable | None = None
-    get_integer: Callable | None = None
-    set_integer: Callable | None = None
-    get_boolean: Callable | None = None
-    set_boolean: Callable | None = None
+    get_state: Callable | None = None
+    set_state: Callable | None = None
+    free_state: Callable | None = None
+
+
+class _Terminated(Exception):
+    """Internal: a component asked to end the simulation (see Simulation.termination)."""
+
+    def __init__(self, inst: _Instance, t: float, how: str):
+        super().__init__(inst.name)
+        self.inst, self.t, self.how = inst, t, how
 
 
 class Simulation:
@@ -305,12 +354,22 @@ class Simulation:
             _Instance(c.name, system.resolve(c), fmu_info(system.resolve(c)), multiple=int(c.step_multiple))
             for c in system.components
         ]
+        for inst in self._instances:
+            inst.fmi = f"fmi{inst.info.fmi_major}"
         self._by_name = {i.name: i for i in self._instances}
         infos = {i.name: i.info for i in self._instances}
         names = [i.name for i in self._instances]
         refuse = algebraic_loops == "refuse" or (algebraic_loops == "auto" and algorithm == "gauss-seidel")
         groups = _loops(names, infos, system.connections)
-        if algorithm == "gauss-seidel":
+        #: loops that exist only through undeclared output dependencies, iterated in "auto"
+        self.undeclared_loops: list[list[str]] = []
+        if algorithm == "gauss-seidel" and algebraic_loops == "auto" and groups:
+            undeclared = undeclared_only_loops(names, infos, system.connections)
+            # raises, naming a loop through declared feedthrough, if there is one
+            order = stepping_order(names, infos, system.connections, label=system.label, declared_only=True)
+            self.undeclared_loops = undeclared
+            warnings.warn(_undeclared_message(system.label, undeclared), UndeclaredDependencyWarning, stacklevel=2)
+        elif algorithm == "gauss-seidel":
             order = stepping_order(names, infos, system.connections, label=system.label, refuse_loops=refuse)
         else:
             if refuse and groups:
@@ -319,7 +378,7 @@ class Simulation:
         self.order: list[str] = order
         self._ordered = [self._by_name[n] for n in order]
         #: algebraic loop groups iterated at every communication point
-        self.loops: list[list[str]] = groups if algebraic_loops == "iterate" else []
+        self.loops: list[list[str]] = groups if algebraic_loops == "iterate" else self.undeclared_loops
         self._multirate = any(i.multiple != 1 for i in self._instances)
         if self._multirate and (on_discard == "retry" or step_control is not None):
             raise ValueError("step rejection and error control are not supported with multi-rate components "
@@ -338,8 +397,13 @@ class Simulation:
         #: every FMU to t after the second half step from t + H/2, so it must
         #: promise nothing (discard retries only restore to a step's own start)
         self._no_set_prior = 0 if step_control is not None else 1
+        self._strings: list[bytes] = [b""]  # String values in the buffer are ids into this table
+        self._string_ids: dict[bytes, int] = {b"": 0}
         self._layout()
         self._k = 0
+        #: set when a component asked to end the simulation (see :class:`~cosim.results.Termination`)
+        self.termination: Termination | None = None
+        self._term_request: tuple | None = None  # (instance, t, status) from an FMI 3.0 doStep
         self._n_rows = 0
         self._initialized = False
         self._closed = False
@@ -354,36 +418,40 @@ class Simulation:
     # ------------------------------------------------------------------ layout
 
     def _layout(self) -> None:
-        """Assign every output a slot in the shared buffer; precompute arrays."""
+        """Assign every output a slot in the shared buffer; precompute arrays.
+
+        Per instance its outputs are contiguous, grouped by the type of their
+        get function: Real (FMI 3.0: Float64) first, then the others.
+        """
         names = ["time"]
         units: dict[str, str | None] = {"time": "s"}
         slot: dict[tuple[str, str], int] = {}
+        self._string_slots: list[int] = []
         for inst in self._instances:
             info = inst.info
-            by_type: dict[str, list[str]] = {"Real": [], "Integer": [], "Boolean": []}
+            table, real = _TYPES[inst.fmi], _REAL_CALL[inst.fmi]
+            by_call: dict[str, list[str]] = {call: [] for call, _ in table.values()}
+            ctypes_of = {call: ct for call, ct in table.values()}
             for o in info.outputs:
-                t = info.variables[o].type
-                t = "Integer" if t == "Enumeration" else t
-                if t in by_type:
-                    by_type[t].append(o)
-            for t in ("Real", "Integer", "Boolean"):
+                entry = table.get(info.variables[o].type)
+                if entry is not None:
+                    by_call[entry[0]].append(o)
+            first = len(names)
+            for call, outs in by_call.items():
                 start = len(names)
-                for o in by_type[t]:
+                for o in outs:
                     slot[(inst.name, o)] = len(names)
                     names.append(f"{inst.name}.{o}")
                     units[names[-1]] = info.variables[o].unit
                 sl = slice(start, len(names))
-                vrs = [info.variables[o].value_reference for o in by_type[t]]
-                if t == "Real":
+                vrs = [info.variables[o].value_reference for o in outs]
+                if call == real:
                     inst.out_real_vr, inst.n_out_real, inst.out_real_slice = _vr_array(vrs), len(vrs), sl
-                elif t == "Integer":
-                    inst.out_int_vr, inst.n_out_int, inst.out_int_slice = _vr_array(vrs), len(vrs), sl
-                    inst.out_int_vals = (fmi2Integer * len(vrs))()
-                    inst.out_int_view = np.ctypeslib.as_array(inst.out_int_vals) if vrs else None
-                else:
-                    inst.out_bool_vr, inst.n_out_bool, inst.out_bool_slice = _vr_array(vrs), len(vrs), sl
-                    inst.out_bool_vals = (fmi2Boolean * len(vrs))()
-                    inst.out_bool_view = np.ctypeslib.as_array(inst.out_bool_vals) if vrs else None
+                elif vrs:
+                    inst.out_ports.append(self._port(inst, call, ctypes_of[call], vrs, sl))
+                    if call == "String":
+                        self._string_slots.extend(range(sl.start, sl.stop))
+            inst.out_slice = slice(first, len(names))
         self.names = names
         self.units = units
         self._buf = np.zeros(len(names))
@@ -393,34 +461,47 @@ class Simulation:
             if inst.n_out_real:
                 inst.out_real_vals = (fmi2Real * inst.n_out_real).from_buffer(self._buf, sl.start * 8)
 
-        inputs: dict[str, dict[str, list[tuple[int, int]]]] = {
-            i.name: {"Real": [], "Integer": [], "Boolean": []} for i in self._instances
-        }
+        inputs: dict[str, dict[str, list[tuple[int, int]]]] = {i.name: {} for i in self._instances}
         for conn in self.system.connections:
             dst = self._by_name[conn.end_element]
             var = dst.info.variables[conn.end_connector]
-            t = "Integer" if var.type == "Enumeration" else var.type
-            inputs[dst.name][t].append((var.value_reference, slot[(conn.start_element, conn.start_connector)]))
+            call = _TYPES[dst.fmi][var.type][0]
+            inputs[dst.name].setdefault(call, []).append(
+                (var.value_reference, slot[(conn.start_element, conn.start_connector)]))
         for inst in self._instances:
-            for t, pairs in inputs[inst.name].items():
+            table, real = _TYPES[inst.fmi], _REAL_CALL[inst.fmi]
+            ctypes_of = {call: ct for call, ct in table.values()}
+            for call in ctypes_of:
+                pairs = inputs[inst.name].get(call, [])
                 vrs = [p[0] for p in pairs]
                 idx = np.array([p[1] for p in pairs], dtype=np.intp)
-                ctype = {"Real": fmi2Real, "Integer": fmi2Integer, "Boolean": fmi2Boolean}[t]
-                vals = (ctype * len(vrs))()
-                view = np.ctypeslib.as_array(vals) if vrs else None
-                if t == "Real":
-                    inst.in_real_vr, inst.in_real_vals, inst.in_real_view, inst.in_real_idx, inst.n_in_real = (
-                        _vr_array(vrs), vals, view, idx, len(vrs))
-                elif t == "Integer":
-                    inst.in_int_vr, inst.in_int_vals, inst.in_int_view, inst.in_int_idx, inst.n_in_int = (
-                        _vr_array(vrs), vals, view, idx, len(vrs))
-                else:
-                    inst.in_bool_vr, inst.in_bool_vals, inst.in_bool_view, inst.in_bool_idx, inst.n_in_bool = (
-                        _vr_array(vrs), vals, view, idx, len(vrs))
+                if call == real:
+                    vals = (fmi2Real * len(vrs))()
+                    inst.in_real_vr, inst.in_real_vals, inst.in_real_idx, inst.n_in_real = (
+                        _vr_array(vrs), vals, idx, len(vrs))
+                    inst.in_real_view = np.ctypeslib.as_array(vals) if vrs else None
+                elif vrs:
+                    inst.in_ports.append(self._port(inst, call, ctypes_of[call], vrs, idx))
         n_expected = 1
         if self.stop_time is not None:
             n_expected = self.n_steps + 1
         self._rows = np.empty((max(n_expected, 16), len(names)))
+
+    @staticmethod
+    def _port(inst: _Instance, call: str, ctype, vrs: list[int], where) -> _Port:
+        vals = (ctype * len(vrs))()
+        view = None if call == "String" else np.ctypeslib.as_array(vals)
+        return _Port(type=call, get_call=f"{inst.fmi}Get{call}", set_call=f"{inst.fmi}Set{call}", func=None,
+                     vr=_vr_array(vrs), n=len(vrs), vals=vals, view=view, where=where, fmi3=inst.fmi == "fmi3")
+
+    def _intern(self, value: bytes | None) -> int:
+        """Id of a String value in the string table (added if new)."""
+        value = value or b""
+        i = self._string_ids.get(value)
+        if i is None:
+            i = self._string_ids[value] = len(self._strings)
+            self._strings.append(value)
+        return i
 
     @property
     def n_steps(self) -> int:
@@ -439,13 +520,16 @@ class Simulation:
         def sink(status: int, instance_name: str, category: str, text: str) -> None:
             label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
             log.append(f"[{label}] {category}: {text}".rstrip())
+            if status >= 3:
+                inst.errors_logged += 1
 
         return sink
 
     def _load(self, inst: _Instance) -> None:
         md = inst.info.model_description
+        fmi3 = inst.fmi == "fmi3"
         try:
-            fmu = FMU2Slave(
+            fmu = (FMU3Slave if fmi3 else FMU2Slave)(
                 guid=md.guid,
                 unzipDirectory=str(extracted_dir(inst.path)),
                 modelIdentifier=md.coSimulation.modelIdentifier,
@@ -453,41 +537,75 @@ class Simulation:
             )
         except Exception as exc:  # fmpy raises plain Exception for a missing/unloadable library
             raise self._error(inst, "load shared library", None, self.start_time, str(exc)) from exc
-        # one process-wide logger routes messages by instance (see cosim.fmilog)
-        cb, inst.log_key = make_callbacks(self._make_sink(inst))
-        inst.callbacks = cb
+        sink = self._make_sink(inst)
         inst.fmu = fmu
         try:
-            fmu.instantiate(callbacks=cb, loggingOn=self.logging_on)
+            if fmi3:
+                def log_message(env, status, category, message, _sink=sink, _name=inst.name):
+                    _sink(int(status), _name, (category or b"").decode("utf-8", "replace"),
+                          (message or b"").decode("utf-8", "replace"))
+
+                # no event mode, no early return: plain fixed communication steps
+                fmu.instantiate(visible=False, loggingOn=self.logging_on, eventModeUsed=False,
+                                earlyReturnAllowed=False, logMessage=log_message)
+            else:
+                # one process-wide logger routes messages by instance (see cosim.fmilog)
+                cb, inst.log_key = make_callbacks(sink)
+                inst.callbacks = cb
+                fmu.instantiate(callbacks=cb, loggingOn=self.logging_on)
         except FMICallException as exc:
             raise self._error(inst, exc.function, exc.status, self.start_time, str(exc)) from exc
         except Exception as exc:  # fmpy: "Failed to instantiate model"
             inst.state = "loaded"
-            raise self._error(inst, "fmi2Instantiate", None, self.start_time, str(exc)) from exc
+            raise self._error(inst, f"{inst.fmi}Instantiate", None, self.start_time, str(exc)) from exc
         inst.state = "instantiated"
         _dedupe_sys_path()
         f = fmu._functions
         inst.c = fmu.component
-        inst.do_step = f["fmi2DoStep"]
-        inst.get_real, inst.set_real = f["fmi2GetReal"], f["fmi2SetReal"]
-        inst.get_integer, inst.set_integer = f["fmi2GetInteger"], f["fmi2SetInteger"]
-        inst.get_boolean, inst.set_boolean = f["fmi2GetBoolean"], f["fmi2SetBoolean"]
+        if fmi3:
+            get64, set64 = f["fmi3GetFloat64"], f["fmi3SetFloat64"]
+            inst.get_real = lambda c, vr, n, v: get64(c, vr, n, v, n)
+            inst.set_real = lambda c, vr, n, v: set64(c, vr, n, v, n)
+            inst.do_step = self._fmi3_do_step(inst, f["fmi3DoStep"])
+            inst.get_state, inst.set_state, inst.free_state = fmu.getFMUState, fmu.setFMUState, fmu.freeFMUState
+        else:
+            inst.do_step = f["fmi2DoStep"]
+            inst.get_real, inst.set_real = f["fmi2GetReal"], f["fmi2SetReal"]
+            inst.get_state, inst.set_state, inst.free_state = fmu.getFMUstate, fmu.setFMUstate, fmu.freeFMUstate
+        for port in inst.out_ports:
+            port.func = f[port.get_call]
+        for port in inst.in_ports:
+            port.func = f[port.set_call]
+
+    def _fmi3_do_step(self, inst: _Instance, f: Callable) -> Callable:
+        """fmi3DoStep with the argument list of fmi2DoStep; a terminateSimulation
+        request is noted in ``self._term_request``."""
+        event, term, early, last = ctypes.c_bool(), ctypes.c_bool(), ctypes.c_bool(), ctypes.c_double()
+        pe, pt, pr, pl = ctypes.pointer(event), ctypes.pointer(term), ctypes.pointer(early), ctypes.pointer(last)
+
+        def do_step(c, t, h, no_set_prior):
+            st = f(c, t, h, no_set_prior, pe, pt, pr, pl)
+            if term.value and self._term_request is None:
+                self._term_request = (inst, t, st)
+            return st
+
+        return do_step
+
+    def _set_value(self, inst: _Instance, name: str, value) -> None:
+        """Set one variable by name (parameters, hand-set inputs); raises FMICallException."""
+        var = inst.info.variables[name]
+        if var.type == "Enumeration" and isinstance(value, str):
+            value = dict(var.items)[value]  # an item name (validated before)
+        call = _TYPES[inst.fmi][var.type][0]
+        conv = {"Real": float, "Integer": int, "Boolean": bool, "String": str}[var.base]
+        getattr(inst.fmu, "set" + call)([var.value_reference], [conv(value)])
 
     def _set_parameters(self, inst: _Instance, parameters: dict) -> None:
-        fmu = inst.fmu
         for name, value in parameters.items():
             var = inst.info.variables[name]
-            vr = [var.value_reference]
-            call = {"Real": "fmi2SetReal", "Boolean": "fmi2SetBoolean", "String": "fmi2SetString"}.get(var.type, "fmi2SetInteger")
+            call = f"{inst.fmi}Set{_TYPES[inst.fmi][var.type][0]}"
             try:
-                if var.type == "Real":
-                    fmu.setReal(vr, [float(value)])
-                elif var.type in ("Integer", "Enumeration"):
-                    fmu.setInteger(vr, [int(value)])
-                elif var.type == "Boolean":
-                    fmu.setBoolean(vr, [bool(value)])
-                else:
-                    fmu.setString(vr, [str(value)])
+                self._set_value(inst, name, value)
             except FMICallException as exc:
                 raise self._error(inst, call, exc.status, self.start_time,
                                   f"setting parameter '{name}' = {value!r}: {exc}") from exc
@@ -496,6 +614,8 @@ class Simulation:
 
     def _error(self, inst: _Instance, call: str, status: int | None, t: float, reason: str) -> FmuCallError:
         inst.failed_status = status
+        if inst.fmi == "fmi3" and call.startswith("fmi2"):
+            call = "fmi3" + _FMI3_NAMES.get(call[4:], call[4:])
         return FmuCallError(
             component=inst.name, fmu=inst.path, call=call, time=t, status=status,
             reason=reason, log=list(inst.log),
@@ -504,7 +624,7 @@ class Simulation:
     def _fail(self, inst: _Instance, call: str, status: int | None, t: float, reason: str | None = None):
         """Build the error, shut every instance down, attach the partial result, raise."""
         if reason is None:
-            reason = f"returned {_status_name(status)}"
+            reason = f"returned {_status_name(status, inst.fmi)}"
         wd = self._watchdog
         if wd is not None and wd.fired is not None:
             name, call, t, waited = wd.fired
@@ -528,16 +648,15 @@ class Simulation:
         self._read_other_outputs(inst, t)
 
     def _read_other_outputs(self, inst: _Instance, t: float) -> None:
-        if inst.n_out_int:
-            st = inst.get_integer(inst.c, inst.out_int_vr, inst.n_out_int, inst.out_int_vals)
+        buf = self._buf
+        for p in inst.out_ports:
+            st = p.func(inst.c, p.vr, p.n, p.vals, p.n) if p.fmi3 else p.func(inst.c, p.vr, p.n, p.vals)
             if st > 1:
-                self._fail(inst, "fmi2GetInteger", st, t)
-            self._buf[inst.out_int_slice] = inst.out_int_view
-        if inst.n_out_bool:
-            st = inst.get_boolean(inst.c, inst.out_bool_vr, inst.n_out_bool, inst.out_bool_vals)
-            if st > 1:
-                self._fail(inst, "fmi2GetBoolean", st, t)
-            self._buf[inst.out_bool_slice] = inst.out_bool_view
+                self._fail(inst, p.get_call, st, t)
+            if p.view is not None:
+                buf[p.where] = p.view
+            else:
+                buf[p.where] = [self._intern(v) for v in p.vals]
 
     def _write_inputs(self, inst: _Instance, t: float) -> None:
         buf = self._buf
@@ -550,23 +669,24 @@ class Simulation:
 
     def _write_other_inputs(self, inst: _Instance, t: float) -> None:
         buf = self._buf
-        if inst.n_in_int:
-            inst.in_int_view[:] = buf[inst.in_int_idx]
-            st = inst.set_integer(inst.c, inst.in_int_vr, inst.n_in_int, inst.in_int_vals)
+        for p in inst.in_ports:
+            if p.view is None:
+                strings = self._strings
+                p.vals[:] = [strings[int(i)] for i in buf[p.where]]
+            elif p.type == "Boolean":
+                p.view[:] = buf[p.where] != 0
+            else:
+                p.view[:] = buf[p.where]
+            st = p.func(inst.c, p.vr, p.n, p.vals, p.n) if p.fmi3 else p.func(inst.c, p.vr, p.n, p.vals)
             if st > 1:
-                self._fail(inst, "fmi2SetInteger", st, t)
-        if inst.n_in_bool:
-            inst.in_bool_view[:] = buf[inst.in_bool_idx] != 0
-            st = inst.set_boolean(inst.c, inst.in_bool_vr, inst.n_in_bool, inst.in_bool_vals)
-            if st > 1:
-                self._fail(inst, "fmi2SetBoolean", st, t)
+                self._fail(inst, p.set_call, st, t)
 
     def _check_nan(self, inst: _Instance, t: float, after: str, t_out: float | None = None) -> None:
         """Fail if a Real output of ``inst`` is NaN (after the call ``after`` at ``t``)."""
         if t_out is None:
             t_out = t + self.step_size
-        values = self._buf[inst.out_real_slice]
-        bad = [self.names[inst.out_real_slice.start + i].split(".", 1)[1]
+        values = self._buf[inst.out_slice]
+        bad = [self.names[inst.out_slice.start + i].split(".", 1)[1]
                for i in np.flatnonzero(np.isnan(values))]
         if bad:
             self._fail(inst, after, None, t,
@@ -637,15 +757,63 @@ class Simulation:
         self._read_outputs(inst, t)
 
     def _do(self, inst: _Instance, t: float, h: float) -> bool:
-        """fmi2DoStep; False for a fmi2Discard the caller handles, else fails."""
+        """fmi2DoStep; False for a fmi2Discard the caller handles, else fails
+        (or ends the run if the FMU asked for it)."""
         if self._watchdog is not None:
             self._mark(inst, "fmi2DoStep", t)
         st = inst.do_step(inst.c, t, h, self._no_set_prior)
         if st > 1:
-            if st == 2 and self._handles_discard and self._watchdog_quiet():
-                return False
+            if st == 2 and self._watchdog_quiet():
+                # FMI 2.0 with on_discard="retry": every discard is a step
+                # rejection (pythonfmu reports fmi2Terminated after every discard)
+                if inst.fmi == "fmi3" or not self._handles_discard:
+                    how = self._termination_asked(inst)
+                    if how is not None:
+                        raise _Terminated(inst, t, how)
+                if self._handles_discard:
+                    return False
             self._fail(inst, "fmi2DoStep", st, t)
         return True
+
+    def _step_failed(self, inst: _Instance, st: int, t: float) -> None:
+        """doStep returned fmi2Discard or worse: end the run if the FMU asked to, else fail."""
+        if st == 2 and self._watchdog_quiet():
+            how = self._termination_asked(inst)
+            if how is not None:
+                raise _Terminated(inst, t, how)
+        self._fail(inst, "fmi2DoStep", st, t)
+
+    def _termination_asked(self, inst: _Instance) -> str | None:
+        """After a doStep that returned Discard: how the FMU asked to end the
+        simulation (FMI 2.0 fmi2Terminated, FMI 3.0 terminateSimulation), or None.
+
+        FMI 2.0: pythonfmu answers fmi2Terminated = true after every discard
+        (its do_step returned False), as fmpy reads it too; a discard that
+        came with a message of status fmi2Error (since the last check) is a
+        failure all the same."""
+        if inst.fmi == "fmi3":
+            req = self._term_request
+            if req is not None and req[0] is inst:
+                return "fmi3DoStep returned fmi3Discard with terminateSimulation"
+            return None
+        fresh_errors = inst.errors_logged != inst.errors_seen
+        inst.errors_seen = inst.errors_logged
+        if fresh_errors:  # a discard with an error message is a failure, not a request
+            return None
+        flag = fmi2Boolean(0)
+        try:
+            st = inst.fmu.fmi2GetBooleanStatus(inst.c, fmi2Terminated, ctypes.byref(flag))
+        except FMICallException:
+            return None
+        if st <= 1 and flag.value:
+            return "fmi2DoStep returned fmi2Discard and fmi2GetBooleanStatus(fmi2Terminated) is true"
+        return None
+
+    def _terminated(self, end: _Terminated) -> None:
+        """A component asked to end the simulation: the run ends at the last
+        communication point reached (every row kept)."""
+        self.termination = Termination(component=end.inst.name, time=end.t, reason=end.how)
+        end.inst.log.append(f"[master] {self.termination.message}")
 
     def _watchdog_quiet(self) -> bool:
         return self._watchdog is None or self._watchdog.fired is None
@@ -744,8 +912,8 @@ class Simulation:
             try:
                 if old is not None:
                     inst.states[depth] = None
-                    inst.fmu.freeFMUstate(old)
-                inst.states[depth] = inst.fmu.getFMUstate()
+                    inst.free_state(old)
+                inst.states[depth] = inst.get_state()
             except FMICallException as exc:
                 self._fail(inst, exc.function, exc.status, t, str(exc))
 
@@ -753,7 +921,7 @@ class Simulation:
         for inst in self._instances:
             self._mark(inst, "fmi2SetFMUstate", t)
             try:
-                inst.fmu.setFMUstate(inst.states[depth])
+                inst.set_state(inst.states[depth])
             except FMICallException as exc:
                 self._fail(inst, exc.function, exc.status, t, str(exc))
         self._buf[:] = self._saved_buf[depth]
@@ -817,6 +985,9 @@ class Simulation:
                 self._record_row(mid, t + half * u)
                 self._record_row(buf, t + H)
                 n += size
+                if self._term_request is not None:
+                    self._k = n // 2 ** sc.max_halvings
+                    raise _Terminated(self._term_request[0], t + H, "fmi3DoStep set terminateSimulation")
                 if err <= 0.125 and 2 * size <= size_max:
                     size *= 2  # local error ~ H^2: doubling keeps err <= 0.5
                 continue
@@ -858,17 +1029,21 @@ class Simulation:
                 self._set_parameters(inst, comps[inst.name].parameters)
             for inst in self._instances:
                 try:
-                    mark(inst, "fmi2SetupExperiment", t0)
-                    inst.fmu.setupExperiment(startTime=t0, stopTime=None)
-                    mark(inst, "fmi2EnterInitializationMode", t0)
-                    inst.fmu.enterInitializationMode()
+                    if inst.fmi == "fmi3":
+                        mark(inst, "fmi3EnterInitializationMode", t0)
+                        inst.fmu.enterInitializationMode(startTime=t0)
+                    else:
+                        mark(inst, "fmi2SetupExperiment", t0)
+                        inst.fmu.setupExperiment(startTime=t0, stopTime=None)
+                        mark(inst, "fmi2EnterInitializationMode", t0)
+                        inst.fmu.enterInitializationMode()
                 except FMICallException as exc:
                     raise self._error(inst, exc.function, exc.status, t0, str(exc)) from exc
                 inst.state = "initializing"
             self._propagate(t0)
             for inst in self._instances:
                 try:
-                    mark(inst, "fmi2ExitInitializationMode", t0)
+                    mark(inst, f"{inst.fmi}ExitInitializationMode", t0)
                     inst.fmu.exitInitializationMode()
                 except FMICallException as exc:
                     raise self._error(inst, exc.function, exc.status, t0, str(exc)) from exc
@@ -887,7 +1062,7 @@ class Simulation:
         except CallTimeout:
             self._timed_out(t0)
         for inst in self._instances:
-            self._check_nan(inst, t0, "fmi2ExitInitializationMode", t0)
+            self._check_nan(inst, t0, f"{inst.fmi}ExitInitializationMode", t0)
         self._record(t0)
         self._initialized = True
         if self._watchdog is not None:
@@ -899,8 +1074,8 @@ class Simulation:
         tuple (unpacking beats attribute lookups at this rate)."""
         hot = []
         for inst in self._ordered:
-            other_in = bool(inst.n_in_int or inst.n_in_bool)
-            other_out = bool(inst.n_out_int or inst.n_out_bool)
+            other_in = bool(inst.in_ports)
+            other_out = bool(inst.out_ports)
             hot.append((
                 inst, inst.c, inst.do_step,
                 inst.n_in_real, inst.in_real_idx, inst.in_real_view, inst.set_real, inst.in_real_vr, inst.in_real_vals,
@@ -922,6 +1097,8 @@ class Simulation:
             self.initialize()
         if self._closed:
             raise RuntimeError("the simulation is closed")
+        if self.termination is not None:
+            raise RuntimeError(f"the simulation has ended: {self.termination.message}")
         if not self._plain:
             return self._step_generic(n)
         wall0 = _time.perf_counter()
@@ -936,66 +1113,72 @@ class Simulation:
         ordered = self._ordered
         jacobi = self.algorithm == "jacobi"
         fail = self._fail
-        for _ in range(n):
-            t = t0 + self._k * h
-            if jacobi:
-                # read all outputs (done after the previous step), set all
-                # inputs, then step every FMU
-                for (inst, c, do_step, n_in, idx, view, set_real, in_vr, in_vals,
-                     n_out, get_real, out_vr, out_vals, other_in, other_out) in hot:
-                    if n_in:
-                        take(idx, out=view)
-                        st = set_real(c, in_vr, n_in, in_vals)
+        step_failed = self._step_failed
+        try:
+            for _ in range(n):
+                t = t0 + self._k * h
+                if jacobi:
+                    # read all outputs (done after the previous step), set all
+                    # inputs, then step every FMU
+                    for (inst, c, do_step, n_in, idx, view, set_real, in_vr, in_vals,
+                         n_out, get_real, out_vr, out_vals, other_in, other_out) in hot:
+                        if n_in:
+                            take(idx, out=view)
+                            st = set_real(c, in_vr, n_in, in_vals)
+                            if st > 1:
+                                fail(inst, "fmi2SetReal", st, t)
+                        if other_in:
+                            self._write_other_inputs(inst, t)
+                    for (inst, c, do_step, *_rest) in hot:
+                        st = do_step(c, t, h, 1)
                         if st > 1:
-                            fail(inst, "fmi2SetReal", st, t)
-                    if other_in:
-                        self._write_other_inputs(inst, t)
-                for (inst, c, do_step, *_rest) in hot:
-                    st = do_step(c, t, h, 1)
-                    if st > 1:
-                        fail(inst, "fmi2DoStep", st, t)
-                for (inst, c, do_step, n_in, idx, view, set_real, in_vr, in_vals,
-                     n_out, get_real, out_vr, out_vals, other_in, other_out) in hot:
-                    if n_out:
-                        st = get_real(c, out_vr, n_out, out_vals)
+                            step_failed(inst, st, t)
+                    for (inst, c, do_step, n_in, idx, view, set_real, in_vr, in_vals,
+                         n_out, get_real, out_vr, out_vals, other_in, other_out) in hot:
+                        if n_out:
+                            st = get_real(c, out_vr, n_out, out_vals)
+                            if st > 1:
+                                fail(inst, "fmi2GetReal", st, t)
+                        if other_out:
+                            self._read_other_outputs(inst, t)
+                else:
+                    # one after another; a source stepped before gives its t+h value
+                    for (inst, c, do_step, n_in, idx, view, set_real, in_vr, in_vals,
+                         n_out, get_real, out_vr, out_vals, other_in, other_out) in hot:
+                        if n_in:
+                            take(idx, out=view)
+                            st = set_real(c, in_vr, n_in, in_vals)
+                            if st > 1:
+                                fail(inst, "fmi2SetReal", st, t)
+                        if other_in:
+                            self._write_other_inputs(inst, t)
+                        st = do_step(c, t, h, 1)
                         if st > 1:
-                            fail(inst, "fmi2GetReal", st, t)
-                    if other_out:
-                        self._read_other_outputs(inst, t)
-            else:
-                # one after another; a source stepped before gives its t+h value
-                for (inst, c, do_step, n_in, idx, view, set_real, in_vr, in_vals,
-                     n_out, get_real, out_vr, out_vals, other_in, other_out) in hot:
-                    if n_in:
-                        take(idx, out=view)
-                        st = set_real(c, in_vr, n_in, in_vals)
-                        if st > 1:
-                            fail(inst, "fmi2SetReal", st, t)
-                    if other_in:
-                        self._write_other_inputs(inst, t)
-                    st = do_step(c, t, h, 1)
-                    if st > 1:
-                        fail(inst, "fmi2DoStep", st, t)
-                    if n_out:
-                        st = get_real(c, out_vr, n_out, out_vals)
-                        if st > 1:
-                            fail(inst, "fmi2GetReal", st, t)
-                    if other_out:
-                        self._read_other_outputs(inst, t)
-            # One NaN test per macro step; in Gauss-Seidel the first component
-            # in stepping order with a NaN output is where it arose (later
-            # ones may only have received it).
-            s = nan_sum(buf)
-            if s != s:
-                for inst in ordered:
-                    self._check_nan(inst, t, "fmi2DoStep")
-            self._k += 1
-            # record (inlined _record)
-            if self._n_rows == len(self._rows):
-                self._rows = np.concatenate([self._rows, np.empty_like(self._rows)])
-            buf[0] = t0 + self._k * h
-            self._rows[self._n_rows] = buf
-            self._n_rows += 1
+                            step_failed(inst, st, t)
+                        if n_out:
+                            st = get_real(c, out_vr, n_out, out_vals)
+                            if st > 1:
+                                fail(inst, "fmi2GetReal", st, t)
+                        if other_out:
+                            self._read_other_outputs(inst, t)
+                # One NaN test per macro step; in Gauss-Seidel the first component
+                # in stepping order with a NaN output is where it arose (later
+                # ones may only have received it).
+                s = nan_sum(buf)
+                if s != s:
+                    for inst in ordered:
+                        self._check_nan(inst, t, "fmi2DoStep")
+                self._k += 1
+                # record (inlined _record)
+                if self._n_rows == len(self._rows):
+                    self._rows = np.concatenate([self._rows, np.empty_like(self._rows)])
+                buf[0] = t0 + self._k * h
+                self._rows[self._n_rows] = buf
+                self._n_rows += 1
+                if self._term_request is not None:  # an FMI 3.0 FMU asked to end after a completed step
+                    raise _Terminated(self._term_request[0], self.time, "fmi3DoStep set terminateSimulation")
+        except _Terminated as end:
+            self._terminated(end)
         self._wall += _time.perf_counter() - wall0
         return self.time
 
@@ -1018,6 +1201,10 @@ class Simulation:
                     self._advance(t0, unit, k * size, size, 0)
                 self._k = k + 1
                 self._record(t0 + self._k * h)
+                if self._term_request is not None:  # an FMI 3.0 FMU asked to end after a completed step
+                    raise _Terminated(self._term_request[0], self.time, "fmi3DoStep set terminateSimulation")
+        except _Terminated as end:
+            self._terminated(end)
         except CallTimeout:
             self._timed_out(self.time)
         finally:
@@ -1040,6 +1227,8 @@ class Simulation:
                     wd.active = True
                 try:
                     self._run_controlled()
+                except _Terminated as end:
+                    self._terminated(end)
                 except CallTimeout:
                     self._timed_out(self.time)
                 self._wall += _time.perf_counter() - wall0
@@ -1051,33 +1240,38 @@ class Simulation:
         finally:
             self.close()
 
-    def get(self, name: str) -> float:
+    def get(self, name: str) -> float | str:
         """Latest recorded value of output ``"component.variable"``."""
-        return float(self._buf[self.names.index(name)])
+        i = self.names.index(name)
+        if i in self._string_slots:
+            return self._strings[int(self._buf[i])].decode("utf-8", "replace")
+        return float(self._buf[i])
 
     def set_input(self, component: str, variable: str, value: float) -> None:
         """Set an input by hand (meant for unconnected inputs in manual stepping)."""
         inst = self._by_name[component]
-        var = inst.info.variables[variable]
         try:
-            if var.type == "Real":
-                inst.fmu.setReal([var.value_reference], [float(value)])
-            elif var.type == "Boolean":
-                inst.fmu.setBoolean([var.value_reference], [bool(value)])
-            else:
-                inst.fmu.setInteger([var.value_reference], [int(value)])
+            self._set_value(inst, variable, value)
         except FMICallException as exc:
             self._fail(inst, exc.function, exc.status, self.time)
 
     @property
     def result(self) -> Result:
         """The rows recorded so far (a copy)."""
-        return self._make_result(complete=self._closed and self.stop_time is not None and self._k >= self.n_steps)
+        return self._make_result(complete=self._closed and self.stop_time is not None
+                                 and (self._k >= self.n_steps or self.termination is not None))
 
     def _make_result(self, *, complete: bool) -> Result:
         n = self._n_rows
         dtype = np.dtype([(name, np.float64) for name in self.names])
         data = np.ascontiguousarray(self._rows[:n]).copy().view(dtype).reshape(n)
+        if self._string_slots:  # String columns: ids -> str (object fields)
+            strings = [v.decode("utf-8", "replace") for v in self._strings]
+            text = {self.names[i] for i in self._string_slots}
+            typed = np.empty(n, dtype=[(name, object if name in text else np.float64) for name in self.names])
+            for name in self.names:
+                typed[name] = [strings[int(i)] for i in data[name]] if name in text else data[name]
+            data = typed
         return Result(
             data=data,
             algorithm=self.algorithm,
@@ -1091,6 +1285,7 @@ class Simulation:
             complete=complete,
             rejections=list(self._rejections),
             multiples={i.name: i.multiple for i in self._instances if i.multiple != 1},
+            termination=self.termination,
         )
 
     def close(self) -> None:
@@ -1120,7 +1315,9 @@ class Simulation:
             if fmu is None:
                 continue
             if inst.path in fatal:
-                inst.log.append("[master] fmi2Fatal: instance left allocated, no further FMI calls")
+                inst.log.append(f"[master] {inst.fmi}Fatal: instance left allocated, no further FMI calls")
+                if inst.fmi == "fmi3":
+                    _ABANDONED.append(fmu)  # its log callback may still be called
                 inst.fmu = None
                 inst.state = "abandoned"
                 continue
@@ -1128,7 +1325,7 @@ class Simulation:
                 for state in inst.states:
                     if state is not None:
                         try:
-                            fmu.freeFMUstate(state)
+                            inst.free_state(state)
                         except FMICallException as exc:
                             inst.log.append(f"[master] fmi2FreeFMUstate failed: {exc}")
             inst.states = []
@@ -1141,9 +1338,10 @@ class Simulation:
                     inst.log.append(f"[master] fmi2Terminate failed: {exc}")
             if inst.state != "loaded":
                 try:
-                    fmu.fmi2FreeInstance(fmu.component)
+                    # not fmpy's freeInstance(): FMU3Slave's unloads the library (see below)
+                    getattr(fmu, f"{inst.fmi}FreeInstance")(fmu.component)
                 except FMICallException as exc:
-                    inst.log.append(f"[master] fmi2FreeInstance failed: {exc}")
+                    inst.log.append(f"[master] {inst.fmi}FreeInstance failed: {exc}")
             # The shared library is deliberately not unloaded (no dlclose):
             # a pythonfmu library unloaded while the interpreter still holds
             # objects it created crashes the process at the next garbage

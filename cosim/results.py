@@ -2,13 +2,14 @@
 field per recorded variable ``"component.variable"``; CSV and PNG output."""
 from __future__ import annotations
 
+import csv
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["Result", "StepRejection", "write_csv", "read_csv", "plot_result", "plot_csv", "match_names"]
+__all__ = ["Result", "StepRejection", "Termination", "write_csv", "read_csv", "plot_result", "plot_csv", "match_names"]
 
 
 @dataclass(frozen=True)
@@ -31,6 +32,32 @@ class StepRejection:
     step: float
     component: str | None
     reason: str
+
+
+@dataclass(frozen=True)
+class Termination:
+    """A component asked to end the simulation (FMI 2.0: fmi2DoStep returned
+    fmi2Discard and fmi2GetBooleanStatus(fmi2Terminated) is true; FMI 3.0:
+    fmi3DoStep set terminateSimulation).  The run ended there, a result, not
+    a failure.
+
+    Attributes
+    ----------
+    component : str
+    time : float
+        The communication point where the run ended (the last row).
+    reason : str
+        How the component asked.
+    """
+
+    component: str
+    time: float
+    reason: str
+
+    @property
+    def message(self) -> str:
+        return (f"component '{self.component}' asked to end the simulation at t = {self.time:.9g} "
+                f"({self.reason}); the run ended there")
 
 
 def match_names(names: Sequence[str], wanted: Sequence[str]) -> list[str]:
@@ -86,6 +113,12 @@ class Result:
         error estimate of the step-size control), in time order.
     multiples : dict of str to int
         Step multiples of multi-rate components (those not 1).
+    termination : Termination or None
+        Set when a component asked to end the simulation: the run ended
+        early at ``termination.time`` (``complete`` stays True).
+
+    String outputs are ``object`` fields holding ``str``; every other field
+    is float64 (Integer and Boolean values exactly, Int64/UInt64 up to 2**53).
     """
 
     data: np.ndarray
@@ -100,6 +133,12 @@ class Result:
     complete: bool = True
     rejections: list[StepRejection] = field(default_factory=list)
     multiples: dict[str, int] = field(default_factory=dict)
+    termination: Termination | None = None
+
+    @property
+    def ended_early(self) -> bool:
+        """True when a component asked to end the simulation before the stop time."""
+        return self.termination is not None
 
     @property
     def time(self) -> np.ndarray:
@@ -126,7 +165,7 @@ class Result:
         if len(self.data) and rows[-1] != len(self.data) - 1:
             rows = np.append(rows, len(self.data) - 1)
         fields = ["time", *names]
-        data = np.empty(len(rows), dtype=[(n, np.float64) for n in fields])
+        data = np.empty(len(rows), dtype=[(n, self.data.dtype[n]) for n in fields])
         for n in fields:
             data[n] = self.data[n][rows]
         return replace(self, data=data, units={n: self.units.get(n) for n in fields})
@@ -144,11 +183,31 @@ class Result:
         return plot_result(self, path, group_by=group_by, title=title)
 
 
+def _is_text(data: np.ndarray, name: str) -> bool:
+    return data.dtype[name].kind in "OUS"
+
+
+def _fmt_number(x: float) -> str:
+    return "%.17g" % x
+
+
 def write_csv(data: np.ndarray, path: str | Path) -> Path:
-    """Write a structured array as CSV with full float precision."""
+    """Write a structured array as CSV with full float precision.
+
+    String fields are written in double quotes (a quote inside doubled, as
+    RFC 4180); numbers never are, so :func:`read_csv` tells them apart.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     names = list(data.dtype.names)
+    if any(_is_text(data, n) for n in names):
+        text = [_is_text(data, n) for n in names]
+        with open(path, "w", newline="") as f:
+            f.write(",".join(names) + "\n")
+            for row in data:
+                f.write(",".join('"' + str(v).replace('"', '""') + '"' if t else _fmt_number(float(v))
+                                 for v, t in zip(row, text)) + "\n")
+        return path
     table = np.column_stack([np.asarray(data[n], dtype=float) for n in names]) if len(data) else np.empty((0, len(names)))
     # %.17g round-trips every float64 exactly
     np.savetxt(path, table, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
@@ -176,13 +235,14 @@ def plot_result(result: Result, path: str | Path, *, group_by: str = "unit", tit
     fig, axes = plt.subplots(n, 1, sharex=True, figsize=(9, 2.4 * n + 0.8), squeeze=False)
     t = result.time
     for ax, (key, names) in zip(axes[:, 0], groups.items()):
+        names = [n for n in names if not _is_text(result.data, n)]  # String outputs are not plotted
         if len(names) > 10:  # default cycle repeats after 10 colours
             ax.set_prop_cycle(color=plt.cm.tab20(np.linspace(0, 1, 20))[: len(names)])
         for name in names:
             ax.plot(t, result.data[name], label=name, drawstyle="steps-post" if len(t) < 60 else "default")
         ax.set_ylabel(f"[{key}]" if group_by == "unit" else key)
         ax.grid(True, alpha=0.3)
-        ax.legend(loc="best", fontsize="small", ncol=min(4, len(names)))
+        ax.legend(loc="best", fontsize="small", ncol=max(1, min(4, len(names))))
     axes[-1, 0].set_xlabel("time [s]")
     fig.suptitle(title or f"{result.system} ({result.algorithm}, h = {result.step:g} s)")
     fig.tight_layout()
@@ -196,8 +256,18 @@ def plot_result(result: Result, path: str | Path, *, group_by: str = "unit", tit
 def read_csv(path: str | Path) -> np.ndarray:
     """Read a CSV written by :func:`write_csv` as a structured array."""
     path = Path(path)
-    with open(path) as f:
+    with open(path, newline="") as f:
         header = f.readline().strip().split(",")
+        first = f.readline()
+    if '"' in first:  # String columns: quoted
+        with open(path, newline="") as f:
+            f.readline()
+            rows = list(csv.reader(f, quoting=csv.QUOTE_NONNUMERIC))
+        text = [isinstance(v, str) for v in rows[0]]
+        data = np.empty(len(rows), dtype=[(n, object if t else np.float64) for n, t in zip(header, text)])
+        for j, n in enumerate(header):
+            data[n] = [r[j] for r in rows]
+        return data
     table = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
     data = np.empty(len(table), dtype=[(n, np.float64) for n in header])
     for j, n in enumerate(header):

@@ -5,13 +5,13 @@ from __future__ import annotations
 import math
 
 from .errors import SystemValidationError
-from .fmuinfo import FmuInfo, fmu_info
+from .fmuinfo import BASE_TYPES, FmuInfo, fmu_info
 from .system import System
 
 __all__ = ["validate_system", "check_system", "unconnected_inputs", "SUPPORTED_TYPES"]
 
-#: FMI types the master can connect and record.
-SUPPORTED_TYPES = ("Real", "Integer", "Boolean", "Enumeration")
+#: FMI types the master can connect and record (FMI 2.0 and 3.0 scalars).
+SUPPORTED_TYPES = tuple(BASE_TYPES)
 _SETTABLE = ("parameter", "input")
 
 
@@ -34,9 +34,9 @@ def _load_infos(system: System, problems: list[str]) -> dict[str, FmuInfo]:
             problems.append(f"{where}: {exc}")
             continue
         md = info.model_description
-        if md.fmiVersion != "2.0":
+        if md.fmiVersion not in ("2.0",) and not md.fmiVersion.startswith("3."):
             problems.append(
-                f"{where}: FMU {path.name} is FMI {md.fmiVersion}, the master needs FMI 2.0"
+                f"{where}: FMU {path.name} is FMI {md.fmiVersion}, the master needs FMI 2.0 or 3.0"
             )
             continue
         if md.coSimulation is None:
@@ -44,14 +44,23 @@ def _load_infos(system: System, problems: list[str]) -> dict[str, FmuInfo]:
                 f"{where}: FMU {path.name} does not support co-simulation (no <CoSimulation> element)"
             )
             continue
+        # every input and output is set or recorded: each must be a scalar the master handles
+        for vname in (*info.inputs, *info.outputs):
+            var = info.variables[vname]
+            if var.unsupported is not None:
+                problems.append(f"{where}: {var.causality} '{vname}' of FMU {path.name} is {var.unsupported}; "
+                                "the master handles scalar Float, Int, Boolean, String and Enumeration variables")
         infos[c.name] = info
     return infos
 
 
-def _check_value(vtype: str, value: object) -> bool:
+def _check_value(var, value: object) -> bool:
+    vtype = var.base
+    if var.type == "Enumeration" and isinstance(value, str):
+        return value in dict(var.items)
     if vtype == "Real":
         return isinstance(value, (int, float))
-    if vtype in ("Integer", "Enumeration"):
+    if vtype == "Integer":
         return isinstance(value, int) or (isinstance(value, float) and value.is_integer())
     if vtype == "Boolean":
         return isinstance(value, bool) or value in (0, 1)
@@ -131,7 +140,9 @@ def validate_system(
                 )
             elif var.variability == "constant":
                 problems.append(f"{where}: variable is a constant")
-            elif not _check_value(var.type, value):
+            elif var.unsupported is not None:
+                problems.append(f"{where}: variable is {var.unsupported}, which the master cannot set")
+            elif not _check_value(var, value):
                 problems.append(
                     f"{where}: value {value!r} ({type(value).__name__}) does not fit type {var.type}"
                 )
@@ -168,14 +179,14 @@ def validate_system(
                     f"of a connection must be an {causality}"
                 )
                 ok = False
-            if var.type not in SUPPORTED_TYPES:
-                problems.append(f"{where}: {element}.{connector} has type {var.type}, which cannot be connected")
+            if var.type not in SUPPORTED_TYPES or var.unsupported is not None:
+                problems.append(f"{where}: {element}.{connector} is {var.unsupported or 'of type ' + var.type}, "
+                                "which cannot be connected")
                 ok = False
             vars_.append(var)
         if ok and len(vars_) == 2:
             a, b = vars_
-            numeric = ("Integer", "Enumeration")
-            if a.type != b.type and not (a.type in numeric and b.type in numeric):
+            if a.base != b.base:  # same kind connects: Real/Float32/Float64, Integer/IntN/UIntN/Enumeration
                 problems.append(f"{where}: type mismatch, {a.type} output to {b.type} input")
         fed.setdefault((conn.end_element, conn.end_connector), []).append(
             f"{conn.start_element}.{conn.start_connector}"

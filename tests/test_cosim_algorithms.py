@@ -132,8 +132,11 @@ def test_discarded_steps_are_retried_from_restored_states(fmus, algorithm):
     # m2 discards steps longer than h/4 from t in [1.0, 1.5) and spoils its own
     # state first: only restoring every FMU gives the right trajectory
     system = oscillator(fmus, h, discard_from=1.0, discard_to=1.5, max_step=h / 4, corrupt=True)
-    with pytest.raises(FmuCallError, match=r"fmi2DoStep failed for component 'm2' .* at t = 1: returned fmi2Discard"):
-        simulate(system, algorithm=algorithm)
+    # without retry: pythonfmu answers fmi2Terminated = true after a discard (its
+    # do_step returned False), so the run ends there, as fmpy ends it
+    ended = simulate(system, algorithm=algorithm)
+    assert ended.termination.component == "m2" and ended.termination.time == pytest.approx(1.0)
+    np.testing.assert_allclose(ended.time, np.arange(11) * h)
     r = simulate(system, algorithm=algorithm, on_discard="retry")
     np.testing.assert_array_equal(r.time, np.arange(41) * h)  # rows stay on the grid
     steps = []

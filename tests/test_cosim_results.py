@@ -71,7 +71,11 @@ def test_cli_algorithm_options(fmus, tmp_path):
     ssd = write_ssd(system, tmp_path / "osc.ssd")
     out = tmp_path / "o.csv"
     p = cli("run", ssd, "--out", out, "--algorithm", "jacobi")
-    assert p.returncode == 2 and "returned fmi2Discard" in p.stderr
+    # pythonfmu's discard reads as a request to end (fmi2Terminated): exit 0, rows kept
+    assert p.returncode == 0, p.stderr
+    assert "component 'm2' asked to end the simulation at t = 1 " in p.stderr
+    assert "ended early at t = 1 by 'm2'" in p.stdout
+    assert len(read_csv(out)) == 11
     p = cli("run", ssd, "--out", out, "--algorithm", "jacobi", "--on-discard", "retry", "--every", 2, "--variables", "x")
     assert p.returncode == 0, p.stderr
     assert "3 rejected steps" in p.stdout

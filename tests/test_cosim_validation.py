@@ -42,7 +42,7 @@ def fake_fmu(path: Path, md: str) -> Path:
 FMI3 = """<?xml version="1.0" encoding="UTF-8"?>
 <fmiModelDescription fmiVersion="3.0" modelName="Three" instantiationToken="{1}">
   <CoSimulation modelIdentifier="Three"/>
-  <ModelVariables><Float64 name="y" valueReference="1" causality="output"/></ModelVariables>
+  <ModelVariables><Float64 name="y" valueReference="1" causality="output"><Dimension start="3"/></Float64></ModelVariables>
   <ModelStructure><Output valueReference="1"/></ModelStructure>
 </fmiModelDescription>"""
 
@@ -77,7 +77,7 @@ def test_every_problem_of_a_system_file_at_once(fmus, tmp_path):
         r"all\.ssd: step size 0\.3 does not divide the interval \[0, 1\] \(3\.33333 steps\)",
         r"all\.ssd: component 'corrupt': .*Corrupt\.fmu is not an FMU \(not a zip file\)",
         r"all\.ssd: component 'badxml': cannot read the model description of .*BadXml\.fmu",
-        r"all\.ssd: component 'three': FMU Three\.fmu is FMI 3\.0, the master needs FMI 2\.0",
+        r"all\.ssd: component 'three': output 'y' of FMU Three\.fmu is an array \(1 dimension\); the master handles scalar",
         r"all\.ssd: component 'missing': FMU file .*Missing\.fmu not found",
         r"all\.ssd: connection cnt\.count -> lag\.u: type mismatch, Integer output to Real input",
         r"all\.ssd: input lag\.u is fed by 2 sources: cnt\.count, src\.y",
