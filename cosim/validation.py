@@ -216,6 +216,8 @@ def unconnected_inputs(system: System) -> list[str]:
                 continue
             var = info.variables[name]
             value = c.parameters.get(name, var.start)
+            if var.base == "String":
+                value = repr(value or "")
             src = "bound in the system file" if name in c.parameters else "start value of the FMU"
             out.append(f"{system.label}: component '{c.name}', input '{name}' is not connected: "
                        f"it keeps {value} ({src})")

@@ -1,7 +1,10 @@
 """Fixture FMU: y(t) = t, failing in doStep once t >= fail_time.
 
-mode 0: raise an exception (fmi2Fatal), 1: return False (fmi2Discard), 2: output NaN,
-3: hang (sleep in 5 ms slices, forever: for the master's call timeout).
+mode 0: raise an exception (fmi2Fatal), 1: return False (fmi2Discard) after an
+error message, 2: output NaN, 3: hang (sleep in 5 ms slices, forever: for the
+master's call timeout), 4: ask to end the simulation: return False without an
+error message (pythonfmu then answers fmi2Terminated = true, as after every
+discard).
 """
 import time
 
@@ -26,6 +29,9 @@ class CosimFxFail(Fmi2Slave):
 
     def do_step(self, current_time, step_size):
         if current_time >= self.fail_time - 1e-12:
+            if self.mode == 4:
+                self.log(f"CosimFxFail: done at t={current_time}")
+                return False
             self.log(f"CosimFxFail: planned failure at t={current_time}", Fmi2Status.error)
             if self.mode == 0:
                 raise RuntimeError(f"planned failure at t={current_time}")
