@@ -25,6 +25,13 @@ the literal prefixes ``ssd:``, ``ssc:``, ``ssv:``, ``osp:``, every connector
 declared with ``kind`` and a type child (``<ssc:Real/>`` ...), parameters
 inline with their FMI type, and an ``osp:FixedStepAlgorithm baseStepSize``
 annotation.
+
+Types: SSP 1.0 has Real, Integer, Boolean, String and Enumeration.  FMI 3.0
+Float32/Float64 connectors are written as ``ssc:Real``, IntN/UIntN as
+``ssc:Integer``; an Enumeration connector as ``<ssc:Enumeration
+name="T"/>`` with its type ``T`` (items from the FMU's TypeDefinitions) in
+``ssc:Enumerations``.  Enumeration parameter values are read as an integer
+or as an item name.
 """
 from __future__ import annotations
 
@@ -84,8 +91,13 @@ def _parse_value(vtype: str, text: str | None, where: str, problems: list[str]) 
     try:
         if vtype == "Real":
             return float(text)
-        if vtype in ("Integer", "Enumeration"):
+        if vtype == "Integer":
             return int(text)
+        if vtype == "Enumeration":
+            try:
+                return int(text)
+            except ValueError:
+                return text  # an item name, resolved against the FMU's type (cosim.validation)
         if vtype == "Boolean":
             t = text.strip().lower()
             if t in ("true", "1"):
@@ -363,9 +375,10 @@ def _parameter_set(c, info) -> ET.Element:
     params = ET.SubElement(pset, _q("ssv", "Parameters"))
     for pname, value in c.parameters.items():
         var = info.variables.get(pname)
-        vtype = var.type if var is not None else _python_type(value)
-        if vtype == "Enumeration":
-            vtype = "Integer"
+        vtype = var.base if var is not None else _python_type(value)
+        if var is not None and var.type == "Enumeration":
+            if isinstance(value, str):
+                value = dict(var.items)[value]
         p = ET.SubElement(params, _q("ssv", "Parameter"), {"name": pname})
         ET.SubElement(p, _q("ssv", vtype), {"value": _fmt_value(vtype, value)})
     return pset
@@ -382,6 +395,7 @@ def _build_tree(system: System, sources: dict[str, str],
     elements = ET.SubElement(sys_el, _q("ssd", "Elements"))
     problems: list[str] = []
     external: dict[str, ET.ElementTree] = {}
+    enumerations: dict[str, tuple[tuple[str, int], ...]] = {}
     for c in system.components:
         try:
             info = fmu_info(system.resolve(c))
@@ -403,8 +417,11 @@ def _build_tree(system: System, sources: dict[str, str],
                 continue
             kind = var.causality if var.causality in ("input", "output", "parameter", "calculatedParameter") else "parameter"
             conn_el = ET.SubElement(connectors, _q("ssd", "Connector"), {"name": vname, "kind": kind})
-            ctype = "Integer" if var.type == "Enumeration" else var.type
-            ET.SubElement(conn_el, _q("ssc", ctype))
+            if var.type == "Enumeration" and var.declared_type and var.items:
+                ET.SubElement(conn_el, _q("ssc", "Enumeration"), {"name": var.declared_type})
+                enumerations.setdefault(var.declared_type, var.items)
+            else:
+                ET.SubElement(conn_el, _q("ssc", var.base if var.base in _TYPES else var.type))
         if c.parameters:
             bindings = ET.SubElement(comp, _q("ssd", "ParameterBindings"))
             pset = _parameter_set(c, info)
@@ -436,6 +453,12 @@ def _build_tree(system: System, sources: dict[str, str],
                     "endConnector": k.end_connector,
                 },
             )
+    if enumerations:
+        enums = ET.SubElement(root, _q("ssc", "Enumerations"))
+        for ename, items in enumerations.items():
+            e = ET.SubElement(enums, _q("ssc", "Enumeration"), {"name": ename})
+            for iname, ivalue in items:
+                ET.SubElement(e, _q("ssc", "Item"), {"name": iname, "value": str(ivalue)})
     de_attrs = {"startTime": repr(float(system.start_time))}
     if system.stop_time is not None:
         de_attrs["stopTime"] = repr(float(system.stop_time))

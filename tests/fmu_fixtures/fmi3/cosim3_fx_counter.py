@@ -50,9 +50,9 @@ class CosimFx3Counter(Fmi3Slave):
         self.register_variable(UInt64("big", causality=Fmi3Causality.output, variability=Fmi3Variability.discrete))
         self.register_variable(Boolean("even", causality=Fmi3Causality.output, variability=Fmi3Variability.discrete))
         self.register_variable(String("label", causality=Fmi3Causality.output, variability=Fmi3Variability.discrete))
-        self.register_variable(Enumeration("mode", causality=Fmi3Causality.output,
-                                           variability=Fmi3Variability.discrete),
-                               var_type=EnumerationType("Mode", values=Mode))
+        mode = Enumeration("mode", causality=Fmi3Causality.output, variability=Fmi3Variability.discrete)
+        mode.dimensions = []  # pythonfmu3 0.3.4: get_int64 reads .dimensions, which Enumeration lacks
+        self.register_variable(mode, var_type=EnumerationType("Mode", values=Mode))
         self.register_variable(String("echo", causality=Fmi3Causality.output, variability=Fmi3Variability.discrete))
 
     def do_step(self, current_time, step_size):
