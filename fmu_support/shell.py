@@ -287,6 +287,10 @@ class ShellSlave(Fmi2Slave):
         """
 
     def do_step(self, current_time: float, step_size: float) -> bool:
+        if not (math.isfinite(current_time) and math.isfinite(step_size) and step_size >= 0.0):
+            self.log_error(f"step from t={current_time!r} with h={step_size!r} refused: "
+                           "the time and the step size must be finite, the step size not negative")
+            return False
         try:
             ok = self.step(current_time, step_size)
         except ModelError as e:

@@ -14,6 +14,13 @@
  * (unless it already returned fmi2Error or fmi2Fatal). A plain fmi2Discard
  * without an error message stays fmi2Discard (a master's step rejection).
  *
+ * Serialized FMU states carry a 32-byte header written and checked here:
+ * magic "QFMUST01", a hash of the FMU's GUID, the payload length and an
+ * FNV-1a checksum of the payload (all 64-bit little-endian). Bytes that are
+ * not such a state of this FMU are refused with fmi2Error and a message
+ * before pythonfmu sees them (pythonfmu decodes them as UTF-8 and JSON in
+ * C++, and any failure there is fmi2Fatal).
+ *
  * Messages are forwarded with every '%' doubled and no arguments, so a host
  * that treats the message as a printf format (as FMI intends) prints it
  * unchanged, and a host that does not prints it unchanged unless it has '%'.
@@ -183,6 +190,8 @@ __attribute__((destructor)) static void unload_inner(void) {
 
 typedef struct {
     fmi2Component inner;
+    char *name;           /* instance name, for the shim's own messages */
+    unsigned long long guid_hash;
     fmi2CallbackFunctions callbacks; /* given to the inner FMU: logger and env replaced */
     fmi2CallbackLogger host_logger;
     fmi2ComponentEnvironment host_env;
@@ -250,6 +259,47 @@ static void shim_logger(fmi2ComponentEnvironment env, fmi2String instanceName, f
     if (text != small && text != message) free(text);
 }
 
+/* a message of the shim itself (no '%' in msg: hosts may treat it as a format) */
+static void shim_log(Shim *s, fmi2Status status, const char *msg) {
+    if (status == fmi2Error) s->error_logged = 1;
+    if (s->host_logger) s->host_logger(s->host_env, s->name ? s->name : "", status, "logStatusError", msg);
+}
+
+/* ------------------------------------------------------------------ serialized states */
+
+#define STATE_MAGIC "QFMUST01"
+#define STATE_HEADER 32
+
+static unsigned long long fnv1a(const unsigned char *p, size_t n) {
+    unsigned long long h = 1469598103934665603ULL;
+    for (size_t i = 0; i < n; i++) {
+        h ^= p[i];
+        h *= 1099511628211ULL;
+    }
+    return h;
+}
+
+static void put_u64(unsigned char *p, unsigned long long v) {
+    for (int i = 0; i < 8; i++) p[i] = (unsigned char)(v >> (8 * i));
+}
+
+static unsigned long long get_u64(const unsigned char *p) {
+    unsigned long long v = 0;
+    for (int i = 0; i < 8; i++) v |= (unsigned long long)p[i] << (8 * i);
+    return v;
+}
+
+/* NULL if the bytes are a state of this FMU, else why not */
+static const char *state_problem(const Shim *s, const unsigned char *b, size_t size) {
+    if (!b) return "no bytes (NULL)";
+    if (size < STATE_HEADER) return "too short for a serialized state of this FMU";
+    if (memcmp(b, STATE_MAGIC, 8) != 0) return "not a serialized FMU state (no QFMUST01 header)";
+    if (get_u64(b + 8) != s->guid_hash) return "a serialized state of another FMU (GUID differs)";
+    if (get_u64(b + 16) != (unsigned long long)(size - STATE_HEADER)) return "truncated or padded (length differs)";
+    if (get_u64(b + 24) != fnv1a(b + STATE_HEADER, size - STATE_HEADER)) return "corrupted (checksum differs)";
+    return NULL;
+}
+
 static fmi2Status shim_status(Shim *s, fmi2Status st) {
     if (s->error_logged && (st == fmi2OK || st == fmi2Warning || st == fmi2Discard)) return fmi2Error;
     return st;
@@ -286,10 +336,13 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, 
     }
     s->callbacks.logger = shim_logger;
     s->callbacks.componentEnvironment = s;
+    s->name = strdup(instanceName ? instanceName : "");
+    s->guid_hash = fnv1a((const unsigned char *)(fmuGUID ? fmuGUID : ""), fmuGUID ? strlen(fmuGUID) : 0);
     s->host_logging_on = loggingOn ? 1 : 0;
     s->inner = inner.Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, &s->callbacks, visible,
                                  1 /* see host_wants */);
     if (!s->inner) {
+        free(s->name);
         free(s);
         return NULL;
     }
@@ -301,6 +354,7 @@ EXPORT void fmi2FreeInstance(fmi2Component c) {
     if (!s) return;
     inner.FreeInstance(s->inner);
     free_categories(s);
+    free(s->name);
     free(s);
 }
 
@@ -348,21 +402,81 @@ EXPORT fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[],
 EXPORT fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]) {
     SHIM(c); CALL(SetBoolean(s->inner, vr, n, v));
 }
+/* 1 if p is NUL-terminated valid UTF-8 (no overlongs, no surrogates, <= U+10FFFF) */
+static int valid_utf8(const unsigned char *p) {
+    while (*p) {
+        unsigned c = *p++;
+        int more;
+        unsigned min, cp;
+        if (c < 0x80) continue;
+        if ((c & 0xE0) == 0xC0) { more = 1; min = 0x80; cp = c & 0x1F; }
+        else if ((c & 0xF0) == 0xE0) { more = 2; min = 0x800; cp = c & 0x0F; }
+        else if ((c & 0xF8) == 0xF0) { more = 3; min = 0x10000; cp = c & 0x07; }
+        else return 0;
+        while (more--) {
+            if ((*p & 0xC0) != 0x80) return 0;
+            cp = (cp << 6) | (*p++ & 0x3F);
+        }
+        if (cp < min || cp > 0x10FFFF || (cp >= 0xD800 && cp <= 0xDFFF)) return 0;
+    }
+    return 1;
+}
+
+/* pythonfmu makes a Python str of each value in C++: invalid UTF-8 there is fmi2Fatal */
 EXPORT fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[]) {
-    SHIM(c); CALL(SetString(s->inner, vr, n, v));
+    SHIM(c);
+    for (size_t i = 0; i < n; i++) {
+        if (!v || !v[i] || !valid_utf8((const unsigned char *)v[i])) {
+            char msg[160];
+            snprintf(msg, sizeof msg, "fmi2SetString: value %lu (value reference %u) is %s", (unsigned long)i,
+                     vr ? vr[i] : 0u, (!v || !v[i]) ? "NULL" : "not valid UTF-8");
+            shim_log(s, fmi2Error, msg);
+            return fmi2Error;
+        }
+    }
+    CALL(SetString(s->inner, vr, n, v));
 }
 
 EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *st) { SHIM(c); CALL(GetFMUstate(s->inner, st)); }
 EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate st) { SHIM(c); CALL(SetFMUstate(s->inner, st)); }
 EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *st) { SHIM(c); CALL(FreeFMUstate(s->inner, st)); }
 EXPORT fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate st, size_t *size) {
-    SHIM(c); CALL(SerializedFMUstateSize(s->inner, st, size));
+    SHIM(c);
+    if (!size) {
+        shim_log(s, fmi2Error, "fmi2SerializedFMUstateSize: size is NULL");
+        return fmi2Error;
+    }
+    fmi2Status r = shim_status(s, inner.SerializedFMUstateSize(s->inner, st, size));
+    if (r <= fmi2Warning) *size += STATE_HEADER;
+    return r;
 }
 EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate st, fmi2Byte bytes[], size_t size) {
-    SHIM(c); CALL(SerializeFMUstate(s->inner, st, bytes, size));
+    SHIM(c);
+    if (!bytes || size < STATE_HEADER) {
+        shim_log(s, fmi2Error, "fmi2SerializeFMUstate: buffer smaller than fmi2SerializedFMUstateSize");
+        return fmi2Error;
+    }
+    unsigned char *b = (unsigned char *)bytes;
+    fmi2Status r = shim_status(s, inner.SerializeFMUstate(s->inner, st, bytes + STATE_HEADER, size - STATE_HEADER));
+    if (r > fmi2Warning) return r;
+    memcpy(b, STATE_MAGIC, 8);
+    put_u64(b + 8, s->guid_hash);
+    put_u64(b + 16, (unsigned long long)(size - STATE_HEADER));
+    put_u64(b + 24, fnv1a(b + STATE_HEADER, size - STATE_HEADER));
+    return r;
 }
 EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size, fmi2FMUstate *st) {
-    SHIM(c); CALL(DeSerializeFMUstate(s->inner, bytes, size, st));
+    SHIM(c);
+    const char *why = state_problem(s, (const unsigned char *)bytes, size);
+    if (why || !st) {
+        char msg[200];
+        snprintf(msg, sizeof msg, "fmi2DeSerializeFMUstate: refused %lu bytes: %s", (unsigned long)size,
+                 why ? why : "FMUstate pointer is NULL");
+        shim_log(s, fmi2Error, msg);
+        return fmi2Error;
+    }
+    fmi2Status r = shim_status(s, inner.DeSerializeFMUstate(s->inner, bytes + STATE_HEADER, size - STATE_HEADER, st));
+    return r;
 }
 
 EXPORT fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vu[], size_t nu,
