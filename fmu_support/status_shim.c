@@ -21,6 +21,21 @@
  * before pythonfmu sees them (pythonfmu decodes them as UTF-8 and JSON in
  * C++, and any failure there is fmi2Fatal).
  *
+ * Exit of a C host (pythonfmu 0.7 bug, worked around here): pythonfmu keeps
+ * its interpreter state in a global std::shared_ptr that is released twice at
+ * process exit, first by its C++ static destructor (an exit handler), then by
+ * its destructor function finalizePythonInterpreter (run by _dl_fini), which
+ * decrements the reference count inside the already freed block: heap
+ * corruption ("free(): corrupted unsorted chunks", "corrupted double-linked
+ * list"), seen when the FMU imported numpy. The library cannot be unloaded
+ * before (GNU unique symbols make it NODELETE). So the shim registers an exit
+ * handler, after loading pythonfmu's library, that runs first and calls
+ * finalizePythonInterpreter itself (found in the library's symbol table):
+ * the pointer is then reset while still valid and both later releases see
+ * an empty pointer. The shim makes itself NODELETE too (pythonfmu's library
+ * stays loaded anyway), so a host's dlclose keeps that handler for the exit.
+ * See tests/fmu_fixtures/heap_exit/.
+ *
  * Messages are forwarded with every '%' doubled and no arguments, so a host
  * that treats the message as a printf format (as FMI intends) prints it
  * unchanged, and a host that does not prints it unchanged unless it has '%'.
@@ -30,12 +45,18 @@
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
+#include <elf.h>
+#include <fcntl.h>
+#include <link.h>
 #include <pthread.h>
 #include <stdarg.h>
 #include <stddef.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 #define EXPORT __attribute__((visibility("default")))
 
@@ -138,6 +159,71 @@ static int load_symbols(const char *path) {
     return 1;
 }
 
+/* ------------------------------------------------------------------ exit of the host */
+
+static void (*inner_finalize)(void) = NULL; /* pythonfmu's finalizePythonInterpreter */
+static volatile int shim_unloading = 0;
+
+/* address of a function of the library file `path` loaded at `base`, by its
+ * name in the static symbol table (.symtab: also local symbols); NULL if absent */
+static void *local_function(const char *path, ElfW(Addr) base, const char *name) {
+    int fd = open(path, O_RDONLY | O_CLOEXEC);
+    if (fd < 0) return NULL;
+    struct stat st;
+    if (fstat(fd, &st) != 0 || (size_t)st.st_size < sizeof(ElfW(Ehdr))) {
+        close(fd);
+        return NULL;
+    }
+    size_t size = (size_t)st.st_size;
+    const unsigned char *b = (const unsigned char *)mmap(NULL, size, PROT_READ, MAP_PRIVATE, fd, 0);
+    close(fd);
+    if (b == MAP_FAILED) return NULL;
+    void *found = NULL;
+    const ElfW(Ehdr) *eh = (const ElfW(Ehdr) *)b;
+    if (memcmp(eh->e_ident, ELFMAG, SELFMAG) == 0 && eh->e_shoff && eh->e_shentsize == sizeof(ElfW(Shdr)) &&
+        eh->e_shoff + (size_t)eh->e_shnum * sizeof(ElfW(Shdr)) <= size) {
+        const ElfW(Shdr) *sh = (const ElfW(Shdr) *)(b + eh->e_shoff);
+        for (int i = 0; i < eh->e_shnum && !found; i++) {
+            if (sh[i].sh_type != SHT_SYMTAB || sh[i].sh_link >= eh->e_shnum) continue;
+            const ElfW(Shdr) *strs = &sh[sh[i].sh_link];
+            if (sh[i].sh_offset + sh[i].sh_size > size || strs->sh_offset + strs->sh_size > size || !strs->sh_size)
+                continue;
+            const char *str = (const char *)(b + strs->sh_offset);
+            if (str[strs->sh_size - 1] != '\0') continue;
+            const ElfW(Sym) *sym = (const ElfW(Sym) *)(b + sh[i].sh_offset);
+            size_t n = sh[i].sh_size / sizeof(ElfW(Sym));
+            for (size_t k = 0; k < n; k++) {
+                if (ELF64_ST_TYPE(sym[k].st_info) == STT_FUNC && sym[k].st_value && sym[k].st_name < strs->sh_size &&
+                    strcmp(str + sym[k].st_name, name) == 0) {
+                    found = (void *)(base + sym[k].st_value);
+                    break;
+                }
+            }
+        }
+    }
+    munmap((void *)b, size);
+    return found;
+}
+
+/* runs before pythonfmu's static destructors (registered after them), at exit only */
+static void finalize_inner_at_exit(void) {
+    if (!shim_unloading && inner_finalize) {
+        void (*f)(void) = inner_finalize;
+        inner_finalize = NULL;
+        f();
+    }
+}
+
+static void prepare_exit(const char *path, const char *shim_path) {
+    Dl_info info;
+    if (!dladdr(*(void **)(&inner.GetVersion), &info) || !info.dli_fbase) return;
+    inner_finalize = (void (*)(void))local_function(path, (ElfW(Addr))info.dli_fbase, "finalizePythonInterpreter");
+    if (inner_finalize) {
+        dlopen(shim_path, RTLD_NOW | RTLD_NOLOAD | RTLD_NODELETE); /* keep the exit handler's code */
+        atexit(finalize_inner_at_exit);
+    }
+}
+
 /* <dir>/<stem>.so -> <dir>/<stem>_pythonfmu.so */
 static int load_inner(void) {
     pthread_mutex_lock(&inner_mutex);
@@ -167,6 +253,8 @@ static int load_inner(void) {
                     if (inner_loaded < 0) {
                         dlclose(inner_handle);
                         inner_handle = NULL;
+                    } else {
+                        prepare_exit(path, info.dli_fname);
                     }
                 }
             }
@@ -178,7 +266,10 @@ static int load_inner(void) {
 }
 
 __attribute__((destructor)) static void unload_inner(void) {
-    /* mirror the host unloading pythonfmu's library when it unloads the FMU */
+    /* mirror the host unloading pythonfmu's library when it unloads the FMU
+     * (runs before the shim's exit handler when the host unloads the shim:
+     * then pythonfmu's own teardown is left alone) */
+    shim_unloading = 1;
     if (inner_handle) {
         dlclose(inner_handle);
         inner_handle = NULL;

@@ -133,3 +133,21 @@ def test_invalid_utf8_string_is_refused_with_fmi2error(fmu_dir):
     assert st == 3  # pythonfmu alone: fmi2Fatal (it decodes in C++)
     assert any("fmi2SetString: value 0 (value reference" in m and "not valid UTF-8" in m for _, m in logs[-1])
     inst.fmi2FreeInstance(inst.component)
+
+
+# ----------------------------------------------------------------------------- exit of a C host
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="linux64 shim")
+def test_c_host_exit_is_clean_with_the_status_shim(capsys):
+    """pythonfmu 0.7 corrupts the heap at the exit of a C host (libpython preloaded)
+    when the FMU imported numpy; the status shim works around it (see
+    tests/fmu_fixtures/heap_exit/run_exit_stress.py for the cause)."""
+    script = Path(__file__).parent / "fmu_fixtures" / "heap_exit" / "run_exit_stress.py"
+    p = subprocess.run([sys.executable, str(script), "3"], capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr
+    with capsys.disabled():
+        print("\n" + p.stdout.strip())
+    lines = {line.split(":")[0].strip(): line for line in p.stdout.splitlines()}
+    assert "0/3 runs aborted" in lines["with the status shim   exit"], p.stdout
+    assert "0/3 runs aborted" in lines["with the status shim   dlclose"], p.stdout
