@@ -204,3 +204,24 @@ def test_arrays_clocks_and_clocked_variables_are_refused_by_name(tmp_path):
     assert "output 'sampled' of FMU Fake.fmu is clocked" in text
     assert "input 'blob' of FMU Fake.fmu is of type Binary" in text
     assert "'ok'" not in text
+
+
+def test_testbed_loop_mixed_fmi2_and_fmi3_equals_the_pythonfmu_loop(fmu_dir):
+    """The shipped testbed loop with the native FMI 3.0 plant and controller
+    (fmus/fmi3, helper "infra"'s layer) among FMI 2.0 FMUs gives the numbers
+    of the all-pythonfmu loop."""
+    from conftest import system_with_fmus
+
+    fmi3 = fmu_dir / "fmi3"
+    if not (fmi3 / "QuadrotorTestbed.fmu").is_file() or not (fmi3 / "PhysicalLQR.fmu").is_file():
+        pytest.skip("no FMI 3.0 flavour of QuadrotorTestbed/PhysicalLQR (native/models/*.c not on this branch)")
+    ref = simulate(system_with_fmus(ROOT / "systems" / "testbed_physical_lqr.ssd", fmu_dir), stop_time=10.0)
+    system = system_with_fmus(ROOT / "systems" / "testbed_physical_lqr.ssd", fmu_dir)
+    for name in ("plant", "controller"):
+        system.component(name).source = fmi3 / system.component(name).source.name
+        assert fmu_info(system.resolve(system.component(name))).fmi_major == 3
+    assert fmu_info(system.resolve(system.component("setpoints"))).fmi_major == 2
+    mixed = simulate(system, stop_time=10.0)
+    assert mixed.names == ref.names and len(mixed) == len(ref) == 101
+    for name in ref.names:
+        np.testing.assert_allclose(mixed[name], ref[name], rtol=0, atol=1e-9, err_msg=name)
