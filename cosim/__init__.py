@@ -1,4 +1,4 @@
-"""cosim: a fixed-step FMI 2.0 co-simulation master built on fmpy.
+"""cosim: a fixed-step FMI 2.0 / 3.0 co-simulation master built on fmpy.
 
 One entry point per job::
 
@@ -9,7 +9,10 @@ One entry point per job::
 Algorithms: Jacobi and Gauss-Seidel, multi-rate (``Component.step_multiple``),
 algebraic loops iterated or refused, step rejection with FMU state
 (``on_discard="retry"``), step doubling (``step_control=StepControl(...)``),
-a per-call timeout; see :mod:`cosim.master`.  Manual stepping:
+a per-call timeout; see :mod:`cosim.master`.  FMI 2.0 and FMI 3.0
+(co-simulation, scalar variables) FMUs mix in one system; every FMI 2.0 type
+and the FMI 3.0 Float/Int/UInt/Boolean/String scalars connect.  A component
+that asks to end the simulation ends the run there (``Result.termination``).  Manual stepping:
 :class:`cosim.Simulation`.  System files: :func:`load_system`,
 :func:`write_ssd`, :func:`write_ssp`.  One container FMU of a loop:
 :func:`export_container` (:mod:`cosim.container`).  Command line:
@@ -19,10 +22,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .errors import AlgebraicLoopError, FmuCallError, SystemValidationError, UnconnectedInputWarning
+from .errors import (AlgebraicLoopError, FmuCallError, SystemValidationError, UnconnectedInputWarning,
+                     UndeclaredDependencyWarning)
 from .graph import algebraic_loops
 from .master import ALGORITHMS, DISCARD_MODES, LOOP_MODES, Simulation, StepControl, stepping_order
-from .results import Result, StepRejection, match_names, plot_csv, plot_result, read_csv, write_csv
+from .results import Result, StepRejection, Termination, match_names, plot_csv, plot_result, read_csv, write_csv
 from .ssp import read_ssd, read_ssp, write_ssd, write_ssp
 from .system import Component, Connection, ParameterValue, System, connect_by_name
 from .validation import check_system, unconnected_inputs, validate_system
@@ -53,6 +57,7 @@ __all__ = [
     "match_names",
     "StepControl",
     "StepRejection",
+    "Termination",
     "ALGORITHMS",
     "LOOP_MODES",
     "DISCARD_MODES",
@@ -60,6 +65,7 @@ __all__ = [
     "AlgebraicLoopError",
     "SystemValidationError",
     "UnconnectedInputWarning",
+    "UndeclaredDependencyWarning",
     "export_container",
 ]
 

@@ -40,7 +40,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--plot", default=None, help="PNG file for a plot of the results")
     run.add_argument("--algorithm", choices=ALGORITHMS, default="gauss-seidel")
     run.add_argument("--loops", choices=LOOP_MODES, default="auto",
-                     help="algebraic loops: auto (Gauss-Seidel refuses, Jacobi delays), refuse, iterate")
+                     help="algebraic loops: auto (Gauss-Seidel refuses a declared one and iterates one through "
+                          "undeclared dependencies, Jacobi delays), refuse, iterate")
     run.add_argument("--loop-tolerance", type=float, default=1e-12)
     run.add_argument("--loop-max-iterations", type=int, default=100)
     run.add_argument("--on-discard", choices=DISCARD_MODES, default="fail",

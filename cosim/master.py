@@ -1,5 +1,22 @@
 """The co-simulation master: fixed-step Gauss-Seidel or Jacobi over FMI 2.0
-co-simulation FMUs loaded with fmpy's :class:`~fmpy.fmi2.FMU2Slave`.
+and FMI 3.0 co-simulation FMUs loaded with fmpy's :class:`~fmpy.fmi2.FMU2Slave`
+and :class:`~fmpy.fmi3.FMU3Slave` (FMI 3.0: no event mode, no early return;
+scalar variables only; an FMI 3.0 instance's functions are adapted to the
+FMI 2.0 argument lists, so the stepping loop is the same for both).
+
+Types: Real (Float64) outputs go straight into the shared buffer; Integer,
+Enumeration, Boolean, Float32, IntN/UIntN and String through small per-type
+ports; String values travel as ids of a string table and are recorded as
+``str`` (Result fields of dtype object).
+
+Requested termination (DESIGN section 9): FMI 2.0 fmi2DoStep returning
+fmi2Discard with fmi2GetBooleanStatus(fmi2Terminated) true (pythonfmu
+answers so after every discard: its do_step returned False), or FMI 3.0
+fmi3DoStep setting terminateSimulation, ends the run at that communication
+point (the last completed one; with FMI 3.0 fmi3OK the step is kept) with
+every row and ``Result.termination``; not a failure.  A discard that came
+with an fmi2Error message stays a failure; with ``on_discard="retry"`` an
+FMI 2.0 discard is a step rejection.
 
 Timing convention
 -----------------
@@ -20,7 +37,11 @@ The order comes from the output dependencies declared in the model
 descriptions: sources first; a component with direct feedthrough after
 the components feeding it; cycles through components without feedthrough
 are broken at the one listed first in the system file; a cycle made only of
-direct-feedthrough connections is an algebraic loop and is refused.
+direct-feedthrough connections is an algebraic loop and is refused, unless
+it exists only through undeclared dependencies (an output without a
+``dependencies`` attribute depends on every input; pythonfmu declares none):
+then it is iterated as with ``algebraic_loops="iterate"``, with one
+:class:`~cosim.errors.UndeclaredDependencyWarning` naming its components.
 
 Options (all selectable from :func:`cosim.simulate` and the CLI)
 ----------------------------------------------------------------
@@ -97,8 +118,9 @@ from .watchdog import CallTimeout, Watchdog
 __all__ = ["Simulation", "StepControl", "ALGORITHMS", "LOOP_MODES", "DISCARD_MODES", "stepping_order"]
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
-#: ``algebraic_loops`` values: "auto" = Gauss-Seidel refuses a loop, Jacobi
-#: breaks it by one step of delay (as libcosim); "refuse" = both refuse;
+#: ``algebraic_loops`` values: "auto" = Gauss-Seidel refuses a loop through
+#: declared feedthrough and iterates one that exists only through undeclared
+#: dependencies, Jacobi breaks it by one step of delay (as libcosim); "refuse" = both refuse;
 #: "iterate" = both iterate it to a fixed point at every communication point.
 LOOP_MODES = ("auto", "refuse", "iterate")
 #: ``on_discard`` values: "fail" stops the run; "retry" restores every FMU
