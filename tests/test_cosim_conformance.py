@@ -174,3 +174,25 @@ def test_declared_feedthrough_loop_is_still_refused(fmus):
     conns = [Connection("g1", "y", "g2", "u"), Connection("g2", "y", "g1", "u")]
     with pytest.raises(SystemValidationError, match="algebraic loop through direct-feedthrough components g1 -> g2 -> g1"):
         Simulation(System("gains", comps, conns, stop_time=1.0, step_size=H))
+
+
+# ----------------------------------------------------------------------------- in the main job
+
+
+def test_a_controller_that_asks_to_end_counts_as_a_completed_run_in_the_main_job(fmu_dir, tmp_path):
+    import json
+
+    from pythonfmu.builder import FmuBuilder
+
+    from experiments.main import main
+
+    fmu = Path(FmuBuilder.build_FMU(FIXTURES.parent / "user_controller" / "UserEnds.py", dest=tmp_path))
+    out = tmp_path / "rep"
+    argv = ["--out", str(out), "--fmus", str(fmu_dir), "--only", "simultaneous", "--no-extra",
+            "--controllers", "PhysicalLQR", "--seeds", "3", "--controller", f"UserEnds={fmu}"]
+    assert main(argv) == 0
+    res = json.loads((out / "results.json").read_text())
+    assert "UserEnds" in res["testbed"] and "PhysicalLQR" in res["testbed"]  # a result, not a failure
+    assert not res.get("failed_runs")
+    rows = (out / "runs" / "testbed_userends_simultaneous_seed3.csv").read_text().splitlines()
+    assert 15 <= len(rows) - 1 <= 25  # every row until t = 2 s, where it asked to end

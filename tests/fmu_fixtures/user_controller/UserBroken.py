@@ -1,5 +1,9 @@
-"""A user's controller FMU that breaks at t = 2 s (returns fmi2Discard): the main job must go on."""
+"""A user's controller FMU that breaks at t = 2 s (logs an error and returns
+fmi2Discard): the main job must go on.  (A discard without an error message
+would read as a request to end the simulation, pythonfmu then answering
+fmi2Terminated = true: a result, not a failure; see UserEnds.py.)"""
 from pythonfmu import Fmi2Causality, Fmi2Slave, Real
+from pythonfmu.enums import Fmi2Status
 
 
 class UserBroken(Fmi2Slave):
@@ -16,4 +20,7 @@ class UserBroken(Fmi2Slave):
 
     def do_step(self, t, h):
         self.Vb = 5.0
-        return t < 2.0 - 1e-9
+        if t >= 2.0 - 1e-9:
+            self.log(f"UserBroken: broken at t={t}", Fmi2Status.error)
+            return False
+        return True
