@@ -606,6 +606,7 @@ class Simulation:
         pe, pt, pr, pl = ctypes.pointer(event), ctypes.pointer(term), ctypes.pointer(early), ctypes.pointer(last)
 
         def do_step(c, t, h, no_set_prior):
+            term.value = False  # an FMU that does not write the flag asks nothing
             st = f(c, t, h, no_set_prior, pe, pt, pr, pl)
             if term.value and self._term_request is None:
                 self._term_request = (inst, t, st)
