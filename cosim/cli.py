@@ -11,8 +11,10 @@
 ``--fmu-dir DIR`` (run, validate, container, ssp): take every component's FMU
 from DIR by file name, e.g. ``--fmu-dir fmus/native`` for the C flavour.
 
-Exit codes: 0 success, 2 invalid system or failure during the run (the
-rows recorded up to the failure are still written to ``--out``).
+Exit codes: 0 success (also when a component asked to end the simulation
+early: a note names it and the time, every row is written), 2 invalid system
+or failure during the run (the rows recorded up to the failure are still
+written to ``--out``).
 """
 from __future__ import annotations
 
@@ -27,7 +29,7 @@ EXIT_FAILURE = 2
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m cosim", description="FMI 2.0 co-simulation master")
+    p = argparse.ArgumentParser(prog="python -m cosim", description="FMI 2.0 / 3.0 co-simulation master")
     sub = p.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="run a system file (.ssd or .ssp)")
     run.add_argument("system", help="system file (.ssd or .ssp)")
@@ -38,7 +40,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--plot", default=None, help="PNG file for a plot of the results")
     run.add_argument("--algorithm", choices=ALGORITHMS, default="gauss-seidel")
     run.add_argument("--loops", choices=LOOP_MODES, default="auto",
-                     help="algebraic loops: auto (Gauss-Seidel refuses, Jacobi delays), refuse, iterate")
+                     help="algebraic loops: auto (Gauss-Seidel refuses a declared one and iterates one through "
+                          "undeclared dependencies, Jacobi delays), refuse, iterate")
     run.add_argument("--loop-tolerance", type=float, default=1e-12)
     run.add_argument("--loop-max-iterations", type=int, default=100)
     run.add_argument("--on-discard", choices=DISCARD_MODES, default="fail",
@@ -145,7 +148,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (RuntimeError, ValueError, KeyError) as err:  # container build, bad option
         print(f"error: {err}", file=sys.stderr)
         return EXIT_FAILURE
+    if result.termination is not None:
+        print(f"note: {result.termination.message}", file=sys.stderr)
     extra = f", {len(result.rejections)} rejected steps" if result.rejections else ""
+    if result.termination is not None:
+        extra += f", ended early at t = {result.termination.time:g} by '{result.termination.component}'"
     print(
         f"{result.system}: {len(result)} rows, {result.algorithm}, h = {result.step:g} s{extra}, "
         f"{result.wall_time:.3f} s wall -> {args.out}"
