@@ -79,13 +79,13 @@ def _plan(system: cosim.System, fmu_dir: Path, work: Path, n_steps: int) -> tupl
             v = info.variables[pname]
             kind = {"Real": "r", "Integer": "i", "Enumeration": "i", "Boolean": "b", "String": "s"}[v.type]
             text = str(int(value)) if kind == "b" else (repr(float(value)) if kind == "r" else str(value))
-            lines.append(f"param {kind} {v.vr} {text}")
+            lines.append(f"param {kind} {v.value_reference} {text}")
         for inp in info.inputs:
             src = feeds.get((name, inp))
             if src is not None:
-                lines.append(f"in {info.variables[inp].vr} {slots[src]}")
+                lines.append(f"in {info.variables[inp].value_reference} {slots[src]}")
         for out in info.outputs:
-            lines.append(f"out {info.variables[out].vr} {slots[f'{name}.{out}']}")
+            lines.append(f"out {info.variables[out].value_reference} {slots[f'{name}.{out}']}")
     plan = work / "plan.txt"
     plan.write_text("\n".join(lines) + "\n")
     return plan, list(slots)
@@ -157,4 +157,28 @@ def test_libcosim_runs_native_ssp_without_python_setup(native_dir, tmp_path):
     ours = cosim.simulate(system, stop_time=n * system.step_size, fmu_dir=native_dir, algorithm="jacobi")
     worst = max(float(np.max(np.abs(rows[:, j] - ours[f"{c}.{v}"][1:]))) for j, (c, v) in enumerate(names))
     print(f"libcosim (no LD_PRELOAD, no PYTHONPATH) vs cosim jacobi on native FMUs: {worst:.3g}")
+    assert worst <= 1e-9
+
+
+@pytest.mark.parametrize("sequential, algorithm", [(False, "jacobi"), (True, "gauss-seidel")])
+def test_container_of_native_fmus_equals_our_master(native_dir, tmp_path, sequential, algorithm):
+    pytest.importorskip("fmu_manipulation_toolbox")
+    import warnings
+
+    import fmpy
+
+    from cosim.container import container_start_values, export_container
+
+    system = cosim.load_system(SYSTEMS / "testbed_rbfarxlqr_simultaneous.ssd", fmu_dir=native_dir)
+    fmu = export_container(system, tmp_path / "native_loop.fmu", sequential=sequential)
+    stop = 10.0
+    got = fmpy.simulate_fmu(str(fmu), stop_time=stop, output_interval=system.step_size,
+                            start_values=container_start_values(fmu))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", cosim.UnconnectedInputWarning)
+        ours = cosim.simulate(system, stop_time=stop, algorithm=algorithm)
+    assert len(got) == len(ours)
+    worst = max(float(np.max(np.abs(got[n] - ours[n]))) for n in ours.names)
+    print(f"container of native FMUs ({algorithm}): {len(ours.names)} outputs x {len(ours)} rows, "
+          f"largest difference {worst:.3g}")
     assert worst <= 1e-9

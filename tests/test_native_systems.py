@@ -33,12 +33,25 @@ def _largest_difference(a: cosim.Result, b: cosim.Result) -> tuple[float, str]:
     return worst, where
 
 
+def _run(system: cosim.System, fmu_dir: Path) -> tuple[cosim.Result, tuple[str, float] | None]:
+    """The result of a run and, for a run an FMU stopped, (component, time) of the failure.
+
+    Some MATLAB readings of the 6-DOF LQG are unstable (``*_matlab_qxu_neg`` with
+    noise): the plant diverges, which is an error in every flavour; the flavours
+    must then fail alike, at the same step, after the same rows."""
+    try:
+        return cosim.simulate(system, fmu_dir=fmu_dir), None
+    except cosim.FmuCallError as err:
+        return err.result, (err.component, err.time)
+
+
 @pytest.mark.parametrize("path", SYSTEMS, ids=[p.stem for p in SYSTEMS])
 def test_three_flavours_agree(path, fmu_dir):
     system = cosim.load_system(path)
-    ref = cosim.simulate(system, fmu_dir=fmu_dir)
+    ref, ref_failure = _run(system, fmu_dir)
     for flavour in ("native", "fmi3"):
-        other = cosim.simulate(system, fmu_dir=fmu_dir / flavour)
+        other, failure = _run(system, fmu_dir / flavour)
+        assert failure == ref_failure, f"{path.stem}: pythonfmu ended with {ref_failure}, {flavour} with {failure}"
         worst, where = _largest_difference(ref, other)
-        print(f"{path.stem}: pythonfmu vs {flavour}: {worst:.3g} ({where})")
+        print(f"{path.stem}: pythonfmu vs {flavour}: {worst:.3g} ({where}), failure {failure}")
         assert worst <= TOL, f"{path.stem}: {flavour} differs from pythonfmu by {worst:.3g} in {where}"
