@@ -97,13 +97,42 @@ class Stream:
 
     def normal(self) -> float:
         """A standard normal deviate (Box-Muller, cosine branch)."""
-        u1 = 1.0 - self.uniform()  # (0, 1]: log is finite
-        u2 = self.uniform()
-        return math.sqrt(-2.0 * math.log(u1)) * math.cos(TWO_PI * u2)
+        return self.normals(1)[0]
 
     def normals(self, n: int) -> list[float]:
-        """``n`` standard normals, drawn in order."""
-        return [self.normal() for _ in range(n)]
+        """``n`` standard normals, drawn in order.
+
+        Each is ``sqrt(-2 log(1 - u1)) * cos(2 pi u2)`` with u1, u2 two successive
+        uniforms; the xoshiro256** steps are written out here (same arithmetic as
+        `next_u64`) because this is the hot path of every noisy core.
+        """
+        s0, s1, s2, s3 = self.s
+        out = []
+        sqrt, log, cos = math.sqrt, math.log, math.cos
+        for _ in range(n):
+            x = (s1 * 5) & MASK64
+            r1 = ((((x << 7) | (x >> 57)) & MASK64) * 9) & MASK64
+            t = (s1 << 17) & MASK64
+            s2 ^= s0
+            s3 ^= s1
+            s1 ^= s2
+            s0 ^= s3
+            s2 ^= t
+            s3 = ((s3 << 45) | (s3 >> 19)) & MASK64
+            x = (s1 * 5) & MASK64
+            r2 = ((((x << 7) | (x >> 57)) & MASK64) * 9) & MASK64
+            t = (s1 << 17) & MASK64
+            s2 ^= s0
+            s3 ^= s1
+            s1 ^= s2
+            s0 ^= s3
+            s2 ^= t
+            s3 = ((s3 << 45) | (s3 >> 19)) & MASK64
+            u1 = 1.0 - (r1 >> 11) * TWO_M53  # (0, 1]: log is finite
+            u2 = (r2 >> 11) * TWO_M53
+            out.append(sqrt(-2.0 * log(u1)) * cos(TWO_PI * u2))
+        self.s = [s0, s1, s2, s3]
+        return out
 
     def get_state(self) -> list[int]:
         """The four state words (JSON-able)."""
