@@ -94,6 +94,13 @@ def run_suite(cases: list[Case], masters: list[Master], out_dir: Path, fmu_dir: 
     out_dir.mkdir(parents=True, exist_ok=True)
     results = []
     by_name = {m.name: m for m in masters}
+    unavailable: dict[str, str] = {}
+    for m in masters:  # outside the case timeouts (cofmupy: a venv from PyPI)
+        prepare = getattr(m, "prepare", None)
+        if prepare is not None:
+            why = prepare(log=log)
+            if why is not None:
+                unavailable[m.name] = why
     for case in cases:
         res = CaseResult(case)
         cached: dict[str, tuple[list[Run], float]] = {}
@@ -107,7 +114,7 @@ def run_suite(cases: list[Case], masters: list[Master], out_dir: Path, fmu_dir: 
         for m in masters:
             if not m.applies(case):
                 continue
-            reason = m.unsupported(case)
+            reason = unavailable.get(m.name) or m.unsupported(case)
             if reason is not None:
                 res.scores[m.name] = Score("not supported", note=reason)
                 log(f"{case.name:24s} {m.name:28s} not supported: {reason}")

@@ -1,0 +1,131 @@
+"""cofmupy (PyPI ``cofmupy``, IRT Saint Exupery) in its own virtual environment.
+
+cofmupy 1.0 pins fmpy 0.3.20 and pythonfmu 0.6.3 and pulls streamlit, flask,
+kafka and scikit-learn: installed into the project's environment it
+silently downgrades fmpy and breaks our master.  So it lives in
+``build/cofmupy-venv`` (made on first use by :func:`ensure_venv`: about
+1.5 min from PyPI here) and the adapter runs ``_cofmupy_runner.py`` there
+as a subprocess with a cofmupy JSON configuration written from the case.
+
+``cofmupy``: its default master (``cosim_method="jacobi"``; components in
+the topological order of the connection graph, loops (strongly connected
+groups) stepped Jacobi-style inside); ``cofmupy-iterate`` (algebraic-loop
+cases): ``iterative=True`` (its loop iteration: at most 10 sweeps, tolerance 1e-3).
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from ..case import Case, Context, Run
+from . import Master
+
+ROOT = Path(__file__).resolve().parents[2]
+VENV = ROOT / "build" / "cofmupy-venv"
+REQUIREMENT = "cofmupy==1.0.0"
+RUNNER = Path(__file__).resolve().parent / "_cofmupy_runner.py"
+
+
+def venv_python(venv: Path = VENV) -> Path:
+    return venv / "bin" / "python"
+
+
+def ensure_venv(venv: Path = VENV, log=print) -> Path:
+    """The cofmupy venv's Python, creating the venv (``pip install cofmupy``) if missing.
+
+    Raises
+    ------
+    RuntimeError
+        If the venv cannot be made (no network to PyPI, ...), with pip's last lines.
+    """
+    py = venv_python(venv)
+    stamp = venv / ".installed"
+    if py.is_file() and stamp.is_file():
+        return py
+    log(f"creating {venv} with {REQUIREMENT} (first use; about 1.5 min) ...")
+    venv.parent.mkdir(parents=True, exist_ok=True)
+    base = getattr(sys, "_base_executable", sys.executable)
+    for cmd in ([base, "-m", "venv", "--clear", str(venv)], [str(py), "-m", "pip", "install", "-q", REQUIREMENT]):
+        p = subprocess.run(cmd, capture_output=True, text=True, timeout=1800)
+        if p.returncode != 0:
+            tail = " | ".join((p.stdout + p.stderr).strip().splitlines()[-3:])
+            raise RuntimeError(f"{' '.join(cmd[:4])} failed (exit {p.returncode}): {tail}")
+    stamp.write_text(REQUIREMENT + "\n")
+    return py
+
+
+class Cofmupy(Master):
+    features = frozenset()
+    missing_reasons = {
+        "multi-rate": "cofmupy steps every FMU with the one step size given to do_step",
+        "rollback": "cofmupy does not retry a discarded step",
+        "loop-iteration": "cofmupy's default master does not iterate loops",
+    }
+
+    def __init__(self, name: str, iterative: bool, tags=None):
+        self.name = name
+        self.iterative = iterative
+        self.tags = tags
+        self.description = (f"cofmupy 1.0 Coordinator (own venv, subprocess), cosim_method='jacobi', "
+                            f"iterative={iterative}")
+
+    def prepare(self, log=print) -> str | None:
+        """Make the venv; None when ready, else why cofmupy is unavailable."""
+        try:
+            ensure_venv(log=log)
+            return None
+        except (RuntimeError, OSError, subprocess.TimeoutExpired) as exc:
+            return f"cofmupy unavailable: {exc}"
+
+    def config(self, case: Case, fmu_dir: Path, h: float) -> dict:
+        from ..build import case_system
+
+        system = case_system(case, fmu_dir, h)
+        fmus = [{"id": c.name, "name": c.name, "path": str(system.resolve(c)),
+                 "initialization": {k: v for k, v in c.parameters.items()}} for c in system.components]
+        by_source: dict[tuple[str, str], list] = {}
+        for k in system.connections:
+            by_source.setdefault((k.start_element, k.start_connector), []).append(
+                {"id": k.end_element, "variable": k.end_connector, "type": "fmu", "unit": ""})
+        conns = [{"source": {"id": a, "variable": b, "type": "fmu", "unit": ""}, "target": t}
+                 for (a, b), t in by_source.items()]
+        return {"root": "", "edge_sep": " -> ", "cosim_method": "jacobi", "iterative": self.iterative,
+                "fmus": fmus, "connections": conns}
+
+    def run(self, case: Case, h: float, ctx: Context) -> Run:
+        py = venv_python()
+        if not py.is_file():
+            return Run(h, np.zeros(0), {}, unsupported="cofmupy unavailable: its venv was not made "
+                                                        "(masterbench.masters.cofmupy.ensure_venv)")
+        tag = f"{self.name}_h{h:g}"
+        cfg = ctx.workdir / f"{tag}.json"
+        cfg.write_text(json.dumps(self.config(case, ctx.fmu_dir, h), indent=1))
+        out = ctx.workdir / f"{tag}_out.json"
+        job = ctx.workdir / f"{tag}_job.json"
+        n = int(round((case.stop_time - case.start_time) / h))
+        job.write_text(json.dumps({"config": str(cfg), "h": h, "n_steps": n, "outputs": list(case.outputs),
+                                   "out": str(out)}))
+        env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "LD_PRELOAD")}
+        # a copy beside the job: run from this folder, ``import cofmupy`` would find this adapter
+        runner = ctx.workdir / RUNNER.name
+        shutil.copyfile(RUNNER, runner)
+        p = subprocess.run([str(py), "-I", str(runner), str(job)], capture_output=True, text=True, env=env,
+                           cwd=str(ctx.workdir))
+        if not out.is_file():
+            tail = " | ".join(p.stderr.strip().splitlines()[-3:])
+            how = f"signal {-p.returncode}" if p.returncode < 0 else f"exit code {p.returncode}"
+            return Run(h, np.zeros(0), {}, error=f"cofmupy crashed ({how}): {tail}")
+        d = json.loads(out.read_text())
+        t = np.asarray(d["time"], dtype=float)
+        return Run(h, t, {k: np.asarray(v, dtype=float) for k, v in d["values"].items()}, error=d["error"],
+                   us_per_step=d["us_per_step"], n_steps=len(t))
+
+
+MASTERS = [Cofmupy("cofmupy", iterative=False),
+           Cofmupy("cofmupy-iterate", iterative=True, tags=frozenset({"algebraic-loop"}))]
