@@ -9,6 +9,8 @@ with ``fmpy.validation.validate_fmu`` by :func:`fmu_support.build.build_fmu`.
 Three flavours of the same FMUs (same file names, same variables):
 
 * ``fmus/<Name>.fmu``: pythonfmu, FMI 2.0 CS (the Python cores);
+* ``fmus/masterbench/``: the master benchmark's C FMUs and case SSPs
+  (``masterbench.build``; full builds with the native flavour only);
 * ``fmus/native/<Name>.fmu``: C, FMI 2.0 CS, for every FMU whose
   ``native/models/<Name>.c`` exists (built by `fmu_support.native_build`, with
   the pythonfmu twin's variables and the same resources);
@@ -212,7 +214,21 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     flavours = FLAVOURS if args.flavour == "all" else (args.flavour,)
     build(args.dest.resolve(), args.only, flavours=flavours)
+    if not args.only and "native" in flavours:
+        _build_masterbench(args.dest.resolve() / "masterbench")
     return 0
+
+
+def _build_masterbench(dest: Path) -> None:
+    """The master benchmark's own C FMUs and case SSPs (``masterbench.build``)."""
+    from fmu_support.native_build import find_c_compiler
+
+    if find_c_compiler() is None:
+        print("note: no C compiler: the master benchmark's FMUs (fmus/masterbench/) were skipped", file=sys.stderr)
+        return
+    from masterbench.build import build as build_masterbench
+
+    build_masterbench(dest)
 
 
 if __name__ == "__main__":

@@ -46,8 +46,10 @@ def _run_worker(case: Case, master: Master, fmu_dir: Path, out_dir: Path, log=pr
     job_file = cell / "job.json"
     job_file.write_text(json.dumps(job, indent=1))
     env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([str(ROOT)] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
-    env.update(master.env(case))
+    extra = dict(master.env(case))
+    paths = [str(ROOT)] + [p for p in (extra.pop("PYTHONPATH", None), env.get("PYTHONPATH")) if p]
+    env.update(extra)
+    env["PYTHONPATH"] = os.pathsep.join(paths)
     t0 = time.perf_counter()
     with open(cell / "stdout.txt", "w") as so, open(cell / "stderr.txt", "w") as se:
         p = subprocess.Popen([sys.executable, "-m", "masterbench.worker", str(job_file)], stdout=so, stderr=se,

@@ -15,7 +15,7 @@ from pathlib import Path
 from ...case import Case, Model, Part, Run, Score, Var
 
 HERE = Path(__file__).resolve().parent
-BLOCK_AT, BLOCK_SECONDS = 0.5, 8.0
+BLOCK_AT, BLOCK_SECONDS = 0.5, 4.0
 
 BLOCKER = Model(
     identifier="MbBlocker",
