@@ -16,10 +16,9 @@ _MARK = {"pass": "pass", "fail": "FAIL", "not supported": "n/s"}
 
 def summary(results: list[CaseResult]) -> dict:
     """``{"cases": [{"name", "masters": {master: {status, max_error, order, us_per_step, note}}}]}``
-    (plus, per case, its title, criterion and reference, and the steps run)."""
-    return {"cases": [{"name": r.case.name, "title": r.case.title, "criterion": r.case.criterion,
-                       "reference": r.case.reference_note, "steps": list(r.case.steps),
-                       "masters": {m: s.to_json() for m, s in r.scores.items()}} for r in results]}
+    exactly (criteria and references are in summary.md and index.html)."""
+    return {"cases": [{"name": r.case.name, "masters": {m: s.to_json() for m, s in r.scores.items()}}
+                      for r in results]}
 
 
 def _num(x, fmt="{:.3g}") -> str:

@@ -69,8 +69,9 @@ def libcosim_rows(suite_fmus, tmp_path_factory):
 def test_summary_json_has_the_issue_schema(cosim_rows):
     rows, out = cosim_rows
     data = json.loads((out / "summary.json").read_text())
-    assert [c["name"] for c in data["cases"]] == list(NAMES)
+    assert set(data) == {"cases"} and [c["name"] for c in data["cases"]] == list(NAMES)
     for case in data["cases"]:
+        assert set(case) == {"name", "masters"}
         assert case["masters"], case["name"]
         for name, cell in case["masters"].items():
             assert set(cell) == {"status", "max_error", "order", "us_per_step", "note"}, (case["name"], name)
@@ -163,6 +164,15 @@ def test_committed_ssd_files_are_the_built_ones(suite_fmus):
         if name == "quadrotor-physical-lqr":  # FMU flavour may differ (fmus/native when built)
             continue
         assert committed == built, f"{name}: run python -m masterbench.build --write-ssd"
+
+
+def test_a_hanging_master_is_killed_at_the_case_timeout(suite_fmus, tmp_path):
+    from dataclasses import replace
+
+    case = replace(load("timeout"), timeout=2.0)  # the FMU blocks for 4 s
+    results = run_suite([case], [load_master("cosim-gauss-seidel")], tmp_path, suite_fmus, log=lambda *a: None)
+    cell = results[0].scores["cosim-gauss-seidel"]
+    assert cell.status == "fail" and "killed after 2 s" in cell.note, cell
 
 
 def test_scoring_helpers():
