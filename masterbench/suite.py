@@ -93,16 +93,15 @@ def score_cell(case: Case, master: Master, runs: list[Run]) -> Score:
 
 
 def run_suite(cases: list[Case], masters: list[Master], out_dir: Path, fmu_dir: Path, log=print) -> list[CaseResult]:
+    out_dir, fmu_dir = Path(out_dir).resolve(), Path(fmu_dir).resolve()  # workers run in their own folders
     out_dir.mkdir(parents=True, exist_ok=True)
     results = []
     by_name = {m.name: m for m in masters}
     unavailable: dict[str, str] = {}
     for m in masters:  # outside the case timeouts (cofmupy: a venv from PyPI)
-        prepare = getattr(m, "prepare", None)
-        if prepare is not None:
-            why = prepare(log=log)
-            if why is not None:
-                unavailable[m.name] = why
+        why = m.prepare(log=log)
+        if why is not None:
+            unavailable[m.name] = why
     for case in cases:
         res = CaseResult(case)
         cached: dict[str, tuple[list[Run], float]] = {}

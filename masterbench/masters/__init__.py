@@ -58,6 +58,12 @@ class Master:
             return None
         return "; ".join(self.missing_reasons.get(f, f"no {FEATURES[f]}") for f in missing)
 
+    def prepare(self, log=print) -> str | None:
+        """Called once before the master's first case, outside the case timeouts
+        (cofmupy makes its venv here); None when ready, else why the master is
+        unavailable (its cells become "not supported" with that reason)."""
+        return None
+
     def env(self, case: Case) -> dict[str, str]:
         """Extra environment variables for the worker process."""
         return {}

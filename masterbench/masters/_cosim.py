@@ -40,17 +40,16 @@ class CosimMaster(Master):
             except (SystemValidationError, AlgebraicLoopError, ValueError) as exc:
                 return Run(h, np.zeros(0), {}, unsupported=f"refused: {' '.join(str(exc).split())}")
             err = None
-            wall = 0.0
+            t0 = None
             try:
                 sim.initialize()
                 t0 = time.perf_counter()
-                result = sim.run()
-                wall = time.perf_counter() - t0
+                result = sim.run()  # the stepping loop only: initialized above
             except (FmuCallError, AlgebraicLoopError) as exc:
-                wall = time.perf_counter() - t0 if "t0" in locals() else 0.0
                 result = exc.result
                 err = " ".join(str(exc).split("\n")[0].split())
             finally:
+                wall = time.perf_counter() - t0 if t0 is not None else 0.0
                 sim.close()
         if result is None:
             return Run(h, np.zeros(0), {}, error=err or "no result")

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 
-from ...case import Case, Run, Score, failed_run
+from ...case import Case, Run, Score, failed_run, incomplete
 from ..two_mass import CONNECTIONS, oscillator_parts, oscillator_reference, sweep_score
 
 MULTIPLE = 2
@@ -21,7 +21,7 @@ _REF = oscillator_reference()
 
 def _score(case: Case, runs: list[Run]) -> Score:
     score = sweep_score(case, runs, _REF, max_error=1e-2)
-    if failed_run(runs) is not None or "not the stop time" in score.note or "grid" in score.note:
+    if failed_run(runs) is not None or any(incomplete(case, r) for r in runs):
         return score
     for r in runs:
         n = int(round((case.stop_time - case.start_time) / r.h))
