@@ -84,8 +84,8 @@ def score_cell(case: Case, master: Master, runs: list[Run]) -> Score:
         score = case.score(case, runs)
     except Exception as exc:  # a bug in a case's scoring must not cost the others
         score = Score("fail", note=f"scoring error: {type(exc).__name__}: {exc}")
-    if runs:
-        score.us_per_step = runs[0].us_per_step
+    if runs:  # at the finest step of a sweep: the most macro steps, the steadiest figure
+        score.us_per_step = runs[-1].us_per_step
     notes = [r.note for r in runs if r.note]
     if notes:
         score.note += f" ({'; '.join(dict.fromkeys(notes))})"

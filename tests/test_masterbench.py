@@ -20,6 +20,7 @@ import json
 import math
 import os
 import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -173,6 +174,20 @@ def test_a_hanging_master_is_killed_at_the_case_timeout(suite_fmus, tmp_path):
     results = run_suite([case], [load_master("cosim-gauss-seidel")], tmp_path, suite_fmus, log=lambda *a: None)
     cell = results[0].scores["cosim-gauss-seidel"]
     assert cell.status == "fail" and "killed after 2 s" in cell.note, cell
+
+
+def test_command_line_with_a_relative_out(suite_fmus, tmp_path):
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[1]
+    p = subprocess.run([sys.executable, "-m", "masterbench", "--masters", "cosim-gauss-seidel", "--cases",
+                        "feedthrough-chain", "--out", "rel", "--fmus", str(suite_fmus)], cwd=tmp_path,
+                       capture_output=True, text=True, env=dict(os.environ, PYTHONPATH=str(root)), timeout=300)
+    assert p.returncode == 0, p.stderr
+    data = json.loads((tmp_path / "rel" / "summary.json").read_text())
+    assert data["cases"][0]["masters"]["cosim-gauss-seidel"]["status"] == "pass"
+    assert "1 pass, 0 fail" in p.stdout
 
 
 def test_scoring_helpers():
