@@ -21,6 +21,12 @@ def summary(results: list[CaseResult]) -> dict:
                       for r in results]}
 
 
+def _description(case) -> str:
+    """The case's description without its leading "<name>: "."""
+    d = case.description
+    return d[len(case.name) + 2:] if d.startswith(f"{case.name}: ") else d
+
+
 def _num(x, fmt="{:.3g}") -> str:
     return "" if x is None or (isinstance(x, float) and not math.isfinite(x)) else fmt.format(x)
 
@@ -44,12 +50,12 @@ def markdown(results: list[CaseResult], masters: list[Master]) -> str:
         if m.name in cols:
             lines.append(f"- `{m.name}`: {m.description}")
     for r in results:
-        lines += ["", f"## {r.case.name}: {r.case.title}", "", r.case.description, "",
+        lines += ["", f"## {r.case.name}: {r.case.title}", "", _description(r.case), "",
                   f"Criterion: {r.case.criterion}.  Reference: {r.case.reference_note}.  "
                   f"Steps: {', '.join(f'{h:g}' for h in r.case.steps)} s.", "",
                   "| master | status | max error | order | us/step | note |", "|---|---|---|---|---|---|"]
         for m, s in r.scores.items():
-            note = s.note.replace("|", "/").replace("\n", " ")
+            note = s.note.replace("|", "\\|").replace("\n", " ")
             lines.append(f"| {m} | {s.status} | {_num(s.max_error)} | {_num(s.order, '{:.3f}')} | "
                          f"{_num(s.us_per_step, '{:.1f}')} | {note} |")
     return "\n".join(lines) + "\n"
@@ -84,7 +90,7 @@ def html_page(results: list[CaseResult], masters: list[Master]) -> str:
     out.append("</ul>")
     for r in results:
         out += [f"<h2 id='{e(r.case.name)}'>{e(r.case.name)}: {e(r.case.title)}</h2>",
-                f"<p>{e(r.case.description)}</p>",
+                f"<p>{e(_description(r.case))}</p>",
                 f"<p><b>Criterion:</b> {e(r.case.criterion)}. <b>Reference:</b> {e(r.case.reference_note)}. "
                 f"<b>Steps:</b> {e(', '.join(f'{h:g}' for h in r.case.steps))} s.</p>",
                 "<table><tr><th>master</th><th>status</th><th>max error</th><th>order</th><th>us/step</th>"
