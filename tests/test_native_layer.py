@@ -476,3 +476,106 @@ def test_cosim_fmu_dir(fmus, tmp_path):
     assert len(r) == 11
     with pytest.raises(SystemValidationError, match=r"component 'g': QfGain.fmu not found in"):
         cosim.simulate(s, fmu_dir=tmp_path)
+
+
+# ---------------------------------------------------------------- no C compiler
+
+
+def test_build_fmus_without_c_compiler_builds_pythonfmu_only(tmp_path, monkeypatch, capsys):
+    import build_fmus
+
+    monkeypatch.setattr(nb, "find_c_compiler", lambda: None)
+    out = build_fmus.build(tmp_path, only=["Setpoints"], quiet=True)
+    assert [p.relative_to(tmp_path).as_posix() for p in out] == ["Setpoints.fmu"]
+    err = capsys.readouterr().err
+    assert "no C compiler" in err and "native flavours (native, fmi3) were skipped" in err
+    assert not (tmp_path / "native").exists()
+
+
+# ---------------------------------------------------------------- through fmpy's own classes
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_fmpy_slave_state_serialization_replay(fmus, tmp_path, version):
+    """FMU2Slave / FMU3Slave: save, serialize, step on, deserialize into a new instance, same future."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    from fmpy.fmi3 import FMU3Slave
+
+    md = read_model_description(str(fmus[version]))
+    d = extract(str(fmus[version]), unzipdir=str(tmp_path / "x"))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+
+    def new(name):
+        if version == 2:
+            f = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier="QfGain", instanceName=name)
+            f.instantiate()
+            f.setupExperiment(startTime=0.0)
+            f.setReal([vr["u"]], [0.25])
+            f.enterInitializationMode()
+            f.exitInitializationMode()
+        else:
+            f = FMU3Slave(guid=md.guid, unzipDirectory=d, modelIdentifier="QfGain", instanceName=name)
+            f.instantiate()
+            f.setFloat64([vr["u"]], [0.25])
+            f.enterInitializationMode(startTime=0.0)
+            f.exitInitializationMode()
+        return f
+
+    get = (lambda f: f.getReal([vr["y"], vr["acc"], vr["noise"]])) if version == 2 else \
+        (lambda f: f.getFloat64([vr["y"], vr["acc"], vr["noise"]]))
+    a = new("a")
+    for k in range(5):
+        a.doStep(k * 0.1, 0.1)
+    s = a.getFMUstate() if version == 2 else a.getFMUState()
+    blob = a.serializeFMUstate(s) if version == 2 else a.serializeFMUState(s)
+    future = []
+    for k in range(5, 15):
+        a.doStep(k * 0.1, 0.1)
+        future.append(get(a))
+    b = new("b")
+    if version == 2:
+        b.setFMUstate(b.deSerializeFMUstate(blob))
+    else:
+        b.setFMUState(b.deserializeFMUState(blob))
+    replay = []
+    for k in range(5, 15):
+        b.doStep(k * 0.1, 0.1)
+        replay.append(get(b))
+    assert replay == future
+    for f in (a, b):
+        f.terminate()
+        f.freeInstance()
+
+
+def test_state_serialized_by_fmi2_replays_in_fmi3(fmus, tmp_path):
+    """One build's two flavours share the token, so a serialized state moves between them."""
+    a = Host(fmus[2], unzipdir=tmp_path / "a")
+    a.instantiate()
+    started(a, u=0.3, seed=5)
+    run(a, 4)
+    _, s = a.get_state()
+    _, blob = a.serialize(s)
+    future = run(a, 6, 0.4)
+    b = Host(fmus[3], unzipdir=tmp_path / "b")
+    b.instantiate()
+    st, s3 = b.deserialize(blob)
+    assert st == OK and b.set_state(s3) == OK
+    assert run(b, 6, 0.4) == future
+    a.free(), b.free()
+
+
+def test_cosim_cli_fmu_dir(fmus, tmp_path):
+    import cosim
+    from cosim import Component, System
+
+    ssd = tmp_path / "s.ssd"
+    cosim.write_ssd(System("t", [Component("g", fmus[2], {"u": 1.0})], stop_time=1.0, step_size=0.1), ssd)
+    (tmp_path / "other").mkdir()
+    r = subprocess.run([sys.executable, "-m", "cosim", "run", str(ssd), "--fmu-dir", str(fmus[2].parent), "--out",
+                        str(tmp_path / "o.csv")], capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert len((tmp_path / "o.csv").read_text().splitlines()) == 12
+    r = subprocess.run([sys.executable, "-m", "cosim", "ssp", str(ssd), "--fmu-dir", str(tmp_path / "other"),
+                        "--out", str(tmp_path / "s.ssp")], capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert r.returncode == 2 and "component 'g': QfGain.fmu not found in" in r.stderr
