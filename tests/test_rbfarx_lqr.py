@@ -58,15 +58,10 @@ def test_state_round_trips(design):
 
 
 def test_steps_into_and_out_of_every_region_settle(design):
-    """Every region step ends within 1 deg of its setpoint; the stricter transient rule (the
-    1 s moving average inside max(5 % of the step, 3 noise std) at the end of the hold) may
-    miss a step or two to turbulence: over seeds 1-8 of the plant, 0-2 of the 32 steps miss
-    it (with the former numpy generator 0-3; this seed, 7, misses 1 with the portable one)."""
     c = RbfArxLQRController(design, u_start=U_HOME)
     res, d = run_region_steps(c)
     bad = [r for r in res if not r.settled]
-    assert len(bad) <= 2, "did not settle:\n" + format_region_steps(bad)
-    assert all(abs(e) <= 1.0 for r in res for e in r.final_error), format_region_steps(res)
+    assert not bad, "did not settle:\n" + format_region_steps(bad)
     assert len(res) == 32 and max(max(r.overshoot[:2]) for r in res) < 2.5
     assert not np.any(d["plant.pitch"] > 43.0) and not np.any(d["plant.pitch"] < 1.0)
 

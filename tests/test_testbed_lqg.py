@@ -85,12 +85,9 @@ def truth_runs():
 
 def test_lqg_stabilises_truth_plant_and_rejects_noise_better_than_physical_lqr(truth_runs):
     """Same seeded run (steps to (30, 25, 10) and back): every transition settles, and the
-    steady-state error std of LQG dof 1 and 2 is below the physical LQR's by more than 10 % on
-    average (the Kalman filter's turbulence model cancels the slow coloured disturbance;
-    finite-difference rates of the LQR feed noise back), and on no axis and transition more
-    than 5 % above it. Measured with the portable generator over plant seeds 1-6: mean ratios
-    0.79-0.90; one transition of 36 above 1 (1.031: seed 3, this one, yaw after 1-DOF's
-    setpoint kick, whose steady window starts late)."""
+    steady-state error std of LQG dof 1 and 2 is below the physical LQR's on every axis and
+    transition, by more than 10 % on average (the Kalman filter's turbulence model cancels the
+    slow coloured disturbance; finite-difference rates of the LQR feed noise back)."""
     phys = truth_runs["PhysicalLQR"][1]
     for name in ("LQG-1DOF", "LQG-2DOF"):
         data, ms = truth_runs[name]
@@ -99,7 +96,7 @@ def test_lqg_stabilises_truth_plant_and_rejects_noise_better_than_physical_lqr(t
                   f"overshoot {m.overshoot:.2f}, transient {m.transient_time:.1f} s")
             assert (m.axis, m.t_switch) == (p.axis, p.t_switch)
             assert math.isfinite(m.transient_time) and abs(m.ss_mean_error) < max(m.band, 0.1)
-            assert m.ss_std < 1.05 * p.ss_std
+            assert m.ss_std < p.ss_std
         assert np.mean([m.ss_std for m in ms]) < 0.9 * np.mean([p.ss_std for p in phys])
         for a in ("pitch", "roll"):
             assert 3.0 < data["plant." + a].min() and data["plant." + a].max() < 41.0
