@@ -297,11 +297,20 @@ def test_absurd_noise_is_an_error_not_an_infinite_output(libs):
 
 
 def test_bad_step_sizes_are_refused_with_the_python_message(libs):
+    """The core's own refusals (the FMI layers and the shell refuse h <= 0 or non-finite first)."""
+    from plant_model.params import TestbedParams
+    from plant_model.testbed import TestbedPlant
+
     for h in (0.0, -0.1, math.inf, math.nan, 1e5):
-        pair = Pair(libs, "QuadrotorTestbed", {})
-        rc, ok = pair.step(0.0, h)
-        assert rc == 3 and not ok
-        assert pair.c.log().strip() in shell_log(pair.py), (h, pair.c.log(), shell_log(pair.py))
+        m = NativeModel(libs["QuadrotorTestbed"], PLANT_FIELDS)
+        assert m.initialize() == 0
+        assert m.step(0.0, h) == 3
+        with pytest.raises(ValueError) as exc:
+            TestbedPlant(TestbedParams()).step([0.0] * 4, [0.0] * 4, h)
+        assert m.log().strip() == str(exc.value)
+    pair = Pair(libs, "QuadrotorTestbed", {})  # through the shell: h = 1e5 reaches the core
+    rc, ok = pair.step(0.0, 1e5)
+    assert rc == 3 and not ok and pair.c.log().strip() in shell_log(pair.py)
 
 
 # ---------------------------------------------------------------------- signals
