@@ -31,6 +31,7 @@ test: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python build_fmus.py
 	$(BIN)/python -m benchmarks
+	$(BIN)/python -m masterbench --out out/masterbench
 
 systems: $(STAMP)
 	$(BIN)/python build_fmus.py

@@ -1,8 +1,16 @@
-"""``python -m benchmarks``: every benchmark of the project, printing figures."""
-from benchmarks import bench_identification, bench_master, testbed_flight
+"""``python -m benchmarks``: every benchmark of the project, printing figures.
+
+``make bench`` runs this after building every flavour, then the master benchmark
+(``python -m masterbench``).
+"""
+from benchmarks import bench_identification, bench_master, bench_native_plant, bench_native_rbfarx, testbed_flight
 
 if __name__ == "__main__":
     testbed_flight.main()
+    print()
+    bench_native_plant.main()
+    print()
+    bench_native_rbfarx.main()
     print()
     bench_master.main()
     print()

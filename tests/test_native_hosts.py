@@ -1,6 +1,6 @@
 """Third-party hosts with no Python configuration run the native FMUs (issue 9 item 5).
 
-* a small C host (tests/c_host/fmi2_host.c, compiled here: dlopen + the FMI 2.0
+* a small C host (benchmarks/fmi2_host.c, compiled here: dlopen + the FMI 2.0
   calls, Gauss-Seidel) runs plant + each testbed controller and equals our master;
 * libcosim (libcosimpy, a C++ master) runs the native SSP files with neither
   LD_PRELOAD nor PYTHONPATH, and equals our Jacobi;
@@ -10,7 +10,6 @@
 from __future__ import annotations
 
 import os
-import shutil
 import subprocess
 import sys
 import zipfile
@@ -20,13 +19,11 @@ import numpy as np
 import pytest
 
 import cosim
-from cosim.fmuinfo import fmu_info
-from cosim.graph import stepping_order
+from benchmarks.c_host import build_host, find_cc, write_plan
 
 ROOT = Path(__file__).resolve().parents[1]
 SYSTEMS = ROOT / "systems"
-CC = shutil.which("cc") or shutil.which("gcc")
-pytestmark = pytest.mark.skipif(CC is None, reason="no C compiler: the native flavours are not built")
+pytestmark = pytest.mark.skipif(find_cc() is None, reason="no C compiler: the native flavours are not built")
 
 TESTBED_LOOPS = ["testbed_physicallqr_simultaneous", "testbed_gainscheduledarx_simultaneous",
                  "testbed_rbfarxlqr_simultaneous", "testbed_lqg1_simultaneous", "testbed_lqg2_simultaneous"]
@@ -48,54 +45,14 @@ def native_dir(fmu_dir) -> Path:
 
 @pytest.fixture(scope="module")
 def c_host(tmp_path_factory) -> Path:
-    import fmpy
-
-    exe = tmp_path_factory.mktemp("c_host") / "fmi2_host"
-    headers = Path(fmpy.__file__).parent / "c-code"
-    subprocess.run([CC, "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", f"-I{headers}",
-                    str(ROOT / "tests" / "c_host" / "fmi2_host.c"), "-ldl", "-o", str(exe)], check=True)
-    return exe
-
-
-def _plan(system: cosim.System, fmu_dir: Path, work: Path, n_steps: int) -> tuple[Path, list[str]]:
-    """The C host's plan for ``system`` on the FMUs of ``fmu_dir``; returns it and the slot names."""
-    infos = {c.name: fmu_info(fmu_dir / c.source.name) for c in system.components}
-    order = stepping_order([c.name for c in system.components], infos, system.connections, label=system.label)
-    slots: dict[str, int] = {}
-    for c in system.components:
-        for out in infos[c.name].outputs:
-            slots[f"{c.name}.{out}"] = len(slots)
-    feeds = {(k.end_element, k.end_connector): f"{k.start_element}.{k.start_connector}" for k in system.connections}
-    lines = [f"step {system.step_size!r}", f"steps {n_steps}", f"slots {len(slots)}"]
-    for name in order:
-        comp = system.component(name)
-        info = infos[name]
-        unzip = work / name
-        with zipfile.ZipFile(fmu_dir / comp.source.name) as z:
-            z.extractall(unzip)
-        md = info.model_description
-        lines.append(f"component {name} {unzip} {info.model_identifier} {md.guid}")
-        for pname, value in comp.parameters.items():
-            v = info.variables[pname]
-            kind = {"Real": "r", "Integer": "i", "Enumeration": "i", "Boolean": "b", "String": "s"}[v.type]
-            text = str(int(value)) if kind == "b" else (repr(float(value)) if kind == "r" else str(value))
-            lines.append(f"param {kind} {v.value_reference} {text}")
-        for inp in info.inputs:
-            src = feeds.get((name, inp))
-            if src is not None:
-                lines.append(f"in {info.variables[inp].value_reference} {slots[src]}")
-        for out in info.outputs:
-            lines.append(f"out {info.variables[out].value_reference} {slots[f'{name}.{out}']}")
-    plan = work / "plan.txt"
-    plan.write_text("\n".join(lines) + "\n")
-    return plan, list(slots)
+    return build_host(tmp_path_factory.mktemp("c_host") / "fmi2_host")
 
 
 @pytest.mark.parametrize("name", TESTBED_LOOPS)
 def test_c_host_runs_every_testbed_controller_equal_to_our_master(name, native_dir, c_host, tmp_path):
     system = cosim.load_system(SYSTEMS / f"{name}.ssd")
     n = 200  # 20 s: both transitions' first part, every controller active
-    plan, names = _plan(system, native_dir, tmp_path, n)
+    plan, names = write_plan(system, native_dir, tmp_path, n)
     run = subprocess.run([str(c_host), str(plan)], capture_output=True, text=True, timeout=120,
                          env=_no_python_env(), cwd=tmp_path)
     assert run.returncode == 0, f"C host failed ({run.returncode}):\n{run.stderr[-3000:]}"

@@ -2,8 +2,8 @@
  *
  * What a user's own C importer does: dlopen each FMU's binaries/linux64/<id>.so, call the
  * FMI 2.0 functions, and step the components one after another (Gauss-Seidel) in the order
- * given, exchanging Real values through a table of slots. The test (tests/test_native_hosts.py)
- * writes the plan from a system file with cosim's reader, so the stepping order, parameters and
+ * given, exchanging Real values through a table of slots. benchmarks/c_host.py writes
+ * the plan from a system file with cosim's reader, so the stepping order, parameters and
  * connections are those of our master; the host's result must equal the master's.
  *
  * Plan (text, one directive per line):
@@ -12,7 +12,8 @@
  *   param r|i|b VR VALUE        param s VR rest-of-line
  *   in VR SLOT                   (input VR <- slot)
  *   out VR SLOT                  (output VR -> slot)
- * Output: CSV "time,slot0,..." after initialization and after every macro step.
+ * Output: CSV "time,slot0,..." after initialization and after every macro step; with
+ * --time instead, no rows but one line "init_s A step_s B" (wall clock, CLOCK_MONOTONIC).
  * Exit status: 0 on success, 1 on a bad plan, 2 on an FMU call that failed.
  */
 #define _POSIX_C_SOURCE 200809L
@@ -21,6 +22,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 #include "fmi2Functions.h"
 
 #define MAXC 16
@@ -90,14 +92,24 @@ static void read_outputs(Comp *k, double t) {
     for (int i = 0; i < k->n_out; i++) slots[k->out_slot[i]] = v[i];
 }
 
+static int quiet;
+
+static double now(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
 static void print_row(double t) {
+    if (quiet) return;
     printf("%.17g", t);
     for (int i = 0; i < nslots; i++) printf(",%.17g", slots[i]);
     putchar('\n');
 }
 
 int main(int argc, char **argv) {
-    if (argc != 2) { fprintf(stderr, "usage: %s PLAN\n", argv[0]); return 1; }
+    if (argc == 3 && !strcmp(argv[2], "--time")) quiet = 1;
+    else if (argc != 2) { fprintf(stderr, "usage: %s PLAN [--time]\n", argv[0]); return 1; }
     FILE *f = fopen(argv[1], "r");
     if (!f) { fprintf(stderr, "cannot open %s\n", argv[1]); return 1; }
     double h = 0; long nsteps = 0;
@@ -136,6 +148,7 @@ int main(int argc, char **argv) {
     fclose(f);
     if (h <= 0 || nsteps <= 0 || !slots || !ncomp) { fprintf(stderr, "plan needs step, steps, slots, components\n"); return 1; }
 
+    double t_start = now();
     fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
     for (int i = 0; i < ncomp; i++) {
         Comp *k = &comps[i];
@@ -184,6 +197,7 @@ int main(int argc, char **argv) {
         for (int i = 0; i < ncomp; i++) exchange_inputs(&comps[i], 0.0);
     }
     print_row(0.0);
+    double t_init = now();
     for (long n = 0; n < nsteps; n++) {
         double t = (double)n * h;  /* communication points t0 + k h, never accumulated */
         for (int i = 0; i < ncomp; i++) {  /* Gauss-Seidel: one after another */
@@ -194,6 +208,7 @@ int main(int argc, char **argv) {
         }
         print_row((double)(n + 1) * h);
     }
+    if (quiet) printf("init_s %.9f step_s %.9f\n", t_init - t_start, now() - t_init);
     for (int i = 0; i < ncomp; i++) {
         comps[i].terminate(comps[i].c);
         comps[i].freeInstance(comps[i].c);
