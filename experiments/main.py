@@ -255,7 +255,17 @@ def _sweep(results, keys) -> Section:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description="run every experiment and write the report")
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv and argv[0] == "campaign":
+        from experiments.campaign.cli import main as campaign_main
+
+        return campaign_main(argv[1:])
+    if argv and argv[0] == "campaign-replay":
+        from experiments.campaign.cli import replay_main
+
+        return replay_main(argv[1:])
+    ap = argparse.ArgumentParser(description="run every experiment and write the report "
+                                 "(or: python -m experiments campaign ... | campaign-replay DIR FLIGHT)")
     ap.add_argument("--out", type=Path, default=ROOT / "report")
     ap.add_argument("--fmus", type=Path, default=ROOT / "fmus")
     ap.add_argument("--only", nargs="+", choices=list(KINDS), help="testbed experiment kinds to run")

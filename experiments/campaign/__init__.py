@@ -1,0 +1,1 @@
+"""Robustness campaigns (DESIGN.md section 8): see :mod:`experiments.campaign.cli`."""

@@ -1,0 +1,240 @@
+"""Statistics of a campaign: medians with 95 % bootstrap intervals, success
+rates, and the papers' comparative claims as paired comparisons over plants.
+
+* Interval of a statistic: percentile bootstrap, ``B`` resamples (default
+  2000) of the flights with replacement, the 2.5 % and 97.5 % quantiles of the
+  resampled statistic.
+* A claim compares controllers on the SAME plants (flight k of every
+  controller flies plant k): for each plant it holds or not; we give the
+  fraction of plants where it holds with a bootstrap interval (resampling
+  plants), and for every pairwise difference behind it the mean over the
+  plants where both flights succeeded, with a paired bootstrap interval.
+  A plant where the reference controller (physical LQR, ARX set) failed and
+  the claimed-better one did not counts as holding; where the claimed-better
+  one failed, as not holding.
+* Resampling uses numpy's generator keyed by (campaign seed, purpose), so
+  the same flights give the same intervals.
+"""
+from __future__ import annotations
+
+import math
+from typing import Callable, Sequence
+
+import numpy as np
+
+from experiments.analysis import AXES
+
+B_DEFAULT = 2000
+LEVEL = 0.95
+#: purposes of the resampling generators (fixed: changing one changes the intervals)
+PURPOSE_METRICS, PURPOSE_CLAIMS = 1, 2
+
+
+def rng_for(seed: int, purpose: int, *more: int) -> np.random.Generator:
+    return np.random.default_rng([int(seed) & 0xFFFFFFFF, purpose, *more])
+
+
+def _finite(x) -> np.ndarray:
+    a = np.asarray([np.nan if v is None else float(v) for v in x], dtype=float)
+    return a[np.isfinite(a)]
+
+
+def bootstrap_ci(x, stat: Callable = np.median, rng: np.random.Generator | None = None, B: int = B_DEFAULT,
+                 level: float = LEVEL) -> tuple[float, float] | None:
+    """Percentile bootstrap interval of ``stat`` (called with ``axis=1``) of the finite values of ``x``."""
+    a = _finite(x)
+    if a.size == 0:
+        return None
+    if a.size == 1:
+        return float(a[0]), float(a[0])
+    rng = rng if rng is not None else np.random.default_rng(0)
+    idx = rng.integers(0, a.size, size=(B, a.size))
+    s = stat(a[idx], axis=1)
+    lo, hi = np.quantile(s, [(1 - level) / 2, 1 - (1 - level) / 2])
+    return float(lo), float(hi)
+
+
+def median_ci(x, rng=None, B: int = B_DEFAULT) -> dict:
+    a = _finite(x)
+    return dict(n=int(a.size), median=float(np.median(a)) if a.size else None,
+                ci95=bootstrap_ci(a, np.median, rng, B))
+
+
+def paired_difference(a, b, rng=None, B: int = B_DEFAULT) -> dict:
+    """Mean of ``a - b`` over pairs where both are finite, with a paired bootstrap interval."""
+    a = np.asarray([np.nan if v is None else float(v) for v in a], dtype=float)
+    b = np.asarray([np.nan if v is None else float(v) for v in b], dtype=float)
+    ok = np.isfinite(a) & np.isfinite(b)
+    d = a[ok] - b[ok]
+    return dict(n_pairs=int(ok.sum()), mean=float(d.mean()) if d.size else None,
+                median=float(np.median(d)) if d.size else None, ci95=bootstrap_ci(d, np.mean, rng, B))
+
+
+def fraction(holds: Sequence[bool], rng=None, B: int = B_DEFAULT) -> dict:
+    h = np.asarray(holds, dtype=float)
+    return dict(n=int(h.size), fraction=float(h.mean()) if h.size else None, ci95=bootstrap_ci(h, np.mean, rng, B))
+
+
+# ------------------------------------------------------------------ per controller
+
+
+def _axes_mean(row: dict, prefix: str, none_as: float | None = None) -> float | None:
+    v = [row[f"{prefix}_{a}"] for a in AXES]
+    if none_as is not None:
+        v = [none_as if x is None else x for x in v]
+    if any(x is None for x in v):
+        return None
+    return float(np.mean(v))
+
+
+def _axes_max(row: dict, prefix: str, none_as: float | None = None) -> float | None:
+    v = [row[f"{prefix}_{a}"] for a in AXES]
+    if none_as is not None:
+        v = [none_as if x is None else x for x in v]
+    if any(x is None for x in v):
+        return None
+    return float(np.max(v))
+
+
+def controller_summary(rows: list[dict], metrics: Sequence[str], seed: int, index: int, B: int = B_DEFAULT) -> dict:
+    """n, failed, success rate (with interval), failure reasons, and median + interval of every metric
+    over the successful flights."""
+    ok = [r for r in rows if r["status"] == "ok"]
+    reasons: dict[str, int] = {}
+    for r in rows:
+        if r["status"] != "ok":
+            key = r["reason"].split(" at t = ")[0]
+            reasons[key] = reasons.get(key, 0) + 1
+    out = dict(n=len(rows), failed=len(rows) - len(ok),
+               success_rate=fraction([r["status"] == "ok" for r in rows], rng_for(seed, PURPOSE_METRICS, index, 0), B),
+               failure_reasons=dict(sorted(reasons.items())), metrics={})
+    for j, m in enumerate(metrics):
+        vals = [r[m] for r in ok]
+        if all(v is None for v in vals):
+            continue
+        s = median_ci(vals, rng_for(seed, PURPOSE_METRICS, index, j + 1), B)
+        if m.startswith("transient_"):
+            s["settled"] = s["n"]
+            s["settled_fraction"] = s["n"] / len(ok) if ok else None
+        out["metrics"][m] = s
+    return out
+
+
+# ------------------------------------------------------------------ claims
+
+
+def _by_flight(rows: list[dict], ctrl: str) -> dict[int, dict]:
+    return {r["flight"]: r for r in rows if r["controller"] == ctrl}
+
+
+def _claim(key: str, text: str, rows: list[dict], better: Sequence[str], reference: str,
+           value: Callable[[dict], float | None], margin: float, seed: int, index: int, B: int,
+           what: str) -> dict:
+    """``better`` each beat ``reference`` on ``value`` (smaller is better; ``better < margin * reference``)."""
+    ref = _by_flight(rows, reference)
+    bet = {c: _by_flight(rows, c) for c in better}
+    flights = sorted(set(ref).intersection(*[set(b) for b in bet.values()]))
+    if not flights:
+        return dict(key=key, claim=text, status="not evaluated", detail="no common flights")
+    holds = []
+    for k in flights:
+        r = ref[k]
+        ok_better = all(bet[c][k]["status"] == "ok" and value(bet[c][k]) is not None for c in better)
+        if not ok_better:
+            holds.append(False)
+        elif r["status"] != "ok" or value(r) is None:
+            holds.append(True)
+        else:
+            holds.append(all(value(bet[c][k]) < margin * value(r) for c in better))
+    diffs = []
+    for j, c in enumerate(better):
+        a = [value(ref[k]) if ref[k]["status"] == "ok" else None for k in flights]
+        b = [value(bet[c][k]) if bet[c][k]["status"] == "ok" else None for k in flights]
+        d = paired_difference(a, b, rng_for(seed, PURPOSE_CLAIMS, index, j + 1), B)
+        d.update(better=c, reference=reference, quantity=f"{what}: {reference} minus {c} (positive: claim direction)")
+        diffs.append(d)
+    fr = fraction(holds, rng_for(seed, PURPOSE_CLAIMS, index, 0), B)
+    lo, hi = fr["ci95"]
+    verdict = "holds on most plants" if lo > 0.5 else ("fails on most plants" if hi < 0.5 else "undecided")
+    return dict(key=key, claim=text, status="evaluated", n_plants=len(flights), fraction=fr["fraction"],
+                ci95=fr["ci95"], verdict=verdict, differences=diffs)
+
+
+def claims(rows: list[dict], controllers: Sequence[str], scenario: str, hold: float, seed: int,
+           B: int = B_DEFAULT) -> list[dict]:
+    """The papers' comparative claims that this campaign can test (others: ``not evaluated``, with why)."""
+    have = set(controllers)
+    out = []
+    step_scenario = scenario != "anti_disturbance"
+
+    def need(key, text, ctrls, scen_ok, why_scen):
+        miss = [c for c in ctrls if c not in have]
+        if miss:
+            out.append(dict(key=key, claim=text, status="not evaluated", detail=f"needs {', '.join(miss)}"))
+            return False
+        if not scen_ok:
+            out.append(dict(key=key, claim=text, status="not evaluated", detail=why_scen))
+            return False
+        return True
+
+    text = "identified-model LQRs (ARX set, RBF-ARX) have smaller steady-state error std and overshoot than the physical LQR"
+    if need("wu-control", text, ("PhysicalLQR", "GainScheduledARX", "RBFARXLQR"), step_scenario,
+            "needs a scenario with setpoint steps"):
+        def v(r):
+            s, o = _axes_mean(r, "ss_std"), _axes_mean(r, "overshoot")
+            return None if s is None or o is None else (s, o)
+
+        # two quantities: the claim holds on a plant if both are smaller; report both differences
+        c1 = _claim("wu-control", text, rows, ("GainScheduledARX", "RBFARXLQR"), "PhysicalLQR",
+                    lambda r: _axes_mean(r, "ss_std"), 1.0, seed, 1, B, "mean ss std over axes [deg]")
+        c2 = _claim("wu-control", text, rows, ("GainScheduledARX", "RBFARXLQR"), "PhysicalLQR",
+                    lambda r: _axes_mean(r, "overshoot"), 1.0, seed, 2, B, "mean overshoot over axes [deg]")
+        ref, bet = _by_flight(rows, "PhysicalLQR"), [_by_flight(rows, c) for c in ("GainScheduledARX", "RBFARXLQR")]
+        flights = sorted(set(ref).intersection(*bet))
+        holds = []
+        for k in flights:
+            vb = [v(b[k]) if b[k]["status"] == "ok" else None for b in bet]
+            vr = v(ref[k]) if ref[k]["status"] == "ok" else None
+            holds.append(all(x is not None for x in vb) and
+                         (vr is None or all(x[0] < vr[0] and x[1] < vr[1] for x in vb)))
+        fr = fraction(holds, rng_for(seed, PURPOSE_CLAIMS, 1, 0), B)
+        lo, hi = fr["ci95"]
+        c1.update(fraction=fr["fraction"], ci95=fr["ci95"], differences=c1["differences"] + c2["differences"],
+                  verdict="holds on most plants" if lo > 0.5 else ("fails on most plants" if hi < 0.5 else "undecided"))
+        out.append(c1)
+    text = "the RBF-ARX LQR settles faster than the ARX model-set LQR (mean transient time over axes)"
+    if need("wu-faster", text, ("GainScheduledARX", "RBFARXLQR"), step_scenario, "needs a scenario with setpoint steps"):
+        out.append(_claim("wu-faster", text, rows, ("RBFARXLQR",), "GainScheduledARX",
+                          lambda r: _axes_mean(r, "transient", none_as=hold), 1.0, seed, 3, B,
+                          f"mean transient time over axes [s], unsettled = {hold:g} s"))
+    text = "the RBF-ARX LQR recovers much faster (>= 20 % shorter) than the physical LQR after pulse disturbances"
+    if need("wu-disturbance", text, ("PhysicalLQR", "RBFARXLQR"), scenario == "anti_disturbance",
+            "needs the pulses scenario (anti_disturbance)"):
+        out.append(_claim("wu-disturbance", text, rows, ("RBFARXLQR",), "PhysicalLQR",
+                          lambda r: _axes_mean(r, "recovery"), 0.8, seed, 4, B,
+                          "mean recovery time over axes and pulses [s]"))
+    text = "an LQG rejects the sensor noise better than the physical LQR (smaller steady-state error std)"
+    lqgs = tuple(c for c in ("LQG1", "LQG2") if c in have)
+    if need("lqg-noise", text, ("PhysicalLQR",) + (lqgs or ("LQG1",)), step_scenario,
+            "needs a scenario with setpoint holds"):
+        out.append(_claim("lqg-noise", text, rows, lqgs, "PhysicalLQR", lambda r: _axes_mean(r, "ss_std"),
+                          1.0, seed, 5, B, "mean ss std over axes [deg]"))
+    return out
+
+
+def summary(rows: list[dict], controllers: Sequence[str], metrics: Sequence[str], scenario: str, hold: float,
+            seed: int, B: int = B_DEFAULT) -> dict:
+    per = {c: controller_summary([r for r in rows if r["controller"] == c], metrics, seed, i, B)
+           for i, c in enumerate(controllers)}
+    return dict(controllers=per, claims=claims(rows, controllers, scenario, hold, seed, B),
+                bootstrap=dict(resamples=B, level=LEVEL, method="percentile"))
+
+
+def fmt_ci(ci) -> str:
+    if not ci:
+        return "-"
+    return f"[{ci[0]:.3g}, {ci[1]:.3g}]"
+
+
+def is_finite(x) -> bool:
+    return x is not None and math.isfinite(x)
