@@ -25,6 +25,7 @@ import numpy as np
 from experiments.analysis import AXES
 from experiments.campaign.flights import COLUMNS
 from experiments.campaign.plants import PARAM_NAMES
+from experiments.campaign.stats import completed
 
 
 def sort_rows(rows: list[dict], controllers: Sequence[str]) -> list[dict]:
@@ -78,7 +79,7 @@ def write_json(path: Path, obj) -> None:
 def _series(rows, ctrl, fn):
     out = []
     for r in rows:
-        if r["controller"] == ctrl and r["status"] == "ok":
+        if r["controller"] == ctrl and completed(r):
             v = fn(r)
             if v is not None and math.isfinite(v):
                 out.append(v)
@@ -226,7 +227,7 @@ def plots(rows, controllers, out_dir: Path, prefix: str = "") -> tuple[list[tupl
     ranked = influence(rows, controllers)
     for fn, name, cap in (
             (distribution_plot, "distributions.png", "distribution of every metric per controller "
-             "(violin, box: quartiles; successful flights)"),
+             "(violin, box: quartiles; flights that ran to their end)"),
             (cdf_plot, "transient_cdf.png", "CDF of the transient time")):
         p = fn(rows, controllers, out_dir / f"{prefix}{name}")
         if p is not None:
@@ -262,7 +263,7 @@ def summary_tables(summary: dict, controllers: Sequence[str]):
             cells.append("-" if not s or s["median"] is None else f"{fmt(s['median'])} {_ci(s['ci95'])}"
                          + (f" ({s['n']} settled)" if m.startswith("transient_") else ""))
         mrows.append(cells)
-    t2 = Table("Median [95 % bootstrap interval] over the successful flights", ["metric"] + list(controllers), mrows)
+    t2 = Table("Median [95 % bootstrap interval] over the flights that ran to their end", ["metric"] + list(controllers), mrows)
     crows = []
     for cl in summary["claims"]:
         if cl["status"] != "evaluated":
@@ -308,5 +309,5 @@ def describe(settings: dict) -> str:
             + f", every uncertain truth-model parameter drawn uniformly within +-{settings['spread'] * 100:g} % of "
             f"its nominal value, campaign seed {settings['seed']}; each flight k flies the same plant for every "
             "controller. A flight that makes an FMU fail (a diverging plant), gives a NaN or touches a "
-            "mechanical stop counts as failed; medians are over the successful flights; intervals are 95 % "
+            "mechanical stop counts as failed; medians are over the flights that ran to their end (including those that touched a stop); intervals are 95 % "
             "percentile bootstrap intervals (claims: resampling plants, paired).")

@@ -4,14 +4,18 @@ rates, and the papers' comparative claims as paired comparisons over plants.
 * Interval of a statistic: percentile bootstrap, ``B`` resamples (default
   2000) of the flights with replacement, the 2.5 % and 97.5 % quantiles of the
   resampled statistic.
+* Medians are over the flights that ran to their end: ``ok`` ones and those
+  failed only because they touched a mechanical stop (their metrics exist;
+  the success rate counts them as failed). In the pulses scenario the 20 V
+  pulses push every controller into the stops, as in the main job.
 * A claim compares controllers on the SAME plants (flight k of every
   controller flies plant k): for each plant it holds or not; we give the
   fraction of plants where it holds with a bootstrap interval (resampling
   plants), and for every pairwise difference behind it the mean over the
-  plants where both flights succeeded, with a paired bootstrap interval.
-  A plant where the reference controller (physical LQR, ARX set) failed and
-  the claimed-better one did not counts as holding; where the claimed-better
-  one failed, as not holding.
+  plants where both flights ran to their end, with a paired bootstrap
+  interval. Outcomes are ordered: an FMU failure (no metrics) is worse than
+  touching a stop, which is worse than any value; the claim holds on a plant
+  when the claimed-better controller's outcome is strictly better.
 * Resampling uses numpy's generator keyed by (campaign seed, purpose), so
   the same flights give the same intervals.
 """
@@ -98,8 +102,9 @@ def _axes_max(row: dict, prefix: str, none_as: float | None = None) -> float | N
 
 def controller_summary(rows: list[dict], metrics: Sequence[str], seed: int, index: int, B: int = B_DEFAULT) -> dict:
     """n, failed, success rate (with interval), failure reasons, and median + interval of every metric
-    over the successful flights."""
+    over the flights that ran to their end (ok, or failed only by touching a stop: its metrics exist)."""
     ok = [r for r in rows if r["status"] == "ok"]
+    done = [r for r in rows if completed(r)]
     reasons: dict[str, int] = {}
     for r in rows:
         if r["status"] != "ok":
@@ -109,13 +114,13 @@ def controller_summary(rows: list[dict], metrics: Sequence[str], seed: int, inde
                success_rate=fraction([r["status"] == "ok" for r in rows], rng_for(seed, PURPOSE_METRICS, index, 0), B),
                failure_reasons=dict(sorted(reasons.items())), metrics={})
     for j, m in enumerate(metrics):
-        vals = [r[m] for r in ok]
+        vals = [r[m] for r in done]
         if all(v is None for v in vals):
             continue
         s = median_ci(vals, rng_for(seed, PURPOSE_METRICS, index, j + 1), B)
         if m.startswith("transient_"):
             s["settled"] = s["n"]
-            s["settled_fraction"] = s["n"] / len(ok) if ok else None
+            s["settled_fraction"] = s["n"] / len(done) if done else None
         out["metrics"][m] = s
     return out
 
@@ -127,32 +132,41 @@ def _by_flight(rows: list[dict], ctrl: str) -> dict[int, dict]:
     return {r["flight"]: r for r in rows if r["controller"] == ctrl}
 
 
+def completed(row: dict) -> bool:
+    """The flight ran to its end (its metrics exist): ok, or failed only by touching a stop."""
+    return row["status"] == "ok" or row["reason"].startswith("hit a mechanical stop")
+
+
+def _outcome(row: dict, value: Callable[[dict], float | None], scale: float = 1.0) -> tuple:
+    """Order of outcomes, worse is larger: no metrics (an FMU failed) > touched a stop > larger value."""
+    v = value(row) if completed(row) else None
+    if v is None:
+        return (1, 1, math.inf)
+    return (0, int(row["stop_contact"] or 0), scale * v)
+
+
 def _claim(key: str, text: str, rows: list[dict], better: Sequence[str], reference: str,
-           value: Callable[[dict], float | None], margin: float, seed: int, index: int, B: int,
-           what: str) -> dict:
-    """``better`` each beat ``reference`` on ``value`` (smaller is better; ``better < margin * reference``)."""
+           quantities: Sequence[tuple[str, Callable[[dict], float | None]]], margin: float, seed: int, index: int,
+           B: int) -> dict:
+    """On a plant the claim holds if every ``better`` controller has a better outcome than ``reference`` on
+    every quantity (smaller; ``better < margin * reference``); see :func:`_outcome` for failed flights."""
     ref = _by_flight(rows, reference)
     bet = {c: _by_flight(rows, c) for c in better}
     flights = sorted(set(ref).intersection(*[set(b) for b in bet.values()]))
     if not flights:
         return dict(key=key, claim=text, status="not evaluated", detail="no common flights")
-    holds = []
-    for k in flights:
-        r = ref[k]
-        ok_better = all(bet[c][k]["status"] == "ok" and value(bet[c][k]) is not None for c in better)
-        if not ok_better:
-            holds.append(False)
-        elif r["status"] != "ok" or value(r) is None:
-            holds.append(True)
-        else:
-            holds.append(all(value(bet[c][k]) < margin * value(r) for c in better))
+    holds = [all(_outcome(bet[c][k], fn) < _outcome(ref[k], fn, margin) for c in better for _, fn in quantities)
+             for k in flights]
     diffs = []
-    for j, c in enumerate(better):
-        a = [value(ref[k]) if ref[k]["status"] == "ok" else None for k in flights]
-        b = [value(bet[c][k]) if bet[c][k]["status"] == "ok" else None for k in flights]
-        d = paired_difference(a, b, rng_for(seed, PURPOSE_CLAIMS, index, j + 1), B)
-        d.update(better=c, reference=reference, quantity=f"{what}: {reference} minus {c} (positive: claim direction)")
-        diffs.append(d)
+    j = 0
+    for what, fn in quantities:
+        for c in better:
+            j += 1
+            a = [fn(ref[k]) if completed(ref[k]) else None for k in flights]
+            b = [fn(bet[c][k]) if completed(bet[c][k]) else None for k in flights]
+            d = paired_difference(a, b, rng_for(seed, PURPOSE_CLAIMS, index, j), B)
+            d.update(better=c, reference=reference, quantity=f"{what}, {reference} minus {c}")
+            diffs.append(d)
     fr = fraction(holds, rng_for(seed, PURPOSE_CLAIMS, index, 0), B)
     lo, hi = fr["ci95"]
     verdict = "holds on most plants" if lo > 0.5 else ("fails on most plants" if hi < 0.5 else "undecided")
@@ -177,48 +191,30 @@ def claims(rows: list[dict], controllers: Sequence[str], scenario: str, hold: fl
             return False
         return True
 
-    text = "identified-model LQRs (ARX set, RBF-ARX) have smaller steady-state error std and overshoot than the physical LQR"
+    ss = ("mean ss std over axes [deg]", lambda r: _axes_mean(r, "ss_std"))
+    text = ("identified-model LQRs (ARX set, RBF-ARX) have smaller steady-state error std and overshoot "
+            "than the physical LQR")
     if need("wu-control", text, ("PhysicalLQR", "GainScheduledARX", "RBFARXLQR"), step_scenario,
             "needs a scenario with setpoint steps"):
-        def v(r):
-            s, o = _axes_mean(r, "ss_std"), _axes_mean(r, "overshoot")
-            return None if s is None or o is None else (s, o)
-
-        # two quantities: the claim holds on a plant if both are smaller; report both differences
-        c1 = _claim("wu-control", text, rows, ("GainScheduledARX", "RBFARXLQR"), "PhysicalLQR",
-                    lambda r: _axes_mean(r, "ss_std"), 1.0, seed, 1, B, "mean ss std over axes [deg]")
-        c2 = _claim("wu-control", text, rows, ("GainScheduledARX", "RBFARXLQR"), "PhysicalLQR",
-                    lambda r: _axes_mean(r, "overshoot"), 1.0, seed, 2, B, "mean overshoot over axes [deg]")
-        ref, bet = _by_flight(rows, "PhysicalLQR"), [_by_flight(rows, c) for c in ("GainScheduledARX", "RBFARXLQR")]
-        flights = sorted(set(ref).intersection(*bet))
-        holds = []
-        for k in flights:
-            vb = [v(b[k]) if b[k]["status"] == "ok" else None for b in bet]
-            vr = v(ref[k]) if ref[k]["status"] == "ok" else None
-            holds.append(all(x is not None for x in vb) and
-                         (vr is None or all(x[0] < vr[0] and x[1] < vr[1] for x in vb)))
-        fr = fraction(holds, rng_for(seed, PURPOSE_CLAIMS, 1, 0), B)
-        lo, hi = fr["ci95"]
-        c1.update(fraction=fr["fraction"], ci95=fr["ci95"], differences=c1["differences"] + c2["differences"],
-                  verdict="holds on most plants" if lo > 0.5 else ("fails on most plants" if hi < 0.5 else "undecided"))
-        out.append(c1)
+        out.append(_claim("wu-control", text, rows, ("GainScheduledARX", "RBFARXLQR"), "PhysicalLQR",
+                          (ss, ("mean overshoot over axes [deg]", lambda r: _axes_mean(r, "overshoot"))),
+                          1.0, seed, 1, B))
     text = "the RBF-ARX LQR settles faster than the ARX model-set LQR (mean transient time over axes)"
     if need("wu-faster", text, ("GainScheduledARX", "RBFARXLQR"), step_scenario, "needs a scenario with setpoint steps"):
         out.append(_claim("wu-faster", text, rows, ("RBFARXLQR",), "GainScheduledARX",
-                          lambda r: _axes_mean(r, "transient", none_as=hold), 1.0, seed, 3, B,
-                          f"mean transient time over axes [s], unsettled = {hold:g} s"))
+                          ((f"mean transient time over axes [s] (unsettled: {hold:g} s)",
+                            lambda r: _axes_mean(r, "transient", none_as=hold)),), 1.0, seed, 3, B))
     text = "the RBF-ARX LQR recovers much faster (>= 20 % shorter) than the physical LQR after pulse disturbances"
     if need("wu-disturbance", text, ("PhysicalLQR", "RBFARXLQR"), scenario == "anti_disturbance",
             "needs the pulses scenario (anti_disturbance)"):
         out.append(_claim("wu-disturbance", text, rows, ("RBFARXLQR",), "PhysicalLQR",
-                          lambda r: _axes_mean(r, "recovery"), 0.8, seed, 4, B,
-                          "mean recovery time over axes and pulses [s]"))
+                          (("mean recovery time over axes and pulses [s]", lambda r: _axes_mean(r, "recovery")),),
+                          0.8, seed, 4, B))
     text = "an LQG rejects the sensor noise better than the physical LQR (smaller steady-state error std)"
     lqgs = tuple(c for c in ("LQG1", "LQG2") if c in have)
     if need("lqg-noise", text, ("PhysicalLQR",) + (lqgs or ("LQG1",)), step_scenario,
             "needs a scenario with setpoint holds"):
-        out.append(_claim("lqg-noise", text, rows, lqgs, "PhysicalLQR", lambda r: _axes_mean(r, "ss_std"),
-                          1.0, seed, 5, B, "mean ss std over axes [deg]"))
+        out.append(_claim("lqg-noise", text, rows, lqgs, "PhysicalLQR", (ss,), 1.0, seed, 5, B))
     return out
 
 
