@@ -160,8 +160,33 @@ def evaluate(results: dict) -> list[dict]:
     return out
 
 
-def section(claims: list[dict]) -> Section:
+def _campaign_cells(c: dict | None) -> list[str]:
+    if c is None:
+        return ["-", "-"]
+    if c.get("status") != "evaluated":
+        return ["not evaluated", c.get("detail", "")]
+    lo, hi = c["ci95"]
+    frac = f"{fmt(c['fraction'])} [{fmt(lo)}, {fmt(hi)}] of {c['n_plants']} plants ({c['verdict']})"
+    diffs = "; ".join(f"{d['quantity']}: {fmt(d['mean'])} [{fmt(d['ci95'][0]) if d['ci95'] else '-'}, "
+                      f"{fmt(d['ci95'][1]) if d['ci95'] else '-'}]" for d in c["differences"])
+    return [frac, diffs]
+
+
+def section(claims: list[dict], campaign: list[dict] | None = None) -> Section:
+    """The claims table; with ``campaign`` (the campaign's claims, by key) two more columns: the
+    fraction of sampled plants where the claim holds and the paired differences, 95 % intervals."""
+    if campaign is None:
+        return Section("Claims of the two papers, checked", paragraphs=[
+            "Each claim with our verdict and the numbers behind it."],
+            tables=[Table("Claims", ["claim", "verdict", "our numbers"],
+                          [[c["claim"], c["verdict"], c["detail"]] for c in claims])])
+    by_key = {c["key"]: c for c in campaign}
     return Section("Claims of the two papers, checked", paragraphs=[
-        "Each claim with our verdict and the numbers behind it."],
-        tables=[Table("Claims", ["claim", "verdict", "our numbers"],
-                      [[c["claim"], c["verdict"], c["detail"]] for c in claims])])
+        "Each claim with our verdict on the three plant seeds of the nominal plant and the numbers behind "
+        "it; beside it, where the robustness campaign can test it, the fraction of the campaign's sampled "
+        "plants where it holds and the paired differences (mean over plants, positive in the claim's "
+        "direction), each with a 95 % bootstrap interval."],
+        tables=[Table("Claims", ["claim", "verdict (3 seeds)", "our numbers (3 seeds)",
+                                 "campaign: holds on", "campaign: paired differences"],
+                      [[c["claim"], c["verdict"], c["detail"], *_campaign_cells(by_key.get(c["key"]))]
+                       for c in claims])])

@@ -274,7 +274,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--controller", action="append", default=[], metavar="KEY=PATH.fmu",
                     help="add a user's own controller FMU to the comparison (repeatable)")
     ap.add_argument("--seeds", nargs="+", type=int, default=list(SEEDS), help="plant seeds (tables average them)")
-    ap.add_argument("--no-extra", action="store_true", help="skip the identification and 6-DOF sections")
+    ap.add_argument("--no-extra", action="store_true",
+                    help="skip the identification, 6-DOF and campaign sections")
+    ap.add_argument("--no-campaign", action="store_true", help="skip the robustness campaign section")
+    ap.add_argument("--campaign-flights", type=int, default=None, metavar="N",
+                    help="flights per controller of the campaign section (default 200)")
+    ap.add_argument("--workers", type=int, default=None, help="campaign worker processes (default: one per core)")
     a = ap.parse_args(argv)
     a.fmus, a.out = a.fmus.resolve(), a.out.resolve()  # system files resolve relative paths against themselves
     t0 = time.perf_counter()
@@ -289,7 +294,14 @@ def main(argv: list[str] | None = None) -> int:
         print(f"no controller FMUs in {a.fmus}: run python build_fmus.py first", file=sys.stderr)
         return 2
     extras = [] if a.no_extra else [m for m in EXTRA_SECTIONS if importlib.util.find_spec(m) is not None]
-    progress = Progress(len(ctrls) * len(kinds) + len(extras))
+    if a.campaign_flights is not None and a.campaign_flights <= 0:
+        print(f"--campaign-flights must be positive, got {a.campaign_flights}", file=sys.stderr)
+        return 2
+    if a.workers is not None and a.workers < 1:
+        print(f"--workers must be at least 1, got {a.workers}", file=sys.stderr)
+        return 2
+    with_campaign = not (a.no_extra or a.no_campaign)
+    progress = Progress(len(ctrls) * len(kinds) + len(extras) + int(with_campaign))
     failures: list[dict] = []
     results, arrays = run_testbed(a.fmus, a.out, progress, kinds, ctrls, tuple(a.seeds), failures)
     sections = testbed_sections(results, arrays, a.out, ctrls, failures)
@@ -304,8 +316,20 @@ def main(argv: list[str] | None = None) -> int:
             progress.end(t_start)
         else:
             progress.end(t_start, " (no report_section)")
+    campaign_claims = None
+    if with_campaign:
+        from experiments.campaign import section as campaign_section
+
+        n = a.campaign_flights or campaign_section.FLIGHTS
+        t_start = progress.start(f"robustness campaign ({n} flights x {len(ctrls)} controllers, "
+                                 f"{campaign_section.SCENARIO})")
+        sec, summ = campaign_section.run(a.out, a.fmus, ctrls, n, a.workers)
+        sections.append(sec)
+        all_results["campaign"] = summ
+        campaign_claims = summ["claims"]
+        progress.end(t_start)
     cl = claims_mod.evaluate(all_results)
-    sections.append(claims_mod.section(cl))
+    sections.append(claims_mod.section(cl, campaign_claims))
     all_results["claims"] = cl
     paths = write_report(a.out, "Quadrotor attitude control: the papers' experiments on FMUs",
                          "Every number below was computed by <code>make demo</code> from co-simulations of "
