@@ -43,9 +43,6 @@ _STATUS = ["fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal", "fm
 #: the pulses scenario's window after a pulse [s] (8 s apart, 1 s long): a pulse not
 #: recovered from counts with it, as in :mod:`experiments.claims`
 RECOVERY_WINDOW = 7.0
-#: hold after a switch of the simultaneous scenario [s]: an axis that never settles
-#: counts with it in the claims (a lower bound of its transient time)
-SIMULTANEOUS_HOLD = 20.0
 
 METRICS = (
     [f"transient_{a}" for a in AXES] + [f"overshoot_{a}" for a in AXES] + [f"ss_std_{a}" for a in AXES]

@@ -170,25 +170,33 @@ def cdf_plot(rows, controllers, path: Path) -> Path | None:
 
 
 def influence(rows, controllers) -> list[tuple[str, float]]:
-    """Parameters ranked by |Spearman correlation| with success (or, if no flight failed,
-    with the longest-axis transient time counting unsettled as the largest)."""
+    """Parameters ranked by their largest |Spearman correlation|, over the controllers, with failure
+    (within each controller whose flights both failed and succeeded), or, if no controller has both,
+    with the longest-axis transient time (unsettled counted as twice the largest)."""
     from scipy.stats import spearmanr
 
-    fails = any(r["status"] != "ok" for r in rows)
-    if fails:
-        y = np.array([0.0 if r["status"] == "ok" else 1.0 for r in rows])
+    per = {c: [r for r in rows if r["controller"] == c] for c in controllers}
+    mixed = {c: m for c, m in per.items() if len({r["status"] == "ok" for r in m}) == 2}
+    targets = []
+    if mixed:
+        for m in mixed.values():
+            targets.append((m, np.array([0.0 if r["status"] == "ok" else 1.0 for r in m])))
     else:
-        v = [_max_axes("transient")(r) for r in rows]
-        big = max([x for x in v if x is not None], default=1.0) * 2
-        y = np.array([big if x is None else x for x in v])
+        for m in per.values():
+            v = [_max_axes("transient")(r) for r in m]
+            big = max([x for x in v if x is not None], default=1.0) * 2
+            targets.append((m, np.array([big if x is None else x for x in v], dtype=float)))
     out = []
     for p in PARAM_NAMES:
-        x = np.array([r[p] for r in rows], dtype=float)
-        if np.ptp(x) == 0 or np.ptp(y) == 0:
-            out.append((p, 0.0))
-            continue
-        rho = spearmanr(x, y).statistic
-        out.append((p, 0.0 if not math.isfinite(rho) else float(abs(rho))))
+        best = 0.0
+        for m, y in targets:
+            x = np.array([r[p] for r in m], dtype=float)
+            if x.size < 3 or np.ptp(x) == 0 or np.ptp(y) == 0:
+                continue
+            rho = spearmanr(x, y).statistic
+            if math.isfinite(rho):
+                best = max(best, float(abs(rho)))
+        out.append((p, best))
     return sorted(out, key=lambda t: (-t[1], t[0]))
 
 
@@ -234,8 +242,9 @@ def plots(rows, controllers, out_dir: Path, prefix: str = "") -> tuple[list[tupl
             figs.append((p.name, cap))
     p = success_plot(rows, controllers, ranked, out_dir / f"{prefix}success_vs_parameters.png")
     if p is not None:
-        figs.append((p.name, "success rate against the three most influential parameters (|Spearman rho| "
-                     "with failure, or with the transient time if no flight failed)"))
+        figs.append((p.name, "success rate against the three most influential parameters (largest |Spearman rho| "
+                     "with failure within a controller, or with the transient time if no controller both failed "
+                     "and succeeded)"))
     return figs, ranked
 
 

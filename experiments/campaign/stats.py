@@ -91,15 +91,6 @@ def _axes_mean(row: dict, prefix: str, none_as: float | None = None) -> float | 
     return float(np.mean(v))
 
 
-def _axes_max(row: dict, prefix: str, none_as: float | None = None) -> float | None:
-    v = [row[f"{prefix}_{a}"] for a in AXES]
-    if none_as is not None:
-        v = [none_as if x is None else x for x in v]
-    if any(x is None for x in v):
-        return None
-    return float(np.max(v))
-
-
 def controller_summary(rows: list[dict], metrics: Sequence[str], seed: int, index: int, B: int = B_DEFAULT) -> dict:
     """n, failed, success rate (with interval), failure reasons, and median + interval of every metric
     over the flights that ran to their end (ok, or failed only by touching a stop: its metrics exist)."""
@@ -224,13 +215,3 @@ def summary(rows: list[dict], controllers: Sequence[str], metrics: Sequence[str]
            for i, c in enumerate(controllers)}
     return dict(controllers=per, claims=claims(rows, controllers, scenario, hold, seed, B),
                 bootstrap=dict(resamples=B, level=LEVEL, method="percentile"))
-
-
-def fmt_ci(ci) -> str:
-    if not ci:
-        return "-"
-    return f"[{ci[0]:.3g}, {ci[1]:.3g}]"
-
-
-def is_finite(x) -> bool:
-    return x is not None and math.isfinite(x)
