@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import logging
 import os
+import signal
+import threading
 from dataclasses import dataclass
 from typing import Callable, Iterable
 
@@ -59,8 +61,15 @@ def connect(workers: int | None = None, scheduler: str | None = None, connect_ti
             raise EngineError(f"cannot reach the Dask scheduler at {scheduler} within {connect_timeout:g} s: "
                               f"{str(e).splitlines()[0] if str(e) else type(e).__name__}") from None
     n = workers or default_workers()
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                           silence_logs=logging.ERROR)
+    # the worker processes inherit an ignored SIGINT: Ctrl-C (sent to the whole process group) reaches
+    # this process only, which cancels the campaign and shuts the cluster down
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN) if threading.current_thread() is threading.main_thread() else None
+    try:
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+                               scheduler_kwargs={"dashboard": False}, silence_logs=logging.ERROR)
+    finally:
+        if old is not None:
+            signal.signal(signal.SIGINT, old)
     return Client(cluster, set_as_default=False)
 
 
