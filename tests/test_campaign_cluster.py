@@ -20,6 +20,7 @@ ROOT = Path(__file__).resolve().parent.parent
 DASK = Path(sys.executable).parent / "dask"
 
 pytestmark = pytest.mark.skipif(not DASK.is_file(), reason="dask's command line (dask scheduler/worker) not installed")
+pytest.importorskip("distributed")
 
 ARGS = ["--controllers", "PhysicalLQR,LQG2", "--scenario", "simultaneous", "--stop-time", "12", "--flights", "16",
         "--spread", "0.2", "--seed", "11", "--batch", "1", "--bootstrap", "200"]

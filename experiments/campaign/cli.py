@@ -288,6 +288,7 @@ def replay_main(argv: list[str] | None = None) -> int:
     ap.add_argument("dir", type=Path, help="the campaign's --out folder")
     ap.add_argument("flight", type=int)
     ap.add_argument("--controller", help="only this controller (default: every one of the campaign)")
+    ap.add_argument("--fmus", type=Path, help="FMU folder (default: the campaign's, from campaign.json)")
     a = ap.parse_args(argv)
     try:
         settings = json.loads((a.dir / SETTINGS_FILE).read_text())
@@ -295,6 +296,8 @@ def replay_main(argv: list[str] | None = None) -> int:
         print(f"campaign-replay: cannot read {a.dir / SETTINGS_FILE}: {e}", file=sys.stderr)
         return 2
     camp = Campaign.from_settings(settings)
+    if a.fmus is not None:
+        camp = replace(camp, fmus=a.fmus.resolve())
     if not 0 <= a.flight < camp.flights:
         print(f"campaign-replay: flight {a.flight} is not in the campaign (0..{camp.flights - 1})", file=sys.stderr)
         return 2
