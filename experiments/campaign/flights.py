@@ -102,6 +102,7 @@ class Rig:
         self._units: dict[tuple[str, str], _Unit] = {}
         self._dirs: dict[str, Path] = {}  # FMU file -> extraction dir in use
         self._tmp: Path | None = None
+        self._paths: dict[tuple[str, str], Path] = {}  # (base dir, source) -> resolved FMU file
         self.flights = 0
         self.instantiations = 0
 
@@ -211,6 +212,13 @@ class Rig:
             shutil.rmtree(self._tmp, ignore_errors=True)
             self._tmp = None
 
+    def _resolve(self, system, comp) -> Path:
+        key = (str(system.base_dir), str(comp.source))
+        p = self._paths.get(key)
+        if p is None:
+            p = self._paths[key] = system.resolve(comp)
+        return p
+
     # ------------------------------------------------------------ one run
 
     def run(self, system, overrides: dict | None = None) -> np.ndarray:
@@ -225,7 +233,7 @@ class Rig:
         overrides = overrides or {}
         self.flights += 1
         comps = list(system.components)
-        units = [self._unit(c.name, system.resolve(c)) for c in comps]
+        units = [self._unit(c.name, self._resolve(system, c)) for c in comps]
         by_name = {u.name: u for u in units}
         infos = {u.name: u.info for u in units}
         order = stepping_order([c.name for c in comps], infos, system.connections, label=system.label,
@@ -331,12 +339,14 @@ class Rig:
             buf[0] = t0
             rows[0] = buf
             seq = [hot[name] for name in order]
+            take = buf.take
+            nan_sum = np.add.reduce
             for k in range(n):
                 t = t0 + k * h
                 for (u, c, do_step, n_in, idx, view, set_real, in_vr, in_vals,
                      n_out, get_real, out_vr, out_vals) in seq:
                     if n_in:
-                        np.take(buf, idx, out=view)
+                        take(idx, out=view)
                         st = set_real(c, in_vr, n_in, in_vals)
                         if st > 1:
                             fail(u, "fmi2SetReal", st, t)
@@ -347,7 +357,7 @@ class Rig:
                         st = get_real(c, out_vr, n_out, out_vals)
                         if st > 1:
                             fail(u, "fmi2GetReal", st, t)
-                s = np.add.reduce(buf)
+                s = nan_sum(buf)
                 if s != s:
                     check_nan(t, "fmi2DoStep")
                 buf[0] = t0 + (k + 1) * h

@@ -97,6 +97,10 @@ class Plant:
         return out
 
 
+#: the truth model's nominal values (TestbedParams is frozen: computed once)
+_NOMINAL = TestbedParams().to_dict()
+
+
 def check_spread(spread: float) -> None:
     if not (0.0 <= spread <= MAX_SPREAD):
         raise ValueError(f"--spread must lie in [0, {MAX_SPREAD:g}], got {spread:g}")
@@ -110,7 +114,7 @@ def draw(seed: int, flight: int, spread: float, nominal: TestbedParams | None = 
     check_spread(spread)
     if flight < 0:
         raise ValueError(f"flight index must not be negative, got {flight}")
-    nom = (nominal or TestbedParams()).to_dict()
+    nom = _NOMINAL if nominal is None else nominal.to_dict()
     rng = Stream(int(seed), PURPOSE_PLANTS, int(flight))
     noise_seed = int(rng.next_u64() >> 33)  # 31 bits: fits an FMI Integer
     values = {}
