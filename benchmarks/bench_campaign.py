@@ -6,7 +6,7 @@ then 2 single-threaded worker processes. Prints flights per second (cluster
 start excluded, reported apart), the parallel efficiency
 ``rate(2) / (2 rate(1))``, the time 10,000 flights would take at the 2-worker
 rate, and every worker's resident memory at the start (cluster up, nothing
-loaded), after a warm-up flight per controller (FMUs loaded) and at the end.
+loaded), after a warm-up flight of every controller on every worker (FMUs loaded) and at the end.
 Also checks that both runs gave the same rows.
 
 Goal of issue 10 with the native FMUs: efficiency >= 0.8 and >= 40 flights/s
@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from dataclasses import replace
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -38,10 +39,13 @@ def run(fmu_dir: Path, workers: int, flights_total: int, controllers=None) -> di
     t_up = time.perf_counter() - t0
     try:
         rss0 = engine.worker_rss(client)
-        warm = type(camp)(camp.controllers, camp.scenario, workers, camp.spread, 999, camp.fmus)
-        run_campaign(warm, client)  # every worker loads its FMUs (a different seed: no caching of rows)
+        from experiments.campaign.flights import run_batch
+
+        warm = [client.submit(run_batch, job, [10**6], workers=[addr], pure=False)  # every worker loads every FMU
+                for addr in client.scheduler_info()["workers"] for job in camp.jobs()]
+        client.gather(warm)
         rss1 = engine.worker_rss(client)
-        full = type(camp)(camp.controllers, camp.scenario, per, camp.spread, camp.seed, camp.fmus)
+        full = replace(camp, flights=per)
         t1 = time.perf_counter()
         rows = run_campaign(full, client)
         el = time.perf_counter() - t1
