@@ -82,7 +82,13 @@ def cluster(tmp_path):
 def _campaign(fmu_dir, out, scheduler, extra=()):
     return subprocess.Popen([sys.executable, "-m", "experiments", "campaign", "--fmus", str(fmu_dir),
                              "--out", str(out), "--scheduler", scheduler, *ARGS, *extra], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=_default_sigint)
+
+
+def _default_sigint():
+    # a test run started in the background of a shell ignores SIGINT, and children inherit that
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def _progress_then(proc, at_least: int, action):
