@@ -1,4 +1,4 @@
-"""cosim: a fixed-step FMI 2.0 co-simulation master built on fmpy.
+"""cosim: a fixed-step FMI 2.0 / 3.0 co-simulation master built on fmpy.
 
 One entry point per job::
 
@@ -9,7 +9,10 @@ One entry point per job::
 Algorithms: Jacobi and Gauss-Seidel, multi-rate (``Component.step_multiple``),
 algebraic loops iterated or refused, step rejection with FMU state
 (``on_discard="retry"``), step doubling (``step_control=StepControl(...)``),
-a per-call timeout; see :mod:`cosim.master`.  Manual stepping:
+a per-call timeout; see :mod:`cosim.master`.  FMI 2.0 and FMI 3.0
+(co-simulation, scalar variables) FMUs mix in one system; every FMI 2.0 type
+and the FMI 3.0 Float/Int/UInt/Boolean/String scalars connect.  A component
+that asks to end the simulation ends the run there (``Result.termination``).  Manual stepping:
 :class:`cosim.Simulation`.  System files: :func:`load_system`,
 :func:`write_ssd`, :func:`write_ssp`.  One container FMU of a loop:
 :func:`export_container` (:mod:`cosim.container`).  Command line:
@@ -19,10 +22,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .errors import AlgebraicLoopError, FmuCallError, SystemValidationError, UnconnectedInputWarning
+from .errors import (AlgebraicLoopError, FmuCallError, SystemValidationError, UnconnectedInputWarning,
+                     UndeclaredDependencyWarning)
 from .graph import algebraic_loops
 from .master import ALGORITHMS, DISCARD_MODES, LOOP_MODES, Simulation, StepControl, stepping_order
-from .results import Result, StepRejection, match_names, plot_csv, plot_result, read_csv, write_csv
+from .results import Result, StepRejection, Termination, match_names, plot_csv, plot_result, read_csv, write_csv
 from .ssp import read_ssd, read_ssp, write_ssd, write_ssp
 from .system import Component, Connection, ParameterValue, System, connect_by_name
 from .validation import check_system, unconnected_inputs, validate_system
@@ -53,6 +57,7 @@ __all__ = [
     "match_names",
     "StepControl",
     "StepRejection",
+    "Termination",
     "ALGORITHMS",
     "LOOP_MODES",
     "DISCARD_MODES",
@@ -60,21 +65,27 @@ __all__ = [
     "AlgebraicLoopError",
     "SystemValidationError",
     "UnconnectedInputWarning",
+    "UndeclaredDependencyWarning",
     "export_container",
 ]
 
 
-def load_system(path: str | Path) -> System:
+def load_system(path: str | Path, *, fmu_dir: str | Path | None = None) -> System:
     """Read a system file (``.ssd`` or ``.ssp``); see :mod:`cosim.ssp`.
+
+    With ``fmu_dir``, every component's FMU is the file of the same name in that
+    folder (`System.with_fmu_dir`): one system file runs on any FMU flavour.
 
     Raises
     ------
     SystemValidationError
-        If the file cannot be read or parsed (every problem listed).
+        If the file cannot be read or parsed (every problem listed), or an FMU
+        is missing from ``fmu_dir`` (naming the component and the file).
     """
     from .ssp import read_system
 
-    return read_system(path)
+    system = read_system(path)
+    return system.with_fmu_dir(fmu_dir) if fmu_dir is not None else system
 
 
 def simulate(
@@ -88,6 +99,7 @@ def simulate(
     plot: str | Path | None = None,
     variables: list[str] | None = None,
     every: int = 1,
+    fmu_dir: str | Path | None = None,
     **options,
 ) -> Result:
     """Run a system from start to stop time at a fixed communication step.
@@ -107,6 +119,10 @@ def simulate(
         Columns of the CSV (exact names or dotted suffixes, e.g. "pitch").
     every : int
         Write every ``every``-th row to the CSV (downsampling; last row kept).
+    fmu_dir : path-like, optional
+        Take every component's FMU from this folder, by file name (e.g.
+        ``fmus/native`` for the C flavour); a missing file is a
+        `SystemValidationError` naming the component.
     **options
         Passed to :class:`Simulation`: ``algebraic_loops``, ``loop_tolerance``,
         ``loop_max_iterations``, ``on_discard``, ``max_halvings``,
@@ -126,6 +142,8 @@ def simulate(
     """
     if not isinstance(system, System):
         system = load_system(system)
+    if fmu_dir is not None:
+        system = system.with_fmu_dir(fmu_dir)
     sim = Simulation(system, start_time=start_time, stop_time=stop_time, step=step, algorithm=algorithm,
                      **options)
     if variables:  # a typo must not cost the run (nor the partial CSV of a failed one)
