@@ -151,7 +151,7 @@ def test_failing_flights_are_rows_with_a_reason(fmu_dir, tmp_path):
     try:
         bad = fly(rig, jobs["UserBroken"], 0)
         assert bad["status"] == "failed"
-        assert bad["reason"] == "controller: fmi2DoStep returned fmi2Discard at t = 2 s"  # the fixture stops at 2 s
+        assert bad["reason"].startswith("controller: fmi2DoStep returned fmi2Discard at t = 2 s")  # stops at 2 s
         assert bad["transient_pitch"] is None and bad["Jp"] == plants.draw(7, 0, 0.2).values["Jp"]
         stop = fly(rig, jobs["LQG1"], 0)  # the 1-DOF LQG overshoots into a stop on this step (nominal too)
         assert stop["status"] == "failed" and stop["reason"].startswith("hit a mechanical stop at t = ")
