@@ -3,6 +3,9 @@ PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# The main job runs on the native (C) FMUs when a C compiler built them: the tables
+# are the same in every flavour (tests/test_native_systems.py), the run much faster.
+DEMO_FMUS := $(if $(shell command -v cc 2>/dev/null || command -v gcc 2>/dev/null),fmus/native,fmus)
 
 .PHONY: demo test bench fmus systems clean
 
@@ -20,7 +23,7 @@ demo:
 	env_done=$$(date +%s); \
 	$(BIN)/python build_fmus.py || exit 1; \
 	build_done=$$(date +%s); \
-	$(BIN)/python -m experiments --out report --fmus fmus || exit 1; \
+	$(BIN)/python -m experiments --out report --fmus $(DEMO_FMUS) || exit 1; \
 	end=$$(date +%s); \
 	echo "timings: environment $$((env_done - start)) s, FMUs $$((build_done - env_done)) s," \
 	     "experiments and report $$((end - build_done)) s, total $$((end - start)) s"
