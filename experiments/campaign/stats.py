@@ -128,17 +128,20 @@ def completed(row: dict) -> bool:
     return row["status"] == "ok" or row["reason"].startswith("hit a mechanical stop")
 
 
-def _outcome(row: dict, value: Callable[[dict], float | None], scale: float = 1.0) -> tuple:
-    """Order of outcomes, worse is larger: no metrics (an FMU failed) > touched a stop > larger value."""
+def _outcome(row: dict, value: Callable[[dict], float | None], scale: float = 1.0, stops_count: bool = True) -> tuple:
+    """Order of outcomes, worse is larger: no metrics (an FMU failed) > touched a stop > larger value.
+
+    ``stops_count=False`` ranks a flight that touched a stop by its value alone (for a
+    claim about a quantity a stop contact does not bear on, e.g. the steady-state noise)."""
     v = value(row) if completed(row) else None
     if v is None:
         return (1, 1, math.inf)
-    return (0, int(row["stop_contact"] or 0), scale * v)
+    return (0, int(row["stop_contact"] or 0) if stops_count else 0, scale * v)
 
 
 def _claim(key: str, text: str, rows: list[dict], better: Sequence[str], reference: str,
            quantities: Sequence[tuple[str, Callable[[dict], float | None]]], margin: float, seed: int, index: int,
-           B: int) -> dict:
+           B: int, stops_count: bool = True) -> dict:
     """On a plant the claim holds if every ``better`` controller has a better outcome than ``reference`` on
     every quantity (smaller; ``better < margin * reference``); see :func:`_outcome` for failed flights."""
     ref = _by_flight(rows, reference)
@@ -146,7 +149,8 @@ def _claim(key: str, text: str, rows: list[dict], better: Sequence[str], referen
     flights = sorted(set(ref).intersection(*[set(b) for b in bet.values()]))
     if not flights:
         return dict(key=key, claim=text, status="not evaluated", detail="no common flights")
-    holds = [all(_outcome(bet[c][k], fn) < _outcome(ref[k], fn, margin) for c in better for _, fn in quantities)
+    holds = [all(_outcome(bet[c][k], fn, 1.0, stops_count) < _outcome(ref[k], fn, margin, stops_count)
+                 for c in better for _, fn in quantities)
              for k in flights]
     diffs = []
     j = 0
@@ -205,7 +209,9 @@ def claims(rows: list[dict], controllers: Sequence[str], scenario: str, hold: fl
     lqgs = tuple(c for c in ("LQG1", "LQG2") if c in have)
     if need("lqg-noise", text, ("PhysicalLQR",) + (lqgs or ("LQG1",)), step_scenario,
             "needs a scenario with setpoint holds"):
-        out.append(_claim("lqg-noise", text, rows, lqgs, "PhysicalLQR", (ss,), 1.0, seed, 5, B))
+        # the 1-DOF LQG's setpoint kick can touch a stop in the transient: that says nothing
+        # of how it rejects noise in the holds, so stop contacts do not decide this claim
+        out.append(_claim("lqg-noise", text, rows, lqgs, "PhysicalLQR", (ss,), 1.0, seed, 5, B, stops_count=False))
     return out
 
 
