@@ -14,7 +14,7 @@ model near 0.5-0.9 rad/s and the fastest at 2.7 rad/s, below the about
 3 rad/s limit: sample hold,
 the backward-difference rate and the rotor lag add about 0.18 s of effective
 delay on the real (truth) plant, and faster designs limit-cycle into the
-stops (DESIGN.md section 2). The integral weight is what removes the trim
+stops (docs/design.md section 2). The integral weight is what removes the trim
 voltages the physical model does not know about (Us = 0): gravity, pivot
 offset and the yaw rotor's reaction-torque trim.
 """
@@ -102,7 +102,7 @@ class PhysicalLQRController:
         """Reset; integrators start where their share of ``-K x`` best matches ``u_start``.
 
         ``u_start`` are the voltages the rig needs at the start posture
-        (bumpless start, DESIGN.md section 2: otherwise yaw drifts for
+        (bumpless start, docs/design.md section 2: otherwise yaw drifts for
         seconds while its integrator winds up to the reaction-torque trim).
         The default 0 is the paper's ``Us = 0``.
         """

@@ -567,7 +567,7 @@ def simulate(controller, trajectory: Trajectory, case: StudyCase, duration: floa
 def run_result(T: np.ndarray, X: np.ndarray, U: np.ndarray, Rf: np.ndarray, trajectory: Trajectory,
                params: qp.QuadrotorParams | None = None, *, settle: float = 0.0,
                crashed: str | None = None) -> RunResult:
-    """Metrics of one run (DESIGN.md section 6) from its time series.
+    """Metrics of one run (docs/design.md section 6) from its time series.
 
     ``T (N+1,)``, true states ``X (N+1, 12)``, held commands ``U (N, 4)`` (``U[k]`` over
     ``[T[k], T[k+1]]``), references ``Rf (N+1, 4)``.  RMSE of x, y, z in percent of

@@ -1,4 +1,4 @@
-"""Common FMU shell of every testbed controller (DESIGN.md section 4).
+"""Common FMU shell of every testbed controller (docs/design.md section 4).
 
 Inputs ``pitch, roll, yaw, pitch_ref, roll_ref, yaw_ref`` [deg], outputs
 ``Vf, Vr, Vl, Vb`` [V]. The controller samples its inputs in ``doStep`` every

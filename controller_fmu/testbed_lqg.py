@@ -20,8 +20,8 @@ Weights
   :data:`controller_fmu.physical_lqr.DEFAULT_Q`) and ``R = I``, read as
   continuous-time weights (``continuous_weights=True`` of
   :func:`controller_fmu.lqg.design_lqg`), so the closed-loop poles stay near the
-  physical LQR's (below about 3 rad/s, DESIGN.md section 2).
-* ``Qn``: the turbulence, 0.3 V rms on every motor voltage (DESIGN.md section
+  physical LQR's (below about 3 rad/s, docs/design.md section 2).
+* ``Qn``: the turbulence, 0.3 V rms on every motor voltage (docs/design.md section
   2, item 9), entering like the inputs: ``Qn = Bd (0.3^2 I4) Bd'`` (its time
   constant 0.5 s is long against Ts, so one sample sees it nearly constant),
   plus ``1e-12 I`` to keep the Riccati equation regular.
@@ -70,7 +70,7 @@ def testbed_model_with_turbulence(nominal=None, tau: float = TURBULENCE_TAU
     """The 6-state model plus 4 turbulence states ``d`` (first order, time constant ``tau``).
 
     ``x' = A x + B (u + d)``, ``d' = -d / tau + w``: the coloured turbulence on the
-    four motor voltages of DESIGN.md section 2 (item 9).  ``d`` is uncontrollable but
+    four motor voltages of docs/design.md section 2 (item 9).  ``d`` is uncontrollable but
     stable, so the LQR exists and its gain contains the disturbance feedforward
     ``u = ... - Kd dhat``; one combination of the four voltages moves no axis and is
     unobservable (stable, so the Kalman filter exists too).

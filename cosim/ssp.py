@@ -20,7 +20,7 @@ multi-rate step multiple of a component from its annotation of type
 Other tools ignore the annotation (libcosim then steps every component at
 the base step).
 
-What is written is what libcosim's SSP parser needs (DESIGN.md, pitfalls):
+What is written is what libcosim's SSP parser needs (docs/design.md section 5):
 the literal prefixes ``ssd:``, ``ssc:``, ``ssv:``, ``osp:``, every connector
 declared with ``kind`` and a type child (``<ssc:Real/>`` ...), parameters
 inline with their FMI type, and an ``osp:FixedStepAlgorithm baseStepSize``

@@ -1,6 +1,6 @@
 """Metrics of one testbed run, as plain data for tables and results.json.
 
-Definitions (DESIGN.md section 6, ``metrics.step_response``):
+Definitions (docs/design.md section 6, ``metrics.step_response``):
 
 * per transition and axis: overshoot, transient time, steady-state error std;
 * per controller and axis, for the paper's Tables 5-7 (simultaneous

@@ -1,4 +1,4 @@
-"""Step-response metrics of DESIGN.md section 6 (Wu et al. Tables 5-7).
+"""Step-response metrics of docs/design.md section 6 (Wu et al. Tables 5-7).
 
 For one transition of one axis (setpoint switched from ``y0`` to ``y1`` at
 ``t_switch``, held until ``t_end``):

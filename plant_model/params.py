@@ -6,7 +6,7 @@ Two parameter sets live here:
   linear thrust ``F = Kfc V``, Y geometry with ``Lc = Lf/2``,
   ``La = sqrt(3)/2 Lf``, ``Lb = Lf``, and catalogue inertias.
 * :class:`TestbedParams` -- the truth model: every effect that eq. (5) leaves
-  out is a named parameter (DESIGN.md section 2). :meth:`TestbedParams.ideal`
+  out is a named parameter (docs/design.md section 2). :meth:`TestbedParams.ideal`
   switches all of them off so that the truth model reduces exactly to eq. (5).
 
 Internal units are SI (rad, rad/s, N, N m, V, s). The plant reports angles in
@@ -83,9 +83,9 @@ class NominalParams:
 
 @dataclass(frozen=True)
 class TestbedParams:
-    """Truth-model parameters of the 3-DOF testbed (DESIGN.md section 2).
+    """Truth-model parameters of the 3-DOF testbed (docs/design.md section 2).
 
-    Each group below is one effect of DESIGN.md section 2; setting the listed
+    Each group below is one effect of docs/design.md section 2; setting the listed
     values to zero (or ``thrust_law="linear"``) switches that effect off.
     Angles of stops are in encoder degrees.
     """
@@ -184,7 +184,7 @@ class TestbedParams:
             problems.append(f"reverse_ratio must not be negative, got {self.reverse_ratio!r}")
         if self.thrust_law == "quadratic":
             # kf_bias / kf_yaw are the slopes at V_bias / yaw_ref_voltage; a quadratic law has
-            # zero slope at 0 V (DESIGN.md section 2), so these must lie outside 0
+            # zero slope at 0 V (docs/design.md section 2), so these must lie outside 0
             for name in ("V_bias", "yaw_ref_voltage"):
                 if getattr(self, name) <= 0:
                     problems.append(f"{name} must be positive with thrust_law='quadratic' (the thrust "

@@ -8,13 +8,13 @@ State vector (SI, relative to the horizontal posture)::
 ``F_*`` are the thrusts [N] of the front, right, left and back (yaw) rotors.
 The motor voltage sets a steady rotor speed (soft dead zone), the speed a
 steady thrust (quadratic, weaker in reverse), and the thrust follows it with
-a first-order lag ``tau_motor`` (DESIGN.md effect 2). Rotor speeds for the
+a first-order lag ``tau_motor`` (docs/design.md section 2, effect 2). Rotor speeds for the
 gyroscopic torque are recovered from the thrusts. Putting the lag on the
 thrust keeps the forcing a single exponential inside a step, which RK4
 integrates accurately with few substeps.
 
 Inputs are the four command voltages ``V = [Vf, Vr, Vl, Vb]`` (deviations
-from the motor driver's bias, DESIGN.md section 2) plus additive disturbance
+from the motor driver's bias, docs/design.md section 2) plus additive disturbance
 voltages ``dV``. The motor driver applies::
 
     v_motor = V_bias + clip(V + dV, -Vmax, Vmax) + turbulence   (V_bias = 0 for Vb)

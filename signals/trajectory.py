@@ -67,7 +67,7 @@ class Trajectory:
         return [self.radius * math.cos(w * t), self.radius * math.sin(w * t), z, self.psi]
 
     def scales(self, t_end: float) -> list[float]:
-        """Normaliser per axis x, y, z of the RMSE in percent (DESIGN.md section 6).
+        """Normaliser per axis x, y, z of the RMSE in percent (docs/design.md section 6).
 
         ``x, y``: the trajectory's amplitude ``radius``.  ``z`` (constant or a ramp,
         no amplitude): the peak ``|z_ref|`` over ``[0, t_end]`` (``|z0|`` for the circle).

@@ -1,4 +1,4 @@
-"""Native (C) testbed controllers vs their Python cores (issue 9, DESIGN.md section 7).
+"""Native (C) testbed controllers vs their Python cores (issue 9, docs/design.md section 7).
 
 ``native/models/{PhysicalLQR,LQG,GainScheduledARX}.c`` are compiled with
 ``native/common/*.c`` and a test-only shim into a shared library driven through

@@ -40,7 +40,7 @@ def test_lqr_gain_equals_riccati_solution_and_poles_stay_slow():
     assert np.asarray(d.K) == pytest.approx(K, rel=1e-8, abs=1e-10)
     poles = np.array([complex(*p) for p in d.closed_loop_poles])
     assert np.all(poles.real < 0)
-    assert np.abs(poles).max() <= 3.0  # DESIGN.md: faster designs limit-cycle on the truth plant
+    assert np.abs(poles).max() <= 3.0  # docs/design.md section 2: faster designs limit-cycle on the truth plant
     ev = np.linalg.eigvals(A - B @ K)
     key = lambda z: (round(z.real, 6), round(z.imag, 6))  # noqa: E731
     assert sorted(poles, key=key) == pytest.approx(sorted(ev, key=key), abs=1e-6)

@@ -59,7 +59,7 @@ def test_model_description_has_units_descriptions_and_no_feedthrough(fmu_dir, na
 
 
 def test_contract_names_and_units(fmu_dir):
-    """DESIGN.md section 4: matching names let a loop connect by name."""
+    """docs/design.md section 4: matching names let a loop connect by name."""
     def vars_of(n):
         md = read_model_description(str(fmu_dir / f"{n}.fmu"))
         return {(v.name, v.causality): v.unit for v in md.modelVariables}

@@ -23,7 +23,7 @@ AXES = ("pitch", "roll", "yaw")
 @pytest.mark.parametrize("dof", [1, 2])
 def test_design_linear_loop_stable_and_slow_enough(dof):
     """Physical model (ZOH, 0.1 s) + current Kalman estimator + LQI: spectral radius < 1, and the
-    state-feedback poles (mapped to s) stay below about 3 rad/s (DESIGN.md section 2)."""
+    state-feedback poles (mapped to s) stay below about 3 rad/s (docs/design.md section 2)."""
     d = design_testbed_lqg(dof)
     assert d.Ts == 0.1 and d.nx == 10 and d.ny == 3 and d.nr == 3 and d.estimator == "current"
     A6, _, _ = testbed_lqg.testbed_model()

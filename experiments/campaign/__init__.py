@@ -1,1 +1,1 @@
-"""Robustness campaigns (DESIGN.md section 8): see :mod:`experiments.campaign.cli`."""
+"""Robustness campaigns (docs/design.md section 8): see :mod:`experiments.campaign.cli`."""

@@ -194,7 +194,7 @@ def write_outputs(camp: Campaign, rows: list[dict], out: Path, bootstrap: int | 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m experiments campaign",
                                  description="fly one scenario many times per controller over sampled plants "
-                                             "(DESIGN.md section 8)")
+                                             "(docs/design.md section 8)")
     ap.add_argument("--controllers", help="comma-separated keys of our controllers "
                     f"({', '.join(c.key for c in CONTROLLERS)}); default: every one with an FMU")
     ap.add_argument("--controller", action="append", default=[], metavar="KEY=PATH.fmu",

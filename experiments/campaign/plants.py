@@ -1,7 +1,7 @@
 """The sampled plants of a campaign: which truth-model parameters vary, and how.
 
 Every uncertain parameter of :class:`plant_model.params.TestbedParams`
-(DESIGN.md section 8) is drawn per flight from a declared distribution scaled
+(docs/design.md section 8) is drawn per flight from a declared distribution scaled
 by the campaign's ``spread`` S:
 
     value = nominal * (1 + S * u),   u uniform in [-1, 1)

@@ -45,7 +45,7 @@ class Libcosim(Master):
     def run(self, case: Case, h: float, ctx: Context) -> Run:
         from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
 
-        log_output_level(CosimLogLevel.WARNING)  # first (DESIGN.md)
+        log_output_level(CosimLogLevel.WARNING)  # first (docs/design.md section 5)
         from libcosimpy._internal import get_last_error_message
         from libcosimpy.CosimEnums import CosimVariableType
         from libcosimpy.CosimExecution import CosimExecution

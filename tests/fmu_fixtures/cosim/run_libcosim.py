@@ -11,7 +11,7 @@ import sys
 import numpy as np
 from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
 
-log_output_level(CosimLogLevel.WARNING)  # before anything else (DESIGN.md)
+log_output_level(CosimLogLevel.WARNING)  # before anything else (docs/design.md section 5)
 
 from libcosimpy.CosimEnums import CosimVariableCausality, CosimVariableType  # noqa: E402
 from libcosimpy.CosimExecution import CosimExecution  # noqa: E402
