@@ -3,7 +3,8 @@
 ``make bench`` runs this after building every flavour, then the master benchmark
 (``python -m masterbench``).
 """
-from benchmarks import bench_identification, bench_master, bench_native_plant, bench_native_rbfarx, testbed_flight
+from benchmarks import (bench_campaign, bench_identification, bench_master, bench_native_plant, bench_native_rbfarx,
+                        testbed_flight)
 
 if __name__ == "__main__":
     testbed_flight.main()
@@ -15,3 +16,7 @@ if __name__ == "__main__":
     bench_master.main()
     print()
     bench_identification.main()
+    print()
+    bench_campaign.main([])                                  # native FMUs: 500 flights, 1 and 2 workers
+    print()
+    bench_campaign.main(["--fmus", "fmus", "--flights", "100"])  # the pythonfmu flavour, for comparison
