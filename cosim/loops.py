@@ -10,6 +10,7 @@ from typing import Sequence
 import numpy as np
 
 from .errors import AlgebraicLoopError
+from .graph import algebraic_loops, stepping_order, undeclared_only_loops
 
 def _undeclared_message(label: str, loops: list[list[str]]) -> str:
     shown = "; ".join(" -> ".join(g + g[:1]) for g in loops)
@@ -19,6 +20,35 @@ def _undeclared_message(label: str, loops: list[list[str]]) -> str:
             "FMI standard, and pythonfmu declares none): Gauss-Seidel iterates "
             f"{'them' if many else 'it'} to a fixed point at every communication point (one sweep when there "
             "is no real feedthrough); declare the dependencies (ModelStructure/Outputs) to avoid this")
+
+
+def plan_stepping(names: list[str], infos: dict, connections, label: str, algorithm: str,
+                  mode: str) -> tuple[list[str], list[list[str]], list[list[str]] | None]:
+    """Stepping order and loop groups of a system (see :mod:`cosim.master`).
+
+    Returns ``(order, groups, undeclared)``: the components in stepping
+    order, the algebraic loop groups (strongly connected components of the
+    direct-feedthrough connections), and - Gauss-Seidel with ``mode="auto"``
+    and loops - the loops that exist only through undeclared dependencies
+    (to be iterated, with a warning), else None.  A loop that is refused
+    raises :class:`~cosim.errors.SystemValidationError` naming it (from
+    :func:`~cosim.graph.stepping_order`).
+    """
+    refuse = mode == "refuse" or (mode == "auto" and algorithm == "gauss-seidel")
+    groups = algebraic_loops(names, infos, connections)
+    undeclared = None
+    if algorithm == "gauss-seidel" and mode == "auto" and groups:
+        found = undeclared_only_loops(names, infos, connections)
+        # raises, naming a loop through declared feedthrough, if there is one
+        order = stepping_order(names, infos, connections, label=label, declared_only=True)
+        undeclared = found
+    elif algorithm == "gauss-seidel":
+        order = stepping_order(names, infos, connections, label=label, refuse_loops=refuse)
+    else:
+        if refuse and groups:
+            stepping_order(names, infos, connections, label=label)  # raises, naming the loop
+        order = names
+    return order, groups, undeclared
 
 
 class Loops:

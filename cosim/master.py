@@ -106,9 +106,9 @@ from fmpy.fmi1 import FMICallException
 from .errors import FmuCallError, SystemValidationError, UnconnectedInputWarning, UndeclaredDependencyWarning
 from .failures import Failures, _Terminated
 from .fmuinfo import fmu_info
-from .graph import algebraic_loops as _loops, stepping_order, undeclared_only_loops
+from .graph import stepping_order
 from .instances import Lifecycle
-from .loops import Loops, _undeclared_message
+from .loops import Loops, _undeclared_message, plan_stepping
 from .ports import PortIO, _Instance
 from .results import Result, StepRejection, Termination
 from .rollback import Rollback, StepControl
@@ -128,6 +128,18 @@ LOOP_MODES = ("auto", "refuse", "iterate")
 #: ``on_discard`` values: "fail" stops the run; "retry" restores every FMU
 #: and retries the step as two halves (recursively).
 DISCARD_MODES = ("fail", "retry")
+
+
+def _check_options(algorithm: str, algebraic_loops: str, on_discard: str, call_timeout: float | None) -> None:
+    """Refuse unknown option values."""
+    if algorithm not in ALGORITHMS:
+        raise ValueError(f"algorithm must be one of {ALGORITHMS}, not {algorithm!r}")
+    if algebraic_loops not in LOOP_MODES:
+        raise ValueError(f"algebraic_loops must be one of {LOOP_MODES}, not {algebraic_loops!r}")
+    if on_discard not in DISCARD_MODES:
+        raise ValueError(f"on_discard must be one of {DISCARD_MODES}, not {on_discard!r}")
+    if call_timeout is not None and not call_timeout > 0:
+        raise ValueError(f"call_timeout must be positive, not {call_timeout!r}")
 
 
 class Simulation(PortIO, Schemes, Rollback, Loops, Lifecycle, Failures):
@@ -192,14 +204,7 @@ class Simulation(PortIO, Schemes, Rollback, Loops, Lifecycle, Failures):
         validate: bool = True,
         logging_on: bool = True,
     ):
-        if algorithm not in ALGORITHMS:
-            raise ValueError(f"algorithm must be one of {ALGORITHMS}, not {algorithm!r}")
-        if algebraic_loops not in LOOP_MODES:
-            raise ValueError(f"algebraic_loops must be one of {LOOP_MODES}, not {algebraic_loops!r}")
-        if on_discard not in DISCARD_MODES:
-            raise ValueError(f"on_discard must be one of {DISCARD_MODES}, not {on_discard!r}")
-        if call_timeout is not None and not call_timeout > 0:
-            raise ValueError(f"call_timeout must be positive, not {call_timeout!r}")
+        _check_options(algorithm, algebraic_loops, on_discard, call_timeout)
         self.system = system
         self.algorithm = algorithm
         self.algebraic_loops = algebraic_loops
@@ -231,37 +236,18 @@ class Simulation(PortIO, Schemes, Rollback, Loops, Lifecycle, Failures):
         self._by_name = {i.name: i for i in self._instances}
         infos = {i.name: i.info for i in self._instances}
         names = [i.name for i in self._instances]
-        refuse = algebraic_loops == "refuse" or (algebraic_loops == "auto" and algorithm == "gauss-seidel")
-        groups = _loops(names, infos, system.connections)
+        order, groups, undeclared = plan_stepping(names, infos, system.connections, system.label,
+                                                  algorithm, algebraic_loops)
         #: loops that exist only through undeclared output dependencies, iterated in "auto"
-        self.undeclared_loops: list[list[str]] = []
-        if algorithm == "gauss-seidel" and algebraic_loops == "auto" and groups:
-            undeclared = undeclared_only_loops(names, infos, system.connections)
-            # raises, naming a loop through declared feedthrough, if there is one
-            order = stepping_order(names, infos, system.connections, label=system.label, declared_only=True)
-            self.undeclared_loops = undeclared
+        self.undeclared_loops: list[list[str]] = undeclared if undeclared is not None else []
+        if undeclared is not None:
             warnings.warn(_undeclared_message(system.label, undeclared), UndeclaredDependencyWarning, stacklevel=2)
-        elif algorithm == "gauss-seidel":
-            order = stepping_order(names, infos, system.connections, label=system.label, refuse_loops=refuse)
-        else:
-            if refuse and groups:
-                stepping_order(names, infos, system.connections, label=system.label)  # raises, naming the loop
-            order = names
         self.order: list[str] = order
         self._ordered = [self._by_name[n] for n in order]
         #: algebraic loop groups iterated at every communication point
         self.loops: list[list[str]] = groups if algebraic_loops == "iterate" else self.undeclared_loops
         self._multirate = any(i.multiple != 1 for i in self._instances)
-        if self._multirate and (on_discard == "retry" or step_control is not None):
-            raise ValueError("step rejection and error control are not supported with multi-rate components "
-                             f"({', '.join(f'{i.name}: {i.multiple}' for i in self._instances if i.multiple != 1)})")
-        if self._multirate and self.loops:
-            raise ValueError("algebraic loop iteration is not supported with multi-rate components")
-        if on_discard == "retry" or step_control is not None:
-            cannot = [i.name for i in self._instances if not i.info.model_description.coSimulation.canGetAndSetFMUstate]
-            if cannot:
-                raise ValueError(f"{system.label}: step rejection needs fmi2GetFMUstate/fmi2SetFMUstate, "
-                                 f"which component{'s' if len(cannot) > 1 else ''} {', '.join(cannot)} cannot do")
+        self._check_combination()
         #: the plain fixed-step loop applies (fastest path)
         self._plain = not (self._multirate or self.loops or on_discard == "retry"
                            or step_control is not None or call_timeout is not None)
@@ -286,6 +272,19 @@ class Simulation(PortIO, Schemes, Rollback, Loops, Lifecycle, Failures):
         self._saved_buf: list = []
         self._loop_idx = {tuple(g): self._loop_slots(g) for g in self.loops}
         self._last_in_loop = {g[-1] if algorithm == "jacobi" else max(g, key=order.index): g for g in self.loops}
+
+    def _check_combination(self) -> None:
+        """Refuse option combinations the master does not support."""
+        if self._multirate and (self.on_discard == "retry" or self.step_control is not None):
+            raise ValueError("step rejection and error control are not supported with multi-rate components "
+                             f"({', '.join(f'{i.name}: {i.multiple}' for i in self._instances if i.multiple != 1)})")
+        if self._multirate and self.loops:
+            raise ValueError("algebraic loop iteration is not supported with multi-rate components")
+        if self.on_discard == "retry" or self.step_control is not None:
+            cannot = [i.name for i in self._instances if not i.info.model_description.coSimulation.canGetAndSetFMUstate]
+            if cannot:
+                raise ValueError(f"{self.system.label}: step rejection needs fmi2GetFMUstate/fmi2SetFMUstate, "
+                                 f"which component{'s' if len(cannot) > 1 else ''} {', '.join(cannot)} cannot do")
 
     @property
     def n_steps(self) -> int:

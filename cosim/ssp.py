@@ -183,6 +183,94 @@ def _float_attr(el: ET.Element, attr: str, where: str, problems: list[str]) -> f
         return None
 
 
+def _read_step_multiple(el: ET.Element, where: str, problems: list[str]) -> int:
+    """The cosim:StepMultiple annotation of a component (default 1)."""
+    multiple = 1
+    for ann in el.iter(_q("ssc", "Annotation")):
+        if ann.get("type") != COSIM_ANNOTATION:
+            continue
+        sm = ann.find(_q("cosim", "StepMultiple"))
+        if sm is not None:
+            try:
+                multiple = int(sm.get("value", ""))
+                if multiple < 1:
+                    raise ValueError
+            except ValueError:
+                problems.append(f"{where}: cosim:StepMultiple value={sm.get('value')!r} is not a positive integer")
+    return multiple
+
+
+def _read_component(el: ET.Element, base: Path, shown, problems: list[str]) -> Component | None:
+    """One ssd:Component: name, FMU source, parameter bindings, step multiple."""
+    if el.tag != _q("ssd", "Component"):
+        problems.append(f"{shown}: element {el.tag.split('}')[-1]} '{el.get('name')}' is not supported (only ssd:Component)")
+        return None
+    cname, source = el.get("name"), el.get("source")
+    if not cname:
+        problems.append(f"{shown}: ssd:Component without a name (source {source!r})")
+        return None
+    where = f"{shown}: component '{cname}'"
+    if not source:
+        problems.append(f"{where}: no source attribute")
+        return None
+    ctype = el.get("type", "application/x-fmu-sharedlibrary")
+    if ctype != "application/x-fmu-sharedlibrary":
+        problems.append(f"{where}: type {ctype!r} is not an FMU")
+    params = _read_bindings(el, base, where, problems)
+    src = _source_path(source, base)
+    try:
+        src = src.relative_to(base) if src.is_absolute() else Path(source)
+    except ValueError:
+        pass
+    multiple = _read_step_multiple(el, where, problems)
+    return Component(cname, src, params, step_multiple=multiple)
+
+
+def _read_components(system_el: ET.Element, base: Path, shown, problems: list[str]) -> list[Component]:
+    """The ssd:Elements of the system."""
+    components: list[Component] = []
+    elements = system_el.find(_q("ssd", "Elements"))
+    for el in list(elements) if elements is not None else []:
+        comp = _read_component(el, base, shown, problems)
+        if comp is not None:
+            components.append(comp)
+    return components
+
+
+def _read_connections(system_el: ET.Element, shown, problems: list[str]) -> list[Connection]:
+    """The ssd:Connections between components (system connectors are refused)."""
+    connections: list[Connection] = []
+    conns = system_el.find(_q("ssd", "Connections"))
+    for el in conns.findall(_q("ssd", "Connection")) if conns is not None else []:
+        attrs = [el.get(a) for a in ("startElement", "startConnector", "endElement", "endConnector")]
+        if not all(attrs):
+            missing = [a for a, v in zip(("startElement", "startConnector", "endElement", "endConnector"), attrs) if not v]
+            problems.append(
+                f"{shown}: connection {el.get('startElement')}.{el.get('startConnector')} -> "
+                f"{el.get('endElement')}.{el.get('endConnector')}: missing {', '.join(missing)} "
+                "(connections to system connectors are not supported)"
+            )
+            continue
+        connections.append(Connection(*attrs))
+    return connections
+
+
+def _read_experiment(root: ET.Element, shown, problems: list[str]) -> tuple[float, float | None, float | None]:
+    """ssd:DefaultExperiment: start time, stop time and the osp:FixedStepAlgorithm step."""
+    start_time, stop_time, step = 0.0, None, None
+    de = root.find(_q("ssd", "DefaultExperiment"))
+    if de is not None:
+        where = f"{shown}: ssd:DefaultExperiment"
+        t0 = _float_attr(de, "startTime", where, problems)
+        start_time = 0.0 if t0 is None else t0
+        stop_time = _float_attr(de, "stopTime", where, problems)
+        for fixed in de.iter(_q("osp", "FixedStepAlgorithm")):
+            attr = "baseStepSize" if fixed.get("baseStepSize") is not None else "stepSize"
+            step = _float_attr(fixed, attr, f"{where}: osp:FixedStepAlgorithm", problems)
+            break
+    return start_time, stop_time, step
+
+
 def read_ssd(path: str | Path, *, base_dir: Path | None = None, label: Path | None = None) -> System:
     """Read an SSP 1.0 SystemStructureDescription file.
 
@@ -218,68 +306,9 @@ def read_ssd(path: str | Path, *, base_dir: Path | None = None, label: Path | No
         raise SystemValidationError([f"{shown}: no ssd:System element"])
     name = system_el.get("name") or root.get("name") or path.stem
 
-    components: list[Component] = []
-    elements = system_el.find(_q("ssd", "Elements"))
-    for el in list(elements) if elements is not None else []:
-        if el.tag != _q("ssd", "Component"):
-            problems.append(f"{shown}: element {el.tag.split('}')[-1]} '{el.get('name')}' is not supported (only ssd:Component)")
-            continue
-        cname, source = el.get("name"), el.get("source")
-        if not cname:
-            problems.append(f"{shown}: ssd:Component without a name (source {source!r})")
-            continue
-        where = f"{shown}: component '{cname}'"
-        if not source:
-            problems.append(f"{where}: no source attribute")
-            continue
-        ctype = el.get("type", "application/x-fmu-sharedlibrary")
-        if ctype != "application/x-fmu-sharedlibrary":
-            problems.append(f"{where}: type {ctype!r} is not an FMU")
-        params = _read_bindings(el, base, where, problems)
-        src = _source_path(source, base)
-        try:
-            src = src.relative_to(base) if src.is_absolute() else Path(source)
-        except ValueError:
-            pass
-        multiple = 1
-        for ann in el.iter(_q("ssc", "Annotation")):
-            if ann.get("type") != COSIM_ANNOTATION:
-                continue
-            sm = ann.find(_q("cosim", "StepMultiple"))
-            if sm is not None:
-                try:
-                    multiple = int(sm.get("value", ""))
-                    if multiple < 1:
-                        raise ValueError
-                except ValueError:
-                    problems.append(f"{where}: cosim:StepMultiple value={sm.get('value')!r} is not a positive integer")
-        components.append(Component(cname, src, params, step_multiple=multiple))
-
-    connections: list[Connection] = []
-    conns = system_el.find(_q("ssd", "Connections"))
-    for el in conns.findall(_q("ssd", "Connection")) if conns is not None else []:
-        attrs = [el.get(a) for a in ("startElement", "startConnector", "endElement", "endConnector")]
-        if not all(attrs):
-            missing = [a for a, v in zip(("startElement", "startConnector", "endElement", "endConnector"), attrs) if not v]
-            problems.append(
-                f"{shown}: connection {el.get('startElement')}.{el.get('startConnector')} -> "
-                f"{el.get('endElement')}.{el.get('endConnector')}: missing {', '.join(missing)} "
-                "(connections to system connectors are not supported)"
-            )
-            continue
-        connections.append(Connection(*attrs))
-
-    start_time, stop_time, step = 0.0, None, None
-    de = root.find(_q("ssd", "DefaultExperiment"))
-    if de is not None:
-        where = f"{shown}: ssd:DefaultExperiment"
-        t0 = _float_attr(de, "startTime", where, problems)
-        start_time = 0.0 if t0 is None else t0
-        stop_time = _float_attr(de, "stopTime", where, problems)
-        for fixed in de.iter(_q("osp", "FixedStepAlgorithm")):
-            attr = "baseStepSize" if fixed.get("baseStepSize") is not None else "stepSize"
-            step = _float_attr(fixed, attr, f"{where}: osp:FixedStepAlgorithm", problems)
-            break
+    components = _read_components(system_el, base, shown, problems)
+    connections = _read_connections(system_el, shown, problems)
+    start_time, stop_time, step = _read_experiment(root, shown, problems)
     if problems:
         raise SystemValidationError(problems)
     return System(

@@ -69,6 +69,123 @@ def _check_value(var, value: object) -> bool:
     return False
 
 
+def _check_experiment(label: str, t0: float, t1: float | None, h: float | None, problems: list[str]) -> bool:
+    """Stop time after start time, positive step size; True when the interval can be checked further."""
+    if t1 is None:
+        problems.append(f"{label}: no stop time (none in the system file and none given)")
+    elif not math.isfinite(t1) or not math.isfinite(t0) or t1 < t0:
+        problems.append(f"{label}: stop time {t1} is before start time {t0}")
+    if h is None:
+        problems.append(f"{label}: no step size (none in the system file and none given)")
+        return False
+    if not (math.isfinite(h) and h > 0):
+        problems.append(f"{label}: step size {h} is not positive")
+        return False
+    return t1 is not None and math.isfinite(t1) and math.isfinite(t0) and t1 >= t0
+
+
+def _check_step_multiples(system: System, t0: float, t1: float, h: float, problems: list[str]) -> None:
+    """Every step multiple a positive integer; the step and every component's step divide [t0, t1]."""
+    label = system.label
+    steps = [(f"step size {h:g}", h)]
+    for c in system.components:
+        m = getattr(c, "step_multiple", 1)
+        if not isinstance(m, int) or isinstance(m, bool) or m < 1:
+            problems.append(f"{label}: component '{c.name}': step multiple {m!r} is not a positive integer")
+        elif m != 1:
+            steps.append((f"step {m} x {h:g} = {m * h:g} of component '{c.name}'", m * h))
+    for what, step in steps:
+        n = (t1 - t0) / step
+        if abs(n - round(n)) > 1e-9 * max(1.0, abs(n)):
+            problems.append(f"{label}: {what} does not divide the interval [{t0:g}, {t1:g}] "
+                            f"({n:.6g} steps)")
+
+
+def _check_parameter(label: str, component: str, info: FmuInfo, pname: str, value: object,
+                     problems: list[str]) -> None:
+    """A parameter binding names a settable, non-constant variable and its value fits the type."""
+    where = f"{label}: parameter binding of component '{component}', parameter '{pname}'"
+    var = info.variables.get(pname)
+    if var is None:
+        problems.append(f"{where}: FMU {info.path.name} has no variable '{pname}'")
+    elif var.causality not in _SETTABLE:
+        problems.append(
+            f"{where}: variable has causality '{var.causality}', only parameters and inputs can be set"
+        )
+    elif var.variability == "constant":
+        problems.append(f"{where}: variable is a constant")
+    elif var.unsupported is not None:
+        problems.append(f"{where}: variable is {var.unsupported}, which the master cannot set")
+    elif not _check_value(var, value):
+        problems.append(
+            f"{where}: value {value!r} ({type(value).__name__}) does not fit type {var.type}"
+        )
+
+
+def _connection_end(where: str, element: str, connector: str, causality: str, attr: str, names: set[str],
+                    infos: dict[str, FmuInfo], problems: list[str]):
+    """One end of a connection: (variable or None, ok)."""
+    if element not in names:
+        problems.append(f"{where}: {attr} '{element}' is not a component of the system")
+        return None, False
+    info = infos.get(element)
+    if info is None:
+        return None, False  # FMU problem already reported
+    var = info.variables.get(connector)
+    if var is None:
+        problems.append(
+            f"{where}: element '{element}' has no connector '{connector}' (FMU {info.path.name})"
+        )
+        return None, False
+    ok = True
+    if var.causality != causality:
+        problems.append(
+            f"{where}: causality mismatch, {element}.{connector} is "
+            f"'{var.causality}' but the {('start' if causality == 'output' else 'end')} "
+            f"of a connection must be an {causality}"
+        )
+        ok = False
+    if var.type not in SUPPORTED_TYPES or var.unsupported is not None:
+        problems.append(f"{where}: {element}.{connector} is {var.unsupported or 'of type ' + var.type}, "
+                        "which cannot be connected")
+        ok = False
+    return var, ok
+
+
+def _check_connection(label: str, conn, names: set[str], infos: dict[str, FmuInfo], problems: list[str]) -> None:
+    """Both ends exist with the right causality and a connectable type; the kinds match."""
+    where = f"{label}: connection {conn}"
+    ends = (
+        (conn.start_element, conn.start_connector, "output", "startElement"),
+        (conn.end_element, conn.end_connector, "input", "endElement"),
+    )
+    ok = True
+    vars_ = []
+    for element, connector, causality, attr in ends:
+        var, end_ok = _connection_end(where, element, connector, causality, attr, names, infos, problems)
+        ok = ok and end_ok
+        if var is not None:
+            vars_.append(var)
+    if ok and len(vars_) == 2:
+        a, b = vars_
+        if a.base != b.base:  # same kind connects: Real/Float32/Float64, Integer/IntN/UIntN/Enumeration
+            problems.append(f"{where}: type mismatch, {a.type} output to {b.type} input")
+
+
+def _check_single_source(system: System, problems: list[str]) -> None:
+    """No input is fed by more than one connection."""
+    fed: dict[tuple[str, str], list[str]] = {}
+    for conn in system.connections:
+        fed.setdefault((conn.end_element, conn.end_connector), []).append(
+            f"{conn.start_element}.{conn.start_connector}"
+        )
+    for (element, connector), srcs in fed.items():
+        if len(srcs) > 1:
+            problems.append(
+                f"{system.label}: input {element}.{connector} is fed by {len(srcs)} sources: " + ", ".join(srcs)
+            )
+
+
 def validate_system(
     system: System,
     *,
@@ -96,106 +213,20 @@ def validate_system(
     t0 = system.start_time if start_time is None else start_time
     t1 = system.stop_time if stop_time is None else stop_time
     h = system.step_size if step is None else step
-
-    if t1 is None:
-        problems.append(f"{label}: no stop time (none in the system file and none given)")
-    elif not math.isfinite(t1) or not math.isfinite(t0) or t1 < t0:
-        problems.append(f"{label}: stop time {t1} is before start time {t0}")
-    if h is None:
-        problems.append(f"{label}: no step size (none in the system file and none given)")
-    elif not (math.isfinite(h) and h > 0):
-        problems.append(f"{label}: step size {h} is not positive")
-    elif t1 is not None and math.isfinite(t1) and math.isfinite(t0) and t1 >= t0:
-        steps = [(f"step size {h:g}", h)]
-        for c in system.components:
-            m = getattr(c, "step_multiple", 1)
-            if not isinstance(m, int) or isinstance(m, bool) or m < 1:
-                problems.append(f"{label}: component '{c.name}': step multiple {m!r} is not a positive integer")
-            elif m != 1:
-                steps.append((f"step {m} x {h:g} = {m * h:g} of component '{c.name}'", m * h))
-        for what, step in steps:
-            n = (t1 - t0) / step
-            if abs(n - round(n)) > 1e-9 * max(1.0, abs(n)):
-                problems.append(f"{label}: {what} does not divide the interval [{t0:g}, {t1:g}] "
-                                f"({n:.6g} steps)")
+    if _check_experiment(label, t0, t1, h, problems):
+        _check_step_multiples(system, t0, t1, h, problems)
     if not system.components:
         problems.append(f"{label}: the system has no components")
-
     infos = _load_infos(system, problems)
-    names = {c.name for c in system.components}
-
     for c in system.components:
         info = infos.get(c.name)
-        if info is None:
-            continue
-        for pname, value in c.parameters.items():
-            where = f"{label}: parameter binding of component '{c.name}', parameter '{pname}'"
-            var = info.variables.get(pname)
-            if var is None:
-                problems.append(f"{where}: FMU {info.path.name} has no variable '{pname}'")
-                continue
-            if var.causality not in _SETTABLE:
-                problems.append(
-                    f"{where}: variable has causality '{var.causality}', only parameters and inputs can be set"
-                )
-            elif var.variability == "constant":
-                problems.append(f"{where}: variable is a constant")
-            elif var.unsupported is not None:
-                problems.append(f"{where}: variable is {var.unsupported}, which the master cannot set")
-            elif not _check_value(var, value):
-                problems.append(
-                    f"{where}: value {value!r} ({type(value).__name__}) does not fit type {var.type}"
-                )
-
-    fed: dict[tuple[str, str], list[str]] = {}
+        if info is not None:
+            for pname, value in c.parameters.items():
+                _check_parameter(label, c.name, info, pname, value, problems)
+    names = {c.name for c in system.components}
     for conn in system.connections:
-        where = f"{label}: connection {conn}"
-        ok = True
-        ends = (
-            (conn.start_element, conn.start_connector, "output", "startElement"),
-            (conn.end_element, conn.end_connector, "input", "endElement"),
-        )
-        vars_ = []
-        for element, connector, causality, attr in ends:
-            if element not in names:
-                problems.append(f"{where}: {attr} '{element}' is not a component of the system")
-                ok = False
-                continue
-            info = infos.get(element)
-            if info is None:
-                ok = False  # FMU problem already reported
-                continue
-            var = info.variables.get(connector)
-            if var is None:
-                problems.append(
-                    f"{where}: element '{element}' has no connector '{connector}' (FMU {info.path.name})"
-                )
-                ok = False
-                continue
-            if var.causality != causality:
-                problems.append(
-                    f"{where}: causality mismatch, {element}.{connector} is "
-                    f"'{var.causality}' but the {('start' if causality == 'output' else 'end')} "
-                    f"of a connection must be an {causality}"
-                )
-                ok = False
-            if var.type not in SUPPORTED_TYPES or var.unsupported is not None:
-                problems.append(f"{where}: {element}.{connector} is {var.unsupported or 'of type ' + var.type}, "
-                                "which cannot be connected")
-                ok = False
-            vars_.append(var)
-        if ok and len(vars_) == 2:
-            a, b = vars_
-            if a.base != b.base:  # same kind connects: Real/Float32/Float64, Integer/IntN/UIntN/Enumeration
-                problems.append(f"{where}: type mismatch, {a.type} output to {b.type} input")
-        fed.setdefault((conn.end_element, conn.end_connector), []).append(
-            f"{conn.start_element}.{conn.start_connector}"
-        )
-    for (element, connector), srcs in fed.items():
-        if len(srcs) > 1:
-            problems.append(
-                f"{label}: input {element}.{connector} is fed by {len(srcs)} sources: " + ", ".join(srcs)
-            )
+        _check_connection(label, conn, names, infos, problems)
+    _check_single_source(system, problems)
     return problems
 
 
