@@ -9,10 +9,10 @@ functions called directly, Real values gathered from and written to the
 shared buffer without copies, one NaN test per macro step, the row
 recorded inline.  Every other case goes through :meth:`Schemes._step_generic`
 and the per-instance helpers ``_put`` / ``_do`` / ``_get`` (which also mark
-calls for the watchdog and hand a discard to the caller): one attempt of a
-single-rate step is :meth:`Schemes._attempt` (used by step rejection and
-error control in :mod:`cosim.rollback`), a multi-rate macro step is
-:meth:`Schemes._multirate_step`.
+calls for the watchdog and hand a discard to the caller): one macro step,
+single- or multi-rate, is :meth:`Schemes._attempt`, which is also the
+attempt that step rejection and error control (:mod:`cosim.rollback`)
+restore and repeat.
 """
 from __future__ import annotations
 
@@ -154,8 +154,8 @@ class Schemes:
         try:
             for _ in range(n):
                 k = self._k
-                if self._multirate:
-                    self._multirate_step(k)
+                if self._multirate:  # (no step rejection with multi-rate)
+                    self._attempt(t0 + k * h, h, k)
                 else:
                     self._advance(t0, unit, k * size, size, 0)
                 self._k = k + 1
@@ -201,55 +201,42 @@ class Schemes:
             self._fail(inst, "fmi2DoStep", st, t)
         return True
 
-    def _attempt(self, t: float, h: float) -> _Instance | None:
-        """One single-rate step from t to t+h; the component that discarded, or None."""
-        if self.algorithm == "jacobi":
-            for inst in self._ordered:
-                self._put(inst, t)
-            for inst in self._ordered:
-                if not self._do(inst, t, h):
-                    return inst
-            for inst in self._ordered:
-                self._get(inst, t)
-            for g in self.loops:
-                self._iterate_loop(g, t + h)
-        else:
-            last = self._last_in_loop
-            for inst in self._ordered:
-                self._put(inst, t)
-                if not self._do(inst, t, h):
-                    return inst
-                self._get(inst, t)
-                if inst.name in last:
-                    self._iterate_loop(last[inst.name], t + h)
-        s = np.add.reduce(self._buf)
-        if s != s:
-            for inst in self._ordered:
-                self._check_nan(inst, t, "fmi2DoStep", t + h)
-        return None
+    def _attempt(self, t: float, h: float, k: int = 0) -> _Instance | None:
+        """One macro step from t by h: set inputs, step, get outputs, in the
+        order of the algorithm; the component that discarded, or None.
 
-    def _multirate_step(self, k: int) -> None:
-        """Macro step k -> k+1 with per-component step multiples."""
-        h = self.step_size
-        t = self.start_time + k * h
+        Multi-rate: ``k`` is the macro step index; a component with step
+        multiple m steps (by ``m h``) only when ``k % m == 0`` and shows its
+        outputs only when ``(k + 1) % m == 0``.  Single-rate every multiple
+        is 1, so every component steps by h (any k, e.g. the sub-steps of
+        step rejection and error control).
+        """
         ordered = self._ordered
         if self.algorithm == "jacobi":
             active = [i for i in ordered if k % i.multiple == 0]
             for inst in active:
                 self._put(inst, t)
             for inst in active:
-                self._do(inst, t, inst.multiple * h)
+                if not self._do(inst, t, inst.multiple * h):
+                    return inst
             for inst in ordered:
                 if (k + 1) % inst.multiple == 0:
                     self._get(inst, t)
+            for g in self.loops:
+                self._iterate_loop(g, t + h)
         else:
+            last = self._last_in_loop
             for inst in ordered:
                 if k % inst.multiple == 0:
                     self._put(inst, t)
-                    self._do(inst, t, inst.multiple * h)
+                    if not self._do(inst, t, inst.multiple * h):
+                        return inst
                 if (k + 1) % inst.multiple == 0:
                     self._get(inst, t)
+                if inst.name in last:
+                    self._iterate_loop(last[inst.name], t + h)
         s = np.add.reduce(self._buf)
         if s != s:
             for inst in ordered:
                 self._check_nan(inst, t, "fmi2DoStep", t + h)
+        return None
