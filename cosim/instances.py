@@ -98,6 +98,31 @@ class Lifecycle:
         for port in inst.in_ports:
             port.func = f[port.set_call]
 
+    def _enter_initialization(self, inst: _Instance, t0: float) -> None:
+        """fmi2SetupExperiment + fmi2EnterInitializationMode (FMI 3.0: fmi3EnterInitializationMode)."""
+        mark = self._mark
+        try:
+            if inst.fmi == "fmi3":
+                mark(inst, "fmi3EnterInitializationMode", t0)
+                inst.fmu.enterInitializationMode(startTime=t0)
+            else:
+                mark(inst, "fmi2SetupExperiment", t0)
+                inst.fmu.setupExperiment(startTime=t0, stopTime=None)
+                mark(inst, "fmi2EnterInitializationMode", t0)
+                inst.fmu.enterInitializationMode()
+        except FMICallException as exc:
+            raise self._error(inst, exc.function, exc.status, t0, str(exc)) from exc
+        inst.state = "initializing"
+
+    def _exit_initialization(self, inst: _Instance, t0: float) -> None:
+        """fmi2ExitInitializationMode (FMI 3.0: fmi3ExitInitializationMode)."""
+        try:
+            self._mark(inst, f"{inst.fmi}ExitInitializationMode", t0)
+            inst.fmu.exitInitializationMode()
+        except FMICallException as exc:
+            raise self._error(inst, exc.function, exc.status, t0, str(exc)) from exc
+        inst.state = "initialized"
+
     def _fmi3_do_step(self, inst: _Instance, f: Callable) -> Callable:
         """fmi3DoStep with the argument list of fmi2DoStep; a terminateSimulation
         request is noted in ``self._term_request``."""

@@ -327,26 +327,10 @@ class Simulation(PortIO, Schemes, Rollback, Loops, Lifecycle, Failures):
                 mark(inst, "fmi2SetXXX (parameters)", t0)
                 self._set_parameters(inst, comps[inst.name].parameters)
             for inst in self._instances:
-                try:
-                    if inst.fmi == "fmi3":
-                        mark(inst, "fmi3EnterInitializationMode", t0)
-                        inst.fmu.enterInitializationMode(startTime=t0)
-                    else:
-                        mark(inst, "fmi2SetupExperiment", t0)
-                        inst.fmu.setupExperiment(startTime=t0, stopTime=None)
-                        mark(inst, "fmi2EnterInitializationMode", t0)
-                        inst.fmu.enterInitializationMode()
-                except FMICallException as exc:
-                    raise self._error(inst, exc.function, exc.status, t0, str(exc)) from exc
-                inst.state = "initializing"
+                self._enter_initialization(inst, t0)
             self._propagate(t0)
             for inst in self._instances:
-                try:
-                    mark(inst, f"{inst.fmi}ExitInitializationMode", t0)
-                    inst.fmu.exitInitializationMode()
-                except FMICallException as exc:
-                    raise self._error(inst, exc.function, exc.status, t0, str(exc)) from exc
-                inst.state = "initialized"
+                self._exit_initialization(inst, t0)
         except FmuCallError as err:
             err.result = self._make_result(complete=False)
             self.close()

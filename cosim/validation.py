@@ -33,25 +33,31 @@ def _load_infos(system: System, problems: list[str]) -> dict[str, FmuInfo]:
         except (OSError, ValueError) as exc:
             problems.append(f"{where}: {exc}")
             continue
-        md = info.model_description
-        if md.fmiVersion not in ("2.0",) and not md.fmiVersion.startswith("3."):
-            problems.append(
-                f"{where}: FMU {path.name} is FMI {md.fmiVersion}, the master needs FMI 2.0 or 3.0"
-            )
-            continue
-        if md.coSimulation is None:
-            problems.append(
-                f"{where}: FMU {path.name} does not support co-simulation (no <CoSimulation> element)"
-            )
-            continue
-        # every input and output is set or recorded: each must be a scalar the master handles
-        for vname in (*info.inputs, *info.outputs):
-            var = info.variables[vname]
-            if var.unsupported is not None:
-                problems.append(f"{where}: {var.causality} '{vname}' of FMU {path.name} is {var.unsupported}; "
-                                "the master handles scalar Float, Int, Boolean, String and Enumeration variables")
-        infos[c.name] = info
+        if _check_fmu(where, path, info, problems):
+            infos[c.name] = info
     return infos
+
+
+def _check_fmu(where: str, path, info: FmuInfo, problems: list[str]) -> bool:
+    """FMI 2.0 or 3.0, co-simulation, scalar inputs and outputs; False when the FMU cannot be used at all."""
+    md = info.model_description
+    if md.fmiVersion not in ("2.0",) and not md.fmiVersion.startswith("3."):
+        problems.append(
+            f"{where}: FMU {path.name} is FMI {md.fmiVersion}, the master needs FMI 2.0 or 3.0"
+        )
+        return False
+    if md.coSimulation is None:
+        problems.append(
+            f"{where}: FMU {path.name} does not support co-simulation (no <CoSimulation> element)"
+        )
+        return False
+    # every input and output is set or recorded: each must be a scalar the master handles
+    for vname in (*info.inputs, *info.outputs):
+        var = info.variables[vname]
+        if var.unsupported is not None:
+            problems.append(f"{where}: {var.causality} '{vname}' of FMU {path.name} is {var.unsupported}; "
+                            "the master handles scalar Float, Int, Boolean, String and Enumeration variables")
+    return True
 
 
 def _check_value(var, value: object) -> bool:
