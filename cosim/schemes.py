@@ -212,26 +212,27 @@ class Schemes:
         step rejection and error control).
         """
         ordered = self._ordered
+        multi = self._multirate  # single-rate: skip the tests (every multiple is 1)
         if self.algorithm == "jacobi":
-            active = [i for i in ordered if k % i.multiple == 0]
+            active = [i for i in ordered if k % i.multiple == 0] if multi else ordered
             for inst in active:
                 self._put(inst, t)
             for inst in active:
                 if not self._do(inst, t, inst.multiple * h):
                     return inst
             for inst in ordered:
-                if (k + 1) % inst.multiple == 0:
+                if not multi or (k + 1) % inst.multiple == 0:
                     self._get(inst, t)
             for g in self.loops:
                 self._iterate_loop(g, t + h)
         else:
             last = self._last_in_loop
             for inst in ordered:
-                if k % inst.multiple == 0:
+                if not multi or k % inst.multiple == 0:
                     self._put(inst, t)
                     if not self._do(inst, t, inst.multiple * h):
                         return inst
-                if (k + 1) % inst.multiple == 0:
+                if not multi or (k + 1) % inst.multiple == 0:
                     self._get(inst, t)
                 if inst.name in last:
                     self._iterate_loop(last[inst.name], t + h)
