@@ -88,7 +88,7 @@ def _quad6_lqg_resources() -> dict[str, bytes]:
 
 def _gain_scheduled_arx_resources() -> dict[str, bytes]:
     from controller_fmu.gain_scheduled_arx import design_gain_scheduled
-    from sysid.experiments import identify
+    from experiments.identification import identify
 
     ident = identify()  # cached: re-identifies only when its inputs change
     return {"gain_scheduled_arx_design.json": design_gain_scheduled(ident.arx).to_json().encode()}
@@ -96,7 +96,7 @@ def _gain_scheduled_arx_resources() -> dict[str, bytes]:
 
 def _rbfarx_lqr_resources() -> dict[str, bytes]:
     from controller_fmu.rbfarx_lqr import RbfArxLqrDesign
-    from sysid.experiments import identify
+    from experiments.identification import identify
 
     ident = identify()  # cached: re-identifies only when its inputs change
     return {"rbfarx_lqr_design.json": RbfArxLqrDesign(ident.rbfarx).to_json().encode()}

@@ -21,7 +21,7 @@ __all__ = ["bench_snpom", "bench_controllers", "main"]
 
 def bench_snpom(n_starts: int = 3) -> list[tuple[tuple[int, int, int, int], float, float]]:
     """``[(orders, wall time [s], AIC eq. 28)]`` of SNPOM on the global identification data."""
-    from sysid.experiments import identify
+    from experiments.identification import identify
     from sysid.rbfarx import fit_rbfarx
 
     ident = identify()
@@ -43,7 +43,7 @@ def bench_controllers(stop: float = 60.0) -> dict[str, dict[str, float]]:
     from plant_model.params import TestbedParams
     from plant_model.testbed import TestbedPlant, trim
     from signals.schedule import SetpointSchedule, WhiteNoise
-    from sysid.experiments import HOME, identify
+    from experiments.identification import HOME, identify
 
     ident = identify()
     u0 = trim(TestbedParams(), HOME[0], HOME[1])[0]
@@ -73,7 +73,7 @@ def bench_controllers(stop: float = 60.0) -> dict[str, dict[str, float]]:
 
 
 def main(argv: list[str] | None = None) -> None:
-    from sysid.experiments import identify
+    from experiments.identification import identify
 
     t = time.perf_counter()
     identify()

@@ -99,7 +99,7 @@ def bench_native_rbfarx(stop: float = 60.0, repeats: int = 5) -> dict[str, float
     from plant_model.params import TestbedParams
     from plant_model.testbed import TestbedPlant, trim
     from signals.schedule import SetpointSchedule, WhiteNoise
-    from sysid.experiments import HOME, identify
+    from experiments.identification import HOME, identify
 
     design = RbfArxLqrDesign(identify().rbfarx)
     u0 = tuple(float(v) for v in trim(TestbedParams(), HOME[0], HOME[1])[0])

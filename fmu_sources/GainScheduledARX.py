@@ -2,7 +2,7 @@
 
 Control law: ``controller_fmu.gain_scheduled_arx.GainScheduledARXController``;
 the 16 region ARX models and their DARE gains, identified and designed at
-build time by ``build_fmus.py`` (cached identification, ``sysid.experiments``),
+build time by ``build_fmus.py`` (cached identification, ``experiments.identification``),
 are read from ``resources/gain_scheduled_arx_design.json``.
 """
 from controller_fmu.shell import TestbedControllerShell as Fmi2Slave  # noqa: N813

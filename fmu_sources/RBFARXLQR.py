@@ -2,7 +2,7 @@
 
 Control law: ``controller_fmu.rbfarx_lqr.RbfArxLQRController`` (linearise the
 RBF-ARX model at every sample, warm-started DARE, U = Us + dU); the model,
-identified by SNPOM at build time (cached, ``sysid.experiments``), is read
+identified by SNPOM at build time (cached, ``experiments.identification``), is read
 from ``resources/rbfarx_lqr_design.json``.
 """
 from controller_fmu.shell import TestbedControllerShell as Fmi2Slave  # noqa: N813

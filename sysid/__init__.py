@@ -8,10 +8,10 @@ and scipy only; they run inside the controller FMUs.
 - :mod:`sysid.statespace` incremental model -> state space with integral states
                           (eq. 19-20, 26-27), dlqr and a warm-started DARE solver
 - :mod:`sysid.rbfarx`     MIMO RBF-ARX (eq. 24-28) and its SNPOM estimator
-- :mod:`sysid.synthetic`  known RBF-ARX systems and seeded data (tests, benchmarks)
-- :mod:`sysid.bench`      ``python -m sysid.bench``: SNPOM and per-sample timings
-- :mod:`sysid.experiments` (design time, not imported here) identification experiments on
-                          the truth plant, region ARX models, RBF-ARX, Tables 2-4, cache
+
+The identification experiments on the truth plant (definitions, runners,
+cache, Tables 2-4) are in :mod:`experiments.identification`, the SNPOM
+timing in :mod:`benchmarks.bench_snpom`.
 """
 
 from .arx import ArxModel, OrderSearchResult, SteadyStateError, fit_arx, order_search

@@ -24,7 +24,7 @@ from experiments.inprocess import run_loop
 from plant_model.params import TestbedParams
 from plant_model.testbed import TestbedPlant, trim
 from signals.schedule import PulseSchedule, SetpointSchedule
-from sysid.experiments import HOME, format_region_steps, identify, run_region_steps
+from experiments.identification import HOME, format_region_steps, identify, run_region_steps
 
 U_HOME = trim(TestbedParams(), HOME[0], HOME[1])[0]
 SCHEDULE = "0 22 20 0; 2 33 28 5; 9 7 9 -5; 16 22 20 0"  # crosses several regions

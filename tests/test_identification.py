@@ -1,4 +1,4 @@
-"""Identification experiments, models and the paper's Tables 2-4 (sysid.experiments).
+"""Identification experiments, models and the paper's Tables 2-4 (experiments.identification).
 
 The identification itself (16 + 1 experiments, 16 x 36 ARX fits, SNPOM) runs
 once and is cached under build/identification/<key>; these tests use the
@@ -15,11 +15,12 @@ import numpy as np
 import pytest
 
 from signals.schedule import ScheduleError, SineWave, SumSignal, WhiteNoise
+from experiments.identification import (LocalExperiment, cache_key, default_config, identify,
+                                        physical_model_predict, region_bounds, region_center, region_of,
+                                        run_experiment)
+from experiments.paper import PAPER_TABLE2
 from sysid.arx import fit_arx, order_search
 from sysid.data import IdData, IdDataError
-from sysid.experiments import (PAPER_TABLE2, LocalExperiment, cache_key, default_config, identify,
-                               physical_model_predict, region_bounds, region_center, region_of,
-                               run_experiment)
 from sysid.rbfarx import fit_rbfarx
 
 
@@ -143,7 +144,7 @@ def test_tables_recomputed_from_saved_data_and_models(ident):
 
 
 def test_global_plots(ident, tmp_path):
-    from sysid.experiments import plot_global
+    from experiments.identification import plot_global
 
     paths = plot_global(ident, tmp_path)
     assert [p.name for p in paths] == ["global_prediction.png", "global_residual_histograms.png"]

@@ -20,7 +20,7 @@ import pytest
 import scipy.linalg
 
 from controller_fmu.gain_scheduled_arx import weights
-from sysid.experiments import identify
+from experiments.identification import identify
 from sysid.statespace import _newton_from, incremental_state_space
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from controller_fmu.rbfarx_lqr import RbfArxLqrDesign, RbfArxLQRController
-from sysid.experiments import identify
+from experiments.identification import identify
 from test_native_dare import NATIVE, build_native_lib
 
 pytestmark = pytest.mark.skipif(__import__("shutil").which("gcc") is None, reason="needs gcc")

@@ -12,7 +12,7 @@ from controller_fmu.gain_scheduled_arx import ModelResourceError
 from controller_fmu.rbfarx_lqr import RbfArxLqrDesign, RbfArxLQRController
 from plant_model.params import TestbedParams
 from plant_model.testbed import trim
-from sysid.experiments import format_region_steps, identify, run_region_steps
+from experiments.identification import format_region_steps, identify, run_region_steps
 from sysid.statespace import dlqr
 from test_gain_scheduled_arx import (U_HOME, assert_bad_resource_fails, assert_fmu_equals_core,
                                      assert_fmu_state_replays)

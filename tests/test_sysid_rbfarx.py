@@ -7,7 +7,7 @@ import pytest
 
 from sysid.arx import fit_arx
 from sysid.rbfarx import RbfArxModel, fit_rbfarx, rbf_basis
-from sysid.synthetic import example_data, example_model, max_spectral_radius
+from experiments.identification.synthetic import example_data, example_model, max_spectral_radius
 
 
 @pytest.fixture(scope="module")

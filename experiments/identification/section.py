@@ -1,6 +1,6 @@
 """Report section of the identification (Wu et al. section 3-4, Tables 2-4).
 
-Uses the cached :func:`sysid.experiments.identify` (the same models the
+Uses the cached :func:`experiments.identification.identify` (the same models the
 GainScheduledARX and RBFARXLQR FMUs carry), so it costs nothing when
 ``build_fmus.py`` already ran.
 """
@@ -10,21 +10,21 @@ from pathlib import Path
 
 import numpy as np
 
+from experiments.paper import PAPER_TABLE2, PAPER_TABLE3, PAPER_TABLE4
 from experiments.report import Section, Table
+
+from .cache import identify
+from .plots import plot_global
 
 AXES = ("pitch", "roll", "yaw")
 TITLES = {"arx": "Table 2: ARX model-set", "physical": "Table 3: physical model", "rbfarx": "Table 4: MIMO RBF-ARX"}
 
 
 def _paper():
-    from sysid.experiments import PAPER_TABLE2, PAPER_TABLE3, PAPER_TABLE4
-
     return {"arx": PAPER_TABLE2, "physical": PAPER_TABLE3, "rbfarx": PAPER_TABLE4}
 
 
 def report_section(out_dir: Path) -> tuple[Section, dict]:
-    from sysid.experiments import identify, plot_global
-
     ident = identify()
     tabs = ident.tables
     paper = _paper()

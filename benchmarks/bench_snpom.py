@@ -1,9 +1,9 @@
 """Timing of SNPOM and of the per-sample controller math.
 
-``python -m sysid.bench`` prints
+``python -m benchmarks.bench_snpom`` prints
 
 - SNPOM on an 800-sample, paper-order problem (ny=3, nu=1, nk=2, h=1,
-  3 starts) from :mod:`sysid.synthetic` (target: under 60 s on 2 cores);
+  3 starts) from :mod:`experiments.identification.synthetic` (target: under 60 s on 2 cores);
 - the per-sample cost of what the RBF-ARX global LQR does every 0.1 s:
   local linearisation, state space, DARE (cold and warm-started).
 """
@@ -15,9 +15,9 @@ import time
 
 import numpy as np
 
-from .rbfarx import RbfArxFit, fit_rbfarx
-from .statespace import DareSolver, dlqr
-from .synthetic import example_data, example_model
+from experiments.identification.synthetic import example_data, example_model
+from sysid.rbfarx import RbfArxFit, fit_rbfarx
+from sysid.statespace import DareSolver, dlqr
 
 __all__ = ["bench_snpom", "bench_controller_step", "main"]
 

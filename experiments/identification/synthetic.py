@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .data import IdData
-from .rbfarx import RbfArxModel
+from sysid.data import IdData
+from sysid.rbfarx import RbfArxModel
 
 __all__ = ["example_model", "example_data", "max_spectral_radius"]
 
