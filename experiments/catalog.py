@@ -16,7 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from experiments.systems import TestbedExperiment
+from experiments.testbed import TestbedExperiment
 
 
 @dataclass(frozen=True)

@@ -12,104 +12,19 @@ checks that the committed files equal what this module writes.
 from __future__ import annotations
 
 import argparse
-from dataclasses import dataclass, field
 from pathlib import Path
 
-from cosim.system import Component, Connection, System
-from plant_model.params import ENCODER_ZERO_DEG, TestbedParams
-from plant_model.testbed import trim
+from experiments.catalog import CONTROLLERS, all_experiments
+from experiments.testbed import (  # noqa: F401 (re-exported: the system files' API)
+    FMU_REL, PHYSICAL_LQR_STEPS, ROOT, SYSTEMS_DIR, TestbedExperiment)
 
-ROOT = Path(__file__).resolve().parent.parent
-SYSTEMS_DIR = ROOT / "systems"
-FMU_REL = Path("..") / "fmus"  # FMU folder as seen from systems/
-
-ANGLES = ("pitch", "roll", "yaw")
-REFS = ("pitch_ref", "roll_ref", "yaw_ref")
-VOLTS = ("Vf", "Vr", "Vl", "Vb")
-
-
-@dataclass(frozen=True)
-class TestbedExperiment:
-    """One closed-loop experiment on the testbed.
-
-    Attributes
-    ----------
-    name : str
-        File stem, e.g. ``testbed_physical_lqr``.
-    controller : str
-        Controller FMU name (``PhysicalLQR``, ``GainScheduledARX``, ...).
-    schedule : str
-        Setpoint rows ``"t pitch roll yaw; ..."``.
-    pulses : str
-        Disturbance rows ``"t_start duration dVf dVr dVl dVb; ..."``.
-    stop_time, step : float
-        Default experiment.
-    seed : int
-        Plant noise/turbulence seed.
-    bumpless : bool
-        Start the controller's integrators at the trim voltages of the start
-        posture (as if the rig had been hovering there), see
-        :class:`controller_fmu.physical_lqr.PhysicalLQRController`.
-    controller_parameters : dict
-        Extra parameters of the controller FMU.
-    controller_source : Path or None
-        FMU file of a controller that is not one of ours (a user's own);
-        default ``<fmu_dir>/<controller>.fmu``.
-    """
-
-    name: str
-    controller: str
-    schedule: str
-    pulses: str = ""
-    stop_time: float = 55.0
-    step: float = 0.1
-    seed: int = 3
-    bumpless: bool = True
-    controller_parameters: dict = field(default_factory=dict)
-    controller_source: Path | None = None
-
-    def system(self, fmu_dir: Path = FMU_REL, base_dir: Path | None = SYSTEMS_DIR) -> System:
-        from signals.schedule import SetpointSchedule
-
-        start = SetpointSchedule.parse(self.schedule).value(0.0)
-        ctrl_params: dict = {}
-        if self.bumpless:
-            Vt, _ = trim(TestbedParams(), start[0], start[1])
-            ctrl_params.update({f"u_start_{v}": round(float(x), 6) for v, x in zip(VOLTS, Vt)})
-        ctrl_params.update(self.controller_parameters)
-        plant_params = {"seed": int(self.seed)}
-        if tuple(start) != ENCODER_ZERO_DEG:
-            plant_params.update(pitch0=float(start[0]), roll0=float(start[1]), yaw0=float(start[2]))
-        comps = [
-            Component("setpoints", fmu_dir / "Setpoints.fmu", {"schedule": self.schedule}),
-            Component("disturbance", fmu_dir / "Disturbance.fmu", {"pulses": self.pulses}),
-            Component("plant", fmu_dir / "QuadrotorTestbed.fmu", plant_params),
-            Component("controller", self.controller_source or fmu_dir / f"{self.controller}.fmu", ctrl_params),
-        ]
-        conns = (
-            [Connection("plant", a, "controller", a) for a in ANGLES]
-            + [Connection("setpoints", r, "controller", r) for r in REFS]
-            + [Connection("controller", v, "plant", v) for v in VOLTS]
-            + [Connection("disturbance", "d" + v, "plant", "d" + v) for v in VOLTS]
-        )
-        return System(name=self.name, components=comps, connections=conns, start_time=0.0,
-                      stop_time=self.stop_time, step_size=self.step, base_dir=base_dir)
-
-
-#: The foundation experiment: from horizontal to (30, 25, 10) and back.
-PHYSICAL_LQR_STEPS = TestbedExperiment(
-    name="testbed_physical_lqr", controller="PhysicalLQR",
-    schedule="0 22 20 0; 5 30 25 10; 30 22 20 0", stop_time=55.0)
-
+FMU_SOURCES = ROOT / "fmu_sources"  # one pythonfmu shell per FMU that build_fmus.py builds
 
 
 def shipped() -> list[TestbedExperiment]:
     """Every experiment whose system file ships in ``systems/``: the catalog's, for
-    each controller that ``build_fmus.py`` builds."""
-    import build_fmus
-    from experiments.catalog import CONTROLLERS, all_experiments
-
-    built = {s.name for s in build_fmus.FMUS}
+    each controller that ``build_fmus.py`` builds (has a shell in ``fmu_sources/``)."""
+    built = {p.stem for p in FMU_SOURCES.glob("*.py")}
     return [PHYSICAL_LQR_STEPS] + [e for _, _, e in all_experiments([c for c in CONTROLLERS if c.fmu in built])]
 
 

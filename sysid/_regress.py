@@ -12,6 +12,11 @@ import numpy as np
 
 from .data import INPUT_NAMES, OUTPUT_NAMES, IdData
 
+
+class SteadyStateError(ValueError):
+    """The model has no steady input for the requested steady output."""
+
+
 _NY = len(OUTPUT_NAMES)
 _NU = len(INPUT_NAMES)
 _M = TypeVar("_M", bound="LaggedModel")
@@ -151,8 +156,6 @@ def solve_steady_input(Bsum: np.ndarray, rhs: np.ndarray, Us_ref: np.ndarray | N
     ``Us_ref`` (default zero: the minimum-norm steady input). Raises
     :class:`SteadyStateError` when no exact solution exists.
     """
-    from .arx import SteadyStateError
-
     ref = np.zeros(Bsum.shape[1]) if Us_ref is None else np.asarray(Us_ref, dtype=float)
     d, *_ = np.linalg.lstsq(Bsum, rhs - Bsum @ ref, rcond=None)
     Us = ref + d

@@ -21,8 +21,8 @@ from typing import Any
 
 import numpy as np
 
-from ._regress import (LaggedModel, aic, as_list, as_yu, first_sample, history_buffers, lag_rows, lag_rows_multi,
-                       solve_steady_input)
+from ._regress import (LaggedModel, SteadyStateError, aic, as_list, as_yu, first_sample, history_buffers, lag_rows,
+                       lag_rows_multi, solve_steady_input)
 from .data import INPUT_NAMES, OUTPUT_NAMES, TS, IdData, IdDataError, min_samples
 
 __all__ = [
@@ -35,10 +35,6 @@ __all__ = [
 
 NY_OUT = len(OUTPUT_NAMES)
 NU_IN = len(INPUT_NAMES)
-
-
-class SteadyStateError(ValueError):
-    """The model has no steady input for the requested steady output."""
 
 
 @dataclass
