@@ -15,9 +15,9 @@ import time
 
 import numpy as np
 
+from controller_fmu.lqr import DareSolver, dlqr
 from experiments.identification.synthetic import example_data, example_model
 from sysid.rbfarx import RbfArxFit, fit_rbfarx
-from sysid.statespace import DareSolver, dlqr
 
 __all__ = ["bench_snpom", "bench_controller_step", "main"]
 

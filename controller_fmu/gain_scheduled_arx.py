@@ -51,9 +51,10 @@ from typing import Any, Callable, Iterator, Sequence
 
 import numpy as np
 
+from controller_fmu.lqr import dlqr
 from sysid.arx import ArxModel, SteadyStateError
 from sysid.regions import region_bounds, region_of  # noqa: F401 (region_of is part of this module's API)
-from sysid.statespace import dlqr, observer_state
+from sysid.statespace import observer_state
 
 from .plainla import RankError, lstsq, matvec, rows
 

@@ -53,23 +53,19 @@ from typing import Any, Literal
 
 import numpy as np
 
+from controller_fmu.lqr import LQRDesignError, dlqr, lqr
+from controller_fmu.lqr import as2d as _as2d
+
 Estimator = Literal["delayed", "current"]
 Reference = Literal["integrator", "state"]
 REFERENCES = ("integrator", "state")
 
 
-class LQGDesignError(ValueError):
-    """Inconsistent dimensions or weights, or a Riccati equation without a stabilising solution."""
+#: The design errors of :mod:`controller_fmu.lqr` (one class: LQR and LQG designs raise it).
+LQGDesignError = LQRDesignError
 
 
 # --------------------------------------------------------------------------- design time
-def _as2d(a: Any, name: str) -> np.ndarray:
-    arr = np.atleast_2d(np.asarray(a, dtype=float))
-    if arr.ndim != 2:
-        raise LQGDesignError(f"{name} must be a matrix, got shape {arr.shape}")
-    return arr
-
-
 def c2d_zoh(A: np.ndarray, B: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray]:
     """Zero-order-hold discretisation ``Ad = e^{A Ts}``, ``Bd = int_0^Ts e^{A s} ds B``."""
     from scipy.linalg import expm
@@ -80,39 +76,6 @@ def c2d_zoh(A: np.ndarray, B: np.ndarray, Ts: float) -> tuple[np.ndarray, np.nda
     M[:n, :n], M[:n, n:] = A, B
     E = expm(M * Ts)
     return E[:n, :n], E[:n, n:]
-
-
-def _lq_args(A, B, Q, R, N) -> tuple[np.ndarray, ...]:
-    """``A, B, Q, R, N`` of an LQ problem as matrices (``N`` default zero)."""
-    A, B, Q, R = (_as2d(v, k) for v, k in ((A, "A"), (B, "B"), (Q, "Q"), (R, "R")))
-    N = np.zeros((A.shape[0], B.shape[1])) if N is None else _as2d(N, "N")
-    return A, B, Q, R, N
-
-
-def lqr(A, B, Q, R, N=None) -> tuple[np.ndarray, np.ndarray]:
-    """Continuous LQR: ``K = R^-1 (B' S + N')``, ``S`` from the CARE.  Returns ``(K, S)``."""
-    from scipy.linalg import solve_continuous_are
-
-    A, B, Q, R, N = _lq_args(A, B, Q, R, N)
-    try:
-        S = solve_continuous_are(A, B, Q, R, s=N)
-    except (np.linalg.LinAlgError, ValueError) as exc:
-        raise LQGDesignError(f"continuous LQR Riccati equation failed: {exc}") from exc
-    K = np.linalg.solve(R, B.T @ S + N.T)
-    return K, S
-
-
-def dlqr(A, B, Q, R, N=None) -> tuple[np.ndarray, np.ndarray]:
-    """Discrete LQR: ``K = (R + B' S B)^-1 (B' S A + N')``, ``S`` from the DARE."""
-    from scipy.linalg import solve_discrete_are
-
-    A, B, Q, R, N = _lq_args(A, B, Q, R, N)
-    try:
-        S = solve_discrete_are(A, B, Q, R, s=N)
-    except (np.linalg.LinAlgError, ValueError) as exc:
-        raise LQGDesignError(f"discrete LQR Riccati equation failed: {exc}") from exc
-    K = np.linalg.solve(R + B.T @ S @ B, B.T @ S @ A + N.T)
-    return K, S
 
 
 def lqe(A, C, Qn, Rn) -> tuple[np.ndarray, np.ndarray]:

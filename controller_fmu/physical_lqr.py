@@ -1,6 +1,6 @@
 """Physical-model LQR of Wu et al. 2013, section 2: design and sampled runtime core.
 
-Design (build time, python-control): continuous LQR on the physical model of
+Design (build time, :func:`controller_fmu.lqr.lqr`): continuous LQR on the physical model of
 eq. (9)-(10), ``dU = -K x`` minimising eq. (11). Runtime (numpy only, inside
 the FMU): sampled at ``Ts``; the state is rebuilt from measured angles only:
 error ``e = y - ref``, rate by the backward difference of the measured angle
@@ -68,15 +68,14 @@ class PhysicalLQRDesign:
 def design_physical_lqr(nominal: NominalParams | None = None, Q: Sequence[float] = DEFAULT_Q,
                         R: Sequence[float] = DEFAULT_R, Ts: float = 0.1,
                         rate_filter_tau: float = 0.0) -> PhysicalLQRDesign:
-    """Continuous LQR on the physical model (python-control ``lqr``)."""
-    import control  # design time only
-
+    """Continuous LQR on the physical model (:func:`controller_fmu.lqr.lqr`)."""
+    from .lqr import lqr
     from .physical_model import physical_model
 
     n = nominal or NominalParams()
     A, B, _ = physical_model(n)
-    K, _, E = control.lqr(A, B, np.diag(Q), np.diag(R))
-    K = np.asarray(K)
+    K, _ = lqr(A, B, np.diag(Q), np.diag(R))
+    E = np.linalg.eigvals(A - B @ K)
     poles = tuple((float(p.real), float(p.imag)) for p in sorted(np.asarray(E), key=lambda z: (z.real, z.imag)))
     return PhysicalLQRDesign(K=tuple(tuple(float(v) for v in row) for row in K), Q=tuple(map(float, Q)),
                              R=tuple(map(float, R)), Ts=float(Ts), Vmax=n.Vmax,

@@ -46,7 +46,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from controller_fmu.lqg import LQGController, LQGDesign, c2d_zoh, design_lqg, dlqr, lqr, matvec
+from controller_fmu.lqg import LQGController, LQGDesign, c2d_zoh, design_lqg, matvec
+from controller_fmu.lqr import dlqr, lqr
 from plant_model import quadrotor6dof as qp
 from signals.trajectory import Trajectory  # noqa: F401  (re-exported: the study's trajectories)
 

@@ -13,7 +13,7 @@ Every sample t the controller
 3. builds the incremental state space with integral states (eq. 27,
    :func:`sysid.statespace.incremental_state_space`) and solves the DARE
    (eq. 22) warm-started from the previous sample's solution
-   (:class:`sysid.statespace.DareSolver`: Newton-Kleinman from the previous
+   (:class:`controller_fmu.lqr.DareSolver`: Newton-Kleinman from the previous
    P, falling back to ``scipy.linalg.solve_discrete_are``);
 4. applies ``U = Us - K X`` (eq. 29-31), X rebuilt from the last measured
    outputs and applied inputs; the paper folds ``dC(w) = C(w) - C(w_s)`` into
@@ -34,8 +34,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from controller_fmu.lqr import DareSolver
 from sysid.rbfarx import RbfArxModel
-from sysid.statespace import DareSolver
 
 from .gain_scheduled_arx import (DEFAULT_REF_TAU, DEFAULT_Q_I, DEFAULT_Q_Y, DEFAULT_R, IncrementalLQRCore,
                                  ModelResourceError, design_dict, malformed_design, weights)

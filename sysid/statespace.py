@@ -1,6 +1,6 @@
-"""Incremental ARX -> state space with integral states, and discrete LQR.
+"""Incremental ARX -> state space with integral states.
 
-numpy/scipy only (this module runs inside the controller FMUs).
+numpy only (this module runs inside the controller FMUs).
 
 State space (Wu et al. 2013, eq. 19-20 for ARX, eq. 26-27 for RBF-ARX)
 ----------------------------------------------------------------------
@@ -32,11 +32,7 @@ States are ordered per output as in the paper,
 ``X = [x^1_1..x^1_n, s^1, x^2_1..x^2_n, s^2, x^3_1..x^3_n, s^3]``, so A is
 ``3(n+1) x 3(n+1)``, B is ``3(n+1) x 4``, and C picks ``x^l_1``.
 
-Discrete LQR (eq. 21-23)
-------------------------
-``P = Q + A'PA - A'PB (R + B'PB)^-1 B'PA`` (eq. 22 in Joseph-free form),
-``K = (R + B'PB)^-1 B'PA`` and ``dU = -K X`` (eq. 23; the paper's
-``R^-1 B' A'^-1 (P - Q)`` is the same matrix when A is invertible).
+The discrete LQR on this model (eq. 21-23) is :func:`controller_fmu.lqr.dlqr`.
 """
 
 from __future__ import annotations
@@ -44,13 +40,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 
 __all__ = [
-    "DareSolver",
     "StateSpace",
-    "dare_residual",
-    "dlqr",
     "incremental_state_space",
     "observer_state",
 ]
@@ -195,120 +187,3 @@ def observer_state(A_pred: np.ndarray, B: np.ndarray, nk: int, dY: np.ndarray,
         X[rows + k - 1] = acc
     X[rows + n] = integral
     return X
-
-
-def dare_residual(A, B, Q, R, P) -> float:
-    """Relative residual ``||Q + A'PA - A'PB(R+B'PB)^-1 B'PA - P|| / max(1, ||P||)``."""
-    BtPA = B.T @ P @ A
-    res = Q + A.T @ P @ A - BtPA.T @ np.linalg.solve(R + B.T @ P @ B, BtPA) - P
-    return float(np.linalg.norm(res) / max(1.0, np.linalg.norm(P)))
-
-
-def _gain(A, B, R, P):
-    # K = (R + B'PB)^-1 B'PA
-    return np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
-
-
-def _stein_doubling(Acl: np.ndarray, M: np.ndarray, max_doublings: int = 40,
-                    tol: float = 1e-15) -> np.ndarray | None:
-    """Solve ``X = Acl' X Acl + M`` by doubling (Smith): ``X = sum Acl'^k M Acl^k``.
-
-    Each step squares Acl and doubles the number of summed terms, so
-    ``log2(log(tol)/log(rho))`` steps suffice; returns None if it has not
-    converged (spectral radius too close to 1).
-    """
-    X = M.copy()
-    Ak = Acl.copy()
-    for _ in range(max_doublings):
-        X = X + Ak.T @ X @ Ak
-        Ak = Ak @ Ak
-        if np.abs(Ak).max() < tol:
-            return 0.5 * (X + X.T)
-    return None
-
-
-def dlqr(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray,
-         P0: np.ndarray | None = None, max_newton: int = 4, tol: float = 1e-10
-         ) -> tuple[np.ndarray, np.ndarray]:
-    """Infinite-horizon discrete LQR, ``dU = -K X``.
-
-    Parameters
-    ----------
-    A, B, Q, R : ndarray
-        System and weights of eq. (21).
-    P0 : ndarray, optional
-        Warm start (e.g. the previous sample's P). When given, Newton-Kleinman
-        (Hewer) iterations start from the gain of P0 on the new (A, B); each
-        solves a Stein equation by doubling. If the start gain does not
-        stabilise, or ``max_newton`` iterations do not reach ``tol``
-        (relative change of P), or the DARE residual exceeds ``1e3 tol``, the
-        result comes from ``scipy.linalg.solve_discrete_are``.
-
-    Returns
-    -------
-    K : (m, n) ndarray
-    P : (n, n) ndarray
-        Stabilising solution of eq. (22).
-    """
-    if P0 is not None:
-        out = _newton_from(A, B, Q, R, P0, max_newton, tol)
-        if out is not None:
-            return out
-    P = scipy.linalg.solve_discrete_are(A, B, Q, R)
-    P = 0.5 * (P + P.T)
-    return _gain(A, B, R, P), P
-
-
-def _newton_from(A, B, Q, R, P0, max_newton, tol):
-    K = _gain(A, B, R, P0)
-    P_prev = P0
-    for _ in range(max_newton):
-        Acl = A - B @ K
-        # P = Acl' P Acl + Q + K'RK   (Lyapunov/Stein step of Newton-Kleinman)
-        P = _stein_doubling(Acl, Q + K.T @ R @ K)
-        if P is None or not np.all(np.isfinite(P)):
-            return None
-        K = _gain(A, B, R, P)
-        if np.linalg.norm(P - P_prev) <= tol * max(1.0, np.linalg.norm(P)):
-            if dare_residual(A, B, Q, R, P) <= 1e3 * tol:
-                return K, P
-            return None
-        P_prev = P
-    return None
-
-
-@dataclass
-class DareSolver:
-    """Repeated DARE solutions for slowly varying (A, B), warm-started.
-
-    ``solver.solve(A, B)`` returns ``(K, P)`` like :func:`dlqr` with the
-    previous P as warm start; counts how often it fell back to
-    ``solve_discrete_are``.
-
-    Measured on this 2-core machine (12 states, 4 inputs): warm path about
-    0.3 ms per sample; ``solve_discrete_are`` about 1 ms with single-threaded
-    BLAS but about 9 ms when a multi-threaded BLAS competes with other
-    processes (set ``OPENBLAS_NUM_THREADS=1`` in the controller process).
-    """
-
-    Q: np.ndarray
-    R: np.ndarray
-    max_newton: int = 4
-    tol: float = 1e-10
-    P: np.ndarray | None = None
-    n_calls: int = 0
-    n_fallback: int = 0
-
-    def solve(self, A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        self.n_calls += 1
-        out = None
-        if self.P is not None:
-            out = _newton_from(A, B, self.Q, self.R, self.P, self.max_newton, self.tol)
-        if out is None:
-            self.n_fallback += 1
-            out = dlqr(A, B, self.Q, self.R)
-        self.P = out[1]
-        return out
-
-    def reset(self) -> None:
-        self.P = None

@@ -13,7 +13,7 @@ from controller_fmu.rbfarx_lqr import RbfArxLqrDesign, RbfArxLQRController
 from plant_model.params import TestbedParams
 from plant_model.testbed import trim
 from experiments.identification import format_region_steps, identify, run_region_steps
-from sysid.statespace import dlqr
+from controller_fmu.lqr import dlqr
 from test_gain_scheduled_arx import (U_HOME, assert_bad_resource_fails, assert_fmu_equals_core,
                                      assert_fmu_state_replays)
 

@@ -1,12 +1,12 @@
-"""State space with integral states (eq. 19-20) and DARE (eq. 22-23)."""
+"""State space with integral states (eq. 19-20) and its DARE (eq. 22-23, controller_fmu.lqr)."""
 
 import numpy as np
 import pytest
 import scipy.linalg
 
+from controller_fmu.lqr import DareSolver, dare_residual, dlqr
 from sysid.arx import ArxModel
-from sysid.statespace import (DareSolver, dare_residual, dlqr, incremental_state_space,
-                              observer_state)
+from sysid.statespace import incremental_state_space, observer_state
 
 
 def random_arx(ny, nu, nk, seed):

@@ -40,7 +40,7 @@ _CODE_FILES = ("sysid/arx.py", "sysid/rbfarx.py", "sysid/_regress.py", "sysid/da
                "experiments/identification/definitions.py", "experiments/identification/runners.py",
                "experiments/identification/tables.py", "experiments/identification/cache.py",
                "experiments/paper.py", "plant_model/params.py", "plant_model/testbed.py",
-               "controller_fmu/physical_lqr.py", "controller_fmu/physical_model.py",
+               "controller_fmu/lqr.py", "controller_fmu/physical_lqr.py", "controller_fmu/physical_model.py",
                "signals/schedule.py", "experiments/inprocess.py")
 
 
