@@ -49,13 +49,6 @@ __all__ = [
     "DeclarationError",
     "VariableSpec",
     "UNIT_DEFINITIONS",
-    "to_jsonable",
-    "from_jsonable",
-    "ndarray_to_json",
-    "ndarray_from_json",
-    "rng_state_to_json",
-    "rng_from_json",
-    "restore_rng_state",
     "resource_path",
     "read_resource_bytes",
     "read_resource_text",
@@ -408,7 +401,8 @@ class ShellSlave(Fmi2Slave):
         """Internal state not held in registered variables, as JSON-able data.
 
         Override in subclasses with hidden state (integrator memory, RNG,
-        filters...). Use `to_jsonable` / `rng_state_to_json` for numpy data.
+        filters...): plain floats, ints, strings, lists and dicts (the cores keep their
+        random streams as :class:`prng.Stream` state).
         """
         return {}
 
@@ -511,75 +505,6 @@ class ShellSlave(Fmi2Slave):
             if len(init_el):
                 structure.append(init_el)
         return root
-
-
-# ---------------------------------------------------------------------- JSON helpers
-_ND = "__ndarray__"
-
-
-def ndarray_to_json(a: Any) -> dict[str, Any]:
-    """A numpy array as JSON-able data (exact for float64: JSON keeps repr digits)."""
-    import numpy as np
-
-    a = np.asarray(a)
-    return {_ND: True, "dtype": a.dtype.str, "shape": list(a.shape), "data": a.ravel().tolist()}
-
-
-def ndarray_from_json(d: dict[str, Any]) -> Any:
-    """Inverse of `ndarray_to_json`."""
-    import numpy as np
-
-    return np.asarray(d["data"], dtype=np.dtype(d["dtype"])).reshape(d["shape"])
-
-
-def to_jsonable(obj: Any) -> Any:
-    """Recursively turn numpy arrays/scalars and tuples into JSON-able data."""
-    import numpy as np
-
-    if isinstance(obj, np.ndarray):
-        return ndarray_to_json(obj)
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, dict):
-        return {str(k): to_jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [to_jsonable(v) for v in obj]
-    return obj
-
-
-def from_jsonable(obj: Any) -> Any:
-    """Inverse of `to_jsonable` (arrays come back as arrays; tuples as lists)."""
-    if isinstance(obj, dict):
-        if obj.get(_ND) is True:
-            return ndarray_from_json(obj)
-        return {k: from_jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [from_jsonable(v) for v in obj]
-    return obj
-
-
-def rng_state_to_json(rng: Any) -> dict[str, Any]:
-    """The state of a `numpy.random.Generator` (any bit generator) as JSON-able data."""
-    return to_jsonable(rng.bit_generator.state)
-
-
-def restore_rng_state(rng: Any, state: dict[str, Any]) -> None:
-    """Set a Generator's state in place from `rng_state_to_json` data."""
-    state = from_jsonable(state)
-    if state["bit_generator"] != type(rng.bit_generator).__name__:
-        raise ValueError(f"RNG state is for {state['bit_generator']}, the generator uses "
-                         f"{type(rng.bit_generator).__name__}")
-    rng.bit_generator.state = state
-
-
-def rng_from_json(state: dict[str, Any]) -> Any:
-    """A new `numpy.random.Generator` in the state saved by `rng_state_to_json`."""
-    import numpy as np
-
-    bitgen = getattr(np.random, state["bit_generator"])()
-    rng = np.random.Generator(bitgen)
-    restore_rng_state(rng, state)
-    return rng
 
 
 # ---------------------------------------------------------------------- resources

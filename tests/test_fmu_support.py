@@ -16,7 +16,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
@@ -28,14 +27,7 @@ from fmpy.validation import validate_fmu
 from conftest import LOG_SINKS, fmi_callbacks
 
 from fmu_support.build import FmuBuildError, build_fmu
-from fmu_support.shell import (
-    DeclarationError,
-    ShellSlave,
-    from_jsonable,
-    rng_from_json,
-    rng_state_to_json,
-    to_jsonable,
-)
+from fmu_support.shell import DeclarationError, ShellSlave
 
 FIXTURES = Path(__file__).parent / "fmu_fixtures" / "probe_fmu_support"
 FMI2_DISCARD, FMI2_ERROR = 2, 3
@@ -366,23 +358,6 @@ def test_declaration_errors_name_the_variable():
 
     with pytest.raises(DeclarationError, match="'u' declared twice"):
         Duplicate(instance_name="x")
-
-
-def test_json_helpers_round_trip_exactly():
-    rng = np.random.default_rng(42)
-    rng.standard_normal(5)
-    state = json.loads(json.dumps(rng_state_to_json(rng)))
-    expected = rng.standard_normal(10)
-    assert np.array_equal(rng_from_json(state).standard_normal(10), expected)
-
-    mt = np.random.Generator(np.random.MT19937(3))  # its state holds an array
-    mt_state = json.loads(json.dumps(rng_state_to_json(mt)))
-    assert np.array_equal(rng_from_json(mt_state).random(4), mt.random(4))
-
-    data = {"P": np.arange(6.0).reshape(2, 3) / 7.0, "k": np.int64(3), "xs": (1.0, np.float64(0.1))}
-    back = from_jsonable(json.loads(json.dumps(to_jsonable(data))))
-    assert np.array_equal(back["P"], data["P"]) and back["P"].shape == (2, 3)
-    assert back["k"] == 3 and back["xs"] == [1.0, 0.1]
 
 
 def test_no_c_compiler_builds_without_shim_and_warns(tmp_path, monkeypatch):

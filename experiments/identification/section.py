@@ -10,24 +10,19 @@ from pathlib import Path
 
 import numpy as np
 
-from experiments.paper import PAPER_TABLE2, PAPER_TABLE3, PAPER_TABLE4
 from experiments.report import Section, Table
 
 from .cache import identify
 from .plots import plot_global
+from .tables import PAPER, TITLES
 
 AXES = ("pitch", "roll", "yaw")
-TITLES = {"arx": "Table 2: ARX model-set", "physical": "Table 3: physical model", "rbfarx": "Table 4: MIMO RBF-ARX"}
-
-
-def _paper():
-    return {"arx": PAPER_TABLE2, "physical": PAPER_TABLE3, "rbfarx": PAPER_TABLE4}
 
 
 def report_section(out_dir: Path) -> tuple[Section, dict]:
     ident = identify()
     tabs = ident.tables
-    paper = _paper()
+    paper = PAPER
     sec = Section("Identification: modelling accuracy (the paper's Tables 2-4)", paragraphs=[
         "16 local data sets, one per working region of eq. (15): the truth plant held at the region's centre "
         "by the physical-model LQR and excited by 1.0 V white noise on every motor (seeded by region); the "

@@ -17,6 +17,11 @@ from sysid.arx import ArxModel
 from sysid.data import IdData
 from sysid.rbfarx import RbfArxModel
 
+#: The paper's table per model.
+TITLES = {"arx": "Table 2: ARX model-set", "physical": "Table 3: physical model", "rbfarx": "Table 4: MIMO RBF-ARX"}
+#: The paper's residual std [deg] per model (rows: regions 1..16; columns: pitch, roll, yaw).
+PAPER = {"arx": PAPER_TABLE2, "physical": PAPER_TABLE3, "rbfarx": PAPER_TABLE4}
+
 
 # ---------------------------------------------------------------------- physical model predictor
 def physical_model_predict(data: IdData, nominal=None) -> np.ndarray:
@@ -58,14 +63,12 @@ def accuracy_tables(tests: Sequence[IdData], arx: Sequence[ArxModel], rbf: RbfAr
 
 def format_tables(tables: dict[str, Any]) -> str:
     """The three tables (ours std / rms beside the paper's std) as Markdown."""
-    paper = {"arx": PAPER_TABLE2, "physical": PAPER_TABLE3, "rbfarx": PAPER_TABLE4}
-    titles = {"arx": "Table 2: ARX model-set", "physical": "Table 3: physical model",
-              "rbfarx": "Table 4: MIMO RBF-ARX"}
+    paper = PAPER
     lines = []
     for key in ("arx", "physical", "rbfarx"):
         std = np.asarray(tables[key]["std"])
         rms = np.asarray(tables[key]["rms"])
-        lines.append(f"### {titles[key]}: one-step-ahead residual [deg], local test data")
+        lines.append(f"### {TITLES[key]}: one-step-ahead residual [deg], local test data")
         lines.append("")
         lines.append("| region | pitch std | (paper) | pitch rms | roll std | (paper) | roll rms "
                      "| yaw std | (paper) | yaw rms |")

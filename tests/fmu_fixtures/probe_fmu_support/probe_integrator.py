@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from fmu_support.shell import ModelError, rng_state_to_json, restore_rng_state
+from fmu_support.shell import ModelError
 from fmu_support.shell import ShellSlave as Fmi2Slave
 
 
@@ -50,7 +50,7 @@ class ProbeIntegrator(Fmi2Slave):
         self.noise = self.w
 
     def core_state(self):
-        return {"w": self.w, "rng": None if self.rng is None else rng_state_to_json(self.rng)}
+        return {"w": self.w, "rng": None if self.rng is None else self.rng.bit_generator.state}  # PCG64: plain ints
 
     def restore_core_state(self, state):
         self.w = state["w"]
@@ -59,4 +59,4 @@ class ProbeIntegrator(Fmi2Slave):
         else:
             if self.rng is None:
                 self.rng = np.random.default_rng()
-            restore_rng_state(self.rng, state["rng"])
+            self.rng.bit_generator.state = state["rng"]
