@@ -5,7 +5,7 @@ the 16 region ARX models and their DARE gains, identified and designed at
 build time by ``build_fmus.py`` (cached identification, ``experiments.identification``),
 are read from ``resources/gain_scheduled_arx_design.json``.
 """
-from controller_fmu.shell import TestbedControllerShell as Fmi2Slave  # noqa: N813
+from fmu_support.testbed_controller_shell import TestbedControllerShell as Fmi2Slave  # noqa: N813
 from controller_fmu.gain_scheduled_arx import (DEFAULT_THRESHOLD, GainScheduledARXController,
                                                GainScheduledDesign, ModelResourceError)
 from fmu_support.shell import ModelError

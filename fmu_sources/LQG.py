@@ -5,7 +5,7 @@ physical model discretised at Ts = 0.1 s with a turbulence model in the Kalman
 filter; the designs for dof 1 and 2, computed at build time by ``build_fmus.py``,
 are read from ``resources/testbed_lqg_designs.json`` (``{"1": design, "2": design}``).
 """
-from controller_fmu.shell import TestbedControllerShell as Fmi2Slave  # noqa: N813
+from fmu_support.testbed_controller_shell import TestbedControllerShell as Fmi2Slave  # noqa: N813
 from controller_fmu.lqg import LQGDesign
 from controller_fmu.testbed_lqg import TestbedLQGController
 from fmu_support.shell import ModelError

@@ -4,7 +4,7 @@ Control law: ``controller_fmu.physical_lqr.PhysicalLQRController``; the gain,
 designed at build time by ``build_fmus.py``, is read from
 ``resources/physical_lqr_design.json``.
 """
-from controller_fmu.shell import TestbedControllerShell as Fmi2Slave  # noqa: N813
+from fmu_support.testbed_controller_shell import TestbedControllerShell as Fmi2Slave  # noqa: N813
 from controller_fmu.physical_lqr import PhysicalLQRController, PhysicalLQRDesign
 
 DESIGN_FILE = "physical_lqr_design.json"

@@ -2,7 +2,7 @@
 
 Control law: ``controller_fmu.quad6.Quad6LQG`` (``controller_fmu.lqg`` core, Tables 3-4
 weights), sample and hold: ``controller_fmu.quad6.SampledController`` (variables and
-doStep: ``controller_fmu.quad6_shell``).  The designs for both ``dof`` and every reading
+doStep: ``fmu_support.quad6_controller_shell``).  The designs for both ``dof`` and every reading
 of ``controller_fmu.quad6.LQG_READINGS`` are computed at build time by ``build_fmus.py``
 and read from ``resources/quad6_lqg_designs.json``
 (``{reading: {"1": design, "2": design}}``).  Readings (parameter ``reading``):
@@ -15,7 +15,7 @@ and read from ``resources/quad6_lqg_designs.json``
 
 With ``dof = 1`` the estimator is fed the error (every reading: same structure).
 """
-from controller_fmu.quad6_shell import Quad6ControllerShell as Fmi2Slave  # noqa: N813
+from fmu_support.quad6_controller_shell import Quad6ControllerShell as Fmi2Slave  # noqa: N813
 from controller_fmu.lqg import LQGDesign
 from controller_fmu.quad6 import Quad6LQG as _Law
 from fmu_support.shell import ModelError

@@ -2,10 +2,10 @@
 
 Control law: ``controller_fmu.quad6.Quad6LQR`` (Table 2 weights, DARE at Ts = 0.01 s),
 sample and hold: ``controller_fmu.quad6.SampledController`` (variables and doStep:
-``controller_fmu.quad6_shell``); the gain, designed at build time by ``build_fmus.py``,
+``fmu_support.quad6_controller_shell``); the gain, designed at build time by ``build_fmus.py``,
 is read from ``resources/quad6_lqr_design.json``.
 """
-from controller_fmu.quad6_shell import Quad6ControllerShell as Fmi2Slave  # noqa: N813
+from fmu_support.quad6_controller_shell import Quad6ControllerShell as Fmi2Slave  # noqa: N813
 from controller_fmu.quad6 import Quad6LQR as _Law, Quad6LQRDesign
 
 DESIGN_FILE = "quad6_lqr_design.json"

@@ -5,7 +5,7 @@ RBF-ARX model at every sample, warm-started DARE, U = Us + dU); the model,
 identified by SNPOM at build time (cached, ``experiments.identification``), is read
 from ``resources/rbfarx_lqr_design.json``.
 """
-from controller_fmu.shell import TestbedControllerShell as Fmi2Slave  # noqa: N813
+from fmu_support.testbed_controller_shell import TestbedControllerShell as Fmi2Slave  # noqa: N813
 from controller_fmu.gain_scheduled_arx import ModelResourceError
 from controller_fmu.rbfarx_lqr import RbfArxLqrDesign, RbfArxLQRController
 from fmu_support.shell import ModelError

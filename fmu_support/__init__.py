@@ -1,8 +1,10 @@
 """fmu_support: common infrastructure of this project's FMUs.
 
 - `fmu_support.shell`: `ShellSlave`, the base class of every FMU script
-  (imported as ``Fmi2Slave``), `ModelError`, JSON/RNG state helpers and
-  resource readers. Runs inside FMUs: needs only numpy and the bundled pythonfmu.
+  (imported as ``Fmi2Slave``), `ModelError` and resource readers. Runs inside
+  FMUs: needs only numpy and the bundled pythonfmu.
+- `fmu_support.testbed_controller_shell`, `fmu_support.quad6_controller_shell`:
+  the common shells of the testbed and of the 6-DOF controller FMUs (run inside them).
 - `fmu_support.build`: `build_fmu`, which builds, injects the fmi2Error status
   shim (``status_shim.c``) and validates. Build time only (pythonfmu, fmpy).
 

@@ -21,7 +21,8 @@ import scipy.linalg
 
 from controller_fmu.gain_scheduled_arx import weights
 from experiments.identification import identify
-from sysid.statespace import _newton_from, incremental_state_space
+from controller_fmu.lqr import _newton_from
+from sysid.statespace import incremental_state_space
 
 ROOT = Path(__file__).resolve().parent.parent
 NATIVE = ROOT / "native"

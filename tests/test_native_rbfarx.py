@@ -4,7 +4,7 @@ Until the FMI layers exist on this branch, the model is compiled with native/com
 small test shim (a qf_env whose log collects messages, field offsets of ModelData) into a shared
 library and driven through ctypes: qf_set_start_values, qf_initialize, qf_do_step, exactly as the
 FMI 2.0 layer calls them. The Python side is controller_fmu.rbfarx_lqr.RbfArxLQRController behind
-the sampling logic of controller_fmu.shell.TestbedControllerShell.step, reading the same design
+the sampling logic of fmu_support.testbed_controller_shell.TestbedControllerShell.step, reading the same design
 resource (the JSON text build_fmus.py puts into RBFARXLQR.fmu).
 """
 from __future__ import annotations
@@ -114,7 +114,7 @@ class NativeRbfArx:
 
 
 class PythonShell:
-    """controller_fmu.shell.TestbedControllerShell's sampling around the Python core."""
+    """fmu_support.testbed_controller_shell.TestbedControllerShell's sampling around the Python core."""
 
     def __init__(self, design: RbfArxLqrDesign, u_start, t0: float = 0.0) -> None:
         self.core = RbfArxLQRController(design, u_start=u_start)

@@ -1,4 +1,4 @@
-/* ctlshell.h - C mirror of controller_fmu/shell.py (TestbedControllerShell): the sample
+/* ctlshell.h - C mirror of fmu_support/testbed_controller_shell.py (TestbedControllerShell): the sample
  * clock every testbed controller shares (sample at t + EPS_T >= next_sample, the next
  * sample on the grid start + k Ts, never accumulated), and Python-like number text for
  * messages. Header only (static inline): each model includes it. */

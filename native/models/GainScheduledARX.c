@@ -1,7 +1,7 @@
 /* GainScheduledARX - ARX model-set gain-scheduled LQR of Wu et al. 2013, section 3 (eq. 15-23).
  *
  * C twin of controller_fmu/gain_scheduled_arx.py (GainScheduledARXController and its base
- * IncrementalLQRCore) behind controller_fmu/shell.py, same names, same order of operations
+ * IncrementalLQRCore) behind fmu_support/testbed_controller_shell.py, same names, same order of operations
  * (the Python law runs in plain floats, controller_fmu/plainla.py). Per sample:
  *
  *   y_hist <- [y] + y_hist                         (newest first, n rows)

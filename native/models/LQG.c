@@ -1,7 +1,7 @@
 /* LQG - LQG servo (1-DOF / 2-DOF) for the 3-DOF testbed, sampled at Ts.
  *
  * C twin of controller_fmu/testbed_lqg.py (TestbedLQGController, the runtime of
- * controller_fmu/lqg.py's LQGDesign) behind controller_fmu/shell.py, same names, same
+ * controller_fmu/lqg.py's LQGDesign) behind fmu_support/testbed_controller_shell.py, same names, same
  * order of operations (the Python law runs in plain floats, controller_fmu/plainla.py):
  *
  *   dy = y DEG - y_op,  dr = ref DEG - y_op,  ym = dy (dof 2) or -(dr - dy) (dof 1)

@@ -1,7 +1,7 @@
 /* PhysicalLQR - the physical-model LQR of Wu et al. 2013, section 2, sampled at Ts.
  *
  * C twin of controller_fmu/physical_lqr.py (PhysicalLQRController) behind the shell
- * controller_fmu/shell.py (TestbedControllerShell), same names, same order of operations:
+ * fmu_support/testbed_controller_shell.py (TestbedControllerShell), same names, same order of operations:
  *
  *   y = y_deg DEG, e = y - ref DEG
  *   rate = (y - y_prev) / Ts            (0 at the first sample; low-pass if rate_filter_tau > 0)

@@ -1,7 +1,7 @@
 /* Quad6LQG - Islam et al.'s 1-DOF / 2-DOF LQG servo for the 6-DOF quadrotor, sampled every Ts.
  * Mirrors controller_fmu/quad6.py (Quad6LQG: ReferenceFeedforward, bumpless_start) on
  * controller_fmu/lqg.py (LQGController.step) in SampledController, and the shells
- * fmu_sources/Quad6LQG.py, controller_fmu/quad6_shell.py. Per sample (delayed estimator):
+ * fmu_sources/Quad6LQG.py, fmu_support/quad6_controller_shell.py. Per sample (delayed estimator):
  *   u    = u_op - Kx (xhat - x_ref) - Ki xi
  *   xhat <- Ad xhat + Bd du + L (ym - C xhat - D du)
  *   xi   <- xi + Ts (r - Cr y)

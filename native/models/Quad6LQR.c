@@ -1,6 +1,6 @@
 /* Quad6LQR - Islam et al.'s LQR for the 6-DOF quadrotor, sampled every Ts and held.
  * Mirrors controller_fmu/quad6.py (Quad6LQR.step, ReferenceFeedforward, SampledController)
- * and the shell controller_fmu/quad6_shell.py:
+ * and the shell fmu_support/quad6_controller_shell.py:
  *   u = u_ss - K (y - x_ref),   x_ref from [x_ref, y_ref, z_ref, psi_ref] with differentiated rates
  * K @ v is summed in the order of controller_fmu.lqg.matvec (sequential per row). */
 #include <math.h>

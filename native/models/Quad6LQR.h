@@ -1,5 +1,5 @@
 /* Quad6LQR - native twin of controller_fmu/quad6.py (Quad6LQR in a SampledController) behind
- * fmu_sources/Quad6LQR.py and controller_fmu/quad6_shell.py. */
+ * fmu_sources/Quad6LQR.py and fmu_support/quad6_controller_shell.py. */
 #ifndef QF_QUAD6LQR_H
 #define QF_QUAD6LQR_H
 #include "qfmu.h"

@@ -3,7 +3,7 @@
  * C twin of controller_fmu/rbfarx_lqr.py (RbfArxLQRController, with IncrementalLQRCore of
  * controller_fmu/gain_scheduled_arx.py, sysid/rbfarx.py local(), sysid/statespace.py
  * incremental_state_space, observer_state, DareSolver) inside the shell of
- * controller_fmu/shell.py (TestbedControllerShell): same names, same order of operations.
+ * fmu_support/testbed_controller_shell.py (TestbedControllerShell): same names, same order of operations.
  *
  * Every sample t:
  *   1. prefilter the setpoint: ref_f(t) = a ref_f(t-1) + (1 - a) ref(t), a = exp(-Ts / ref_tau);

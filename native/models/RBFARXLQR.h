@@ -1,6 +1,6 @@
 /* RBFARXLQR - MIMO RBF-ARX model-based global LQR of Wu et al. 2013 (eq. 24-31), the C twin of
  * controller_fmu/rbfarx_lqr.py (RbfArxLQRController) in the shell fmu_sources/RBFARXLQR.py
- * (controller_fmu/shell.py TestbedControllerShell). One ModelData holds a whole instance. */
+ * (fmu_support/testbed_controller_shell.py TestbedControllerShell). One ModelData holds a whole instance. */
 #ifndef RBFARXLQR_H
 #define RBFARXLQR_H
 

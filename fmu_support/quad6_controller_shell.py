@@ -16,8 +16,9 @@ from abc import abstractmethod
 from typing import Any, Sequence
 
 from controller_fmu.quad6 import REF_NAMES, SampledController
-from fmu_support.shell import ModelError, ShellSlave, read_resource_json
 from plant_model.quadrotor6dof import STATE_NAMES, STATE_UNITS
+
+from fmu_support.shell import ModelError, ShellSlave, read_resource_json
 
 EPS_T = 1e-9
 
