@@ -21,6 +21,9 @@ __all__ = ["build_fmu", "FmuBuildError", "ShimUnavailableWarning", "compile_shim
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 SHIM_SOURCE = PACKAGE_DIR / "status_shim.c"
+#: Build-time files of fmu_support: not bundled into the FMUs (they run shell.py and the
+#: controller shells only).
+BUILD_ONLY = ("build.py", "native_build.py", "status_shim.c")
 
 
 class FmuBuildError(RuntimeError):
@@ -101,7 +104,10 @@ def build_fmu(
         Output folder (created if needed).
     project_dirs
         Packages copied next to the script in ``resources/`` (``fmu_support``
-        is always added).
+        is always added, without its build-time files :data:`BUILD_ONLY`).
+        Whole packages, not only the modules the script imports: pythonfmu FMUs
+        in one process share ``sys.modules``, so the first FMU's copy of a
+        package serves every later FMU.
     resource_files
         Extra files: ``{"relative/name.json": Path or bytes}`` put under
         ``resources/``; read at run time with `fmu_support.shell.read_resource_json`
@@ -139,6 +145,9 @@ def build_fmu(
     _forget_stale_module(script)
     with tempfile.TemporaryDirectory(prefix="fmu_support_") as tmp:
         tmp = Path(tmp)
+        runtime = tmp / "bundle" / PACKAGE_DIR.name
+        shutil.copytree(PACKAGE_DIR, runtime, ignore=shutil.ignore_patterns("__pycache__", *BUILD_ONLY))
+        dirs = [runtime if d == PACKAGE_DIR else d for d in dirs]
         try:
             raw = Path(FmuBuilder.build_FMU(script, dest=tmp, project_files=dirs,
                                             canGetAndSetFMUstate=True, canSerializeFMUstate=True))

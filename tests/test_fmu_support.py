@@ -127,6 +127,15 @@ def test_model_description_units_descriptions_structure(fmus):
     assert [d.name for d in out.dependencies] == ["u"]  # declared feedthrough
 
 
+def test_fmus_carry_no_build_code(fmus):
+    """fmu_support's build code (pythonfmu builder, native build, shim source) stays out of the FMUs."""
+    import zipfile
+
+    names = set(zipfile.ZipFile(fmus["gain"]).namelist())
+    assert "resources/fmu_support/shell.py" in names
+    assert not {"resources/fmu_support/" + f for f in ("build.py", "native_build.py", "status_shim.c")} & names
+
+
 def test_shim_replaces_linux_binary(fmus):
     import zipfile
 
