@@ -17,7 +17,6 @@ import sys
 import time
 import xml.etree.ElementTree as ET
 import zipfile
-from dataclasses import asdict
 from pathlib import Path
 
 from .case import Case, Model
@@ -30,14 +29,14 @@ __all__ = ["build", "build_models", "case_system", "write_case_ssp", "project_fm
 
 
 def build_models(models: list[Model], dest: Path, quiet: bool = False) -> list[Path]:
-    from fmu_support.native_build import NativeVar, build_native_fmu
+    from fmu_support.native_build import build_native_fmu
 
     out = []
     for m in models:
         t0 = time.perf_counter()
         path = build_native_fmu(
             m.identifier,
-            [NativeVar(**asdict(v)) for v in m.variables],
+            list(m.variables),
             [m.c_source],
             dest,
             description=m.description,

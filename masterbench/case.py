@@ -20,6 +20,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from fmu_support.native_build import NativeVar
+
 __all__ = ["Context", "Var", "Model", "Part", "Case", "Run", "Score", "observed_order", "max_abs_error"]
 
 # Features a case may need from a master (masters declare which they have).
@@ -30,22 +32,8 @@ FEATURES = {
 }
 
 
-@dataclass(frozen=True)
-class Var:
-    """One FMU variable of a suite model (the fields of ``fmu_support.native_build.NativeVar``)."""
-
-    name: str
-    vr: int
-    type: str  # 'Real'|'Integer'|'Boolean'|'String'
-    causality: str  # 'parameter'|'input'|'output'|'local'
-    variability: str  # 'fixed'|'tunable'|'discrete'|'continuous'
-    description: str
-    start: object = None
-    unit: str | None = None
-    initial: str | None = None
-    lo: float | None = None
-    hi: float | None = None
-    depends_on: tuple[str, ...] | None = None
+#: One FMU variable of a suite model: the native build's own declaration type.
+Var = NativeVar
 
 
 @dataclass(frozen=True)
