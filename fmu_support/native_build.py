@@ -310,6 +310,19 @@ def _token(model_identifier: str, variables: Sequence[NativeVar], sources: Seque
     return "{" + f"{d[:8]}-{d[8:12]}-5{d[13:16]}-a{d[17:20]}-{d[20:32]}" + "}"
 
 
+def _add_log_categories_and_default_experiment(root: ET.Element, step_size: float | None) -> None:
+    """The LogCategories and DefaultExperiment elements, the same in FMI 2.0 and 3.0."""
+    lc = ET.SubElement(root, "LogCategories")
+    for name, what in (("logStatusWarning", "warnings"), ("logStatusDiscard", "rejected steps"),
+                       ("logStatusError", "errors (always reported)"), ("logStatusFatal", "fatal errors"),
+                       ("logAll", "information messages")):
+        ET.SubElement(lc, "Category", {"name": name, "description": what})
+    de = {"startTime": "0.0"}
+    if step_size is not None:
+        de["stepSize"] = repr(float(step_size))
+    ET.SubElement(root, "DefaultExperiment", de)
+
+
 def _model_description_2(model_identifier: str, variables: Sequence[NativeVar], token: str, description: str,
                          step_size: Optional[float], source_names: Sequence[str],
                          unit_definitions) -> bytes:
@@ -332,15 +345,7 @@ def _model_description_2(model_identifier: str, variables: Sequence[NativeVar], 
     ud = _unit_definitions([v.unit for v in variables if v.unit], unit_definitions, 2)
     if ud is not None:
         root.append(ud)
-    lc = ET.SubElement(root, "LogCategories")
-    for name, what in (("logStatusWarning", "warnings"), ("logStatusDiscard", "rejected steps"),
-                       ("logStatusError", "errors (always reported)"), ("logStatusFatal", "fatal errors"),
-                       ("logAll", "information messages")):
-        ET.SubElement(lc, "Category", {"name": name, "description": what})
-    de = {"startTime": "0.0"}
-    if step_size is not None:
-        de["stepSize"] = repr(float(step_size))
-    ET.SubElement(root, "DefaultExperiment", de)
+    _add_log_categories_and_default_experiment(root, step_size)
     mv = ET.SubElement(root, "ModelVariables")
     index = {}
     for i, v in enumerate(variables):
@@ -400,15 +405,7 @@ def _model_description_3(model_identifier: str, variables: Sequence[NativeVar], 
     ud = _unit_definitions([v.unit for v in variables if v.unit] + ["s"], unit_definitions, 3)
     if ud is not None:
         root.append(ud)
-    lc = ET.SubElement(root, "LogCategories")
-    for name, what in (("logStatusWarning", "warnings"), ("logStatusDiscard", "rejected steps"),
-                       ("logStatusError", "errors (always reported)"), ("logStatusFatal", "fatal errors"),
-                       ("logAll", "information messages")):
-        ET.SubElement(lc, "Category", {"name": name, "description": what})
-    de = {"startTime": "0.0"}
-    if step_size is not None:
-        de["stepSize"] = repr(float(step_size))
-    ET.SubElement(root, "DefaultExperiment", de)
+    _add_log_categories_and_default_experiment(root, step_size)
     mv = ET.SubElement(root, "ModelVariables")
     ET.SubElement(mv, "Float64", {"name": "time", "valueReference": str(time_vr(variables)),
                                   "description": "simulation time", "causality": "independent",

@@ -91,7 +91,7 @@ def test_fuzz_layer_test_model(fixture_fmus, version, tmp_path):
     assert report["statuses"][3] > 0 and report["statuses"][0] > 0  # errors were provoked, steps were made
 
 
-@pytest.mark.skipif(not BUILT, reason="no native FMUs built (python build_fmus.py --flavour native fmi3)")
+@pytest.mark.skipif(not BUILT, reason="no native FMUs built in fmus/ (python build_fmus.py)")
 @pytest.mark.parametrize("fmu", BUILT, ids=[f"{p.parent.name}/{p.stem}" for p in BUILT])
 def test_fuzz_built_native_fmu(fmu, tmp_path):
     fuzz(fmu, SEED + sum(map(ord, fmu.stem)), tmp_path)
