@@ -4,6 +4,7 @@
 #ifndef QF_QUAD6_UTIL_H
 #define QF_QUAD6_UTIL_H
 #include <stddef.h>
+#include "qfmu.h"
 
 /* Python repr(float): shortest round-trip digits, "1.0", "0.01", "1e-05", "nan", "-inf". */
 void qf6_repr(double v, char *buf, size_t n);
@@ -38,6 +39,9 @@ typedef struct {
 void qf6_sampled_init(qf6_sampled *s, double Ts, const double u_start[4], double t_start);
 /* 1 if the law must be sampled at a step starting at t (t + EPS_T >= next_sample), else 0 */
 int qf6_sampled_due(const qf6_sampled *s, double t);
+/* The checks at the start of a 6-DOF controller's doStep (controller_fmu/quad6.py): the
+ * controller was initialised, and the communication step h is not longer than Ts. */
+qf_status qf6_check_step(int ready, const qf6_sampled *s, double h, const qf_env *env);
 /* after a successful sample u at time t: hold u, advance the clock (kept on the grid) */
 void qf6_sampled_commit(qf6_sampled *s, double t, const double u[4]);
 

@@ -75,17 +75,8 @@ static void law_step(ModelData *d, const double y[12], const double r[4], double
 
 qf_status qf_do_step(void *data, double t, double h, const qf_env *env) {
     ModelData *d = (ModelData *)data;
-    if (!d->ready) {
-        env->log(env, QF_ERROR, "controller not initialised (initialization failed earlier)");
-        return QF_ERROR;
-    }
-    if (h > d->sampled.Ts + QF6_EPS_T) {
-        char hs[40], Ts[40];
-        qf6_repr(h, hs, sizeof hs);
-        qf6_repr(d->sampled.Ts, Ts, sizeof Ts);
-        env->log(env, QF_ERROR, "communication step %s s is longer than the sample period Ts = %s s", hs, Ts);
-        return QF_ERROR;
-    }
+    qf_status chk = qf6_check_step(d->ready, &d->sampled, h, env);
+    if (chk != QF_OK) return chk;
     const double y[12] = {d->x_meas, d->y_meas, d->z_meas, d->xdot_meas, d->ydot_meas, d->zdot_meas,
                           d->phi_meas, d->theta_meas, d->psi_meas, d->p_meas, d->q_meas, d->r_meas};
     const double r[4] = {d->x_ref, d->y_ref, d->z_ref, d->psi_ref};
