@@ -1,9 +1,10 @@
 #!/usr/bin/env python3
 """Build every FMU of the project into ``fmus/`` (or ``--dest``).
 
-Each FMU is a thin pythonfmu shell from ``fmu_sources/`` with the pure core
-packages it needs bundled in its resources, plus design data (controller
-gains, identified models) computed here at build time. Every FMU is checked
+Each FMU is a thin pythonfmu shell from ``fmu_sources/`` carrying exactly the
+project modules its script imports (vendored under a package name of its own,
+:mod:`fmu_support.bundle`), plus design data (controller gains, identified
+models) computed here at build time. Every FMU is checked
 with ``fmpy.validation.validate_fmu`` by :func:`fmu_support.build.build_fmu`.
 
 Three flavours of the same FMUs (same file names, same variables):
@@ -39,7 +40,7 @@ if str(ROOT) not in sys.path:
 
 @dataclass(frozen=True)
 class FmuSpec:
-    """What goes into one FMU: its shell script, bundled packages, resources and natural step.
+    """What goes into one FMU besides its script's modules: resources and natural step.
 
     ``step_size`` is the model's sample period / natural communication step, written as
     ``DefaultExperiment stepSize`` into every flavour (0.1 s for the testbed models and
@@ -47,7 +48,6 @@ class FmuSpec:
     """
 
     name: str
-    packages: tuple[str, ...]
     resources: Callable[[], dict[str, bytes]] = field(default=lambda: {})
     step_size: float = 0.1
 
@@ -103,17 +103,17 @@ def _rbfarx_lqr_resources() -> dict[str, bytes]:
 
 
 FMUS: tuple[FmuSpec, ...] = (
-    FmuSpec("QuadrotorTestbed", ("plant_model", "prng")),
-    FmuSpec("PhysicalLQR", ("controller_fmu", "plant_model"), _physical_lqr_resources),
-    FmuSpec("Setpoints", ("signals", "prng")),
-    FmuSpec("Disturbance", ("signals", "prng")),
-    FmuSpec("GainScheduledARX", ("controller_fmu", "sysid"), _gain_scheduled_arx_resources),
-    FmuSpec("RBFARXLQR", ("controller_fmu", "sysid"), _rbfarx_lqr_resources),
-    FmuSpec("LQG", ("controller_fmu", "plant_model"), _testbed_lqg_resources),
-    FmuSpec("Quadrotor6DOF", ("plant_model", "prng"), step_size=0.01),
-    FmuSpec("Quad6LQR", ("controller_fmu", "plant_model", "signals", "prng"), _quad6_lqr_resources, step_size=0.01),
-    FmuSpec("Quad6LQG", ("controller_fmu", "plant_model", "signals", "prng"), _quad6_lqg_resources, step_size=0.01),
-    FmuSpec("Trajectory", ("signals",), step_size=0.01),
+    FmuSpec("QuadrotorTestbed"),
+    FmuSpec("PhysicalLQR", _physical_lqr_resources),
+    FmuSpec("Setpoints"),
+    FmuSpec("Disturbance"),
+    FmuSpec("GainScheduledARX", _gain_scheduled_arx_resources),
+    FmuSpec("RBFARXLQR", _rbfarx_lqr_resources),
+    FmuSpec("LQG", _testbed_lqg_resources),
+    FmuSpec("Quadrotor6DOF", step_size=0.01),
+    FmuSpec("Quad6LQR", _quad6_lqr_resources, step_size=0.01),
+    FmuSpec("Quad6LQG", _quad6_lqg_resources, step_size=0.01),
+    FmuSpec("Trajectory", step_size=0.01),
 )
 
 FLAVOURS = ("pythonfmu", "native", "fmi3")
@@ -164,7 +164,6 @@ def build(dest: Path = ROOT / "fmus", only: list[str] | None = None, quiet: bool
             t0 = time.perf_counter()
             resources = spec.resources()
             path = build_fmu(SOURCES / f"{spec.name}.py", dest,
-                             project_dirs=[ROOT / p for p in spec.packages],
                              resource_files=resources, step_size=spec.step_size)
             out.append(path)
             if not quiet:
@@ -208,9 +207,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.list:
         from fmu_support.native_build import model_sources
 
+        from fmu_support.bundle import import_closure
+
         for s in FMUS:
             native = "native/models/" + s.name + ".c" if model_sources(s.name) else "no C model yet"
-            print(f"{s.name}.fmu  (bundles {', '.join(s.packages)}; step {s.step_size:g} s; {native})")
+            modules = import_closure(SOURCES / f"{s.name}.py", [SOURCES, ROOT])
+            print(f"{s.name}.fmu  (step {s.step_size:g} s; {native}; bundles {', '.join(modules)})")
         return 0
     flavours = FLAVOURS if args.flavour == "all" else (args.flavour,)
     build(args.dest.resolve(), args.only, flavours=flavours)

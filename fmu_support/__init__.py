@@ -7,6 +7,8 @@
   the common shells of the testbed and of the 6-DOF controller FMUs (run inside them).
 - `fmu_support.build`: `build_fmu`, which builds, injects the fmi2Error status
   shim (``status_shim.c``) and validates. Build time only (pythonfmu, fmpy).
+- `fmu_support.bundle`: the modules an FMU carries (its script's import
+  closure, vendored under a package name of its own). Build time only.
 
 Nothing is imported here, so that ``import fmu_support.shell`` inside an FMU
 never pulls in build-time dependencies.

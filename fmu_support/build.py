@@ -17,13 +17,14 @@ from pathlib import Path
 from typing import Iterable, Mapping, Optional, Union
 from xml.etree import ElementTree
 
+from .bundle import Bundle, BundleError, bundle_script
+
 __all__ = ["build_fmu", "FmuBuildError", "ShimUnavailableWarning", "compile_shim", "SHIM_SOURCE"]
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 SHIM_SOURCE = PACKAGE_DIR / "status_shim.c"
-#: Build-time files of fmu_support: not bundled into the FMUs (they run shell.py and the
-#: controller shells only).
-BUILD_ONLY = ("build.py", "native_build.py", "status_shim.c")
+#: Where the project packages an FMU script imports are found (besides the script's folder).
+PROJECT_ROOT = PACKAGE_DIR.parent
 
 
 class FmuBuildError(RuntimeError):
@@ -85,7 +86,7 @@ def _linux_platform() -> bool:
 def build_fmu(
     script: Path,
     dest_dir: Path,
-    project_dirs: Iterable[Path] = (),
+    source_roots: Iterable[Path] = (PROJECT_ROOT,),
     resource_files: Mapping[str, Union[Path, bytes]] = {},
     *,
     shim: bool = True,
@@ -102,12 +103,12 @@ def build_fmu(
         name inside the FMU: make it unique across FMUs (sys.modules is shared).
     dest_dir
         Output folder (created if needed).
-    project_dirs
-        Packages copied next to the script in ``resources/`` (``fmu_support``
-        is always added, without its build-time files :data:`BUILD_ONLY`).
-        Whole packages, not only the modules the script imports: pythonfmu FMUs
-        in one process share ``sys.modules``, so the first FMU's copy of a
-        package serves every later FMU.
+    source_roots
+        Folders holding the project packages the script imports (the
+        script's own folder is searched first).  The FMU carries exactly the
+        script's import closure over these packages, vendored under a package
+        name of its own (:mod:`fmu_support.bundle`): FMUs in one process share
+        ``sys.modules``, and must not share each other's modules.
     resource_files
         Extra files: ``{"relative/name.json": Path or bytes}`` put under
         ``resources/``; read at run time with `fmu_support.shell.read_resource_json`
@@ -126,8 +127,8 @@ def build_fmu(
     Raises
     ------
     FmuBuildError
-        If pythonfmu fails, a resource name clashes, or
-        ``fmpy.validation.validate_fmu`` finds problems (all listed).
+        If pythonfmu fails, the script's imports cannot be bundled, a resource
+        name clashes, or ``fmpy.validation.validate_fmu`` finds problems (all listed).
     """
     from pythonfmu.builder import FmuBuilder
     from fmpy.validation import validate_fmu
@@ -135,21 +136,20 @@ def build_fmu(
     script = Path(script).resolve()
     dest_dir = Path(dest_dir).resolve()
     dest_dir.mkdir(parents=True, exist_ok=True)
-    dirs = [Path(d).resolve() for d in project_dirs]
-    if PACKAGE_DIR not in dirs:
-        dirs.append(PACKAGE_DIR)
-    for d in dirs:
+    roots = [script.parent] + [Path(d).resolve() for d in source_roots]
+    for d in roots:
         if not d.is_dir():
-            raise FmuBuildError(f"building {script.name}: project dir {d} is not a directory")
+            raise FmuBuildError(f"building {script.name}: source root {d} is not a directory")
+    try:
+        bundle = bundle_script(script, roots)
+    except BundleError as e:
+        raise FmuBuildError(f"{script.name}: its modules cannot be bundled: {e}") from e
 
     _forget_stale_module(script)
     with tempfile.TemporaryDirectory(prefix="fmu_support_") as tmp:
         tmp = Path(tmp)
-        runtime = tmp / "bundle" / PACKAGE_DIR.name
-        shutil.copytree(PACKAGE_DIR, runtime, ignore=shutil.ignore_patterns("__pycache__", *BUILD_ONLY))
-        dirs = [runtime if d == PACKAGE_DIR else d for d in dirs]
         try:
-            raw = Path(FmuBuilder.build_FMU(script, dest=tmp, project_files=dirs,
+            raw = Path(FmuBuilder.build_FMU(script, dest=tmp, project_files=[],
                                             canGetAndSetFMUstate=True, canSerializeFMUstate=True))
         except Exception as e:
             raise FmuBuildError(f"pythonfmu could not build {script}: {type(e).__name__}: {e}") from e
@@ -166,7 +166,7 @@ def build_fmu(
         shim_so = compile_shim(cache_dir) if (shim and _linux_platform()) else None
         out = dest_dir / raw.name
         tmp_out = tmp / ("final_" + raw.name)
-        _rewrite(raw, tmp_out, model_identifier, shim_so, resource_files, step_size)
+        _rewrite(raw, tmp_out, model_identifier, shim_so, resource_files, step_size, bundle)
         problems = validate_fmu(str(tmp_out))
         if problems:
             listing = "\n  - ".join(problems)
@@ -198,8 +198,12 @@ def _forget_stale_module(script: Path) -> None:
 
 
 def _rewrite(src: Path, dst: Path, model_identifier: str, shim_so: Optional[Path],
-             resource_files: Mapping[str, Union[Path, bytes]], step_size: Optional[float] = None) -> None:
+             resource_files: Mapping[str, Union[Path, bytes]], step_size: Optional[float],
+             bundle: Bundle) -> None:
+    """Final FMU: pythonfmu's, with the vendored modules (the script's
+    imports rewritten), the resource files, the shim and the fixed modelDescription."""
     linux_lib = f"binaries/linux64/{model_identifier}.so"
+    modules = {"resources/" + name: data for name, data in bundle.files.items()}
     extra = {}
     for name, content in resource_files.items():
         rel = name.replace("\\", "/").lstrip("/")
@@ -208,19 +212,21 @@ def _rewrite(src: Path, dst: Path, model_identifier: str, shim_so: Optional[Path
         extra["resources/" + rel] = content if isinstance(content, bytes) else Path(content).read_bytes()
     with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
         names = set(zin.namelist())
-        clash = sorted(set(extra) & names)
+        clash = sorted(set(extra) & (names | set(modules)))
         if clash:
             raise FmuBuildError(f"{model_identifier}: resource files clash with files of the FMU: {clash}")
         for item in zin.infolist():
             data = zin.read(item.filename)
             if item.filename == "modelDescription.xml":
                 data = _fix_model_description(data, step_size)
+            if item.filename in modules:  # the script, with its imports rewritten
+                continue
             if item.filename == linux_lib and shim_so is not None:
                 zout.writestr(f"binaries/linux64/{model_identifier}_pythonfmu.so", data)
                 zout.write(shim_so, linux_lib)
                 continue
             zout.writestr(item.filename, data)
-        for name, data in extra.items():
+        for name, data in {**modules, **extra}.items():
             zout.writestr(name, data)
 
 

@@ -14,15 +14,31 @@ cache, Tables 2-4) are in :mod:`experiments.identification`, the SNPOM
 timing in :mod:`benchmarks.bench_snpom`.
 """
 
-from .arx import ArxModel, OrderSearchResult, SteadyStateError, fit_arx, order_search
-from .data import INPUT_NAMES, OUTPUT_NAMES, TS, IdData, IdDataError
-from .rbfarx import LocalArx, RbfArxFit, RbfArxModel, StartResult, fit_rbfarx, rbf_basis
-from .statespace import StateSpace, incremental_state_space, observer_state
+from __future__ import annotations
 
-__all__ = [
-    "INPUT_NAMES", "OUTPUT_NAMES", "TS",
-    "ArxModel", "IdData", "IdDataError", "LocalArx", "OrderSearchResult",
-    "RbfArxFit", "RbfArxModel", "StartResult", "StateSpace", "SteadyStateError",
-    "fit_arx", "fit_rbfarx", "incremental_state_space",
-    "observer_state", "order_search", "rbf_basis",
-]
+import importlib
+from typing import Any
+
+#: public name -> submodule.  Imported on first use (PEP 562), so that a
+#: controller FMU that runs ``sysid.arx`` neither imports nor has to carry
+#: ``sysid.rbfarx`` (an FMU bundles what its modules import: fmu_support.bundle).
+_EXPORTS = {
+    **dict.fromkeys(("ArxModel", "OrderSearchResult", "SteadyStateError", "fit_arx", "order_search"), "arx"),
+    **dict.fromkeys(("INPUT_NAMES", "OUTPUT_NAMES", "TS", "IdData", "IdDataError"), "data"),
+    **dict.fromkeys(("LocalArx", "RbfArxFit", "RbfArxModel", "StartResult", "fit_rbfarx", "rbf_basis"), "rbfarx"),
+    **dict.fromkeys(("StateSpace", "incremental_state_space", "observer_state"), "statespace"),
+}
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'sysid' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS))

@@ -127,13 +127,20 @@ def test_model_description_units_descriptions_structure(fmus):
     assert [d.name for d in out.dependencies] == ["u"]  # declared feedthrough
 
 
-def test_fmus_carry_no_build_code(fmus):
-    """fmu_support's build code (pythonfmu builder, native build, shim source) stays out of the FMUs."""
+def test_fmus_carry_only_their_import_closure(fmus):
+    """The probe imports fmu_support.shell only: the FMU carries that module (vendored
+    under its own prefix) and its package, and none of fmu_support's build code."""
     import zipfile
 
-    names = set(zipfile.ZipFile(fmus["gain"]).namelist())
-    assert "resources/fmu_support/shell.py" in names
-    assert not {"resources/fmu_support/" + f for f in ("build.py", "native_build.py", "status_shim.c")} & names
+    names = zipfile.ZipFile(fmus["gain"]).namelist()
+    ours = sorted(n for n in names if n.startswith("resources/") and n.endswith(".py")
+                  and not n.startswith("resources/pythonfmu/"))
+    prefix = ours[0].split("/")[1]
+    assert prefix.startswith("_qfmu_")
+    assert ours == sorted(["resources/probe_gain.py", f"resources/{prefix}/__init__.py",
+                           f"resources/{prefix}/fmu_support/__init__.py", f"resources/{prefix}/fmu_support/shell.py"])
+    script = zipfile.ZipFile(fmus["gain"]).read("resources/probe_gain.py").decode()
+    assert f"from {prefix}.fmu_support.shell import" in script
 
 
 def test_shim_replaces_linux_binary(fmus):
@@ -143,7 +150,6 @@ def test_shim_replaces_linux_binary(fmus):
     assert "binaries/linux64/ProbeIntegrator.so" in names
     assert "binaries/linux64/ProbeIntegrator_pythonfmu.so" in names
     assert "binaries/win64/ProbeIntegrator.dll" in names
-    assert "resources/fmu_support/shell.py" in names
 
 
 # ---------------------------------------------------------------------- input validation
@@ -282,7 +288,8 @@ def test_fmu_runs_in_fresh_venv_with_only_fmpy_numpy_scipy(fmus, tmp_path, fresh
                          cwd=work, capture_output=True, text=True, timeout=120, env=env)
     assert res.returncode == 0, res.stderr
     fresh = json.loads(res.stdout)
-    assert "/resources/fmu_support/" in fresh.pop("fmu_support_file")  # the bundled copy ran
+    shells = fresh.pop("fmu_support_file")  # the bundled copies ran, under their own package names
+    assert len(shells) == 1 and "/resources/_qfmu_" in shells[0] and shells[0].endswith("/fmu_support/shell.py")
 
     run_probe = _load_script("run_probe").run_probe
     here = run_probe(str(fmus["integrator"]), str(fmus["gain"]))

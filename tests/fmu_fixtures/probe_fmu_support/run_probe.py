@@ -62,7 +62,9 @@ def run_probe(integrator_fmu, gain_fmu, n_steps=30, h=0.1):
     for fmu in (a, b):
         fmu.terminate()
         fmu.freeInstance()
-    out["fmu_support_file"] = getattr(sys.modules.get("fmu_support"), "__file__", None)
+    # the shell modules that ran: the FMUs' vendored copies (fmu_support.bundle)
+    out["fmu_support_file"] = sorted(m.__file__ for name, m in list(sys.modules.items())
+                                     if name.endswith("fmu_support.shell"))
     return out
 
 
