@@ -198,12 +198,12 @@ def _forget_stale_module(script: Path) -> None:
 
 
 def _rewrite(src: Path, dst: Path, model_identifier: str, shim_so: Optional[Path],
-             resource_files: Mapping[str, Union[Path, bytes]], step_size: Optional[float],
-             bundle: Bundle) -> None:
+             resource_files: Mapping[str, Union[Path, bytes]], step_size: Optional[float] = None,
+             bundle: Optional[Bundle] = None) -> None:
     """Final FMU: pythonfmu's, with the vendored modules (the script's
     imports rewritten), the resource files, the shim and the fixed modelDescription."""
     linux_lib = f"binaries/linux64/{model_identifier}.so"
-    modules = {"resources/" + name: data for name, data in bundle.files.items()}
+    modules = {"resources/" + name: data for name, data in bundle.files.items()} if bundle else {}
     extra = {}
     for name, content in resource_files.items():
         rel = name.replace("\\", "/").lstrip("/")
