@@ -31,6 +31,12 @@ def _dedupe_sys_path() -> None:
         sys.path[:] = [p for p in sys.path if not (p in seen or seen.add(p))]
 
 
+def _fmi2_arguments(func: Callable) -> Callable:
+    """An FMI 3.0 get/set function ``(c, vr, nvr, values, nValues)`` with the
+    FMI 2.0 argument list ``(c, vr, n, values)`` (scalars: nValues = n)."""
+    return lambda c, vr, n, v: func(c, vr, n, v, n)
+
+
 class Lifecycle:
     """Mixin of :class:`~cosim.master.Simulation`: load, instantiate, free."""
 
@@ -84,19 +90,15 @@ class Lifecycle:
         f = fmu._functions
         inst.c = fmu.component
         if fmi3:
-            get64, set64 = f["fmi3GetFloat64"], f["fmi3SetFloat64"]
-            inst.get_real = lambda c, vr, n, v: get64(c, vr, n, v, n)
-            inst.set_real = lambda c, vr, n, v: set64(c, vr, n, v, n)
             inst.do_step = self._fmi3_do_step(inst, f["fmi3DoStep"])
             inst.get_state, inst.set_state, inst.free_state = fmu.getFMUState, fmu.setFMUState, fmu.freeFMUState
         else:
             inst.do_step = f["fmi2DoStep"]
-            inst.get_real, inst.set_real = f["fmi2GetReal"], f["fmi2SetReal"]
             inst.get_state, inst.set_state, inst.free_state = fmu.getFMUstate, fmu.setFMUstate, fmu.freeFMUstate
         for port in inst.out_ports:
-            port.func = f[port.get_call]
+            port.func = _fmi2_arguments(f[port.get_call]) if fmi3 else f[port.get_call]
         for port in inst.in_ports:
-            port.func = f[port.set_call]
+            port.func = _fmi2_arguments(f[port.set_call]) if fmi3 else f[port.set_call]
 
     def _enter_initialization(self, inst: _Instance, t0: float) -> None:
         """fmi2SetupExperiment + fmi2EnterInitializationMode (FMI 3.0: fmi3EnterInitializationMode)."""

@@ -11,6 +11,7 @@ import numpy as np
 
 from .errors import AlgebraicLoopError
 from .graph import algebraic_loops, stepping_order, undeclared_only_loops
+from .ports import real_output_slots
 
 def _undeclared_message(label: str, loops: list[list[str]]) -> str:
     shown = "; ".join(" -> ".join(g + g[:1]) for g in loops)
@@ -55,11 +56,8 @@ class Loops:
     """Mixin of :class:`~cosim.master.Simulation`: loop iteration."""
 
     def _loop_slots(self, group: Sequence[str]) -> np.ndarray:
-        idx: list[int] = []
-        for n in group:
-            sl = self._by_name[n].out_real_slice
-            idx.extend(range(sl.start, sl.stop))
-        return np.array(idx, dtype=np.intp)
+        """Buffer slots of the Real outputs of a loop's members (the convergence test)."""
+        return real_output_slots([self._by_name[n] for n in group])
 
     def _iterate_loop(self, group: Sequence[str], t: float) -> int:
         """Fixed-point sweeps over one algebraic loop at time t; returns sweeps."""

@@ -4,10 +4,12 @@ and :class:`~fmpy.fmi3.FMU3Slave` (FMI 3.0: no event mode, no early return;
 scalar variables only; an FMI 3.0 instance's functions are adapted to the
 FMI 2.0 argument lists, so the stepping loop is the same for both).
 
-Types: Real (Float64) outputs go straight into the shared buffer; Integer,
-Enumeration, Boolean, Float32, IntN/UIntN and String through small per-type
-ports; String values travel as ids of a string table and are recorded as
-``str`` (Result fields of dtype object).
+Types: every connected value travels through one small port per FMI type
+and direction (:mod:`cosim.ports`): Real (Float64) outputs go straight into
+the shared buffer, Real inputs are gathered from it; Integer, Enumeration,
+Boolean, Float32, IntN/UIntN and String are copied; String values travel as
+ids of a string table and are recorded as ``str`` (Result fields of dtype
+object).
 
 Requested termination (DESIGN section 9): FMI 2.0 fmi2DoStep returning
 fmi2Discard with fmi2GetBooleanStatus(fmi2Terminated) true (pythonfmu
@@ -88,7 +90,8 @@ initialization, run, result.  The work is done in mixins, one concern each:
 - :mod:`cosim.ports`: the shared output buffer, per-type ports, reading
   outputs and writing inputs, recording rows;
 - :mod:`cosim.schemes`: Jacobi / Gauss-Seidel, single- and multi-rate
-  macro steps, with the one hot loop in ``Schemes.step``;
+  macro steps, with the one hot loop in ``Schemes.step`` (a flat plan of
+  put / doStep / get operations whose order is the scheme);
 - :mod:`cosim.rollback`: state save/restore, step rejection, step doubling;
 - :mod:`cosim.loops`: fixed-point iteration of algebraic loops;
 - :mod:`cosim.instances`: loading, instantiating and freeing the FMUs;
@@ -266,7 +269,7 @@ class Simulation(PortIO, Schemes, Rollback, Loops, Lifecycle, Failures):
         self._initialized = False
         self._closed = False
         self._wall = 0.0
-        self._hot_cache: list[tuple] | None = None
+        self._plan_cache: list[tuple] | None = None  # the hot loop's plan (cosim.schemes)
         self._watchdog: Watchdog | None = None
         self._rejections: list[StepRejection] = []
         self._saved_buf: list = []

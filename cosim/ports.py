@@ -3,13 +3,27 @@ and the runtime record of one component.
 
 Every output of every component has a slot in one float64 buffer (slot 0:
 time), which is also the recorded row.  Per instance its outputs are
-contiguous, grouped by the type of their get function.  Real (FMI 3.0:
-Float64) values take the fast path: the FMU writes its Real outputs
-straight into the buffer (a ctypes array over it), Real inputs are
-gathered from it with precomputed indices.  Every other type (Integer,
-Enumeration, Boolean, Float32, IntN/UIntN, String) goes through one small
-:class:`_Port` per type and direction; String values travel through the
-buffer as ids of the simulation's string table.
+contiguous, grouped by the type of their get function.  Values pass between
+an instance and the buffer through one small :class:`_Port` per FMI type
+and direction (an instance's lists ``out_ports`` and ``in_ports``, the Real
+(FMI 3.0: Float64) port first); the port's ``kind`` says how they travel:
+
+- ``REAL``: zero-copy.  An output port's value array is a ctypes array over
+  its slice of the shared buffer, so the get call writes straight into the
+  buffer; an input port gathers its values with ``np.take(buf, idx,
+  out=view)`` into the array the set call reads;
+- ``NUMBER`` (Integer, Enumeration, Float32, IntN/UIntN): copied between
+  the buffer and the port's own value array (a float64 buffer holds every
+  such value exactly up to 2**53);
+- ``BOOLEAN``: as NUMBER, an input is true where the buffer value is not 0;
+- ``STRING``: the buffer holds ids of the simulation's string table.
+
+:meth:`PortIO._read_outputs` and :meth:`PortIO._write_inputs` run an
+instance's ports (every path but the hot loop of
+:meth:`cosim.schemes.Schemes.step`, which runs the REAL ports inline).
+Every port's C function takes the FMI 2.0 argument list
+``(c, vr, n, values)``; FMI 3.0 functions are adapted when loaded
+(:mod:`cosim.instances`).
 """
 from __future__ import annotations
 
@@ -39,7 +53,10 @@ _FMI3_TYPES = {
     "Enumeration": ("Int64", ctypes.c_int64), "Boolean": ("Boolean", ctypes.c_bool), "String": ("String", ctypes.c_char_p),
 }
 _TYPES = {"fmi2": _FMI2_TYPES, "fmi3": _FMI3_TYPES}
-_REAL_CALL = {"fmi2": "Real", "fmi3": "Float64"}  # the fast path: written straight into the buffer
+_REAL_CALL = {"fmi2": "Real", "fmi3": "Float64"}  # zero-copy: the REAL port kind
+
+#: how a port's values travel between its value array and the buffer (see the module docstring)
+REAL, NUMBER, BOOLEAN, STRING = range(4)
 
 
 def _vr_array(vrs: Sequence[int]):
@@ -49,23 +66,23 @@ def _vr_array(vrs: Sequence[int]):
 @dataclass(eq=False, slots=True)
 class _Port:
     """Values of one FMI type passed between an instance and the shared
-    buffer: every type except the Real (FMI 3.0: Float64) fast path.
+    buffer, one direction (see the module docstring).
 
     Outputs: ``where`` is the buffer slice the values go to; inputs: the
-    buffer indices they are gathered from.  Strings travel through the
-    buffer as ids of the simulation's string table; ``view`` is then None.
+    buffer indices they are gathered from.  ``view`` is the numpy array over
+    ``vals`` (None for strings).
     """
 
-    type: str  # FMI type of the call: "Integer", "Boolean", "String", "Int8", "Float32", ...
+    kind: int  # REAL, NUMBER, BOOLEAN or STRING
+    type: str  # FMI type of the call: "Real", "Float64", "Integer", "Boolean", "String", "Int8", ...
     get_call: str  # function names for messages, e.g. "fmi2GetInteger"
     set_call: str
-    func: Callable  # raw C function (get for outputs, set for inputs)
+    func: Callable | None  # C function (get for outputs, set for inputs), FMI 2.0 argument list
     vr: object
     n: int
-    vals: object  # ctypes array
+    vals: object  # ctypes array (REAL outputs: over the shared buffer)
     view: np.ndarray | None
     where: object  # slice (outputs) or np.ndarray of indices (inputs)
-    fmi3: bool  # FMI 3.0 get/set take nValues after the values
 
 
 @dataclass(eq=False, slots=True)
@@ -86,29 +103,23 @@ class _Instance:
     fmi: str = "fmi2"  # prefix of the FMI functions: "fmi2" or "fmi3"
     errors_logged: int = 0  # messages with status Error or Fatal
     errors_seen: int = 0  # errors_logged at the last termination check
-    # Real (FMI 3.0: Float64) outputs: written by the FMU straight into the buffer
-    out_real_vr: object = None
-    out_real_vals: object = None
-    n_out_real: int = 0
-    out_real_slice: slice = field(default_factory=lambda: slice(0, 0))
-    out_slice: slice = field(default_factory=lambda: slice(0, 0))  # all outputs
-    # Real inputs: gathered from the buffer
-    in_real_vr: object = None
-    in_real_vals: object = None
-    in_real_view: np.ndarray | None = None
-    in_real_idx: np.ndarray | None = None
-    n_in_real: int = 0
-    # every other type
+    out_slice: slice = field(default_factory=lambda: slice(0, 0))  # all outputs in the buffer
+    # one _Port per FMI type and direction, the Real (FMI 3.0: Float64) port first
     out_ports: list = field(default_factory=list)
     in_ports: list = field(default_factory=list)
     # raw C functions (FMI 3.0: adapted to the FMI 2.0 argument lists)
     c: object = None
     do_step: Callable | None = None
-    get_real: Callable | None = None
-    set_real: Callable | None = None
     get_state: Callable | None = None
     set_state: Callable | None = None
     free_state: Callable | None = None
+
+
+def real_output_slots(instances: Sequence[_Instance]) -> np.ndarray:
+    """Buffer slots of the Real (FMI 3.0: Float64) outputs of ``instances``, in their order."""
+    idx = [i for inst in instances for p in inst.out_ports if p.kind == REAL
+           for i in range(p.where.start, p.where.stop)]
+    return np.array(idx, dtype=np.intp)
 
 
 class PortIO:
@@ -116,10 +127,11 @@ class PortIO:
     outputs, writing inputs, recording rows."""
 
     def _layout(self) -> None:
-        """Assign every output a slot in the shared buffer; precompute arrays.
+        """Assign every output a slot in the shared buffer; make the ports.
 
         Per instance its outputs are contiguous, grouped by the type of their
-        get function: Real (FMI 3.0: Float64) first, then the others.
+        get function: Real (FMI 3.0: Float64) first, then the others; each
+        group with variables is one port.
         """
         names = ["time"]
         units: dict[str, str | None] = {"time": "s"}
@@ -127,7 +139,7 @@ class PortIO:
         self._string_slots: list[int] = []
         for inst in self._instances:
             info = inst.info
-            table, real = _TYPES[inst.fmi], _REAL_CALL[inst.fmi]
+            table = _TYPES[inst.fmi]
             by_call: dict[str, list[str]] = {call: [] for call, _ in table.values()}
             ctypes_of = {call: ct for call, ct in table.values()}
             for o in info.outputs:
@@ -143,9 +155,7 @@ class PortIO:
                     units[names[-1]] = info.variables[o].unit
                 sl = slice(start, len(names))
                 vrs = [info.variables[o].value_reference for o in outs]
-                if call == real:
-                    inst.out_real_vr, inst.n_out_real, inst.out_real_slice = _vr_array(vrs), len(vrs), sl
-                elif vrs:
+                if vrs:
                     inst.out_ports.append(self._port(inst, call, ctypes_of[call], vrs, sl))
                     if call == "String":
                         self._string_slots.extend(range(sl.start, sl.stop))
@@ -154,10 +164,10 @@ class PortIO:
         self.units = units
         self._buf = np.zeros(len(names))
         for inst in self._instances:
-            sl = inst.out_real_slice
-            # the FMU writes its Real outputs straight into the shared buffer
-            if inst.n_out_real:
-                inst.out_real_vals = (fmi2Real * inst.n_out_real).from_buffer(self._buf, sl.start * 8)
+            for p in inst.out_ports:
+                if p.kind == REAL:  # the FMU writes these outputs straight into the shared buffer
+                    p.vals = (fmi2Real * p.n).from_buffer(self._buf, p.where.start * 8)
+                    p.view = np.ctypeslib.as_array(p.vals)
 
         inputs: dict[str, dict[str, list[tuple[int, int]]]] = {i.name: {} for i in self._instances}
         for conn in self.system.connections:
@@ -167,19 +177,12 @@ class PortIO:
             inputs[dst.name].setdefault(call, []).append(
                 (var.value_reference, slot[(conn.start_element, conn.start_connector)]))
         for inst in self._instances:
-            table, real = _TYPES[inst.fmi], _REAL_CALL[inst.fmi]
-            ctypes_of = {call: ct for call, ct in table.values()}
+            ctypes_of = {call: ct for call, ct in _TYPES[inst.fmi].values()}
             for call in ctypes_of:
                 pairs = inputs[inst.name].get(call, [])
-                vrs = [p[0] for p in pairs]
-                idx = np.array([p[1] for p in pairs], dtype=np.intp)
-                if call == real:
-                    vals = (fmi2Real * len(vrs))()
-                    inst.in_real_vr, inst.in_real_vals, inst.in_real_idx, inst.n_in_real = (
-                        _vr_array(vrs), vals, idx, len(vrs))
-                    inst.in_real_view = np.ctypeslib.as_array(vals) if vrs else None
-                elif vrs:
-                    inst.in_ports.append(self._port(inst, call, ctypes_of[call], vrs, idx))
+                if pairs:
+                    idx = np.array([p[1] for p in pairs], dtype=np.intp)
+                    inst.in_ports.append(self._port(inst, call, ctypes_of[call], [p[0] for p in pairs], idx))
         n_expected = 1
         if self.stop_time is not None:
             n_expected = self.n_steps + 1
@@ -187,10 +190,13 @@ class PortIO:
 
     @staticmethod
     def _port(inst: _Instance, call: str, ctype, vrs: list[int], where) -> _Port:
-        vals = (ctype * len(vrs))()
-        view = None if call == "String" else np.ctypeslib.as_array(vals)
-        return _Port(type=call, get_call=f"{inst.fmi}Get{call}", set_call=f"{inst.fmi}Set{call}", func=None,
-                     vr=_vr_array(vrs), n=len(vrs), vals=vals, view=view, where=where, fmi3=inst.fmi == "fmi3")
+        """A port of type ``call`` (REAL outputs get their value array over the buffer later)."""
+        kind = (REAL if call == _REAL_CALL[inst.fmi] else STRING if call == "String"
+                else BOOLEAN if call == "Boolean" else NUMBER)
+        vals = None if kind == REAL and isinstance(where, slice) else (ctype * len(vrs))()
+        view = None if kind == STRING or vals is None else np.ctypeslib.as_array(vals)
+        return _Port(kind=kind, type=call, get_call=f"{inst.fmi}Get{call}", set_call=f"{inst.fmi}Set{call}",
+                     func=None, vr=_vr_array(vrs), n=len(vrs), vals=vals, view=view, where=where)
 
     def _intern(self, value: bytes | None) -> int:
         """Id of a String value in the string table (added if new)."""
@@ -202,45 +208,42 @@ class PortIO:
         return i
 
     def _read_outputs(self, inst: _Instance, t: float) -> None:
-        if inst.n_out_real:
-            st = inst.get_real(inst.c, inst.out_real_vr, inst.n_out_real, inst.out_real_vals)
-            if st > 1:
-                self._fail(inst, "fmi2GetReal", st, t)
-        self._read_other_outputs(inst, t)
-
-    def _read_other_outputs(self, inst: _Instance, t: float) -> None:
-        buf = self._buf
+        """Every output port of ``inst``: get call, values into the buffer."""
         for p in inst.out_ports:
-            st = p.func(inst.c, p.vr, p.n, p.vals, p.n) if p.fmi3 else p.func(inst.c, p.vr, p.n, p.vals)
-            if st > 1:
-                self._fail(inst, p.get_call, st, t)
-            if p.view is not None:
-                buf[p.where] = p.view
-            else:
-                buf[p.where] = [self._intern(v) for v in p.vals]
+            self._get_port(inst, p, t)
 
     def _write_inputs(self, inst: _Instance, t: float) -> None:
-        buf = self._buf
-        if inst.n_in_real:
-            np.take(buf, inst.in_real_idx, out=inst.in_real_view)
-            st = inst.set_real(inst.c, inst.in_real_vr, inst.n_in_real, inst.in_real_vals)
-            if st > 1:
-                self._fail(inst, "fmi2SetReal", st, t)
-        self._write_other_inputs(inst, t)
-
-    def _write_other_inputs(self, inst: _Instance, t: float) -> None:
-        buf = self._buf
+        """Every input port of ``inst``: values from the buffer, set call."""
         for p in inst.in_ports:
-            if p.view is None:
-                strings = self._strings
-                p.vals[:] = [strings[int(i)] for i in buf[p.where]]
-            elif p.type == "Boolean":
-                p.view[:] = buf[p.where] != 0
-            else:
-                p.view[:] = buf[p.where]
-            st = p.func(inst.c, p.vr, p.n, p.vals, p.n) if p.fmi3 else p.func(inst.c, p.vr, p.n, p.vals)
-            if st > 1:
-                self._fail(inst, p.set_call, st, t)
+            self._put_port(inst, p, t)
+
+    def _get_port(self, inst: _Instance, p: _Port, t: float) -> None:
+        st = p.func(inst.c, p.vr, p.n, p.vals)
+        if st > 1:
+            self._fail(inst, p.get_call, st, t)
+        kind = p.kind
+        if kind == REAL:
+            return  # already in the buffer
+        if kind == STRING:
+            self._buf[p.where] = [self._intern(v) for v in p.vals]
+        else:
+            self._buf[p.where] = p.view
+
+    def _put_port(self, inst: _Instance, p: _Port, t: float) -> None:
+        kind = p.kind
+        buf = self._buf
+        if kind == REAL:
+            np.take(buf, p.where, out=p.view)
+        elif kind == STRING:
+            strings = self._strings
+            p.vals[:] = [strings[int(i)] for i in buf[p.where]]
+        elif kind == BOOLEAN:
+            p.view[:] = buf[p.where] != 0
+        else:
+            p.view[:] = buf[p.where]
+        st = p.func(inst.c, p.vr, p.n, p.vals)
+        if st > 1:
+            self._fail(inst, p.set_call, st, t)
 
     def _set_value(self, inst: _Instance, name: str, value) -> None:
         """Set one variable by name (parameters, hand-set inputs); raises FMICallException."""

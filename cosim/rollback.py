@@ -13,6 +13,7 @@ import numpy as np
 from fmpy.fmi1 import FMICallException
 
 from .failures import _Terminated
+from .ports import real_output_slots
 from .results import StepRejection
 
 @dataclass(frozen=True)
@@ -98,8 +99,7 @@ class Rollback:
         n_stop = self.n_steps * 2 ** sc.max_halvings
         size_max = 2 ** (sc.max_halvings + sc.max_doublings)
         size = 2 ** sc.max_halvings
-        real = np.concatenate([np.arange(i.out_real_slice.start, i.out_real_slice.stop) for i in self._instances]
-                              ).astype(np.intp) if self._instances else np.empty(0, np.intp)
+        real = real_output_slots(self._instances)
         buf = self._buf
         while n < n_stop:
             size = min(size, n_stop - n)

@@ -1,18 +1,48 @@
 """The stepping schemes of the master: Jacobi and Gauss-Seidel, single-rate
 and multi-rate (see :mod:`cosim.master` for what each computes).
 
-There are two paths.  :meth:`Schemes.step` holds THE hot loop: the plain
-fixed-step case (no multi-rate, no loop iteration, no step rejection or
-error control, no call timeout), written for speed - per instance one
-precomputed tuple (:meth:`Schemes._hot`) unpacked in the loop, the raw C
-functions called directly, Real values gathered from and written to the
-shared buffer without copies, one NaN test per macro step, the row
-recorded inline.  Every other case goes through :meth:`Schemes._step_generic`
-and the per-instance helpers ``_put`` / ``_do`` / ``_get`` (which also mark
-calls for the watchdog and hand a discard to the caller): one macro step,
-single- or multi-rate, is :meth:`Schemes._attempt`, which is also the
-attempt that step rejection and error control (:mod:`cosim.rollback`)
-restore and repeat.
+There are two paths.
+
+The hot loop
+------------
+:meth:`Schemes.step` holds THE hot loop, for the plain fixed-step case (no
+multi-rate, no loop iteration, no step rejection or error control, no call
+timeout).  It runs a *plan*: a flat list of operations, built once per
+simulation by :meth:`Schemes._plan`, each a tuple
+``(kind, inst, c, func, vr, n, vals, idx, view, port)`` whose ``kind`` is
+
+- ``PUT_REAL``: gather the Real inputs of ``inst`` from the shared buffer
+  (``np.take(buf, idx, out=view)``) and set them (``func``: fmi2SetReal);
+- ``DO``: ``func`` (fmi2DoStep) from t by h;
+- ``GET_REAL``: get the Real outputs of ``inst`` (``func``: fmi2GetReal)
+  straight into their slots of the buffer (``vals`` lies over it);
+- ``PUT`` / ``GET``: any other port (Integer, Boolean, String, Float32,
+  ...) through :meth:`~cosim.ports.PortIO._put_port` /
+  :meth:`~cosim.ports.PortIO._get_port`.
+
+The ORDER of the plan is the scheme, so one loop runs both:
+
+- Jacobi: every put, then every doStep, then every get
+  (``put a, put b, ..., do a, do b, ..., get a, get b, ...``);
+- Gauss-Seidel: per component in stepping order put, doStep, get
+  (``put a, do a, get a, put b, do b, get b, ...``).
+
+Within a component its Real port comes first, then the others.  The plan is
+flat, with an int kind and the C functions and ctypes arguments already in
+the tuple, for speed: per operation one tuple unpacking and one or two int
+comparisons, no attribute lookups, no per-step branching on the scheme.
+After the plan, per macro step: one NaN test of the buffer (on a NaN the
+first component in stepping order with a NaN output is named), the row
+recorded inline, and an FMI 3.0 terminateSimulation request honoured.
+
+The generic path
+----------------
+Every other case goes through :meth:`Schemes._step_generic` and the
+per-instance helpers ``_put`` / ``_do`` / ``_get`` (which also mark calls
+for the watchdog and hand a discard to the caller): one macro step, single-
+or multi-rate, is :meth:`Schemes._attempt`, which is also the attempt that
+step rejection and error control (:mod:`cosim.rollback`) restore and
+repeat.
 """
 from __future__ import annotations
 
@@ -21,27 +51,35 @@ import time as _time
 import numpy as np
 
 from .failures import _Terminated
-from .ports import _Instance
+from .ports import REAL, _Instance
 from .watchdog import CallTimeout
+
+#: operation kinds of the hot loop's plan (see the module docstring)
+DO, GET_REAL, PUT_REAL, PUT, GET = range(5)
 
 
 class Schemes:
     """Mixin of :class:`~cosim.master.Simulation`: the macro step."""
 
-    def _hot(self) -> list[tuple]:
-        """Per instance, in stepping order, what the stepping loop needs, as a
-        tuple (unpacking beats attribute lookups at this rate)."""
-        hot = []
-        for inst in self._ordered:
-            other_in = bool(inst.in_ports)
-            other_out = bool(inst.out_ports)
-            hot.append((
-                inst, inst.c, inst.do_step,
-                inst.n_in_real, inst.in_real_idx, inst.in_real_view, inst.set_real, inst.in_real_vr, inst.in_real_vals,
-                inst.n_out_real, inst.get_real, inst.out_real_vr, inst.out_real_vals,
-                other_in, other_out,
-            ))
-        return hot
+    def _plan(self) -> list[tuple]:
+        """The operations of one macro step of the hot loop, in scheme order
+        (see the module docstring)."""
+        def puts(inst: _Instance) -> list[tuple]:
+            return [(PUT_REAL, inst, inst.c, p.func, p.vr, p.n, p.vals, p.where, p.view, p) if p.kind == REAL
+                    else (PUT, inst, None, None, None, 0, None, None, None, p) for p in inst.in_ports]
+
+        def gets(inst: _Instance) -> list[tuple]:
+            return [(GET_REAL, inst, inst.c, p.func, p.vr, p.n, p.vals, None, None, p) if p.kind == REAL
+                    else (GET, inst, None, None, None, 0, None, None, None, p) for p in inst.out_ports]
+
+        def do(inst: _Instance) -> list[tuple]:
+            return [(DO, inst, inst.c, inst.do_step, None, 0, None, None, None, None)]
+
+        ordered = self._ordered
+        if self.algorithm == "jacobi":
+            return ([op for i in ordered for op in puts(i)] + [op for i in ordered for op in do(i)]
+                    + [op for i in ordered for op in gets(i)])
+        return [op for i in ordered for op in puts(i) + do(i) + gets(i)]
 
     def step(self, n: int = 1) -> float:
         """Take ``n`` macro steps; returns the new time.
@@ -66,60 +104,35 @@ class Schemes:
         buf = self._buf
         take = buf.take
         nan_sum = np.add.reduce
-        hot = self._hot_cache
-        if hot is None:
-            hot = self._hot_cache = self._hot()
+        plan = self._plan_cache
+        if plan is None:
+            plan = self._plan_cache = self._plan()
         ordered = self._ordered
-        jacobi = self.algorithm == "jacobi"
         fail = self._fail
         step_failed = self._step_failed
+        put_port, get_port = self._put_port, self._get_port
         try:
             for _ in range(n):
                 t = t0 + self._k * h
-                if jacobi:
-                    # read all outputs (done after the previous step), set all
-                    # inputs, then step every FMU
-                    for (inst, c, do_step, n_in, idx, view, set_real, in_vr, in_vals,
-                         n_out, get_real, out_vr, out_vals, other_in, other_out) in hot:
-                        if n_in:
-                            take(idx, out=view)
-                            st = set_real(c, in_vr, n_in, in_vals)
-                            if st > 1:
-                                fail(inst, "fmi2SetReal", st, t)
-                        if other_in:
-                            self._write_other_inputs(inst, t)
-                    for (inst, c, do_step, *_rest) in hot:
-                        st = do_step(c, t, h, 1)
+                # the hot loop: the plan's order is the scheme (module docstring)
+                for kind, inst, c, func, vr, nv, vals, idx, view, port in plan:
+                    if kind == DO:
+                        st = func(c, t, h, 1)
                         if st > 1:
                             step_failed(inst, st, t)
-                    for (inst, c, do_step, n_in, idx, view, set_real, in_vr, in_vals,
-                         n_out, get_real, out_vr, out_vals, other_in, other_out) in hot:
-                        if n_out:
-                            st = get_real(c, out_vr, n_out, out_vals)
-                            if st > 1:
-                                fail(inst, "fmi2GetReal", st, t)
-                        if other_out:
-                            self._read_other_outputs(inst, t)
-                else:
-                    # one after another; a source stepped before gives its t+h value
-                    for (inst, c, do_step, n_in, idx, view, set_real, in_vr, in_vals,
-                         n_out, get_real, out_vr, out_vals, other_in, other_out) in hot:
-                        if n_in:
-                            take(idx, out=view)
-                            st = set_real(c, in_vr, n_in, in_vals)
-                            if st > 1:
-                                fail(inst, "fmi2SetReal", st, t)
-                        if other_in:
-                            self._write_other_inputs(inst, t)
-                        st = do_step(c, t, h, 1)
+                    elif kind == GET_REAL:
+                        st = func(c, vr, nv, vals)
                         if st > 1:
-                            step_failed(inst, st, t)
-                        if n_out:
-                            st = get_real(c, out_vr, n_out, out_vals)
-                            if st > 1:
-                                fail(inst, "fmi2GetReal", st, t)
-                        if other_out:
-                            self._read_other_outputs(inst, t)
+                            fail(inst, port.get_call, st, t)
+                    elif kind == PUT_REAL:
+                        take(idx, out=view)
+                        st = func(c, vr, nv, vals)
+                        if st > 1:
+                            fail(inst, port.set_call, st, t)
+                    elif kind == PUT:
+                        put_port(inst, port, t)
+                    else:
+                        get_port(inst, port, t)
                 # One NaN test per macro step; in Gauss-Seidel the first component
                 # in stepping order with a NaN output is where it arose (later
                 # ones may only have received it).
