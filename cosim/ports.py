@@ -190,11 +190,11 @@ class PortIO:
 
     @staticmethod
     def _port(inst: _Instance, call: str, ctype, vrs: list[int], where) -> _Port:
-        """A port of type ``call`` (REAL outputs get their value array over the buffer later)."""
+        """A port of type ``call`` (_layout puts a REAL output's value array over the buffer)."""
         kind = (REAL if call == _REAL_CALL[inst.fmi] else STRING if call == "String"
                 else BOOLEAN if call == "Boolean" else NUMBER)
-        vals = None if kind == REAL and isinstance(where, slice) else (ctype * len(vrs))()
-        view = None if kind == STRING or vals is None else np.ctypeslib.as_array(vals)
+        vals = (ctype * len(vrs))()
+        view = None if kind == STRING else np.ctypeslib.as_array(vals)
         return _Port(kind=kind, type=call, get_call=f"{inst.fmi}Get{call}", set_call=f"{inst.fmi}Set{call}",
                      func=None, vr=_vr_array(vrs), n=len(vrs), vals=vals, view=view, where=where)
 
