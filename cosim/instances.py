@@ -18,6 +18,7 @@ from .failures import _STATUS
 from .fmilog import make_callbacks, release
 from .fmuinfo import extracted_dir
 from .ports import _Instance
+from .pythonfmu_exit import guard_exit
 
 _ABANDONED: list = []  # FMI 3.0 slaves left allocated after fmi3Fatal: keep their log callbacks alive
 
@@ -87,6 +88,8 @@ class Lifecycle:
             raise self._error(inst, f"{inst.fmi}Instantiate", None, self.start_time, str(exc)) from exc
         inst.state = "instantiated"
         _dedupe_sys_path()
+        if not fmi3:
+            guard_exit(fmu.dll.fmi2GetVersion)  # plain pythonfmu FMUs: a clean process exit
         f = fmu._functions
         inst.c = fmu.component
         if fmi3:

@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from cosim.pythonfmu_exit import guard_exit
 from experiments.analysis import AXES, analyse
 from experiments.campaign.plants import PARAM_NAMES, draw
 
@@ -167,6 +168,7 @@ class Rig:
             u.state = "dead"
             raise FlightError(f"{u.name}: cannot instantiate {u.path.name}: {exc}") from None
         _dedupe_sys_path()
+        guard_exit(fmu.dll.fmi2GetVersion)  # plain pythonfmu FMUs: a clean process exit
         u.fmu, u.callbacks, u.c = fmu, cb, fmu.component
         u.fn = fmu._functions
         u.state = "instantiated"
