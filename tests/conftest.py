@@ -26,6 +26,21 @@ def fmu_dir(tmp_path_factory) -> Path:
     return out
 
 
+#: FMI 3.0 numeric scalar types of the CFx3Types test FMU (tests/fmu_fixtures/fmi3)
+FMI3_NUMERIC = ["Float32", "Float64", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64"]
+
+
+@pytest.fixture(scope="session")
+def cosim_fixture_fmus(tmp_path_factory) -> Path:
+    """The master's small test FMUs: FMI 2.0 (pythonfmu, tests/fmu_fixtures/cosim) and
+    FMI 3.0 (tests/fmu_fixtures/fmi3), built once per session in fresh processes."""
+    dest = tmp_path_factory.mktemp("cosim_fixture_fmus")
+    here = Path(__file__).parent / "fmu_fixtures"
+    for script in (here / "fmi3" / "build_fmi3_fixtures.py", here / "cosim" / "build_fixtures.py"):
+        subprocess.run([sys.executable, str(script), str(dest)], check=True)
+    return dest
+
+
 def clean_env() -> dict[str, str]:
     return {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV", "PYTHONHOME")}
 

@@ -19,22 +19,19 @@ import numpy as np
 import pytest
 
 from cosim import Component, Connection, System, SystemValidationError, read_csv, read_ssp, simulate, write_ssd, write_ssp
+from conftest import FMI3_NUMERIC
 from cosim.fmuinfo import fmu_info
 
 ROOT = Path(__file__).resolve().parent.parent
 HERE = Path(__file__).parent / "fmu_fixtures"
 H = 0.1
-NUMERIC = ["Float32", "Float64", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64"]
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
       "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon"}
 
 
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory) -> Path:
-    dest = tmp_path_factory.mktemp("fmi3_fmus")
-    subprocess.run([sys.executable, str(HERE / "fmi3" / "build_fmi3_fixtures.py"), str(dest)], check=True)
-    subprocess.run([sys.executable, str(HERE / "cosim" / "build_fixtures.py"), str(dest)], check=True)
-    return dest
+def fmus(cosim_fixture_fmus) -> Path:
+    return cosim_fixture_fmus
 
 
 def counter(fmus) -> Path:
@@ -54,7 +51,7 @@ def test_fmi3_fmu_alone_every_scalar_type(fmus):
     r = simulate(system)
     np.testing.assert_allclose(r.time, np.arange(4) * H)
     np.testing.assert_allclose(r["a.t"], np.arange(4) * H)
-    for t in NUMERIC:
+    for t in FMI3_NUMERIC:
         assert np.all(r[f"a.y_{t}"] == INPUTS[f"u_{t}"] + 1), t
     assert np.all(r["a.y_Boolean"] == 0)
     assert list(r["a.y_String"]) == ['héllo, "world"!'] * 4
@@ -62,18 +59,18 @@ def test_fmi3_fmu_alone_every_scalar_type(fmus):
     from fmpy import simulate_fmu
 
     ref = simulate_fmu(str(fmus / "CFx3Types.fmu"), stop_time=0.3, output_interval=H, start_values=dict(INPUTS),
-                       output=[f"y_{t}" for t in NUMERIC])
-    for t in NUMERIC:
+                       output=[f"y_{t}" for t in FMI3_NUMERIC])
+    for t in FMI3_NUMERIC:
         np.testing.assert_array_equal(r[f"a.y_{t}"], ref[f"y_{t}"].astype(float))
 
 
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
 def test_fmi3_chain_every_scalar_type(fmus, algorithm):
     comps = [Component("a", fmus / "CFx3Types.fmu", dict(INPUTS)), Component("b", fmus / "CFx3Types.fmu")]
-    conns = [Connection("a", f"y_{t}", "b", f"u_{t}") for t in [*NUMERIC, "Boolean", "String"]]
+    conns = [Connection("a", f"y_{t}", "b", f"u_{t}") for t in [*FMI3_NUMERIC, "Boolean", "String"]]
     r = simulate(System("chain", comps, conns, stop_time=0.3, step_size=H), algorithm=algorithm)
     assert r.order == ["a", "b"]
-    for t in NUMERIC:
+    for t in FMI3_NUMERIC:
         assert np.all(r[f"b.y_{t}"] == INPUTS[f"u_{t}"] + 2), t  # exact: Int64/UInt64 below 2**53
     assert np.all(r["b.y_Boolean"] == 1)
     assert list(r["b.y_String"]) == ['héllo, "world"!!'] * 4

@@ -10,8 +10,6 @@ tests/fmu_fixtures/fmi3 (CFx3Types, a C FMI 3.0 FMU with every scalar type).
 from __future__ import annotations
 
 import ctypes
-import subprocess
-import sys
 import warnings
 from pathlib import Path
 
@@ -25,20 +23,18 @@ import cosim.schemes as schemes
 from cosim import Component, Connection, Simulation, System, simulate
 from cosim.ports import _Instance
 
+from conftest import FMI3_NUMERIC
+
 HERE = Path(__file__).parent / "fmu_fixtures"
 H = 0.1
-NUMERIC3 = ["Float32", "Float64", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64"]
 INPUTS3 = {"u_Float32": 1.5, "u_Float64": -2.25, "u_Int8": -7, "u_UInt8": 200, "u_Int16": -300, "u_UInt16": 60000,
            "u_Int32": -70000, "u_UInt32": 4_000_000_000, "u_Int64": -2**40, "u_UInt64": 2**50,
            "u_Boolean": True, "u_String": "héllo, \"world\""}
 
 
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory) -> Path:
-    dest = tmp_path_factory.mktemp("ports_fmus")
-    subprocess.run([sys.executable, str(HERE / "cosim" / "build_fixtures.py"), str(dest)], check=True)
-    subprocess.run([sys.executable, str(HERE / "fmi3" / "build_fmi3_fixtures.py"), str(dest)], check=True)
-    return dest
+def fmus(cosim_fixture_fmus) -> Path:
+    return cosim_fixture_fmus
 
 
 def real_chain(fmus) -> tuple[list[Component], list[Connection]]:
@@ -65,7 +61,7 @@ def all_types_system(fmus, stop=0.5) -> System:
     s = fmi2_system(fmus, stop)
     comps = s.components + [Component("x", fmus / "CFx3Types.fmu", dict(INPUTS3)),
                             Component("z", fmus / "CFx3Types.fmu")]
-    conns = s.connections + [Connection("x", f"y_{t}", "z", f"u_{t}") for t in [*NUMERIC3, "Boolean", "String"]]
+    conns = s.connections + [Connection("x", f"y_{t}", "z", f"u_{t}") for t in [*FMI3_NUMERIC, "Boolean", "String"]]
     return System("all", comps, conns, stop_time=stop, step_size=H)
 
 
@@ -111,7 +107,7 @@ def test_every_connected_variable_is_carried_by_exactly_one_port(fmus, algorithm
                     assert ctypes.addressof(p.vals) == sim._buf.ctypes.data + 8 * p.where.start
         kinds = {(i.name, p.type) for i in sim._instances for p in i.in_ports}
         assert {("lag", "Real"), ("gain", "Real"), ("c2", "Integer"), ("c2", "Boolean"), ("b", "String"),
-                *(("z", t) for t in [*NUMERIC3, "Boolean", "String"])} == kinds
+                *(("z", t) for t in [*FMI3_NUMERIC, "Boolean", "String"])} == kinds
 
 
 # (b) values round-trip through the ports: what the master read from a
