@@ -17,6 +17,18 @@ that asks to end the simulation ends the run there (``Result.termination``).  Ma
 :func:`write_ssd`, :func:`write_ssp`.  One container FMU of a loop:
 :func:`export_container` (:mod:`cosim.container`).  Command line:
 ``python -m cosim run|validate|plot|container|ssp`` (:mod:`cosim.cli`).
+
+Where things are: the system model (:mod:`~cosim.system`), its files
+(:mod:`~cosim.ssp`) and checks (:mod:`~cosim.validation`, :mod:`~cosim.graph`,
+:mod:`~cosim.fmuinfo`); the master (:mod:`~cosim.master`) is mixed from
+instance loading and shutdown (:mod:`~cosim.instances`), the per-type ports of
+the shared buffer (:mod:`~cosim.ports`), the stepping schemes and the one hot
+loop (:mod:`~cosim.schemes`), step rejection and step control
+(:mod:`~cosim.rollback`), loop iteration (:mod:`~cosim.loops`), failures and
+requested termination (:mod:`~cosim.failures`, :mod:`~cosim.errors`), the call
+timeout (:mod:`~cosim.watchdog`), FMU logging (:mod:`~cosim.fmilog`) and the
+exit fix for plain pythonfmu FMUs (:mod:`~cosim.pythonfmu_exit`); results in
+:mod:`~cosim.results`.
 """
 from __future__ import annotations
 
