@@ -37,12 +37,18 @@ recorded inline, and an FMI 3.0 terminateSimulation request honoured.
 
 The generic path
 ----------------
-Every other case goes through :meth:`Schemes._step_generic` and the
-per-instance helpers ``_put`` / ``_do`` / ``_get`` (which also mark calls
-for the watchdog and hand a discard to the caller): one macro step, single-
-or multi-rate, is :meth:`Schemes._attempt`, which is also the attempt that
-step rejection and error control (:mod:`cosim.rollback`) restore and
-repeat.
+Every other case goes through :meth:`Schemes._step_generic`: one macro step,
+single- or multi-rate, is :meth:`Schemes._attempt`, which is also the
+attempt that step rejection and error control (:mod:`cosim.rollback`)
+restore and repeat.  It runs the SAME plan, so the order of the calls is
+written once, in :meth:`Schemes._plan`; per operation it adds what the hot
+loop leaves out: the multi-rate tests (a component with step multiple m puts
+and steps when ``k % m == 0`` and gets when ``(k + 1) % m == 0``), the
+watchdog's mark of each call, a discard handed back to the caller
+(``_do``), and LOOP operations, which iterate an algebraic loop (Jacobi:
+after every get; Gauss-Seidel: after the get of the loop's last member in
+stepping order).  A plain simulation has no loops, so the hot loop never
+meets a LOOP operation.
 """
 from __future__ import annotations
 
@@ -54,16 +60,17 @@ from .failures import _Terminated
 from .ports import REAL, _Instance
 from .watchdog import CallTimeout
 
-#: operation kinds of the hot loop's plan (see the module docstring)
-DO, GET_REAL, PUT_REAL, PUT, GET = range(5)
+#: operation kinds of a plan (see the module docstring)
+DO, GET_REAL, PUT_REAL, PUT, GET, LOOP = range(6)
 
 
 class Schemes:
     """Mixin of :class:`~cosim.master.Simulation`: the macro step."""
 
     def _plan(self) -> list[tuple]:
-        """The operations of one macro step of the hot loop, in scheme order
-        (see the module docstring)."""
+        """The operations of one macro step, in scheme order (see the module
+        docstring); with algebraic loops a LOOP operation (its group in the
+        last field) iterates a loop where the scheme has all its members stepped."""
         def puts(inst: _Instance) -> list[tuple]:
             return [(PUT_REAL, inst, inst.c, p.func, p.vr, p.n, p.vals, p.where, p.view, p) if p.kind == REAL
                     else (PUT, inst, None, None, None, 0, None, None, None, p) for p in inst.in_ports]
@@ -75,11 +82,16 @@ class Schemes:
         def do(inst: _Instance) -> list[tuple]:
             return [(DO, inst, inst.c, inst.do_step, None, 0, None, None, None, None)]
 
+        def loop(group) -> tuple:
+            return (LOOP, None, None, None, None, 0, None, None, None, group)
+
         ordered = self._ordered
         if self.algorithm == "jacobi":
             return ([op for i in ordered for op in puts(i)] + [op for i in ordered for op in do(i)]
-                    + [op for i in ordered for op in gets(i)])
-        return [op for i in ordered for op in puts(i) + do(i) + gets(i)]
+                    + [op for i in ordered for op in gets(i)] + [loop(g) for g in self.loops])
+        last = self._last_in_loop
+        return [op for i in ordered
+                for op in puts(i) + do(i) + gets(i) + ([loop(last[i.name])] if i.name in last else [])]
 
     def step(self, n: int = 1) -> float:
         """Take ``n`` macro steps; returns the new time.
@@ -226,29 +238,26 @@ class Schemes:
         """
         ordered = self._ordered
         multi = self._multirate  # single-rate: skip the tests (every multiple is 1)
-        if self.algorithm == "jacobi":
-            active = [i for i in ordered if k % i.multiple == 0] if multi else ordered
-            for inst in active:
-                self._put(inst, t)
-            for inst in active:
-                if not self._do(inst, t, inst.multiple * h):
-                    return inst
-            for inst in ordered:
-                if not multi or (k + 1) % inst.multiple == 0:
-                    self._get(inst, t)
-            for g in self.loops:
-                self._iterate_loop(g, t + h)
-        else:
-            last = self._last_in_loop
-            for inst in ordered:
+        plan = self._plan_cache
+        if plan is None:
+            plan = self._plan_cache = self._plan()
+        mark = self._mark if self._watchdog is not None else None
+        for kind, inst, _c, _f, _vr, _n, _vals, _idx, _view, port in plan:
+            if kind == LOOP:
+                self._iterate_loop(port, t + h)
+            elif kind == DO:
                 if not multi or k % inst.multiple == 0:
-                    self._put(inst, t)
                     if not self._do(inst, t, inst.multiple * h):
                         return inst
-                if not multi or (k + 1) % inst.multiple == 0:
-                    self._get(inst, t)
-                if inst.name in last:
-                    self._iterate_loop(last[inst.name], t + h)
+            elif kind == PUT_REAL or kind == PUT:
+                if not multi or k % inst.multiple == 0:
+                    if mark is not None:
+                        mark(inst, port.set_call, t)
+                    self._put_port(inst, port, t)
+            elif not multi or (k + 1) % inst.multiple == 0:
+                if mark is not None:
+                    mark(inst, port.get_call, t)
+                self._get_port(inst, port, t)
         s = np.add.reduce(self._buf)
         if s != s:
             for inst in ordered:

@@ -150,7 +150,8 @@ def test_values_round_trip_through_the_ports(fmus, algorithm):
 def describe(plan: list[tuple]) -> list[tuple]:
     name = {schemes.DO: "do", schemes.PUT_REAL: "put", schemes.PUT: "put",
             schemes.GET_REAL: "get", schemes.GET: "get"}
-    return [(name[op[0]], op[1].name) + (() if op[0] == schemes.DO else (op[9].type,)) for op in plan]
+    return [("loop", *op[9]) if op[0] == schemes.LOOP else
+            (name[op[0]], op[1].name) + (() if op[0] == schemes.DO else (op[9].type,)) for op in plan]
 
 
 def test_plan_order_is_the_scheme_for_a_three_component_chain(fmus):
@@ -172,6 +173,39 @@ def test_plan_order_is_the_scheme_for_a_three_component_chain(fmus):
         ("do", "src"), ("get", "src", "Real"),
         ("put", "lag", "Real"), ("do", "lag"), ("get", "lag", "Real"),
         ("put", "gain", "Real"), ("do", "gain"), ("get", "gain", "Real")]
+
+
+def test_generic_path_runs_the_same_plan(fmus):
+    """A call timeout takes the generic path (watchdog marks per call): same plan,
+    same numbers as the hot loop, for both schemes."""
+    system = fmi2_system(fmus)
+    for algorithm in ("jacobi", "gauss-seidel"):
+        with sim_of(system, algorithm=algorithm) as hot, \
+                sim_of(system, algorithm=algorithm, call_timeout=30.0) as generic:
+            assert hot._plain and not generic._plain
+            hot.step(7)
+            generic.step(7)
+            assert describe(hot._plan_cache) == describe(generic._plan_cache)
+            np.testing.assert_array_equal(hot._rows[:hot._n_rows], generic._rows[:generic._n_rows])
+
+
+def test_plan_iterates_an_algebraic_loop_where_the_scheme_has_stepped_it(fmus):
+    comps = [Component("src", fmus / "CosimFxSource.fmu", {"v0": 1.0, "v1": 3.0, "t_step": 0.3}),
+             Component("sum", fmus / "CosimFxSum.fmu", {"a": 1.0, "b": 1.0}),
+             Component("gain", fmus / "CosimFxGain.fmu", {"k": -0.5})]
+    conns = [Connection("src", "y", "sum", "u1"), Connection("gain", "y", "sum", "u2"),
+             Connection("sum", "y", "gain", "u")]
+    system = System("alg", comps, conns, stop_time=1.0, step_size=H)
+    for algorithm in ("jacobi", "gauss-seidel"):
+        with sim_of(system, algorithm=algorithm, algebraic_loops="iterate") as sim:
+            sim.step()
+            plan = describe(sim._plan_cache)
+            loops = [i for i, op in enumerate(plan) if op[0] == "loop"]
+            assert len(loops) == 1 and set(plan[loops[0]][1:]) == {"sum", "gain"}, plan
+            last = max(i for i, op in enumerate(plan) if op[0] != "loop" and op[1] in ("sum", "gain"))
+            assert loops[0] == last + 1  # right after the loop's last member shows its outputs
+            if algorithm == "jacobi":
+                assert loops[0] == len(plan) - 1
 
 
 def test_plan_runs_the_real_port_first_then_the_others(fmus):
