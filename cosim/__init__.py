@@ -27,7 +27,7 @@ loop (:mod:`~cosim.schemes`), step rejection and step control
 (:mod:`~cosim.rollback`), loop iteration (:mod:`~cosim.loops`), failures and
 requested termination (:mod:`~cosim.failures`, :mod:`~cosim.errors`), the call
 timeout (:mod:`~cosim.watchdog`), FMU logging (:mod:`~cosim.fmilog`) and the
-exit fix for plain pythonfmu FMUs (:mod:`~cosim.pythonfmu_exit`); results in
+exit fix for plain pythonfmu FMUs (:mod:`~cosim.pythonfmu_host`); results in
 :mod:`~cosim.results`.
 """
 from __future__ import annotations

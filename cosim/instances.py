@@ -7,7 +7,6 @@ fmi2Error, no dlclose).
 from __future__ import annotations
 
 import ctypes
-import sys
 from typing import Callable
 
 from fmpy.fmi1 import FMICallException
@@ -18,24 +17,9 @@ from .failures import _STATUS
 from .fmilog import make_callbacks, release
 from .fmuinfo import extracted_dir
 from .ports import _Instance
-from .pythonfmu_exit import guard_exit
+from .pythonfmu_host import after_instantiate, dedupe_sys_path
 
 _ABANDONED: list = []  # FMI 3.0 slaves left allocated after fmi3Fatal: keep their log callbacks alive
-
-
-def _dedupe_sys_path() -> None:
-    """pythonfmu inserts the FMU's resources folder into ``sys.path`` at every
-    fmi2Instantiate (1,000 runs: 1,000 entries, and every import scans them
-    all): keep the first occurrence of each entry."""
-    seen: set[str] = set()
-    if len(sys.path) != len(set(sys.path)):
-        sys.path[:] = [p for p in sys.path if not (p in seen or seen.add(p))]
-
-
-def _fmi2_arguments(func: Callable) -> Callable:
-    """An FMI 3.0 get/set function ``(c, vr, nvr, values, nValues)`` with the
-    FMI 2.0 argument list ``(c, vr, n, values)`` (scalars: nValues = n)."""
-    return lambda c, vr, n, v: func(c, vr, n, v, n)
 
 
 class Lifecycle:
@@ -87,9 +71,10 @@ class Lifecycle:
             inst.state = "loaded"
             raise self._error(inst, f"{inst.fmi}Instantiate", None, self.start_time, str(exc)) from exc
         inst.state = "instantiated"
-        _dedupe_sys_path()
-        if not fmi3:
-            guard_exit(fmu.dll.fmi2GetVersion)  # plain pythonfmu FMUs: a clean process exit
+        if fmi3:
+            dedupe_sys_path()
+        else:
+            after_instantiate(fmu)  # pythonfmu: sys.path duplicates, a clean process exit
         f = fmu._functions
         inst.c = fmu.component
         if fmi3:

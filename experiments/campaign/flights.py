@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import math
 import shutil
-import sys
 import tempfile
 from collections import deque
 from dataclasses import dataclass, field
@@ -34,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.pythonfmu_exit import guard_exit
+from cosim.pythonfmu_host import after_instantiate
 from experiments.analysis import AXES, analyse
 from experiments.campaign.plants import PARAM_NAMES, draw
 
@@ -87,13 +86,6 @@ class _Unit:
     state: str = "new"  # new, instantiated, used, dead
     c: object = None
     fn: dict = field(default_factory=dict)
-
-
-def _dedupe_sys_path() -> None:
-    # pythonfmu inserts the FMU's resources folder into sys.path at every fmi2Instantiate
-    seen: set[str] = set()
-    if len(sys.path) != len(set(sys.path)):
-        sys.path[:] = [p for p in sys.path if not (p in seen or seen.add(p))]
 
 
 class Rig:
@@ -167,8 +159,7 @@ class Rig:
         except Exception as exc:  # fmpy raises plain Exception when loading or instantiating fails
             u.state = "dead"
             raise FlightError(f"{u.name}: cannot instantiate {u.path.name}: {exc}") from None
-        _dedupe_sys_path()
-        guard_exit(fmu.dll.fmi2GetVersion)  # plain pythonfmu FMUs: a clean process exit
+        after_instantiate(fmu)  # pythonfmu: sys.path duplicates, a clean process exit
         u.fmu, u.callbacks, u.c = fmu, cb, fmu.component
         u.fn = fmu._functions
         u.state = "instantiated"

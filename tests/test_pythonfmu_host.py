@@ -1,4 +1,4 @@
-"""The master's exit fix for plain pythonfmu FMUs (cosim.pythonfmu_exit).
+"""The master's work-arounds for pythonfmu FMUs (cosim.pythonfmu_host): a clean exit.
 
 pythonfmu 0.7 releases its interpreter state twice at process exit; valgrind
 shows the invalid read in ``finalizePythonInterpreter`` at every exit of a
@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from conftest import clean_env
-from cosim.pythonfmu_exit import local_function
+from cosim.pythonfmu_host import local_function
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
@@ -92,3 +92,23 @@ def test_no_invalid_read_at_exit_after_the_master_ran_a_plain_pythonfmu_fmu(plai
     assert "finalizePythonInterpreter" in control  # the bug is there: the test can fail
     fixed = run("master")
     assert "finalizePythonInterpreter" not in fixed, fixed[-3000:]
+
+
+def test_sys_path_duplicates_go_first_occurrence_kept(monkeypatch):
+    from cosim.pythonfmu_host import dedupe_sys_path
+
+    monkeypatch.setattr(sys, "path", ["a", "b", "a", "c", "b", "a"])
+    dedupe_sys_path()
+    assert sys.path == ["a", "b", "c"]
+
+
+def test_sys_path_stays_flat_over_many_runs_of_a_pythonfmu_fmu(plain_fmu):
+    """pythonfmu adds the resources folder at every fmi2Instantiate; the master removes the repeats."""
+    import cosim
+
+    system = cosim.System("exit", [cosim.Component("a", plain_fmu)], stop_time=0.02, step_size=0.01)
+    cosim.simulate(system)
+    n = len(sys.path)
+    for _ in range(5):
+        cosim.simulate(system)
+    assert len(sys.path) == n and len(set(sys.path)) == n

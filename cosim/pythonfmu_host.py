@@ -1,6 +1,9 @@
-"""A clean process exit after plain pythonfmu FMUs ran (Linux).
+"""What a Python host of pythonfmu FMUs works around: :func:`after_instantiate`.
 
-pythonfmu 0.7 (pythonfmu-export) keeps its interpreter state in a global
+1. pythonfmu inserts the FMU's resources folder into ``sys.path`` at every
+   fmi2Instantiate (1,000 runs: 1,000 entries, and every import scans them
+   all): the duplicates are removed.
+2. A clean process exit (Linux).  pythonfmu 0.7 (pythonfmu-export) keeps its interpreter state in a global
 ``std::shared_ptr`` that is released twice at process exit: by its C++ static
 destructor (an exit handler), then by ``finalizePythonInterpreter``, the
 library's destructor function run by ``_dl_fini``, which decrements the use
@@ -25,7 +28,7 @@ import struct
 import sys
 import threading
 
-__all__ = ["guard_exit"]
+__all__ = ["after_instantiate", "dedupe_sys_path", "guard_exit"]
 
 _SYMBOL = b"finalizePythonInterpreter"
 _RTLD_LAZY, _RTLD_NOLOAD, _RTLD_NODELETE = 0x1, 0x4, 0x1000
@@ -64,6 +67,19 @@ def local_function(path: str, name: bytes) -> int | None:
             if st_name == at + 1 and st_info & 0xF == 2 and st_shndx and st_value:  # STT_FUNC, defined
                 return st_value
     return None
+
+
+def dedupe_sys_path() -> None:
+    """Keep the first occurrence of each ``sys.path`` entry."""
+    seen: set[str] = set()
+    if len(sys.path) != len(set(sys.path)):
+        sys.path[:] = [p for p in sys.path if not (p in seen or seen.add(p))]
+
+
+def after_instantiate(fmu) -> None:
+    """Call after fmpy's ``FMU2Slave.instantiate`` (any FMU; a no-op for non-pythonfmu ones)."""
+    dedupe_sys_path()
+    guard_exit(fmu.dll.fmi2GetVersion)
 
 
 def guard_exit(function) -> bool:
