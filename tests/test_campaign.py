@@ -245,3 +245,19 @@ def test_main_job_campaign_section_and_claims_columns(fmu_dir, tmp_path):
     assert "of 3 plants" in row[3] and "PhysicalLQR minus LQG2" in row[4]
     [row] = [r for r in table.rows if "Table 7" in r[0]]
     assert row[3] == "not evaluated"
+
+
+def test_settings_name_the_fmus_relative_to_the_repository(tmp_path):
+    """campaign.json is the same file on every checkout (the committed report's too)."""
+    from experiments.campaign.cli import Campaign
+    from experiments.catalog import CONTROLLERS
+    from experiments.systems import ROOT
+
+    camp = Campaign(tuple(CONTROLLERS[:1]), "simultaneous", 2, 0.2, 1, ROOT / "fmus" / "native", None)
+    s = camp.settings()
+    assert s["fmus"] == "fmus/native"
+    assert Campaign.from_settings(s).fmus == ROOT / "fmus" / "native"
+    outside = Campaign(tuple(CONTROLLERS[:1]), "simultaneous", 2, 0.2, 1, tmp_path, None)
+    assert Campaign.from_settings(outside.settings()).fmus == tmp_path
+    committed = json.loads((ROOT / "report" / "campaign" / "campaign.json").read_text())
+    assert not Path(committed["fmus"]).is_absolute()

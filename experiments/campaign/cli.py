@@ -58,6 +58,13 @@ def default_fmus(controllers: list[str] | None = None) -> Path:
     return ROOT / "fmus"
 
 
+def _portable(path: Path) -> str:
+    """``path`` as written into campaign.json: relative to the repository when inside it
+    (the same file on every checkout), else absolute."""
+    p = Path(path).resolve()
+    return p.relative_to(ROOT).as_posix() if p.is_relative_to(ROOT) else str(p)
+
+
 @dataclass(frozen=True)
 class Campaign:
     """Settings of a campaign (what ``campaign.json`` stores)."""
@@ -72,9 +79,10 @@ class Campaign:
 
     def settings(self) -> dict:
         return dict(scenario=self.scenario, flights=self.flights, spread=self.spread, seed=self.seed,
-                    stop_time=self.stop_time, fmus=str(self.fmus),
+                    stop_time=self.stop_time, fmus=_portable(self.fmus),
                     controllers=[dict(key=c.key, fmu=c.fmu, parameters=c.parameters,
-                                      source=None if c.source is None else str(c.source)) for c in self.controllers])
+                                      source=None if c.source is None else _portable(c.source))
+                                 for c in self.controllers])
 
     @classmethod
     def from_settings(cls, s: dict) -> "Campaign":
@@ -84,9 +92,9 @@ class Campaign:
             if c["source"] is None:
                 ctrls.append(ours[c["key"]])
             else:
-                ctrls.append(ControllerEntry(c["key"], c["fmu"], f"{c['key']} (user)", source=Path(c["source"])))
+                ctrls.append(ControllerEntry(c["key"], c["fmu"], f"{c['key']} (user)", source=ROOT / c["source"]))
         return cls(tuple(ctrls), s["scenario"], int(s["flights"]), float(s["spread"]), int(s["seed"]),
-                   Path(s["fmus"]), s.get("stop_time"))
+                   ROOT / s["fmus"], s.get("stop_time"))  # (an absolute path stays as it is)
 
     @property
     def keys(self) -> list[str]:
