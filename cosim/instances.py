@@ -22,6 +22,12 @@ from .pythonfmu_host import after_instantiate, dedupe_sys_path
 _ABANDONED: list = []  # FMI 3.0 slaves left allocated after fmi3Fatal: keep their log callbacks alive
 
 
+def _fmi2_arguments(func: Callable) -> Callable:
+    """An FMI 3.0 get/set function ``(c, vr, nvr, values, nValues)`` with the
+    FMI 2.0 argument list ``(c, vr, n, values)`` (scalars: nValues = n)."""
+    return lambda c, vr, n, v: func(c, vr, n, v, n)
+
+
 class Lifecycle:
     """Mixin of :class:`~cosim.master.Simulation`: load, instantiate, free."""
 
