@@ -146,3 +146,53 @@ def test_ctrl_c_stops_cleanly_and_says_how_many_flights_were_done(fmu_dir, tmp_p
     partial = read_csv(out / "flights.partial.csv")
     assert len(partial) == n >= 2
     assert not (out / "flights.csv").exists()
+
+
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")  # the dropped interrupt
+def test_ctrl_c_dropped_in_a_finalizer_still_stops_the_campaign(monkeypatch):
+    """Python drops a KeyboardInterrupt raised in a finalizer ('Exception ignored in
+    Future.__del__'); the engine keeps the request and stops at the next batch.
+    Fake client and futures: the third batch's result() triggers SIGINT from a __del__."""
+    import distributed
+
+    from experiments.campaign import engine
+
+    class Dropper:
+        def __del__(self):
+            signal.raise_signal(signal.SIGINT)  # the handler's KeyboardInterrupt is dropped here
+
+    class FakeFuture:
+        def __init__(self, i):
+            self.i = i
+
+        def result(self):
+            if self.i == 2:
+                Dropper()  # created and finalized at once
+            return [{"flight": self.i}]
+
+    class FakeClient:
+        loop = None
+        cancelled: list = []
+
+        def scheduler_info(self):
+            return {"workers": {"w": {}}}
+
+        def submit(self, fn, job, batch, pure=False):
+            return FakeFuture(batch[0])
+
+        def cancel(self, futures):
+            self.cancelled.extend(futures)
+
+    class FakeAsCompleted:
+        def __init__(self, futures, loop=None):
+            self.futures = list(futures)
+
+        def __iter__(self):
+            return iter(self.futures)
+
+    monkeypatch.setattr(distributed, "as_completed", FakeAsCompleted)
+    with pytest.raises(engine.Interrupted) as exc:
+        engine.run(FakeClient(), [object()], list(range(6)), size=1)
+    assert [r["flight"] for r in exc.value.rows] == [0, 1, 2]  # the batch in hand is kept
+    assert len(FakeClient.cancelled) == 3
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handler restored

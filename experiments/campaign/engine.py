@@ -129,8 +129,21 @@ def run(client, jobs: list[FlightJob], flights: list[int], size: int | None = No
             f = client.submit(run_batch, job, b, pure=False)
             futures[f] = (job, b)
     ac = as_completed(list(futures), loop=client.loop)
+    # Ctrl-C: Python raises KeyboardInterrupt wherever the main thread is, and drops it
+    # when that is a finalizer (distributed's Future.__del__ runs often here); the flag
+    # keeps the request, so it is honoured at the next finished batch at the latest.
+    asked: list[bool] = []
+
+    def on_sigint(signum, frame):
+        asked.append(True)
+        raise KeyboardInterrupt
+
+    main = threading.current_thread() is threading.main_thread()
+    old = signal.signal(signal.SIGINT, on_sigint) if main else None
     try:
         for f in ac:
+            if asked:
+                raise KeyboardInterrupt
             job, b = futures.pop(f)
             try:
                 got = f.result()
@@ -147,9 +160,14 @@ def run(client, jobs: list[FlightJob], flights: list[int], size: int | None = No
             rows.extend(got)
             if on_rows is not None:
                 on_rows(len(got))
+        if asked:
+            raise KeyboardInterrupt
     except KeyboardInterrupt:
         client.cancel(list(futures))
         raise Interrupted(rows) from None
+    finally:
+        if old is not None:
+            signal.signal(signal.SIGINT, old)
     return rows
 
 
