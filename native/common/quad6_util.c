@@ -133,10 +133,18 @@ void qf6_sampled_init(qf6_sampled *s, double Ts, const double u_start[4], double
 
 int qf6_sampled_due(const qf6_sampled *s, double t) { return t + QF6_EPS_T >= s->next_sample; }
 
-void qf6_sampled_commit(qf6_sampled *s, double t, const double u[4]) {
+qf_status qf6_sampled_commit(qf6_sampled *s, double t, const double u[4], const qf_env *env) {
+    for (int j = 0; j < 4; j++)
+        if (!isfinite(u[j])) {
+            char list[256];
+            qf6_repr_list(u, 4, list, sizeof list);
+            env->log(env, QF_ERROR, "control law returned a non-finite command %s", list);
+            return QF_ERROR;
+        }
     for (int k = 0; k < 4; k++) s->u[k] = u[k];
     s->next_sample += s->Ts;
     if (s->next_sample < t - QF6_EPS_T) s->next_sample = t + s->Ts;  /* keep the clock on the grid */
+    return QF_OK;
 }
 
 void qf6_matvec(const double *M, int rows, int cols, const double *v, double *y) {

@@ -42,8 +42,9 @@ int qf6_sampled_due(const qf6_sampled *s, double t);
 /* The checks at the start of a 6-DOF controller's doStep (controller_fmu/quad6.py): the
  * controller was initialised, and the communication step h is not longer than Ts. */
 qf_status qf6_check_step(int ready, const qf6_sampled *s, double h, const qf_env *env);
-/* after a successful sample u at time t: hold u, advance the clock (kept on the grid) */
-void qf6_sampled_commit(qf6_sampled *s, double t, const double u[4]);
+/* after the law gave u at time t: refuse a non-finite u (QF_ERROR, logged as SampledController.sample
+ * raises it), else hold u and advance the clock (kept on the grid) */
+qf_status qf6_sampled_commit(qf6_sampled *s, double t, const double u[4], const qf_env *env);
 
 /* y = M v for a row-major (rows x cols) matrix, each row summed left to right from its first product */
 void qf6_matvec(const double *M, int rows, int cols, const double *v, double *y);

@@ -260,14 +260,7 @@ qf_status qf_do_step(void *data, double t, double h, const qf_env *env) {
             d->sampled.started = 1;
         }
         law_step(d, y, r, u);
-        for (int j = 0; j < 4; j++)
-            if (!isfinite(u[j])) {
-                char list[256];
-                qf6_repr_list(u, 4, list, sizeof list);
-                env->log(env, QF_ERROR, "control law returned a non-finite command %s", list);
-                return QF_ERROR;
-            }
-        qf6_sampled_commit(&d->sampled, t, u);
+        if (qf6_sampled_commit(&d->sampled, t, u, env) != QF_OK) return QF_ERROR;
     }
     publish(d);
     return QF_OK;

@@ -3,7 +3,6 @@
  * and the shell fmu_support/quad6_controller_shell.py:
  *   u = u_ss - K (y - x_ref),   x_ref from [x_ref, y_ref, z_ref, psi_ref] with differentiated rates
  * K @ v is summed in the order of controller_fmu.lqg.matvec (sequential per row). */
-#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -84,14 +83,7 @@ qf_status qf_do_step(void *data, double t, double h, const qf_env *env) {
         double u[4];
         d->sampled.started = 1;  /* bumpless_start: nothing to initialise (no integrator) */
         law_step(d, y, r, u);
-        for (int j = 0; j < 4; j++)
-            if (!isfinite(u[j])) {
-                char list[256];
-                qf6_repr_list(u, 4, list, sizeof list);
-                env->log(env, QF_ERROR, "control law returned a non-finite command %s", list);
-                return QF_ERROR;
-            }
-        qf6_sampled_commit(&d->sampled, t, u);
+        if (qf6_sampled_commit(&d->sampled, t, u, env) != QF_OK) return QF_ERROR;
     }
     publish(d);
     return QF_OK;

@@ -49,6 +49,13 @@ static void value(const ModelData *m, double t, double out[3]) {
     }
 }
 
+/* the references at time t into the outputs */
+static void publish(ModelData *m, double t) {
+    double out[3];
+    value(m, t, out);
+    m->pitch_ref = out[0]; m->roll_ref = out[1]; m->yaw_ref = out[2];
+}
+
 qf_status qf_initialize(void *data, double start_time, const qf_env *env) {
     ModelData *m = data;
     char err[QF_MESSAGE_MAX];
@@ -94,9 +101,7 @@ qf_status qf_initialize(void *data, double start_time, const qf_env *env) {
     m->sine_active = 0;
     for (int i = 0; i < 3; i++) if (amp[i] != 0.0 && per[i] > 0.0) m->sine_active = 1;
     m->initialized = 1;
-    double out[3];
-    value(m, start_time, out);
-    m->pitch_ref = out[0]; m->roll_ref = out[1]; m->yaw_ref = out[2];
+    publish(m, start_time);
     return QF_OK;
 }
 
@@ -106,9 +111,7 @@ qf_status qf_do_step(void *data, double t, double h, const qf_env *env) {
         env->log(env, QF_ERROR, "not initialised (parameter schedule was invalid)");
         return QF_ERROR;
     }
-    double out[3];
-    value(m, t + h, out);
-    m->pitch_ref = out[0]; m->roll_ref = out[1]; m->yaw_ref = out[2];
+    publish(m, t + h);
     return QF_OK;
 }
 
