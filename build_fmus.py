@@ -205,13 +205,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--list", action="store_true", help="list the FMUs and exit")
     args = ap.parse_args(argv)
     if args.list:
+        from fmu_support.build import bundled_modules
         from fmu_support.native_build import model_sources
-
-        from fmu_support.bundle import import_closure
 
         for s in FMUS:
             native = "native/models/" + s.name + ".c" if model_sources(s.name) else "no C model yet"
-            modules = import_closure(SOURCES / f"{s.name}.py", [SOURCES, ROOT])
+            modules = bundled_modules(SOURCES / f"{s.name}.py")
             print(f"{s.name}.fmu  (step {s.step_size:g} s; {native}; bundles {', '.join(modules)})")
         return 0
     flavours = FLAVOURS if args.flavour == "all" else (args.flavour,)

@@ -77,7 +77,7 @@ class Lifecycle:
             inst.state = "loaded"
             raise self._error(inst, f"{inst.fmi}Instantiate", None, self.start_time, str(exc)) from exc
         inst.state = "instantiated"
-        if fmi3:
+        if fmi3:  # pythonfmu3 adds to sys.path too; valgrind shows no exit bug of its library
             dedupe_sys_path()
         else:
             after_instantiate(fmu)  # pythonfmu: sys.path duplicates, a clean process exit

@@ -269,7 +269,7 @@ class Simulation(PortIO, Schemes, Rollback, Loops, Lifecycle, Failures):
         self._initialized = False
         self._closed = False
         self._wall = 0.0
-        self._plan_cache: list[tuple] | None = None  # the hot loop's plan (cosim.schemes)
+        self._plan_cache: list[tuple] | None = None  # the macro step's plan (cosim.schemes)
         self._watchdog: Watchdog | None = None
         self._rejections: list[StepRejection] = []
         self._saved_buf: list = []

@@ -17,9 +17,9 @@ from pathlib import Path
 from typing import Iterable, Mapping, Optional, Union
 from xml.etree import ElementTree
 
-from .bundle import Bundle, BundleError, bundle_script
+from .bundle import Bundle, BundleError, bundle_script, import_closure
 
-__all__ = ["build_fmu", "FmuBuildError", "ShimUnavailableWarning", "compile_shim", "SHIM_SOURCE"]
+__all__ = ["build_fmu", "bundled_modules", "FmuBuildError", "ShimUnavailableWarning", "compile_shim", "SHIM_SOURCE"]
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 SHIM_SOURCE = PACKAGE_DIR / "status_shim.c"
@@ -136,10 +136,7 @@ def build_fmu(
     script = Path(script).resolve()
     dest_dir = Path(dest_dir).resolve()
     dest_dir.mkdir(parents=True, exist_ok=True)
-    roots = [script.parent] + [Path(d).resolve() for d in source_roots]
-    for d in roots:
-        if not d.is_dir():
-            raise FmuBuildError(f"building {script.name}: source root {d} is not a directory")
+    roots = _roots(script, source_roots)
     try:
         bundle = bundle_script(script, roots)
     except BundleError as e:
@@ -173,6 +170,22 @@ def build_fmu(
             raise FmuBuildError(f"{raw.name} (from {script}) fails fmpy validation:\n  - {listing}")
         shutil.move(str(tmp_out), out)
     return out
+
+
+def _roots(script: Path, source_roots: Iterable[Path]) -> list[Path]:
+    """Where a script's project modules are looked up: its folder, then ``source_roots``."""
+    script = Path(script).resolve()
+    roots = [script.parent] + [Path(d).resolve() for d in source_roots]
+    for d in roots:
+        if not d.is_dir():
+            raise FmuBuildError(f"building {script.name}: source root {d} is not a directory")
+    return roots
+
+
+def bundled_modules(script: Path, source_roots: Iterable[Path] = (PROJECT_ROOT,)) -> dict[str, Path]:
+    """The project modules :func:`build_fmu` puts into the FMU of ``script``
+    (``{dotted name: file}``; see :func:`fmu_support.bundle.import_closure`)."""
+    return import_closure(script, _roots(script, source_roots))
 
 
 def _forget_stale_module(script: Path) -> None:

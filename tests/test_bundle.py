@@ -15,8 +15,8 @@ from pathlib import Path
 import pytest
 
 import build_fmus
-from fmu_support.build import FmuBuildError, build_fmu
-from fmu_support.bundle import BundleError, bundle_script, import_closure
+from fmu_support.build import FmuBuildError, build_fmu, bundled_modules
+from fmu_support.bundle import BundleError, bundle_script
 
 from conftest import clean_env
 
@@ -33,7 +33,7 @@ def _write(root: Path, files: dict[str, str]) -> None:
 # ---------------------------------------------------------------------- the project's FMUs
 def test_each_fmu_carries_exactly_its_import_closure(fmu_dir):
     for spec in build_fmus.FMUS:
-        closure = import_closure(build_fmus.SOURCES / f"{spec.name}.py", [build_fmus.SOURCES, ROOT])
+        closure = bundled_modules(build_fmus.SOURCES / f"{spec.name}.py")
         names = zipfile.ZipFile(fmu_dir / f"{spec.name}.fmu").namelist()
         ours = {n for n in names if n.startswith("resources/") and n.endswith(".py")
                 and not n.startswith("resources/pythonfmu/")}
@@ -51,7 +51,7 @@ def test_each_fmu_carries_exactly_its_import_closure(fmu_dir):
 
 def test_controller_fmus_no_longer_ship_other_controllers():
     def closure(name):
-        return set(import_closure(build_fmus.SOURCES / f"{name}.py", [build_fmus.SOURCES, ROOT]))
+        return set(bundled_modules(build_fmus.SOURCES / f"{name}.py"))
 
     gs = closure("GainScheduledARX")
     assert {"controller_fmu.gain_scheduled_arx", "sysid.arx", "sysid.statespace"} <= gs
