@@ -197,15 +197,27 @@ class Schemes:
         self._wall += _time.perf_counter() - wall0
         return self.time
 
-    def _put(self, inst: _Instance, t: float) -> None:
+    def _put_marked(self, inst: _Instance, port, t: float) -> None:
+        """One input port's set call, marked for the watchdog (the generic path)."""
         if self._watchdog is not None:
-            self._mark(inst, "fmi2SetReal", t)
-        self._write_inputs(inst, t)
+            self._mark(inst, port.set_call, t)
+        self._put_port(inst, port, t)
+
+    def _get_marked(self, inst: _Instance, port, t: float) -> None:
+        """One output port's get call, marked for the watchdog (the generic path)."""
+        if self._watchdog is not None:
+            self._mark(inst, port.get_call, t)
+        self._get_port(inst, port, t)
+
+    def _put(self, inst: _Instance, t: float) -> None:
+        """Every input port of ``inst`` (loop iteration)."""
+        for port in inst.in_ports:
+            self._put_marked(inst, port, t)
 
     def _get(self, inst: _Instance, t: float) -> None:
-        if self._watchdog is not None:
-            self._mark(inst, "fmi2GetReal", t)
-        self._read_outputs(inst, t)
+        """Every output port of ``inst`` (loop iteration)."""
+        for port in inst.out_ports:
+            self._get_marked(inst, port, t)
 
     def _do(self, inst: _Instance, t: float, h: float) -> bool:
         """fmi2DoStep; False for a fmi2Discard the caller handles, else fails
@@ -241,7 +253,6 @@ class Schemes:
         plan = self._plan_cache
         if plan is None:
             plan = self._plan_cache = self._plan()
-        mark = self._mark if self._watchdog is not None else None
         for kind, inst, _c, _f, _vr, _n, _vals, _idx, _view, port in plan:
             if kind == LOOP:
                 self._iterate_loop(port, t + h)
@@ -251,13 +262,9 @@ class Schemes:
                         return inst
             elif kind == PUT_REAL or kind == PUT:
                 if not multi or k % inst.multiple == 0:
-                    if mark is not None:
-                        mark(inst, port.set_call, t)
-                    self._put_port(inst, port, t)
+                    self._put_marked(inst, port, t)
             elif not multi or (k + 1) % inst.multiple == 0:
-                if mark is not None:
-                    mark(inst, port.get_call, t)
-                self._get_port(inst, port, t)
+                self._get_marked(inst, port, t)
         s = np.add.reduce(self._buf)
         if s != s:
             for inst in ordered:
