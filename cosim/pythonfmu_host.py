@@ -32,7 +32,7 @@ __all__ = ["after_instantiate", "dedupe_sys_path", "guard_exit"]
 
 _SYMBOL = b"finalizePythonInterpreter"
 _RTLD_LAZY, _RTLD_NOLOAD, _RTLD_NODELETE = 0x1, 0x4, 0x1000
-_guarded: dict[int, str] = {}  # load address -> library file
+_checked: dict[tuple[int, str], bool] = {}  # (load address, file) of a library -> guarded; read once
 _lock = threading.Lock()
 
 
@@ -94,16 +94,18 @@ def guard_exit(function) -> bool:
         return False
     base, path = info.dli_fbase, info.dli_fname.decode(errors="surrogateescape")
     with _lock:
-        if base in _guarded:
-            return True
-        offset = local_function(path, _SYMBOL)
-        if offset is None:  # not pythonfmu's library (a native FMU, or our shim in front of it)
-            return False
-        ctypes.CDLL(path, mode=_RTLD_LAZY | _RTLD_NOLOAD | _RTLD_NODELETE)  # keep the code mapped
-        # __cxa_atexit(func, arg, dso=NULL): a handler of the program; the extra
-        # argument is ignored by the void(void) function (SysV calling convention)
-        libc.__cxa_atexit.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
-        if libc.__cxa_atexit(base + offset, None, None) != 0:
-            return False
-        _guarded[base] = path
-    return True
+        key = (base, path)
+        if key not in _checked:
+            _checked[key] = _register(libc, base, path)
+        return _checked[key]
+
+
+def _register(libc, base: int, path: str) -> bool:
+    offset = local_function(path, _SYMBOL)
+    if offset is None:  # not pythonfmu's library (a native FMU, or our shim in front of it)
+        return False
+    ctypes.CDLL(path, mode=_RTLD_LAZY | _RTLD_NOLOAD | _RTLD_NODELETE)  # keep the code mapped
+    # __cxa_atexit(func, arg, dso=NULL): a handler of the program; the extra
+    # argument is ignored by the void(void) function (SysV calling convention)
+    libc.__cxa_atexit.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
+    return libc.__cxa_atexit(base + offset, None, None) == 0
