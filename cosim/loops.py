@@ -69,8 +69,8 @@ class Loops:
         for sweep in range(1, self.loop_max_iterations + 1):
             before = buf[idx]  # fancy indexing: a copy
             for inst in members:
-                self._put(inst, t)
-                self._get(inst, t)
+                self._write_inputs(inst, t)
+                self._read_outputs(inst, t)
             after = buf[idx]
             scaled = np.abs(after - before) / (1.0 + np.abs(after))
             change = float(np.max(scaled, initial=0.0)) / tol if tol > 0 else (0.0 if np.all(scaled == 0) else math.inf)

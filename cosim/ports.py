@@ -210,12 +210,24 @@ class PortIO:
     def _read_outputs(self, inst: _Instance, t: float) -> None:
         """Every output port of ``inst``: get call, values into the buffer."""
         for p in inst.out_ports:
-            self._get_port(inst, p, t)
+            self._get_marked(inst, p, t)
 
     def _write_inputs(self, inst: _Instance, t: float) -> None:
         """Every input port of ``inst``: values from the buffer, set call."""
         for p in inst.in_ports:
-            self._put_port(inst, p, t)
+            self._put_marked(inst, p, t)
+
+    def _get_marked(self, inst: _Instance, p: _Port, t: float) -> None:
+        """:meth:`_get_port`, the call marked for the watchdog first (every path but the hot loop)."""
+        if self._watchdog is not None:
+            self._mark(inst, p.get_call, t)
+        self._get_port(inst, p, t)
+
+    def _put_marked(self, inst: _Instance, p: _Port, t: float) -> None:
+        """:meth:`_put_port`, the call marked for the watchdog first (every path but the hot loop)."""
+        if self._watchdog is not None:
+            self._mark(inst, p.set_call, t)
+        self._put_port(inst, p, t)
 
     def _get_port(self, inst: _Instance, p: _Port, t: float) -> None:
         st = p.func(inst.c, p.vr, p.n, p.vals)

@@ -197,28 +197,6 @@ class Schemes:
         self._wall += _time.perf_counter() - wall0
         return self.time
 
-    def _put_marked(self, inst: _Instance, port, t: float) -> None:
-        """One input port's set call, marked for the watchdog (the generic path)."""
-        if self._watchdog is not None:
-            self._mark(inst, port.set_call, t)
-        self._put_port(inst, port, t)
-
-    def _get_marked(self, inst: _Instance, port, t: float) -> None:
-        """One output port's get call, marked for the watchdog (the generic path)."""
-        if self._watchdog is not None:
-            self._mark(inst, port.get_call, t)
-        self._get_port(inst, port, t)
-
-    def _put(self, inst: _Instance, t: float) -> None:
-        """Every input port of ``inst`` (loop iteration)."""
-        for port in inst.in_ports:
-            self._put_marked(inst, port, t)
-
-    def _get(self, inst: _Instance, t: float) -> None:
-        """Every output port of ``inst`` (loop iteration)."""
-        for port in inst.out_ports:
-            self._get_marked(inst, port, t)
-
     def _do(self, inst: _Instance, t: float, h: float) -> bool:
         """fmi2DoStep; False for a fmi2Discard the caller handles, else fails
         (or ends the run if the FMU asked for it)."""
