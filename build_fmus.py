@@ -173,16 +173,22 @@ def build(dest: Path = ROOT / "fmus", only: list[str] | None = None, quiet: bool
             continue
         from fmu_support.native_build import build_native_fmu, variables_from_model_description
 
+        from fmu_support.me_variables import me_variables
+
         variables = variables_from_model_description(twin)
+        me_vars = me_variables(spec.name, variables)  # plants: Model Exchange too, in the same FMU
+        if me_vars is not None:
+            variables = variables + me_vars
         for flavour in native_wanted:
             t0 = time.perf_counter()
             version = 2 if flavour == "native" else 3
             path = build_native_fmu(spec.name, variables, c_sources, dest / flavour, fmi_version=version,
                                     resources=resources, step_size=spec.step_size,
-                                    description=_description(twin))
+                                    description=_description(twin), model_exchange=me_vars is not None)
             out.append(path)
             if not quiet:
-                print(f"built {_rel(path)}  (C, FMI {version}.0, {path.stat().st_size / 1024:.0f} KiB, "
+                kind = "CS + ME" if me_vars is not None else "CS"
+                print(f"built {_rel(path)}  (C, FMI {version}.0 {kind}, {path.stat().st_size / 1024:.0f} KiB, "
                       f"{time.perf_counter() - t0:.1f} s, validate_fmu: ok)")
     return out
 

@@ -95,6 +95,10 @@ class NativeVar:
     lo: float | None = None
     hi: float | None = None
     depends_on: tuple[str, ...] | None = None  # outputs: input names it depends on (None = undeclared)
+    # Model Exchange (native flavours only; see qfmu.h):
+    field: str | None = None  # the ModelData lvalue behind the variable ("x[3]"); default: the name
+    derivative_of: str | None = None  # this variable is der(<that variable>), a continuous state
+    event_indicator: bool = False  # FMI 3.0 <EventIndicator> (FMI 2.0 only counts them)
 
 
 # ---------------------------------------------------------------------- reading a twin

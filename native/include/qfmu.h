@@ -84,4 +84,51 @@ qf_status qf_do_step(void *data, double t, double h, const qf_env *env);
 /* Optional hook after a tunable parameter or input was set (may be a no-op). */
 qf_status qf_after_set(void *data, const qf_var *var, const qf_env *env);
 
+/* ---- Model Exchange (optional; DESIGN section 11).
+ *
+ * A model that also offers Model Exchange is built with model_exchange=True
+ * (fmu_support/native_build.py): the build then writes sources/qf_config.h with
+ * "#define QF_MODEL_EXCHANGE 1" (0 for every other model), the modelDescription gets a
+ * <ModelExchange> element with the same modelIdentifier as <CoSimulation>, and the model
+ * provides the symbols below. The continuous states live in ModelData (FMU variables of
+ * their own, "local"/"continuous", with their derivatives declared through
+ * NativeVar.derivative_of), so FMU state get/set/serialize covers them as in CS.
+ *
+ * Call order from the layer (both FMI versions):
+ *   qf_initialize (exit of initialization mode, at start_time: as in CS, it sets the
+ *     initial outputs and draws what the CS flavour draws at start) ->
+ *   event mode: qf_me_event(time_event = 1 at start) -> continuous-time mode:
+ *   { qf_me_set_states / set time / set inputs -> qf_me_eval (lazy: only before a get
+ *     that needs fresh values) } ... qf_me_completed_step ... -> event mode:
+ *   qf_me_event (state event, time event or step event) -> ...
+ * The layer checks: states and time finite, time not before the start time, calls in
+ * the right mode, array lengths equal QF_NX / QF_NZ. */
+extern const size_t QF_NX;              /* number of continuous states (> 0) */
+extern const size_t QF_NZ;              /* number of event indicators (>= 0) */
+
+typedef struct {
+    int states_changed;      /* out: a reset changed the continuous states */
+    int terminate;           /* out: the model asks to end the simulation (message logged) */
+    int next_time_defined;   /* out: next_time is the next time event */
+    double next_time;        /* out */
+} qf_me_event_info;
+
+/* Copy the continuous states out of / into ModelData (x has QF_NX entries). */
+void qf_me_get_states(const void *data, double *x);
+void qf_me_set_states(void *data, const double *x);
+/* Nominal values of the states (QF_NX entries; 1.0 where no better scale is known). */
+void qf_me_nominals(const void *data, double *nominal);
+/* Evaluate at time t with the current states and inputs: the derivatives dx (QF_NX, may
+ * be NULL), the event indicators z (QF_NZ, may be NULL) and every output variable. Must not
+ * change anything but outputs and derivative variables (the host may call it at any t in
+ * any order). QF_ERROR (with a message) when inputs/states give a non-finite value. */
+qf_status qf_me_eval(void *data, double t, double *dx, double *z, const qf_env *env);
+/* Event mode at time t: handle every due time event (noise grids), every state event
+ * (indicator sign changes: resets, mode switches) and step event; fill *info. Called at
+ * least once after qf_initialize (t = start time). */
+qf_status qf_me_event(void *data, double t, qf_me_event_info *info, const qf_env *env);
+/* After an accepted integrator step at time t: QF_OK, QF_TERMINATE (model asks to end,
+ * message logged) or QF_ERROR. *enter_event_mode = 1 asks for a step event. */
+qf_status qf_me_completed_step(void *data, double t, int *enter_event_mode, const qf_env *env);
+
 #endif
