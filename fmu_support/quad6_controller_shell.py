@@ -18,7 +18,7 @@ from typing import Any, Sequence
 from controller_fmu.quad6 import REF_NAMES, SampledController
 from plant_model.quadrotor6dof import STATE_NAMES, STATE_UNITS
 
-from fmu_support.shell import ModelError, ShellSlave, read_resource_json
+from fmu_support.shell import ModelError, ShellSlave, read_resource_json, samples_in_step
 
 EPS_T = 1e-9
 
@@ -61,12 +61,12 @@ class Quad6ControllerShell(ShellSlave):
     def step(self, t: float, h: float) -> None:
         if self.sampled is None:
             raise ModelError("controller not initialised (initialization failed earlier)")
-        if h > self.sampled.Ts + EPS_T:
-            raise ModelError(f"communication step {h} s is longer than the sample period Ts = {self.sampled.Ts} s")
-        y = [getattr(self, n + "_meas") for n in STATE_NAMES]
-        r = [getattr(self, n) for n in REF_NAMES]
+        n = samples_in_step(h, self.sampled.Ts, EPS_T)
+        y = [getattr(self, name + "_meas") for name in STATE_NAMES]
+        r = [getattr(self, name) for name in REF_NAMES]
         try:
-            self.sampled.sample(t, y, r)
+            for j in range(n):  # n samples on the inputs held over the step
+                self.sampled.sample(t + j * (h / n), y, r)
         except ArithmeticError as e:
             raise ModelError(str(e)) from None
         self._publish()

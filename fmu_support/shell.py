@@ -49,6 +49,7 @@ __all__ = [
     "DeclarationError",
     "VariableSpec",
     "UNIT_DEFINITIONS",
+    "samples_in_step",
     "resource_path",
     "read_resource_bytes",
     "read_resource_text",
@@ -508,6 +509,24 @@ class ShellSlave(Fmi2Slave):
 
 
 # ---------------------------------------------------------------------- resources
+def samples_in_step(h: float, Ts: float, eps_t: float = 1e-9) -> int:
+    """How many samples of period ``Ts`` a sampled controller runs in a communication step ``h``.
+
+    1 when ``h <= Ts + eps_t`` (a sample when one is due, as a controller stepped at a
+    faster base rate does); ``n`` when ``h`` is ``n Ts`` within 1e-9 relative (``n``
+    samples on the inputs held at the start of the step, as a fixed-step controller
+    exported from Simulink does). Any other step raises :class:`ModelError` naming both
+    numbers (the native twins: ``qf_ctl_samples`` in native/common/ctlshell.h).
+    """
+    if h <= Ts + eps_t:
+        return 1
+    n = round(h / Ts)
+    if abs(h - n * Ts) <= 1e-9 * h:
+        return int(n)
+    raise ModelError(f"communication step {h} s is not a whole multiple of the sample period Ts = {Ts} s "
+                     f"(h / Ts = {h / Ts})")
+
+
 def resource_path(resources: Optional[str], name: str) -> Path:
     """Path of ``name`` (relative, '/'-separated) inside an FMU's resources folder.
 

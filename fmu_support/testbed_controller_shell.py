@@ -16,7 +16,7 @@ import math
 from abc import abstractmethod
 from typing import Any
 
-from fmu_support.shell import ModelError, ShellSlave, read_resource_text
+from fmu_support.shell import ModelError, ShellSlave, read_resource_text, samples_in_step
 
 ANGLE_ABSURD = 360.0  # |angle| beyond this [deg] is a bad input
 EPS_T = 1e-9
@@ -66,8 +66,14 @@ class TestbedControllerShell(ShellSlave):
     def step(self, t: float, h: float) -> None:
         if self.controller is None:
             raise ModelError("controller not initialised (initialization failed earlier)")
-        if h > self.Ts + EPS_T:
-            raise ModelError(f"communication step {h} s is longer than the sample period Ts = {self.Ts} s")
+        n = samples_in_step(h, self.Ts, EPS_T)
+        if n == 1:
+            self._sample_step(t, h)
+            return
+        for j in range(n):  # n samples on the inputs held over the step
+            self._sample_step(t + j * (h / n), h / n)
+
+    def _sample_step(self, t: float, h: float) -> None:
         if t + EPS_T >= self.next_sample:
             u = self.controller.step((self.pitch, self.roll, self.yaw),
                                      (self.pitch_ref, self.roll_ref, self.yaw_ref))

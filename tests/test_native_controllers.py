@@ -364,7 +364,7 @@ def test_step_longer_than_ts_is_refused_like_python(libs, resources, tmp_path, m
     assert c.initialize(0.0) == 0
     assert c.step(0.0, 0.25) == 3
     assert not py.step(0.0, 0.25)
-    expected = "communication step 0.25 s is longer than the sample period Ts = 0.1 s"
+    expected = "communication step 0.25 s is not a whole multiple of the sample period Ts = 0.1 s (h / Ts = 2.5)"
     assert "step from t=0 with h=0.25 failed: " + expected in c.log()
     assert any(expected in m for m in py.errors())
 
@@ -550,8 +550,8 @@ def _fmi2_errors(path: Path, param: str | None, value, h: float = 0.1) -> tuple[
     ("PhysicalLQR", "yaw_ref", 400.0, 0.1),
     ("PhysicalLQR", "u_start_Vb", math.inf, 0.1),
     ("PhysicalLQR", None, None, 0.25),
-    ("LQG", None, None, 0.3),
-    ("GainScheduledARX", None, None, 0.2),
+    ("LQG", None, None, 0.35),
+    ("GainScheduledARX", None, None, 0.15),
 ])
 def test_bad_values_give_the_same_fmi2_errors_as_pythonfmu(fmus, model, param, value, h):
     py = _fmi2_errors(fmus / f"{model}.fmu", param, value, h)

@@ -495,9 +495,9 @@ def test_controller_errors_have_python_messages(native, resources, tmp_path):
     assert m.step(0.0, 0.01) == 3 and "controller not initialised (initialization failed earlier)" in m.log()
     m = native("Quad6LQR")
     assert m.initialize(0.0) == 0
-    assert m.step(0.0, 0.02) == 3
-    assert "step from t=0.0 with h=0.02 failed: communication step 0.02 s is longer than the sample period " \
-           "Ts = 0.01 s" in m.log()
+    assert m.step(0.0, 0.015) == 3
+    assert "step from t=0.0 with h=0.015 failed: communication step 0.015 s is not a whole multiple of the " \
+           "sample period Ts = 0.01 s (h / Ts = 1.5)" in m.log()
     lib, variables = m.lib, native.variables["Quad6LQR"]
     nores = NativeModel(lib, variables, tmp_path)
     assert nores.initialize(0.0) == 3

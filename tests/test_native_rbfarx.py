@@ -241,7 +241,7 @@ def test_step_longer_than_ts_is_an_error(native):
     nat = NativeRbfArx(lib, res)
     assert nat.initialize() == 0
     assert nat.do_step(0.0, 0.25) == 3
-    assert "communication step 0.25 s is longer than the sample period Ts = 0.1 s" in nat.log()
+    assert "communication step 0.25 s is not a whole multiple of the sample period Ts = 0.1 s (h / Ts = 2.5)" in nat.log()
 
 
 def test_state_is_one_memcpy(native, design_text):

@@ -44,19 +44,52 @@ static inline const char *qf_ctl_repr(double v, char *buf, size_t len) {
     return buf;
 }
 
-/* Start of TestbedControllerShell.step: refuse h > Ts; *due = 1 when this step samples. */
-static inline qf_status qf_ctl_begin(const qf_ctl_clock *c, double t, double h, const qf_env *env,
-                                     int *due) {
-    char bx[32], bts[32];
-    (void)t;
-    *due = 0;
-    if (!c->ready) {
+/* fmu_support.shell.samples_in_step: the number of samples of period Ts in a communication
+ * step h: 1 when h <= Ts + QF_CTL_EPS_T (a sample when one is due), n when h = n Ts within
+ * 1e-9 relative (n samples on the inputs held over the step); any other h is refused with
+ * the Python flavour's message. */
+static inline qf_status qf_ctl_samples(double h, double Ts, const qf_env *env, int *n) {
+    *n = 1;
+    if (h <= Ts + QF_CTL_EPS_T) return QF_OK;
+    double k = nearbyint(h / Ts);  /* Python round(): half to even, as nearbyint in the default mode */
+    if (fabs(h - k * Ts) <= 1e-9 * h && k < 2147483647.0) {
+        *n = (int)k;
+        return QF_OK;
+    }
+    char bh[32], bts[32], br[32];
+    env->log(env, QF_ERROR, "communication step %s s is not a whole multiple of the sample period Ts = %s s "
+             "(h / Ts = %s)", qf_ctl_repr(h, bh, 32), qf_ctl_repr(Ts, bts, 32), qf_ctl_repr(h / Ts, br, 32));
+    return QF_ERROR;
+}
+
+typedef qf_status (*qf_ctl_step_fn)(void *data, double t, double h, const qf_env *env);
+
+/* TestbedControllerShell.step: a step of n x Ts runs `one` n times over h / n on the held
+ * inputs (qf_ctl_samples); `ready` 0 gives the "not initialised" error. */
+static inline qf_status qf_ctl_multi_step(qf_ctl_step_fn one, void *data, int ready, double Ts, double t, double h,
+                                          const qf_env *env) {
+    int n;
+    if (!ready) {
         env->log(env, QF_ERROR, "controller not initialised (initialization failed earlier)");
         return QF_ERROR;
     }
-    if (h > c->Ts + QF_CTL_EPS_T) {
-        env->log(env, QF_ERROR, "communication step %s s is longer than the sample period Ts = %s s",
-                 qf_ctl_repr(h, bx, 32), qf_ctl_repr(c->Ts, bts, 32));
+    qf_status st = qf_ctl_samples(h, Ts, env, &n);
+    if (st != QF_OK) return st;
+    if (n == 1) return one(data, t, h, env);
+    for (int j = 0; j < n; j++) {
+        st = one(data, t + j * (h / n), h / n, env);
+        if (st != QF_OK) return st;
+    }
+    return st;
+}
+
+/* Start of one sample step (h <= Ts, see qf_ctl_multi_step): *due = 1 when this step samples. */
+static inline qf_status qf_ctl_begin(const qf_ctl_clock *c, double t, double h, const qf_env *env,
+                                     int *due) {
+    (void)h;
+    *due = 0;
+    if (!c->ready) {
+        env->log(env, QF_ERROR, "controller not initialised (initialization failed earlier)");
         return QF_ERROR;
     }
     *due = t + QF_CTL_EPS_T >= c->next_sample;

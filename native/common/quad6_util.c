@@ -172,18 +172,3 @@ char *qf6_read_resource(const char *resource_dir, const char *name, char *err, s
     if (!text) snprintf(err, errlen, "resource '%s' not found in %s", name, resource_dir);
     return text;
 }
-
-qf_status qf6_check_step(int ready, const qf6_sampled *s, double h, const qf_env *env) {
-    if (!ready) {
-        env->log(env, QF_ERROR, "controller not initialised (initialization failed earlier)");
-        return QF_ERROR;
-    }
-    if (h > s->Ts + QF6_EPS_T) {
-        char hs[40], Ts[40];
-        qf6_repr(h, hs, sizeof hs);
-        qf6_repr(s->Ts, Ts, sizeof Ts);
-        env->log(env, QF_ERROR, "communication step %s s is longer than the sample period Ts = %s s", hs, Ts);
-        return QF_ERROR;
-    }
-    return QF_OK;
-}

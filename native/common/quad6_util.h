@@ -39,9 +39,6 @@ typedef struct {
 void qf6_sampled_init(qf6_sampled *s, double Ts, const double u_start[4], double t_start);
 /* 1 if the law must be sampled at a step starting at t (t + EPS_T >= next_sample), else 0 */
 int qf6_sampled_due(const qf6_sampled *s, double t);
-/* The checks at the start of a 6-DOF controller's doStep (controller_fmu/quad6.py): the
- * controller was initialised, and the communication step h is not longer than Ts. */
-qf_status qf6_check_step(int ready, const qf6_sampled *s, double h, const qf_env *env);
 /* after the law gave u at time t: refuse a non-finite u (QF_ERROR, logged as SampledController.sample
  * raises it), else hold u and advance the clock (kept on the grid) */
 qf_status qf6_sampled_commit(qf6_sampled *s, double t, const double u[4], const qf_env *env);

@@ -417,7 +417,7 @@ qf_status qf_initialize(void *data, double start_time, const qf_env *env) {
     return QF_OK;
 }
 
-qf_status qf_do_step(void *data, double t, double h, const qf_env *env) {
+static qf_status sample_step(void *data, double t, double h, const qf_env *env) {
     ModelData *m = (ModelData *)data;
     int due;
     char why[256];
@@ -432,6 +432,11 @@ qf_status qf_do_step(void *data, double t, double h, const qf_env *env) {
     if (st != QF_OK) return st;
     publish(m);
     return QF_OK;
+}
+
+qf_status qf_do_step(void *data, double t, double h, const qf_env *env) {
+    const ModelData *m = (const ModelData *)data;
+    return qf_ctl_multi_step(sample_step, data, m->clock.ready, m->clock.Ts, t, h, env);
 }
 
 qf_status qf_after_set(void *data, const qf_var *var, const qf_env *env) {

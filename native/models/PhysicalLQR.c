@@ -129,7 +129,7 @@ static void control_step(ModelData *m, const double y_deg[3], const double ref_d
     for (int i = 0; i < 4; i++) m->u[i] = u[i];
 }
 
-qf_status qf_do_step(void *data, double t, double h, const qf_env *env) {
+static qf_status sample_step(void *data, double t, double h, const qf_env *env) {
     ModelData *m = (ModelData *)data;
     int due;
     qf_status st = qf_ctl_begin(&m->clock, t, h, env, &due);
@@ -140,6 +140,11 @@ qf_status qf_do_step(void *data, double t, double h, const qf_env *env) {
     if (st != QF_OK) return st;
     publish(m);
     return QF_OK;
+}
+
+qf_status qf_do_step(void *data, double t, double h, const qf_env *env) {
+    const ModelData *m = (const ModelData *)data;
+    return qf_ctl_multi_step(sample_step, data, m->clock.ready, m->clock.Ts, t, h, env);
 }
 
 qf_status qf_after_set(void *data, const qf_var *var, const qf_env *env) {

@@ -7,6 +7,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include "Quad6LQR.h"
+#include "ctlshell.h"
 #include "qjson.h"
 
 const size_t QF_DATA_SIZE = sizeof(ModelData);
@@ -72,10 +73,9 @@ static void law_step(ModelData *d, const double y[12], const double r[4], double
     for (int j = 0; j < 4; j++) u[j] = d->u_ss[j] - Kv[j];
 }
 
-qf_status qf_do_step(void *data, double t, double h, const qf_env *env) {
+static qf_status sample_step(void *data, double t, double h, const qf_env *env) {
     ModelData *d = (ModelData *)data;
-    qf_status chk = qf6_check_step(d->ready, &d->sampled, h, env);
-    if (chk != QF_OK) return chk;
+    (void)h;  /* one sample step: qf_ctl_multi_step checked h */
     const double y[12] = {d->x_meas, d->y_meas, d->z_meas, d->xdot_meas, d->ydot_meas, d->zdot_meas,
                           d->phi_meas, d->theta_meas, d->psi_meas, d->p_meas, d->q_meas, d->r_meas};
     const double r[4] = {d->x_ref, d->y_ref, d->z_ref, d->psi_ref};
@@ -87,6 +87,11 @@ qf_status qf_do_step(void *data, double t, double h, const qf_env *env) {
     }
     publish(d);
     return QF_OK;
+}
+
+qf_status qf_do_step(void *data, double t, double h, const qf_env *env) {
+    const ModelData *d = (const ModelData *)data;
+    return qf_ctl_multi_step(sample_step, data, d->ready, d->sampled.Ts, t, h, env);
 }
 
 qf_status qf_after_set(void *data, const qf_var *var, const qf_env *env) {

@@ -25,6 +25,7 @@
  * Stricter than Python: Ts <= 0 or a non-finite Ts/Vmax/ref_tau/weight in the design is refused
  * at initialization (Python would fail, or misbehave, later). */
 #include "RBFARXLQR.h"
+#include "ctlshell.h"
 
 #include <math.h>
 #include <stdio.h>
@@ -591,21 +592,11 @@ qf_status qf_initialize(void *data, double start_time, const qf_env *env)
     return QF_OK;
 }
 
-qf_status qf_do_step(void *data, double t, double h, const qf_env *env)
+static qf_status sample_step(void *data, double t, double h, const qf_env *env)
 {
     ModelData *d = (ModelData *)data;
     char msg[600];
-    if (!d->initialized) {
-        env->log(env, QF_ERROR, "controller not initialised (initialization failed earlier)");
-        return QF_ERROR;
-    }
-    if (h > d->Ts + EPS_T) {
-        char b1[32], b2[32];
-        env->log(env, QF_ERROR, "communication step %s s is longer than the sample period Ts = %s s",
-                 repr(h, b1, sizeof b1), repr(d->Ts, b2, sizeof b2));
-        return QF_ERROR;
-    }
-    if (t + EPS_T >= d->next_sample) {
+    if (t + EPS_T >= d->next_sample) {  /* initialised and h <= Ts: qf_ctl_multi_step checked */
         double y[RBFARX_P] = {d->pitch, d->roll, d->yaw}, ref[RBFARX_P] = {d->pitch_ref, d->roll_ref, d->yaw_ref};
         if (controller_step(d, y, ref, msg, sizeof msg)) {
             env->log(env, QF_ERROR, "%s", msg);
@@ -624,6 +615,11 @@ qf_status qf_do_step(void *data, double t, double h, const qf_env *env)
         d->Vf = d->u[0]; d->Vr = d->u[1]; d->Vl = d->u[2]; d->Vb = d->u[3];
     }
     return QF_OK;
+}
+
+qf_status qf_do_step(void *data, double t, double h, const qf_env *env) {
+    const ModelData *d = (const ModelData *)data;
+    return qf_ctl_multi_step(sample_step, data, d->initialized, d->Ts, t, h, env);
 }
 
 qf_status qf_after_set(void *data, const qf_var *var, const qf_env *env)

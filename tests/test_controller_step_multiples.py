@@ -1,0 +1,117 @@
+"""Sampled controllers take any whole multiple of their sample period (DESIGN section 11).
+
+A doStep of ``n Ts`` (within 1e-9 relative) runs ``n`` samples on the inputs held over
+the step, as a fixed-step controller exported from Simulink does; a step that is neither
+``<= Ts`` nor a multiple is refused with a message naming both numbers. Checked in every
+flavour (pythonfmu, native FMI 2.0, native FMI 3.0) against the same controller stepped
+``n`` times at ``Ts`` with the same inputs: the outputs must be identical (same samples,
+same arithmetic), and the flavours must give the same refusal text.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+from fmpy.fmi3 import FMU3Slave
+
+from tests.conftest import LOG_SINKS, fmi_callbacks
+
+#: controller -> (sample period, the inputs set before each step)
+TESTBED_IN = {"pitch": 25.0, "roll": 18.0, "yaw": 2.0, "pitch_ref": 27.0, "roll_ref": 22.0, "yaw_ref": 5.0}
+QUAD6_IN = {"x_meas": 0.1, "y_meas": -0.2, "z_meas": 0.9, "psi_meas": 0.05, "x_ref": 0.5, "y_ref": 0.3,
+            "z_ref": 1.2, "psi_ref": 0.1}
+CONTROLLERS = {"PhysicalLQR": (0.1, TESTBED_IN), "GainScheduledARX": (0.1, TESTBED_IN),
+               "RBFARXLQR": (0.1, TESTBED_IN), "LQG": (0.1, TESTBED_IN),
+               "Quad6LQR": (0.01, QUAD6_IN), "Quad6LQG": (0.01, QUAD6_IN)}
+FLAVOURS = ("pythonfmu", "native", "fmi3")
+
+
+def _folder(fmu_dir: Path, flavour: str) -> Path:
+    return fmu_dir if flavour == "pythonfmu" else fmu_dir / flavour
+
+
+class _Inst:
+    """One controller instance, initialised at t = 0."""
+
+    def __init__(self, fmu: Path, unzipdir: str, name: str):
+        self.md = read_model_description(str(fmu))
+        self.v3 = self.md.fmiVersion.startswith("3")
+        cls = FMU3Slave if self.v3 else FMU2Slave
+        self.s = cls(guid=self.md.guid, unzipDirectory=unzipdir,
+                     modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.outputs = [v.name for v in self.md.modelVariables if v.causality == "output"]
+        self.messages = LOG_SINKS.setdefault(name, [])
+        self.messages.clear()
+        if self.v3:
+            self.s.instantiate(logMessage=lambda env, status, cat, msg: self.messages.append((status, msg.decode())))
+        else:
+            self._cb = fmi_callbacks(name)
+            self.s.instantiate(callbacks=self._cb)
+        if self.v3:
+            self.s.enterInitializationMode(startTime=0.0)
+        else:
+            self.s.setupExperiment(startTime=0.0)
+            self.s.enterInitializationMode()
+        self.s.exitInitializationMode()
+
+    def set(self, values: dict) -> None:
+        names = list(values)
+        (self.s.setFloat64 if self.v3 else self.s.setReal)([self.vr[n] for n in names], [values[n] for n in names])
+
+    def out(self) -> list[float]:
+        return list((self.s.getFloat64 if self.v3 else self.s.getReal)([self.vr[n] for n in self.outputs]))
+
+    def step(self, t: float, h: float):
+        return self.s.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+
+    def free(self):
+        self.s.terminate()
+        self.s.freeInstance()
+
+
+@pytest.mark.parametrize("flavour", FLAVOURS)
+@pytest.mark.parametrize("name", list(CONTROLLERS))
+def test_step_of_n_periods_equals_n_steps_of_one(fmu_dir, tmp_path, name, flavour):
+    fmu = _folder(fmu_dir, flavour) / f"{name}.fmu"
+    if not fmu.is_file():
+        pytest.fail(f"{fmu} was not built")
+    Ts, inputs = CONTROLLERS[name]
+    unz = extract(str(fmu), str(tmp_path / "u"))
+    one, many = _Inst(fmu, unz, "one"), _Inst(fmu, unz, "many")
+    try:
+        t = 0.0
+        for k, n in enumerate((3, 1, 5, 2)):  # mixed multiples, inputs changing between steps
+            u = {key: val + 0.3 * k for key, val in inputs.items()}
+            one.set(u)
+            one.step(t, n * Ts)
+            for j in range(n):
+                many.set(u)
+                many.step(t + j * Ts, Ts)
+            t += n * Ts
+            assert one.out() == many.out(), f"{name} ({flavour}) after a step of {n} x Ts"
+        assert any(abs(x) > 1e-9 for x in one.out())  # the controller really commanded something
+    finally:
+        one.free()
+        many.free()
+
+
+@pytest.mark.parametrize("name", list(CONTROLLERS))
+def test_step_not_a_multiple_is_refused_alike(fmu_dir, tmp_path, name):
+    from fmpy.fmi1 import FMICallException
+
+    Ts, inputs = CONTROLLERS[name]
+    h = 2.5 * Ts
+    expected = (f"communication step {h!r} s is not a whole multiple of the sample period Ts = {Ts!r} s "
+                f"(h / Ts = {h / Ts!r})")
+    for flavour in FLAVOURS:
+        fmu = _folder(fmu_dir, flavour) / f"{name}.fmu"
+        inst = _Inst(fmu, extract(str(fmu), str(tmp_path / flavour)), f"bad_{flavour}_{name}")
+        inst.set(inputs)
+        with pytest.raises(FMICallException):
+            inst.step(0.0, h)
+        text = " | ".join(str(m) for _, m in inst.messages)
+        assert expected in text, f"{name} ({flavour}): {text}"
+        inst.s.freeInstance()
