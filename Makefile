@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 # are the same in every flavour (tests/test_native_systems.py), the run much faster.
 DEMO_FMUS := $(if $(shell command -v cc 2>/dev/null || command -v gcc 2>/dev/null),fmus/native,fmus)
 
-.PHONY: demo test bench fmus systems clean
+.PHONY: demo test bench fmus systems dist clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -40,5 +40,11 @@ systems: $(STAMP)
 	$(BIN)/python build_fmus.py
 	$(BIN)/python -m experiments.systems
 
+# The release bundle: every FMU of every flavour and platform, an SSP per shipped system,
+# the master benchmark's cases, README, license, checksums: dist/quadrotor-fmus-<version>.zip
+dist: $(STAMP)
+	$(BIN)/python build_fmus.py
+	$(BIN)/python -m release --out dist
+
 clean:
-	rm -rf fmus out build
+	rm -rf fmus out build dist
