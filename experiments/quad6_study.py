@@ -147,6 +147,7 @@ def system_name(traj: str, case_name: str, label: str) -> str:
 def write_systems(dest: Path | str = ROOT / "systems", fmu_dir: Path | str = ROOT / "fmus") -> list[Path]:
     """Write every study case as ``dest/quad6_*.ssd`` (FMU sources relative to the file)."""
     from cosim import write_ssd
+    from signals.numeric import numeric_form
 
     dest = Path(dest)
     dest.mkdir(parents=True, exist_ok=True)
@@ -154,8 +155,8 @@ def write_systems(dest: Path | str = ROOT / "systems", fmu_dir: Path | str = ROO
     for traj in TRAJECTORIES:
         for case in CASES:
             for label, _, _ in CONTROLLERS:
-                s = quad6_system(traj, case, label, fmu_dir=Path(fmu_dir).resolve())
-                out.append(write_ssd(s, dest / f"{s.name}.ssd"))
+                s = numeric_form(quad6_system(traj, case, label, fmu_dir=Path(fmu_dir).resolve()))
+                out.append(write_ssd(s, dest / f"{s.name}.ssd"))  # no String parameter: any host sets them
     return out
 
 

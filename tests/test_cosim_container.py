@@ -55,10 +55,16 @@ def test_testbed_loop_as_container_equals_master(fmu_dir, tmp_path, sequential, 
     from conftest import system_with_fmus
 
     system = system_with_fmus(TESTBED, fmu_dir)
+    # the shipped file sets the schedule in its numeric form; set it as the String form here
+    # (a text with spaces: exposed as a container parameter, its value the start)
+    sp = system.component("setpoints")
+    text = "; ".join(" ".join(repr(float(sp.parameters[f"schedule_{c}_{i}"])) for c in ("t", "pitch", "roll", "yaw"))
+                     for i in range(1, int(sp.parameters["schedule_rows"]) + 1))
+    sp.parameters = {k: v for k, v in sp.parameters.items() if not k.startswith("schedule_")}
+    sp.parameters["schedule"] = text
     fmu = export_container(system, tmp_path / "testbed_loop.fmu", sequential=sequential)
     assert validate_fmu(str(fmu)) == []
-    # the schedule string has spaces: exposed as a container parameter, its value the start
-    assert container_start_values(fmu)["setpoints.schedule"] == system.component("setpoints").parameters["schedule"]
+    assert container_start_values(fmu)["setpoints.schedule"] == text
     assert (tmp_path / "testbed_loop.json").is_file()
     stop = 4.0
     with warnings.catch_warnings():

@@ -42,3 +42,21 @@ def test_bad_setpoint_schedules_name_the_row(text, match):
 def test_bad_pulse_duration():
     with pytest.raises(ScheduleError, match="pulse row 1: duration -1.0 must be positive"):
         PulseSchedule.parse("1 -1 0 0 0 0")
+
+
+def test_numeric_rows_are_checked_as_the_string():
+    """signals.numeric: the numeric form of a schedule (hosts without String parameters)."""
+    from signals.numeric import pulses_from_numbers, schedule_parameters, setpoints_from_numbers
+
+    p = schedule_parameters("0 22 20 0; 5 30 25 10")
+    assert setpoints_from_numbers(p.get, 2) == SetpointSchedule.parse("0 22 20 0; 5 30 25 10")
+    assert setpoints_from_numbers(p.get, 1) == SetpointSchedule.parse("0 22 20 0")  # rows beyond the count: ignored
+    with pytest.raises(ScheduleError, match=r"^parameter schedule_roll_2 = nan: must be finite$"):
+        setpoints_from_numbers({**p, "schedule_roll_2": float("nan")}.get, 2)
+    with pytest.raises(ScheduleError, match=r"^parameter schedule_t_2 = -1.0: not after schedule_t_1 = 0.0"):
+        setpoints_from_numbers({**p, "schedule_t_2": -1.0}.get, 2)
+    with pytest.raises(ScheduleError, match=r"^parameter schedule_rows = 33: expected 0 \(use the String "
+                                            r"parameter schedule\) to 32 rows$"):
+        setpoints_from_numbers(p.get, 33)
+    with pytest.raises(ScheduleError, match=r"^parameter pulses_rows = -2: "):
+        pulses_from_numbers(p.get, -2)

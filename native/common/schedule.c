@@ -227,3 +227,40 @@ int qf_parse_rows(const char *text, int width, const char *what, double *rows, i
     *nrows = count;
     return 0;
 }
+
+int qf_numeric_rows(const void *data, const size_t *offsets, int n, int n_max, int width, const char *prefix,
+                    const char *const *columns, double *rows, char *err, size_t errlen) {
+    err[0] = '\0';
+    if (n < 0 || n > n_max) {
+        snprintf(err, errlen, "parameter %s_rows = %d: expected 0 (use the String parameter %s) to %d rows", prefix,
+                 n, prefix, n_max);
+        return -1;
+    }
+    for (int i = 0; i < n; i++) {
+        for (int j = 0; j < width; j++) {
+            double v = *(const double *)((const char *)data + offsets[i * width + j]);
+            if (!isfinite(v)) {
+                char r[40];
+                qf_repr_double(v, r, sizeof r);
+                snprintf(err, errlen, "parameter %s_%s_%d = %s: must be finite", prefix, columns[j], i + 1, r);
+                return -1;
+            }
+            rows[i * width + j] = v;
+        }
+    }
+    return 0;
+}
+
+int qf_choice_from_code(const char *name, int code, const char *const *choices, int nchoices,
+                        const char *string_name, char *err, size_t errlen) {
+    err[0] = '\0';
+    if (code == 0) return -1;
+    if (code >= 1 && code <= nchoices) return code - 1;
+    snprintf(err, errlen, "parameter %s = %d: expected 0 (use the String parameter %s)", name, code, string_name);
+    for (int k = 0; k < nchoices; k++) {
+        char r[256];
+        qf_ascii_repr(choices[k], strlen(choices[k]), r, sizeof r);
+        qf_appendf(err, errlen, ", %d (%s)", k + 1, r);
+    }
+    return -2;
+}

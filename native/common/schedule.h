@@ -2,7 +2,9 @@
  * testbed plant's messages, equal to their Python counterparts:
  *  - qf_repr_double: Python's repr() of a float ("0.1", "1e-05", "inf", "nan", "-0.0");
  *  - qf_ascii_repr: Python's ascii() of a str given as UTF-8 (quotes chosen as Python does);
- *  - qf_parse_rows: the row grammar of signals/schedule.py (_parse_rows), same messages. */
+ *  - qf_parse_rows: the row grammar of signals/schedule.py (_parse_rows), same messages;
+ *  - qf_numeric_rows, qf_choice_from_code: the numeric forms of the String parameters
+ *    (signals/numeric.py), same messages. */
 #ifndef QF_SCHEDULE_H
 #define QF_SCHEDULE_H
 #include <stddef.h>
@@ -25,5 +27,17 @@ void qf_appendf(char *out, size_t outlen, const char *fmt, ...);
  * with Python's message in err ("<what> row N '<row>': expected 4 numbers, got 3", ...). */
 int qf_parse_rows(const char *text, int width, const char *what, double *rows, int max_rows,
                   int *nrows, char *err, size_t errlen);
+
+/* Rows 1..n of a numeric schedule (signals.numeric._rows): row i (0-based), column j is the double
+ * at offsets[i * width + j] in data (the variable "<prefix>_<columns[j]>_<i + 1>"). Checks
+ * 0 <= n <= n_max, then every value finite (row by row); copies them row-major to rows.
+ * Returns 0, or -1 with Python's message in err. */
+int qf_numeric_rows(const void *data, const size_t *offsets, int n, int n_max, int width, const char *prefix,
+                    const char *const *columns, double *rows, char *err, size_t errlen);
+
+/* signals.numeric.choice_from_code: -1 for code 0 (use the String), code - 1 for 1..nchoices,
+ * else -2 with Python's message in err. */
+int qf_choice_from_code(const char *name, int code, const char *const *choices, int nchoices,
+                        const char *string_name, char *err, size_t errlen);
 
 #endif

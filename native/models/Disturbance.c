@@ -1,9 +1,12 @@
 /* Disturbance - rectangular voltage pulses from the String parameter 'pulses' (rows
- * 't_start duration dVf dVr dVl dVb', overlaps add) plus optional seeded white noise;
- * native twin of fmu_sources/Disturbance.py and signals/schedule.py. The noise of sample
+ * 't_start duration dVf dVr dVl dVb', overlaps add) or its numeric form (pulses_rows > 0: rows
+ * pulses_t_start_<i>, pulses_duration_<i>, pulses_dVf_<i> .. pulses_dVb_<i>; the String is then
+ * ignored) plus optional seeded white noise; native twin of fmu_sources/Disturbance.py,
+ * signals/schedule.py and signals/numeric.py. The noise of sample
  * k = floor(t / noise_period + 1e-6) is noise_std times the 4 normals of the counter-based
  * stream qf_prng(noise_seed, purpose 1, k), as prng.Stream(seed, 1, k) in Python. */
 #include <math.h>
+#include <stddef.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <string.h>
@@ -16,6 +19,12 @@
 
 const size_t QF_DATA_SIZE = sizeof(ModelData);
 
+#define DI_NUM_ROW_OFFSETS(i) offsetof(ModelData, pulses_t_start_##i), offsetof(ModelData, pulses_duration_##i), \
+    offsetof(ModelData, pulses_dVf_##i), offsetof(ModelData, pulses_dVr_##i), offsetof(ModelData, pulses_dVl_##i), \
+    offsetof(ModelData, pulses_dVb_##i),
+static const size_t NUM_OFFSETS[DI_NUM_ROWS * 6] = {DI_FOR_NUM_ROWS(DI_NUM_ROW_OFFSETS)};
+static const char *const NUM_COLUMNS[6] = {"t_start", "duration", "dVf", "dVr", "dVl", "dVb"};
+
 void qf_set_start_values(void *data) {
     ModelData *m = data;
     m->dVf = m->dVr = m->dVl = m->dVb = 0.0;
@@ -23,6 +32,8 @@ void qf_set_start_values(void *data) {
     m->noise_std = 0.0;
     m->noise_seed = 0;
     m->noise_period = 0.1;
+    m->pulses_rows = 0;
+    for (int k = 0; k < DI_NUM_ROWS * 6; k++) *(double *)((char *)m + NUM_OFFSETS[k]) = 0.0;
     m->initialized = 0;
 }
 
@@ -66,7 +77,22 @@ qf_status qf_initialize(void *data, double start_time, const qf_env *env) {
     ModelData *m = data;
     char err[QF_MESSAGE_MAX], r[40], rs[200];
     m->initialized = 0;
-    if (qf_parse_rows(m->pulses, 6, "pulse schedule", &m->rows[0][0], DI_MAX_ROWS, &m->nrows, err, sizeof err) != 0) {
+    if (m->pulses_rows != 0) {  /* the numeric form wins; the String is not even parsed */
+        if (qf_numeric_rows(m, NUM_OFFSETS, m->pulses_rows, DI_NUM_ROWS, 6, "pulses", NUM_COLUMNS, &m->rows[0][0],
+                            err, sizeof err) != 0) {
+            env->log(env, QF_ERROR, "%s", err);
+            return QF_ERROR;
+        }
+        m->nrows = m->pulses_rows;
+        for (int i = 0; i < m->nrows; i++) {
+            if (!(m->rows[i][1] > 0.0)) {
+                qf_repr_double(m->rows[i][1], r, sizeof r);
+                env->log(env, QF_ERROR, "parameter pulses_duration_%d = %s: must be positive", i + 1, r);
+                return QF_ERROR;
+            }
+        }
+    } else if (qf_parse_rows(m->pulses, 6, "pulse schedule", &m->rows[0][0], DI_MAX_ROWS, &m->nrows, err,
+                             sizeof err) != 0) {
         env->log(env, QF_ERROR, "parameter pulses: %s", err);
         return QF_ERROR;
     }

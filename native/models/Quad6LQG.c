@@ -15,6 +15,7 @@
 #include "Quad6LQG.h"
 #include "ctlshell.h"
 #include "qjson.h"
+#include "schedule.h"
 
 const size_t QF_DATA_SIZE = sizeof(ModelData);
 
@@ -34,6 +35,7 @@ void qf_set_start_values(void *data) {
     d->dof = 2;
     snprintf(d->reading, sizeof d->reading, "state_reference");
     d->feedforward = 1;
+    d->reading_code = 0;
     d->ready = 0;
 }
 
@@ -97,7 +99,7 @@ static int read_lqg_design(ModelData *d, const qj_value *o, char *err, size_t n)
     return 0;
 }
 
-static int read_design(ModelData *d, const qf_env *env, char *err, size_t n) {
+static int read_design(ModelData *d, const char *reading, const qf_env *env, char *err, size_t n) {
     char e[512];
     char *text = qf6_read_resource(env->resource_dir, DESIGN_FILE, e, sizeof e);
     if (!text) { snprintf(err, n, "cannot read the designs: %s", e); return -1; }
@@ -106,13 +108,13 @@ static int read_design(ModelData *d, const qf_env *env, char *err, size_t n) {
     free(text);
     if (rc) { snprintf(err, n, "cannot read the designs: %s: %s", DESIGN_FILE, e); return -1; }
     rc = -1;
-    const qj_value *byreading = root.kind == QJ_OBJECT ? qj_get(&root, d->reading) : NULL;
+    const qj_value *byreading = root.kind == QJ_OBJECT ? qj_get(&root, reading) : NULL;
     if (root.kind != QJ_OBJECT) {
         snprintf(err, n, "cannot read the designs: %s is not a JSON object", DESIGN_FILE);
     } else if (!byreading) {
         /* f"parameter reading = {reading!r}: expected one of {sorted(designs)}" */
         char rr[QF_STRING_MAX + 16];
-        qf6_repr_str(d->reading, rr, sizeof rr);
+        qf6_repr_str(reading, rr, sizeof rr);
         const char **keys = malloc((root.n ? root.n : 1) * sizeof *keys);
         size_t k = (size_t)snprintf(err, n, "parameter reading = %s: expected one of [", rr);
         if (keys) {
@@ -130,7 +132,7 @@ static int read_design(ModelData *d, const qf_env *env, char *err, size_t n) {
         snprintf(err, n, "parameter dof = %d: expected 1 or 2", d->dof);
     } else {
         const qj_value *des = qj_get(byreading, d->dof == 1 ? "1" : "2");
-        if (!des) snprintf(err, n, "designs: reading '%s' has no dof %d design", d->reading, d->dof);
+        if (!des) snprintf(err, n, "designs: reading '%s' has no dof %d design", reading, d->dof);
         else rc = read_lqg_design(d, des, err, n);
     }
     qj_free(&root);
@@ -144,8 +146,14 @@ static void publish(ModelData *d) {
 qf_status qf_initialize(void *data, double start_time, const qf_env *env) {
     ModelData *d = (ModelData *)data;
     char err[2 * QF_STRING_MAX];
+    static const char *const readings[3] = {"state_reference", "matlab", "matlab_qxu_neg"};
     d->ready = 0;
-    if (read_design(d, env, err, sizeof err)) {
+    int code = qf_choice_from_code("reading_code", d->reading_code, readings, 3, "reading", err, sizeof err);
+    if (code == -2) {
+        env->log(env, QF_ERROR, "%s", err);
+        return QF_ERROR;
+    }
+    if (read_design(d, code >= 0 ? readings[code] : d->reading, env, err, sizeof err)) {
         env->log(env, QF_ERROR, "%s", err);
         return QF_ERROR;
     }

@@ -21,6 +21,7 @@ typedef struct {
     int dof;
     char reading[QF_STRING_MAX];
     int feedforward;
+    int reading_code;     /* 0: use reading; 1 state_reference, 2 matlab, 3 matlab_qxu_neg (signals/numeric.py) */
     /* internal: the LQGDesign of (reading, dof) from resources/quad6_lqg_designs.json */
     int ready;
     double Ts;

@@ -1,7 +1,9 @@
 /* Setpoints - piecewise-constant attitude setpoints from the String parameter 'schedule'
- * (rows 't pitch_ref roll_ref yaw_ref'), plus optional sines; native twin of
- * fmu_sources/Setpoints.py and signals/schedule.py (same grammar, same messages, same
- * floating-point operations). */
+ * (rows 't pitch_ref roll_ref yaw_ref') or its numeric form (schedule_rows > 0: rows
+ * schedule_t_<i>, schedule_pitch_<i>, schedule_roll_<i>, schedule_yaw_<i>; the String is then
+ * ignored), plus optional sines; native twin of fmu_sources/Setpoints.py, signals/schedule.py
+ * and signals/numeric.py (same grammar, same messages, same floating-point operations). */
+#include <stddef.h>
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
@@ -13,6 +15,11 @@
 
 const size_t QF_DATA_SIZE = sizeof(ModelData);
 
+#define SP_NUM_ROW_OFFSETS(i) offsetof(ModelData, schedule_t_##i), offsetof(ModelData, schedule_pitch_##i), \
+    offsetof(ModelData, schedule_roll_##i), offsetof(ModelData, schedule_yaw_##i),
+static const size_t NUM_OFFSETS[SP_NUM_ROWS * 4] = {SP_FOR_NUM_ROWS(SP_NUM_ROW_OFFSETS)};
+static const char *const NUM_COLUMNS[4] = {"t", "pitch", "roll", "yaw"};
+
 void qf_set_start_values(void *data) {
     ModelData *m = data;
     m->pitch_ref = 22.0; m->roll_ref = 20.0; m->yaw_ref = 0.0;
@@ -20,6 +27,8 @@ void qf_set_start_values(void *data) {
     m->pitch_amplitude = m->pitch_period = m->pitch_phase = 0.0;
     m->roll_amplitude = m->roll_period = m->roll_phase = 0.0;
     m->yaw_amplitude = m->yaw_period = m->yaw_phase = 0.0;
+    m->schedule_rows = 0;
+    for (int k = 0; k < SP_NUM_ROWS * 4; k++) *(double *)((char *)m + NUM_OFFSETS[k]) = 0.0;
     m->initialized = 0;
 }
 
@@ -60,8 +69,25 @@ qf_status qf_initialize(void *data, double start_time, const qf_env *env) {
     ModelData *m = data;
     char err[QF_MESSAGE_MAX];
     m->initialized = 0;
-    if (qf_parse_rows(m->schedule, 4, "setpoint schedule", &m->rows[0][0], SP_MAX_ROWS, &m->nrows,
-                      err, sizeof err) != 0) {
+    if (m->schedule_rows != 0) {  /* the numeric form wins; the String is not even parsed */
+        if (qf_numeric_rows(m, NUM_OFFSETS, m->schedule_rows, SP_NUM_ROWS, 4, "schedule", NUM_COLUMNS,
+                            &m->rows[0][0], err, sizeof err) != 0) {
+            env->log(env, QF_ERROR, "%s", err);
+            return QF_ERROR;
+        }
+        m->nrows = m->schedule_rows;
+        for (int i = 1; i < m->nrows; i++) {
+            if (!(m->rows[i][0] > m->rows[i - 1][0])) {
+                char a[40], b[40];
+                qf_repr_double(m->rows[i][0], a, sizeof a);
+                qf_repr_double(m->rows[i - 1][0], b, sizeof b);
+                env->log(env, QF_ERROR, "parameter schedule_t_%d = %s: not after schedule_t_%d = %s (the rows "
+                         "must be sorted in time)", i + 1, a, i, b);
+                return QF_ERROR;
+            }
+        }
+    } else if (qf_parse_rows(m->schedule, 4, "setpoint schedule", &m->rows[0][0], SP_MAX_ROWS, &m->nrows,
+                             err, sizeof err) != 0) {
         env->log(env, QF_ERROR, "parameter schedule: %s", err);
         return QF_ERROR;
     }

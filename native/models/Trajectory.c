@@ -2,12 +2,15 @@
  * Mirrors signals/trajectory.py (Trajectory.__post_init__ checks with the same messages,
  * Trajectory.reference with the same operations):
  *   x = radius cos(w t), y = radius sin(w t), w = 2 pi / period,
- *   z = z0 + climb_rate t (helix) or z0 + 0.0 (circle), psi constant. */
+ *   z = z0 + climb_rate t (helix) or z0 + 0.0 (circle), psi constant.
+ * The shape: the String kind, or kind_code (1 circle, 2 helix) when kind_code != 0 (then kind is
+ * ignored), as signals/numeric.py. */
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
 #include "Trajectory.h"
 #include "quad6_util.h"
+#include "schedule.h"
 
 const size_t QF_DATA_SIZE = sizeof(ModelData);
 
@@ -17,6 +20,7 @@ void qf_set_start_values(void *data) {
     ModelData *d = (ModelData *)data;
     snprintf(d->kind, sizeof d->kind, "circle");
     d->radius = 1.0; d->period = 20.0; d->z0 = 1.0; d->climb_rate = 0.1; d->psi = 0.0;
+    d->kind_code = 0;
     /* Trajectory().reference(0.0) */
     d->x_ref = 1.0; d->y_ref = 0.0; d->z_ref = 1.0; d->psi_ref = 0.0;
     d->ready = 0;
@@ -45,7 +49,9 @@ static int check(ModelData *d, char *msg, size_t n) {
     char v[QF_STRING_MAX + 16];
     msg[0] = '\0';
 #define ADD(...) do { if (k < n) k += (size_t)snprintf(msg + k, n - k, __VA_ARGS__); bad = 1; } while (0)
-    if (strcmp(d->kind, "circle") == 0) d->helix = 0;
+    if (d->kind_code == 1) d->helix = 0;  /* kind_code checked by qf_initialize */
+    else if (d->kind_code == 2) d->helix = 1;
+    else if (strcmp(d->kind, "circle") == 0) d->helix = 0;
     else if (strcmp(d->kind, "helix") == 0) d->helix = 1;
     else {
         qf6_repr_str(d->kind, v, sizeof v);
@@ -73,7 +79,12 @@ static int check(ModelData *d, char *msg, size_t n) {
 qf_status qf_initialize(void *data, double start_time, const qf_env *env) {
     ModelData *d = (ModelData *)data;
     char msg[2 * QF_STRING_MAX + 512];
+    static const char *const kinds[2] = {"circle", "helix"};
     d->ready = 0;
+    if (qf_choice_from_code("kind_code", d->kind_code, kinds, 2, "kind", msg, sizeof msg) == -2) {
+        env->log(env, QF_ERROR, "%s", msg);
+        return QF_ERROR;
+    }
     if (check(d, msg, sizeof msg)) {
         env->log(env, QF_ERROR, "parameters: %s", msg);
         return QF_ERROR;

@@ -9,6 +9,7 @@ typedef struct {
     /* parameters */
     char kind[QF_STRING_MAX];
     double radius, period, z0, climb_rate, psi;
+    int kind_code;  /* 0: use kind; 1 circle, 2 helix (signals/numeric.py) */
     /* internal */
     int ready;
     int helix;   /* kind == "helix" */
