@@ -1,4 +1,5 @@
-"""Build native (C, Python-free) FMUs: FMI 2.0 and FMI 3.0 Co-Simulation.
+"""Build native (C, Python-free) FMUs: FMI 2.0 and FMI 3.0 Co-Simulation, and Model Exchange
+in the same FMU for models that offer it (``model_exchange=True``, DESIGN section 11).
 
 A native FMU is one model file ``native/models/<Model>.c`` (+ ``<Model>.h`` with its
 ``ModelData`` struct, see ``native/include/qfmu.h``) compiled together with
@@ -7,6 +8,9 @@ A native FMU is one model file ``native/models/<Model>.c`` (+ ``<Model>.h`` with
   ``QF_VARS`` (``offsetof(ModelData, <name>)`` per variable, sorted by value reference),
   ``QF_NVARS``, ``QF_MODEL_IDENTIFIER``, ``QF_TOKEN``, plus compile-time checks that
   every field has the size of its FMI type;
+* ``qf_config.h``, generated here: ``QF_MODEL_EXCHANGE`` 1 or 0 (read by the layers; with 1
+  the model provides the Model Exchange symbols of ``qfmu.h`` and ``<Model>_vars.c`` also
+  holds the declared state and indicator names);
 * every ``native/common/*.c`` (prng, qjson, ... shared helpers);
 * the layer core ``native/layer/qf_layer.c`` and one FMI layer
   (``native/fmi2/fmi2_layer.c`` or ``native/fmi3/fmi3_layer.c``);
@@ -56,6 +60,11 @@ __all__ = [
     "model_sources",
     "NATIVE_DIR",
     "GENERATION_TOOL",
+    "field_of",
+    "me_states",
+    "me_indicators",
+    "generate_vars_c",
+    "generate_config_h",
 ]
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -124,7 +133,7 @@ def variables_from_model_description(fmu_or_xml: Path) -> list[NativeVar]:
     """The variables of an FMI 2.0 FMU (``.fmu``, extracted folder or ``modelDescription.xml``).
 
     Order, value references, types, causality, variability, initial, description,
-    start, unit, min/max and the declared output dependencies are kept exactly, so a
+    start, unit, min/max and the declared output dependencies on inputs are kept exactly, so a
     native FMU built from the list has the same interface as its pythonfmu twin.
     Enumeration variables are read as Integer.
     """
@@ -133,13 +142,15 @@ def variables_from_model_description(fmu_or_xml: Path) -> list[NativeVar]:
         raise NativeBuildError(f"{fmu_or_xml}: fmiVersion {root.get('fmiVersion')!r}, expected an FMI 2.0 twin")
     svs = list(root.find("ModelVariables") or [])
     names = [sv.get("name") for sv in svs]
+    inputs = {i for i, sv in enumerate(svs) if sv.get("causality") == "input"}
     deps: dict[str, Optional[tuple[str, ...]]] = {}
     ms = root.find("ModelStructure")
     outs = ms.find("Outputs") if ms is not None else None
     for u in (outs if outs is not None else []):
         name = names[int(u.get("index")) - 1]
         d = u.get("dependencies")
-        deps[name] = None if d is None else tuple(names[int(i) - 1] for i in d.split())
+        # the inputs only (NativeVar.depends_on); a Model Exchange FMU also lists continuous states
+        deps[name] = None if d is None else tuple(names[int(i) - 1] for i in d.split() if int(i) - 1 in inputs)
     out = []
     for sv in svs:
         typed = sv[0]
@@ -165,21 +176,58 @@ def variables_from_model_description(fmu_or_xml: Path) -> list[NativeVar]:
     return out
 
 
-def _check_variables(model_identifier: str, variables: Sequence[NativeVar]) -> None:
-    if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", model_identifier):
+_C_IDENT = r"[A-Za-z_][A-Za-z0-9_]*"
+_FIELD_RE = re.compile(rf"({_C_IDENT})(?:\[([0-9]+)\])?")
+# FMI structured names (FMI 2.0 section 2.2.9, FMI 3.0 section 2.4.7.5.1) without quoted names
+_SNAME = rf"{_C_IDENT}(?:\[[0-9]+(?:,[0-9]+)*\])?"
+_STRUCTURED_RE = re.compile(rf"(?:{_SNAME}(?:\.{_SNAME})*|der\({_SNAME}(?:\.{_SNAME})*(?:,[0-9]+)?\))")
+
+
+def field_of(v: NativeVar) -> str:
+    """The ModelData lvalue behind ``v`` (``v.field``, default the name)."""
+    return v.field if v.field is not None else v.name
+
+
+def me_states(variables: Sequence[NativeVar]) -> list[tuple[NativeVar, NativeVar]]:
+    """``(state, derivative)`` pairs in the order the derivatives are declared: the order of the
+    continuous-state vector (``qf_me_get_states``, ``fmi2GetContinuousStates``, ...)."""
+    by_name = {v.name: v for v in variables}
+    return [(by_name[v.derivative_of], v) for v in variables if v.derivative_of is not None]
+
+
+def me_indicators(variables: Sequence[NativeVar]) -> list[NativeVar]:
+    """The event-indicator variables in declaration order (the order of ``fmi2GetEventIndicators``)."""
+    return [v for v in variables if v.event_indicator]
+
+
+def _check_variables(model_identifier: str, variables: Sequence[NativeVar], model_exchange: bool = False) -> None:
+    if not re.fullmatch(_C_IDENT, model_identifier):
         raise NativeBuildError(f"model identifier {model_identifier!r} is not a C identifier")
-    seen_names, seen_vrs = set(), set()
+    seen_names, seen_vrs, seen_fields = set(), set(), {}
     names = {v.name: v for v in variables}
     for v in variables:
         where = f"{model_identifier}: variable {v.name!r}"
-        if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", v.name or ""):
-            raise NativeBuildError(f"{where}: the name must be a C identifier (it names a ModelData field)")
+        if v.field is None:
+            if not re.fullmatch(_C_IDENT, v.name or ""):
+                raise NativeBuildError(f"{where}: the name must be a C identifier (it names a ModelData field); "
+                                       "give NativeVar.field for any other FMI name")
+        else:
+            if not _FIELD_RE.fullmatch(v.field):
+                raise NativeBuildError(f"{where}: field {v.field!r} is not a ModelData lvalue of the form "
+                                       "'ident' or 'ident[int]'")
+            if not _STRUCTURED_RE.fullmatch(v.name or ""):
+                raise NativeBuildError(f"{where}: the name is not an FMI structured name (e.g. 'x', 'a.b[2]', "
+                                       "'der(x)')")
         if v.name in seen_names:
             raise NativeBuildError(f"{where}: declared twice")
         if v.vr in seen_vrs:
             raise NativeBuildError(f"{where}: value reference {v.vr} used twice")
+        f = field_of(v)
+        if f in seen_fields:
+            raise NativeBuildError(f"{where}: ModelData field {f!r} already holds variable {seen_fields[f]!r}")
         seen_names.add(v.name)
         seen_vrs.add(v.vr)
+        seen_fields[f] = v.name
         if v.type not in _TYPES:
             raise NativeBuildError(f"{where}: type {v.type!r} is not one of {_TYPES}")
         if v.causality not in _CAUSALITIES:
@@ -193,6 +241,40 @@ def _check_variables(model_identifier: str, variables: Sequence[NativeVar]) -> N
         for d in v.depends_on or ():
             if d not in names or names[d].causality != "input":
                 raise NativeBuildError(f"{where}: depends on {d!r}, which is not an input")
+    # Model Exchange declarations
+    derivative_of: dict[str, str] = {}
+    for v in variables:
+        where = f"{model_identifier}: variable {v.name!r}"
+        if v.derivative_of is not None:
+            s = names.get(v.derivative_of)
+            if s is None:
+                raise NativeBuildError(f"{where}: derivative_of {v.derivative_of!r} names no variable")
+            if s.type != "Real" or s.variability != "continuous":
+                raise NativeBuildError(f"{where}: derivative_of {s.name!r}, which is not a Real continuous "
+                                       f"variable ({s.type}, {s.variability}): a continuous state must be")
+            if s.causality not in ("output", "local"):
+                raise NativeBuildError(f"{where}: derivative_of {s.name!r}, a {s.causality}: a continuous "
+                                       "state is an output or a local")
+            if s.derivative_of is not None:
+                raise NativeBuildError(f"{where}: derivative_of {s.name!r}, itself a derivative (second-order "
+                                       "states are not supported: declare the first derivative as a state)")
+            if v.type != "Real" or v.variability != "continuous" or v.causality not in ("output", "local"):
+                raise NativeBuildError(f"{where}: a derivative must be a Real continuous output or local")
+            if s.name in derivative_of:
+                raise NativeBuildError(f"{where}: {s.name!r} already has the derivative "
+                                       f"{derivative_of[s.name]!r}")
+            derivative_of[s.name] = v.name
+        if v.event_indicator:
+            if v.type != "Real" or v.variability != "continuous" or v.causality not in ("output", "local"):
+                raise NativeBuildError(f"{where}: an event indicator must be a Real continuous output or local")
+    me_declared = [v.name for v in variables if v.derivative_of is not None or v.event_indicator]
+    if not model_exchange and me_declared:
+        raise NativeBuildError(f"{model_identifier}: {', '.join(repr(n) for n in me_declared[:4])} "
+                               f"declare{'s' if len(me_declared) == 1 else ''} Model Exchange variables "
+                               "(derivative_of / event_indicator) but model_exchange is False")
+    if model_exchange and not derivative_of:
+        raise NativeBuildError(f"{model_identifier}: model_exchange=True needs at least one continuous state "
+                               "(a variable with derivative_of)")
 
 
 # ---------------------------------------------------------------------- generated C
@@ -221,8 +303,14 @@ def _c_double(x: Optional[float], default: str) -> str:
     return repr(x) if "e" in repr(x) or "." in repr(x) else repr(x) + ".0"
 
 
-def generate_vars_c(model_identifier: str, variables: Sequence[NativeVar], header: str, token: str) -> str:
-    """The text of ``<Model>_vars.c`` (the QF_VARS table of ``qfmu.h``)."""
+def generate_vars_c(model_identifier: str, variables: Sequence[NativeVar], header: str, token: str,
+                    model_exchange: bool = False) -> str:
+    """The text of ``<Model>_vars.c`` (the QF_VARS table of ``qfmu.h``).
+
+    With ``model_exchange`` it also defines the Model Exchange tables of the layer
+    (``native/layer/qf_layer.h``): the number of declared states and indicators (checked
+    against the model's ``QF_NX`` / ``QF_NZ`` at instantiation) and their names (messages).
+    """
     rows, checks = [], []
     size = {"Real": "sizeof(double)", "Integer": "sizeof(int)", "Boolean": "sizeof(int)",
             "String": "QF_STRING_MAX"}
@@ -232,10 +320,36 @@ def generate_vars_c(model_identifier: str, variables: Sequence[NativeVar], heade
         lo = _c_double(v.lo if ranged else None, "-INFINITY")
         hi = _c_double(v.hi if ranged else None, "INFINITY")
         unit = _c_string(v.unit) if v.unit else "NULL"
+        f = field_of(v)
+        tag = f.replace("[", "_at").replace("]", "")
         rows.append(f"    {{{v.vr}u, {_c_string(v.name)}, {_QF_TYPE[v.type]}, {_QF_CAUS[v.causality]}, {tunable}, "
-                    f"offsetof(ModelData, {v.name}), {lo}, {hi}, {unit}}},")
-        checks.append(f"typedef char qf_size_check_{v.name}[sizeof(((ModelData *)0)->{v.name}) == {size[v.type]} "
+                    f"offsetof(ModelData, {f}), {lo}, {hi}, {unit}}},")
+        checks.append(f"typedef char qf_size_check_{tag}[sizeof(((ModelData *)0)->{f}) == {size[v.type]} "
                       f"? 1 : -1];")
+        m = _FIELD_RE.fullmatch(f)
+        if m and m.group(2) is not None:  # the index is inside the array
+            arr = f"((ModelData *)0)->{m.group(1)}"
+            checks.append(f"typedef char qf_index_check_{tag}[sizeof({arr}) / sizeof({arr}[0]) > {m.group(2)} "
+                          f"? 1 : -1];")
+    me = ""
+    if model_exchange:
+        states = me_states(variables)
+        indicators = me_indicators(variables)
+
+        def names(xs):
+            return ", ".join(_c_string(x.name) for x in xs) if xs else "NULL"
+
+        me = f"""
+/* Model Exchange (qf_layer.h): the declared continuous states, in the order of the state vector
+ * (the order of their derivatives' declarations), and the event indicators */
+extern const size_t QF_ME_NX_DECLARED, QF_ME_NZ_DECLARED;
+extern const char *const QF_ME_STATE_NAMES[], *const QF_ME_DERIVATIVE_NAMES[], *const QF_ME_INDICATOR_NAMES[];
+const size_t QF_ME_NX_DECLARED = {len(states)};
+const size_t QF_ME_NZ_DECLARED = {len(indicators)};
+const char *const QF_ME_STATE_NAMES[] = {{{names([s for s, _ in states])}}};
+const char *const QF_ME_DERIVATIVE_NAMES[] = {{{names([d for _, d in states])}}};
+const char *const QF_ME_INDICATOR_NAMES[] = {{{names(indicators) if indicators else '""'}}};
+"""
     return f"""/* {model_identifier}_vars.c - GENERATED by fmu_support/native_build.py; do not edit.
  * The variable table of qfmu.h for {model_identifier}: one row per FMU variable, sorted by
  * value reference, each pointing at the ModelData field of the same name. */
@@ -256,6 +370,21 @@ const char QF_MODEL_IDENTIFIER[] = {_c_string(model_identifier)};
 const char QF_TOKEN[] = {_c_string(token)};
 /* FMI 3.0: value reference of the independent variable "time" (not in ModelData) */
 const unsigned int QF_TIME_VR = {time_vr(variables)}u;
+{me}"""
+
+
+def generate_config_h(model_identifier: str, model_exchange: bool) -> str:
+    """The text of ``sources/qf_config.h`` (build switches read by the layers)."""
+    return f"""/* qf_config.h - GENERATED by fmu_support/native_build.py for {model_identifier}; do not edit.
+ * Build switches of the native FMI layers (native/layer, native/fmi2, native/fmi3). */
+#ifndef QF_CONFIG_H
+#define QF_CONFIG_H
+
+/* 1: the model provides the Model Exchange symbols of qfmu.h and the FMU declares
+ * <ModelExchange> next to <CoSimulation> (same modelIdentifier, one binary) */
+#define QF_MODEL_EXCHANGE {1 if model_exchange else 0}
+
+#endif
 """
 
 
@@ -302,14 +431,19 @@ def _unit_definitions(units: Iterable[str], unit_definitions: Optional[Mapping[s
     return ud
 
 
-def _token(model_identifier: str, variables: Sequence[NativeVar], sources: Sequence[Path]) -> str:
-    """Deterministic GUID from the interface and the C sources (both FMI versions share it)."""
+def _token(model_identifier: str, variables: Sequence[NativeVar], sources: Sequence[Path],
+           generated: Mapping[str, str] = None) -> str:
+    """Deterministic GUID from the interface, the C sources and the generated headers
+    (``{name: text}``, e.g. ``qf_config.h``); both FMI versions share it."""
     h = hashlib.sha256(model_identifier.encode())
     for v in variables:
         h.update(repr(v).encode())
     for s in sources:
         h.update(s.name.encode())
         h.update(Path(s).read_bytes())
+    for name, text in sorted((generated or {}).items()):
+        h.update(name.encode())
+        h.update(text.encode())
     d = h.hexdigest()
     return "{" + f"{d[:8]}-{d[8:12]}-5{d[13:16]}-a{d[17:20]}-{d[20:32]}" + "}"
 
@@ -327,14 +461,35 @@ def _add_log_categories_and_default_experiment(root: ET.Element, step_size: floa
     ET.SubElement(root, "DefaultExperiment", de)
 
 
+def _me_dependencies(v: NativeVar, ref: Mapping[str, int], states: Sequence[NativeVar]) -> Optional[str]:
+    """``dependencies`` of an output: the declared inputs, plus (Model Exchange) every continuous
+    state, conservatively (an output may depend on any state; the declaration only names inputs)."""
+    if v.depends_on is None:
+        return None
+    deps = [ref[d] for d in v.depends_on] + [ref[s.name] for s in states]
+    return " ".join(str(i) for i in sorted(set(deps)))
+
+
 def _model_description_2(model_identifier: str, variables: Sequence[NativeVar], token: str, description: str,
                          step_size: Optional[float], source_names: Sequence[str],
-                         unit_definitions) -> bytes:
+                         unit_definitions, model_exchange: bool = False) -> bytes:
+    pairs = me_states(variables) if model_exchange else []
+    states = [s for s, _ in pairs]
     root = ET.Element("fmiModelDescription", {
         "fmiVersion": "2.0", "modelName": model_identifier, "guid": token,
         **({"description": description} if description else {}),
         "generationTool": GENERATION_TOOL, "variableNamingConvention": "structured",
-        "numberOfEventIndicators": "0"})
+        "numberOfEventIndicators": str(len(me_indicators(variables)) if model_exchange else 0)})
+    if model_exchange:
+        me = ET.SubElement(root, "ModelExchange", {
+            "modelIdentifier": model_identifier, "needsExecutionTool": "false",
+            "completedIntegratorStepNotNeeded": "false", "canBeInstantiatedOnlyOncePerProcess": "false",
+            "canNotUseMemoryManagementFunctions": "true", "canGetAndSetFMUstate": "true",
+            "canSerializeFMUstate": "true", "providesDirectionalDerivative": "false"})
+        sf = ET.SubElement(me, "SourceFiles")
+        for n in source_names:
+            if n.endswith(".c"):
+                ET.SubElement(sf, "File", {"name": n})
     cs = ET.SubElement(root, "CoSimulation", {
         "modelIdentifier": model_identifier, "needsExecutionTool": "false",
         "canHandleVariableCommunicationStepSize": "true", "canInterpolateInputs": "false",
@@ -351,9 +506,8 @@ def _model_description_2(model_identifier: str, variables: Sequence[NativeVar], 
         root.append(ud)
     _add_log_categories_and_default_experiment(root, step_size)
     mv = ET.SubElement(root, "ModelVariables")
-    index = {}
-    for i, v in enumerate(variables):
-        index[v.name] = i + 1
+    index = {v.name: i + 1 for i, v in enumerate(variables)}
+    for v in variables:
         attrib = {"name": v.name, "valueReference": str(v.vr)}
         if v.description:
             attrib["description"] = v.description
@@ -373,31 +527,54 @@ def _model_description_2(model_identifier: str, variables: Sequence[NativeVar], 
                 s = _fmt_bound(x, v.type)
                 if s is not None:
                     ta[key] = s
+        if model_exchange and v.derivative_of is not None:
+            ta["derivative"] = str(index[v.derivative_of])
         ET.SubElement(sv, v.type, ta)
     ms = ET.SubElement(root, "ModelStructure")
     outputs = [v for v in variables if v.causality == "output"]
+    initial: dict[int, dict] = {}
     if outputs:
         oe = ET.SubElement(ms, "Outputs")
-        ie = ET.Element("InitialUnknowns")
         for v in outputs:
             attrib = {"index": str(index[v.name])}
             if v.depends_on is not None:
                 attrib["dependencies"] = " ".join(str(index[d]) for d in v.depends_on)
-            ET.SubElement(oe, "Unknown", attrib)
             if v.initial in ("calculated", "approx"):
-                ET.SubElement(ie, "Unknown", dict(attrib))
-        if len(ie):
-            ms.append(ie)
+                # Model Exchange: no dependencies (= on every known; the declaration names inputs only)
+                initial[index[v.name]] = {"index": attrib["index"]} if model_exchange else dict(attrib)
+            if model_exchange and v.depends_on is not None:
+                attrib["dependencies"] = _me_dependencies(v, index, states)
+            ET.SubElement(oe, "Unknown", attrib)
+    if pairs:
+        de = ET.SubElement(ms, "Derivatives")
+        for s_, d in pairs:
+            ET.SubElement(de, "Unknown", {"index": str(index[d.name])})
+            for x in (s_, d):  # states and derivatives computed at initialization (FMI 2.0, 3.4.8)
+                if x.initial in ("calculated", "approx"):
+                    initial.setdefault(index[x.name], {"index": str(index[x.name])})
+    if initial:
+        ie = ET.SubElement(ms, "InitialUnknowns")
+        for i in sorted(initial):
+            ET.SubElement(ie, "Unknown", initial[i])
     ET.indent(root)
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
 
 
 def _model_description_3(model_identifier: str, variables: Sequence[NativeVar], token: str, description: str,
-                         step_size: Optional[float], unit_definitions) -> bytes:
+                         step_size: Optional[float], unit_definitions, model_exchange: bool = False) -> bytes:
+    pairs = me_states(variables) if model_exchange else []
+    states = [s for s, _ in pairs]
     root = ET.Element("fmiModelDescription", {
         "fmiVersion": "3.0", "modelName": model_identifier, "instantiationToken": token,
         **({"description": description} if description else {}),
         "generationTool": GENERATION_TOOL, "variableNamingConvention": "structured"})
+    if model_exchange:
+        ET.SubElement(root, "ModelExchange", {
+            "modelIdentifier": model_identifier, "needsExecutionTool": "false",
+            "canBeInstantiatedOnlyOncePerProcess": "false", "canGetAndSetFMUState": "true",
+            "canSerializeFMUState": "true", "providesDirectionalDerivatives": "false",
+            "providesAdjointDerivatives": "false", "providesPerElementDependencies": "false",
+            "needsCompletedIntegratorStep": "true", "providesEvaluateDiscreteStates": "false"})
     ET.SubElement(root, "CoSimulation", {
         "modelIdentifier": model_identifier, "needsExecutionTool": "false",
         "canBeInstantiatedOnlyOncePerProcess": "false", "canGetAndSetFMUState": "true",
@@ -414,6 +591,7 @@ def _model_description_3(model_identifier: str, variables: Sequence[NativeVar], 
     ET.SubElement(mv, "Float64", {"name": "time", "valueReference": str(time_vr(variables)),
                                   "description": "simulation time", "causality": "independent",
                                   "variability": "continuous", "unit": "s"})
+    vr_of = {v.name: v.vr for v in variables}
     for v in variables:
         attrib = {"name": v.name, "valueReference": str(v.vr)}
         if v.description:
@@ -433,23 +611,33 @@ def _model_description_3(model_identifier: str, variables: Sequence[NativeVar], 
                 s = _fmt_bound(x, v.type)
                 if s is not None:
                     attrib[key] = s
+        if model_exchange and v.derivative_of is not None:
+            attrib["derivative"] = str(vr_of[v.derivative_of])
         el = ET.SubElement(mv, _FMI3_TYPE[v.type], attrib)
         if v.type == "String" and v.start is not None:
             ET.SubElement(el, "Start", {"value": str(v.start)})
     ms = ET.SubElement(root, "ModelStructure")
-    vr_of = {v.name: v.vr for v in variables}
     outputs = [v for v in variables if v.causality == "output"]
     for v in outputs:
         attrib = {"valueReference": str(v.vr)}
         if v.depends_on is not None:
-            attrib["dependencies"] = " ".join(str(vr_of[d]) for d in v.depends_on)
+            attrib["dependencies"] = (_me_dependencies(v, vr_of, states) if model_exchange
+                                      else " ".join(str(vr_of[d]) for d in v.depends_on))
         ET.SubElement(ms, "Output", attrib)
-    for v in outputs:
-        if v.initial in ("calculated", "approx"):
+    for _, d in pairs:  # schema order: Output*, ContinuousStateDerivative*, ClockedState*, InitialUnknown*,
+        ET.SubElement(ms, "ContinuousStateDerivative", {"valueReference": str(d.vr)})  # EventIndicator*
+    initial_me = {x.name for p in pairs for x in p if x.initial in ("calculated", "approx")}
+    for v in variables:
+        if v.causality == "output" and v.initial in ("calculated", "approx"):
             attrib = {"valueReference": str(v.vr)}
-            if v.depends_on is not None:
+            if v.depends_on is not None and not model_exchange:
                 attrib["dependencies"] = " ".join(str(vr_of[d]) for d in v.depends_on)
             ET.SubElement(ms, "InitialUnknown", attrib)
+        elif v.name in initial_me:
+            ET.SubElement(ms, "InitialUnknown", {"valueReference": str(v.vr)})
+    if model_exchange:
+        for v in me_indicators(variables):
+            ET.SubElement(ms, "EventIndicator", {"valueReference": str(v.vr)})
     ET.indent(root)
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
 
@@ -580,8 +768,9 @@ def _check_exports(so: Path, prefix: str) -> None:
 def build_native_fmu(model_identifier: str, variables: list[NativeVar], c_sources: list[Path], dest_dir: Path, *,
                      fmi_version: int = 2, resources: dict[str, bytes] | None = None,
                      step_size: float | None = None, description: str = "", include_dirs: list[Path] = (),
-                     unit_definitions=None) -> Path:
-    """Build ``dest_dir/<model_identifier>.fmu`` (FMI 2.0 or 3.0 Co-Simulation) from C sources.
+                     unit_definitions=None, model_exchange: bool = False) -> Path:
+    """Build ``dest_dir/<model_identifier>.fmu`` (FMI 2.0 or 3.0 Co-Simulation, and with
+    ``model_exchange`` also Model Exchange in the same FMU) from C sources.
 
     Parameters
     ----------
@@ -600,6 +789,12 @@ def build_native_fmu(model_identifier: str, variables: list[NativeVar], c_source
     unit_definitions
         ``{unit: {base unit exponents, "factor": f}}``; default the shell's
         ``UNIT_DEFINITIONS`` (the same UnitDefinitions as the pythonfmu flavour).
+    model_exchange
+        Also declare ``<ModelExchange>`` (same modelIdentifier as ``<CoSimulation>``, one
+        binary): the model provides the Model Exchange symbols of ``qfmu.h``; the continuous
+        states are the variables named by ``derivative_of`` (state vector in the order of the
+        derivatives' declarations), the event indicators those with ``event_indicator``
+        (in declaration order). ``sources/qf_config.h`` gets ``QF_MODEL_EXCHANGE 1``.
 
     Raises
     ------
@@ -612,7 +807,8 @@ def build_native_fmu(model_identifier: str, variables: list[NativeVar], c_source
     if fmi_version not in (2, 3):
         raise NativeBuildError(f"{model_identifier}: fmi_version must be 2 or 3, not {fmi_version!r}")
     variables = list(variables)
-    _check_variables(model_identifier, variables)
+    model_exchange = bool(model_exchange)
+    _check_variables(model_identifier, variables, model_exchange)
     c_sources = [Path(s).resolve() for s in c_sources]
     if not c_sources:
         raise NativeBuildError(f"{model_identifier}: no C sources given")
@@ -633,9 +829,10 @@ def build_native_fmu(model_identifier: str, variables: list[NativeVar], c_source
     all_c = [*c_sources, *common, NATIVE_DIR / "layer" / "qf_layer.c", layer]
     # the token does not depend on the FMI version: both flavours of one build share it
     # (and a serialized state), a change of the model, the common code or the layer core changes it
-    token = _token(model_identifier, variables, [*all_c[:-1], *_headers(inc[:-1])])
+    config_h = generate_config_h(model_identifier, model_exchange)
+    token = _token(model_identifier, variables, [*all_c[:-1], *_headers(inc[:-1])], {"qf_config.h": config_h})
     vars_name = f"{model_identifier}_vars.c"
-    vars_c = generate_vars_c(model_identifier, variables, header.name, token)
+    vars_c = generate_vars_c(model_identifier, variables, header.name, token, model_exchange)
 
     dest_dir = Path(dest_dir).resolve()
     dest_dir.mkdir(parents=True, exist_ok=True)
@@ -652,9 +849,11 @@ def build_native_fmu(model_identifier: str, variables: list[NativeVar], c_source
             files[f.name] = f
         for name, f in files.items():
             shutil.copyfile(f, src / name)
-        if vars_name in files:
-            raise NativeBuildError(f"{model_identifier}: a source file is named {vars_name}, the generated file")
+        for gen in (vars_name, "qf_config.h"):
+            if gen in files:
+                raise NativeBuildError(f"{model_identifier}: a source file is named {gen}, a generated file")
         (src / vars_name).write_text(vars_c)
+        (src / "qf_config.h").write_text(config_h)
         c_names = [*[f.name for f in c_sources], vars_name, *[f.name for f in common], "qf_layer.c", layer.name]
         (src / "buildDescription.xml").write_bytes(_build_description(model_identifier, c_names))
 
@@ -668,10 +867,10 @@ def build_native_fmu(model_identifier: str, variables: list[NativeVar], c_source
 
         if fmi_version == 2:
             md = _model_description_2(model_identifier, variables, token, description, step_size, c_names,
-                                      unit_definitions)
+                                      unit_definitions, model_exchange)
         else:
             md = _model_description_3(model_identifier, variables, token, description, step_size,
-                                      unit_definitions)
+                                      unit_definitions, model_exchange)
         fmu_tmp = tmp / f"{model_identifier}.fmu"
         with zipfile.ZipFile(fmu_tmp, "w", zipfile.ZIP_DEFLATED) as z:
             z.writestr("modelDescription.xml", md)

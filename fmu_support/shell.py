@@ -509,6 +509,11 @@ class ShellSlave(Fmi2Slave):
 
 
 # ---------------------------------------------------------------------- resources
+#: most samples one doStep of a sampled controller runs (a longer step is refused: it would
+#: block the host for minutes; 1e5 samples of the slowest controller take about a second)
+MAX_SAMPLES_PER_STEP = 100000
+
+
 def samples_in_step(h: float, Ts: float, eps_t: float = 1e-9) -> int:
     """How many samples of period ``Ts`` a sampled controller runs in a communication step ``h``.
 
@@ -522,6 +527,9 @@ def samples_in_step(h: float, Ts: float, eps_t: float = 1e-9) -> int:
         return 1
     n = round(h / Ts)
     if abs(h - n * Ts) <= 1e-9 * h:
+        if n > MAX_SAMPLES_PER_STEP:
+            raise ModelError(f"communication step {h} s would run {n} samples of Ts = {Ts} s, more than "
+                             f"{MAX_SAMPLES_PER_STEP} in one step")
         return int(n)
     raise ModelError(f"communication step {h} s is not a whole multiple of the sample period Ts = {Ts} s "
                      f"(h / Ts = {h / Ts})")

@@ -11,6 +11,12 @@ truncated and foreign bytes. Prints one JSON line: counts and the violations fou
 * any fmi2Fatal / fmi3Fatal status;
 * a non-finite Real output read after a doStep that returned OK or Warning.
 
+An FMU that also offers Model Exchange is fuzzed as an ME instance in every other sequence:
+odd times (NaN, negative, backwards), odd states (NaN, inf, huge, a wrong count), the ME
+calls in any mode and order, and short explicit-Euler integrations with event handling;
+violations there also include a non-finite derivative, event indicator or output read with
+an OK status.
+
 A crash (signal) shows as the process's exit status; the parent test checks it.
 """
 from __future__ import annotations
@@ -40,7 +46,10 @@ class Fuzzer:
         self.rnd = random.Random(seed)
         self.tmp = Path(tempfile.mkdtemp(prefix="fuzz_"))
         self.fmu = fmu
-        self.h = Host(fmu, instance="fuzz", unzipdir=self.tmp / "u")
+        self.cs_host = Host(fmu, instance="fuzz", unzipdir=self.tmp / "u")
+        self.me_host = Host(self.cs_host.dir, instance="fuzz_me", me=True) \
+            if self.cs_host.info.get("model_exchange") else None
+        self.h = self.cs_host
         self.calls = 0
         self.violations: list[str] = []
         self.statuses = [0, 0, 0, 0, 0]
@@ -151,6 +160,92 @@ class Fuzzer:
                 self.violations.append(f"non-finite outputs {bad} after an OK step to t={self.t}; "
                                        f"last calls: {self.log[-8:]}")
 
+    # --------------------------------------------------------------- Model Exchange
+    def _check_finite(self, what: str, st: int, values: list) -> None:
+        bad = [x for x in values if not math.isfinite(x)]
+        if st <= WARNING and bad:
+            self.violations.append(f"non-finite {what} {bad[:4]} with status {st} at t={self.t}; "
+                                   f"last calls: {self.log[-8:]}")
+
+    def _real_outputs(self) -> None:
+        outs = [v for v in self.h.vars if v.causality == "output" and v.type == "Real"]
+        st, vals = self.h.get_raw("Real", [v.vr for v in outs])
+        self.note("get outputs", st)
+        self._check_finite("outputs", st, vals)
+
+    def _event_iteration(self) -> None:
+        h = self.h
+        self.note("enterEventMode", h.enter_event_mode())
+        for _ in range(5):
+            st, info = h.new_discrete_states()
+            self.note("newDiscreteStates", st)
+            if st > WARNING or not info["newDiscreteStatesNeeded"]:
+                break
+        self.note("enterContinuousTimeMode", h.enter_continuous_time_mode())
+
+    def op_me(self):
+        h = self.h
+        nx, nz = h.n_states(), h.n_indicators()
+        r = self.rnd.random()
+        if r < 0.35:  # a short explicit-Euler integration, as a simple host would do it
+            dt = self.rnd.choice([1e-4, 1e-3, 0.01, 0.05])
+            for _ in range(self.rnd.randint(1, 10)):
+                st, dx = h.get_derivatives()
+                self.note("getDerivatives", st)
+                self._check_finite("derivatives", st, dx)
+                st, x = h.get_states()
+                self.note("getContinuousStates", st)
+                if st > WARNING:
+                    return
+                self.t += dt
+                self.note(f"setTime {self.t}", h.set_time(self.t))
+                self.note("setContinuousStates", h.set_states([a + dt * b for a, b in zip(x, dx)]))
+                st, z = h.get_event_indicators()
+                self.note("getEventIndicators", st)
+                self._check_finite("event indicators", st, z)
+                st, enter, term = h.completed_integrator_step()
+                self.note("completedIntegratorStep", st)
+                if st > WARNING or term:
+                    return
+                if enter:
+                    self._event_iteration()
+            self._real_outputs()
+        elif r < 0.5:
+            t = self.rnd.choice([self.t, self.t + 0.01, self.t - 1.0, -1.0, math.nan, math.inf, 1e300, -0.0])
+            if self.note(f"setTime {t}", h.set_time(t)) == OK:
+                self.t = t
+        elif r < 0.65:
+            st, x = h.get_states()
+            self.note("getContinuousStates", st)
+            if st <= WARNING:
+                x = [a if self.rnd.random() < 0.7 else self.rnd.choice(ODD_REALS) for a in x]
+            n = nx if self.rnd.random() < 0.9 else self.rnd.choice([0, nx + 1, max(nx - 1, 0)])
+            x = (x + [0.0] * (n - len(x)))[:n] if st <= WARNING else [0.0] * n
+            self.note(f"setContinuousStates n={n}", h.set_states(x, n))
+        elif r < 0.75:
+            n = nz if self.rnd.random() < 0.9 else nz + 2
+            st, z = h.get_event_indicators(n)
+            self.note("getEventIndicators", st)
+            self._check_finite("event indicators", st, z[:nz])
+            st, dx = h.get_derivatives(nx if self.rnd.random() < 0.9 else nx + 3)
+            self.note("getDerivatives", st)
+            self._check_finite("derivatives", st, dx[:nx])
+            self.note("getNominals", h.get_nominals()[0])
+        elif r < 0.9:
+            call = self.rnd.choice(["event", "ct", "nds", "cis", "iter"])
+            if call == "event":
+                self.note("enterEventMode", h.enter_event_mode())
+            elif call == "ct":
+                self.note("enterContinuousTimeMode", h.enter_continuous_time_mode())
+            elif call == "nds":
+                self.note("newDiscreteStates", h.new_discrete_states()[0])
+            elif call == "cis":
+                self.note("completedIntegratorStep", h.completed_integrator_step()[0])
+            else:
+                self._event_iteration()
+        else:
+            self.note("doStep on an ME instance", h.do_step(self.t, 0.1))
+
     def op_lifecycle(self):
         r = self.rnd.random()
         h = self.h
@@ -202,8 +297,8 @@ class Fuzzer:
                 if self.rnd.random() < 0.7:
                     self.note("setState(deserialized)", h.set_state(s))
 
-    def sequence(self, calls: int) -> None:
-        h = self.h
+    def sequence(self, calls: int, me: bool = False) -> None:
+        self.h = h = self.me_host if me else self.cs_host
         if self.rnd.random() < 0.05:
             h2 = Host(self.h.dir, instance="wrong")  # the extracted folder: never rewrite a loaded .so
             self.note("instantiate wrong token", 0 if h2.instantiate(token="{bad}") is None else FATAL)
@@ -219,8 +314,10 @@ class Fuzzer:
                 self.op_set()
             self.note("enterInit", h.enter_init())
             self.note("exitInit", h.exit_init())
-        ops = [(self.op_step, 0.45), (self.op_set, 0.25), (self.op_get, 0.12), (self.op_state, 0.12),
-               (self.op_lifecycle, 0.06)]
+        ops = [(self.op_me if me else self.op_step, 0.45), (self.op_set, 0.25), (self.op_get, 0.12),
+               (self.op_state, 0.12), (self.op_lifecycle, 0.06)]
+        if me and self.rnd.random() < 0.8:
+            self._event_iteration()
         for _ in range(calls):
             r, acc = self.rnd.random(), 0.0
             for op, w in ops:
@@ -240,9 +337,10 @@ class Fuzzer:
 def main(argv: list[str]) -> int:
     fmu, seed, sequences, calls = Path(argv[0]), int(argv[1]), int(argv[2]), int(argv[3])
     f = Fuzzer(fmu, seed)
-    for _ in range(sequences):
-        f.sequence(calls)
+    for k in range(sequences):
+        f.sequence(calls, me=f.me_host is not None and k % 2 == 1)
     print(json.dumps({"fmu": str(fmu), "sequences": sequences, "calls": f.calls, "statuses": f.statuses,
+                      "model_exchange": f.me_host is not None,
                       "violations": f.violations[:20], "n_violations": len(f.violations)}))
     return 0
 

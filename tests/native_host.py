@@ -1,4 +1,4 @@
-"""A raw ctypes host for the native FMUs (FMI 2.0 and 3.0 Co-Simulation), for tests.
+"""A raw ctypes host for the native FMUs (FMI 2.0 and 3.0, Co-Simulation or Model Exchange), for tests.
 
 Unlike fmpy's FMU2Slave it never raises on a status: every call returns the FMI status
 as an int, and every message the FMU logs is kept in ``host.messages`` as
@@ -41,7 +41,9 @@ def read_variables(unzipdir: Path) -> tuple[dict, list[Var]]:
     root = ET.parse(Path(unzipdir) / "modelDescription.xml").getroot()
     info = {"fmiVersion": root.get("fmiVersion"), "modelName": root.get("modelName")}
     cs = root.find("CoSimulation")
-    info["modelIdentifier"] = cs.get("modelIdentifier")
+    me = root.find("ModelExchange")
+    info["modelIdentifier"] = (cs if cs is not None else me).get("modelIdentifier")
+    info["model_exchange"] = me is not None
     de = root.find("DefaultExperiment")
     info["stepSize"] = float(de.get("stepSize")) if de is not None and de.get("stepSize") else None
     out = []
@@ -93,7 +95,8 @@ _CT3 = {"Real": C.c_double, "Integer": C.c_int32, "Boolean": C.c_bool, "String":
 class Host:
     """One instance of a native FMU (FMI 2.0 or 3.0), raw calls returning statuses."""
 
-    def __init__(self, fmu: Path, instance: str = "inst", logging_on: bool = False, unzipdir: Path | None = None):
+    def __init__(self, fmu: Path, instance: str = "inst", logging_on: bool = False, unzipdir: Path | None = None,
+                 me: bool = False):
         self.dir = extract(Path(fmu), unzipdir)
         self.info, self.vars = read_variables(self.dir)
         self.by_name = {v.name: v for v in self.vars}
@@ -107,6 +110,7 @@ class Host:
         self._keep = []
         p = "fmi2" if self.version == 2 else "fmi3"
         self.p = p
+        self.me = me  # instantiate for Model Exchange
         if self.version == 2:
             self._logger = LOGGER2(self._log2)
             self._callbacks = Callbacks2(self._logger, ALLOC2(lambda n, s: _libc.calloc(n, s)),
@@ -120,6 +124,10 @@ class Host:
             f.restype = C.c_void_p
             f.argtypes = [C.c_char_p, C.c_char_p, C.c_char_p, C.c_bool, C.c_bool, C.c_bool, C.c_bool,
                           C.c_void_p, C.c_size_t, C.c_void_p, LOGGER3, C.c_void_p]
+            if me:
+                f = self.dll.fmi3InstantiateModelExchange
+                f.restype = C.c_void_p
+                f.argtypes = [C.c_char_p, C.c_char_p, C.c_char_p, C.c_bool, C.c_bool, C.c_void_p, LOGGER3]
         self.logging_on = logging_on
 
     # ---------------------------------------------------------------- logging
@@ -147,11 +155,17 @@ class Host:
         token = self.info["token"] if token is None else token
         if self.version == 2:
             uri = (self.dir / "resources").as_uri() if resource_uri == "default" else resource_uri
-            self.c = self.dll.fmi2Instantiate((name if name is not None else self.instance_name).encode(), 1,
+            self.c = self.dll.fmi2Instantiate((name if name is not None else self.instance_name).encode(),
+                                              0 if self.me else 1,
                                               token.encode(), uri.encode() if uri else None,
                                               C.byref(self._callbacks), 0, int(self.logging_on))
         else:
             path = str(self.dir / "resources") + "/" if resource_uri == "default" else resource_uri
+            if self.me:
+                self.c = self.dll.fmi3InstantiateModelExchange(
+                    (name if name is not None else self.instance_name).encode(), token.encode(),
+                    path.encode() if path else None, False, bool(self.logging_on), None, self._logger)
+                return self.c
             self.c = self.dll.fmi3InstantiateCoSimulation(
                 (name if name is not None else self.instance_name).encode(), token.encode(),
                 path.encode() if path else None, False, bool(self.logging_on), False, False, None, 0, None,
@@ -301,3 +315,89 @@ class Host:
         vs = [v for v in self.vars if v.causality == "output" and v.type == type_]
         st, vals = self.get_raw(type_, [v.vr for v in vs])
         return {v.name: x for v, x in zip(vs, vals)}
+
+    # ---------------------------------------------------------------- Model Exchange
+    def n_states(self) -> int:
+        """Number of continuous states (from the modelDescription's derivatives)."""
+        if not hasattr(self, "_nx"):
+            root = ET.parse(self.dir / "modelDescription.xml").getroot()
+            ms = root.find("ModelStructure")
+            if self.version == 2:
+                d = ms.find("Derivatives")
+                self._nx = 0 if d is None else len(d)
+                self._nz = int(root.get("numberOfEventIndicators", "0"))
+            else:
+                self._nx = len(ms.findall("ContinuousStateDerivative"))
+                self._nz = len(ms.findall("EventIndicator"))
+        return self._nx
+
+    def n_indicators(self) -> int:
+        self.n_states()
+        return self._nz
+
+    def set_time(self, t: float) -> int:
+        return self.fn("SetTime", argtypes=[C.c_void_p, C.c_double])(self.c, t)
+
+    def enter_event_mode(self) -> int:
+        if self.version == 2:
+            return self.fn("EnterEventMode", argtypes=[C.c_void_p])(self.c)
+        return self.fn("EnterEventMode", argtypes=[C.c_void_p])(self.c)
+
+    def enter_continuous_time_mode(self) -> int:
+        return self.fn("EnterContinuousTimeMode", argtypes=[C.c_void_p])(self.c)
+
+    def new_discrete_states(self) -> tuple[int, dict]:
+        """fmi2NewDiscreteStates / fmi3UpdateDiscreteStates; the event info as a dict."""
+        if self.version == 2:
+            class EventInfo(C.Structure):
+                _fields_ = [("newDiscreteStatesNeeded", C.c_int), ("terminateSimulation", C.c_int),
+                            ("nominalsOfContinuousStatesChanged", C.c_int),
+                            ("valuesOfContinuousStatesChanged", C.c_int), ("nextEventTimeDefined", C.c_int),
+                            ("nextEventTime", C.c_double)]
+            ei = EventInfo()
+            st = self.fn("NewDiscreteStates", argtypes=[C.c_void_p, C.POINTER(EventInfo)])(self.c, C.byref(ei))
+            return st, {k: getattr(ei, k) for k, _ in EventInfo._fields_}
+        b = [C.c_bool() for _ in range(5)]
+        nt = C.c_double()
+        st = self.fn("UpdateDiscreteStates", argtypes=[C.c_void_p, *[C.POINTER(C.c_bool)] * 5,
+                                                        C.POINTER(C.c_double)])(self.c, *[C.byref(x) for x in b],
+                                                                                C.byref(nt))
+        keys = ("newDiscreteStatesNeeded", "terminateSimulation", "nominalsOfContinuousStatesChanged",
+                "valuesOfContinuousStatesChanged", "nextEventTimeDefined")
+        return st, {**{k: x.value for k, x in zip(keys, b)}, "nextEventTime": nt.value}
+
+    def completed_integrator_step(self) -> tuple[int, bool, bool]:
+        if self.version == 2:
+            ev, term = C.c_int(), C.c_int()
+            st = self.fn("CompletedIntegratorStep", argtypes=[C.c_void_p, C.c_int, C.POINTER(C.c_int),
+                                                               C.POINTER(C.c_int)])(self.c, 1, C.byref(ev),
+                                                                                    C.byref(term))
+        else:
+            ev, term = C.c_bool(), C.c_bool()
+            st = self.fn("CompletedIntegratorStep", argtypes=[C.c_void_p, C.c_bool, C.POINTER(C.c_bool),
+                                                               C.POINTER(C.c_bool)])(self.c, True, C.byref(ev),
+                                                                                     C.byref(term))
+        return st, bool(ev.value), bool(term.value)
+
+    def _vector(self, name2: str, name3: str, n: int, setter: bool = False, values=None) -> tuple[int, list]:
+        arr = (C.c_double * max(n, 1))(*(values or []))
+        f = self.fn(name2 if self.version == 2 else name3, argtypes=[C.c_void_p, C.c_void_p, C.c_size_t])
+        st = f(self.c, arr, n)
+        return st, list(arr)[:n]
+
+    def set_states(self, x: list[float], n: int | None = None) -> int:
+        return self._vector("SetContinuousStates", "SetContinuousStates", len(x) if n is None else n,
+                            values=list(x))[0]
+
+    def get_states(self, n: int | None = None) -> tuple[int, list]:
+        return self._vector("GetContinuousStates", "GetContinuousStates", self.n_states() if n is None else n)
+
+    def get_derivatives(self, n: int | None = None) -> tuple[int, list]:
+        return self._vector("GetDerivatives", "GetContinuousStateDerivatives", self.n_states() if n is None else n)
+
+    def get_event_indicators(self, n: int | None = None) -> tuple[int, list]:
+        return self._vector("GetEventIndicators", "GetEventIndicators", self.n_indicators() if n is None else n)
+
+    def get_nominals(self, n: int | None = None) -> tuple[int, list]:
+        return self._vector("GetNominalsOfContinuousStates", "GetNominalsOfContinuousStates",
+                            self.n_states() if n is None else n)

@@ -98,17 +98,26 @@ def test_step_of_n_periods_equals_n_steps_of_one(fmu_dir, tmp_path, name, flavou
         many.free()
 
 
+@pytest.mark.parametrize("case", ["not a multiple", "too many samples"])
 @pytest.mark.parametrize("name", list(CONTROLLERS))
-def test_step_not_a_multiple_is_refused_alike(fmu_dir, tmp_path, name):
+def test_step_not_a_multiple_is_refused_alike(fmu_dir, tmp_path, name, case):
     from fmpy.fmi1 import FMICallException
 
+    from fmu_support.shell import MAX_SAMPLES_PER_STEP
+
     Ts, inputs = CONTROLLERS[name]
-    h = 2.5 * Ts
-    expected = (f"communication step {h!r} s is not a whole multiple of the sample period Ts = {Ts!r} s "
-                f"(h / Ts = {h / Ts!r})")
+    if case == "not a multiple":
+        h = 2.5 * Ts
+        expected = (f"communication step {h!r} s is not a whole multiple of the sample period Ts = {Ts!r} s "
+                    f"(h / Ts = {h / Ts!r})")
+    else:  # a multiple, but a step that would block the host
+        n = 2 * MAX_SAMPLES_PER_STEP
+        h = n * Ts
+        expected = (f"communication step {h!r} s would run {n} samples of Ts = {Ts!r} s, more than "
+                    f"{MAX_SAMPLES_PER_STEP} in one step")
     for flavour in FLAVOURS:
         fmu = _folder(fmu_dir, flavour) / f"{name}.fmu"
-        inst = _Inst(fmu, extract(str(fmu), str(tmp_path / flavour)), f"bad_{flavour}_{name}")
+        inst = _Inst(fmu, extract(str(fmu), str(tmp_path / flavour)), f"bad_{flavour}_{name}_{len(case)}")
         inst.set(inputs)
         with pytest.raises(FMICallException):
             inst.step(0.0, h)

@@ -1,7 +1,7 @@
 /* ctlshell.h - C mirror of fmu_support/testbed_controller_shell.py (TestbedControllerShell): the sample
  * clock every testbed controller shares (sample at t + EPS_T >= next_sample, the next
- * sample on the grid start + k Ts, never accumulated), and Python-like number text for
- * messages. Header only (static inline): each model includes it. */
+ * sample on the grid start + k Ts, never accumulated); numbers in messages are
+ * qf_repr_double (qf_repr.h). Header only (static inline): each model includes it. */
 #ifndef QF_CTLSHELL_H
 #define QF_CTLSHELL_H
 
@@ -10,8 +10,10 @@
 #include <stdlib.h>
 #include <string.h>
 #include "qfmu.h"
+#include "qf_repr.h"
 
 #define QF_CTL_EPS_T 1e-9
+#define QF_CTL_MAX_SAMPLES 100000  /* fmu_support.shell.MAX_SAMPLES_PER_STEP */
 
 typedef struct {
     double start_time;
@@ -29,21 +31,6 @@ static inline void qf_ctl_clock_init(qf_ctl_clock *c, double start_time, double 
     c->ready = 1;
 }
 
-/* Python repr() of a float (shortest text that reads back equal, ".0" on integers). */
-static inline const char *qf_ctl_repr(double v, char *buf, size_t len) {
-    if (isnan(v)) { snprintf(buf, len, "nan"); return buf; }
-    if (isinf(v)) { snprintf(buf, len, v > 0 ? "inf" : "-inf"); return buf; }
-    for (int p = 1; p <= 17; p++) {
-        snprintf(buf, len, "%.*g", p, v);
-        if (strtod(buf, NULL) == v) break;
-    }
-    if (!strpbrk(buf, ".en")) {
-        size_t n = strlen(buf);
-        if (n + 2 < len) { buf[n] = '.'; buf[n + 1] = '0'; buf[n + 2] = '\0'; }
-    }
-    return buf;
-}
-
 /* fmu_support.shell.samples_in_step: the number of samples of period Ts in a communication
  * step h: 1 when h <= Ts + QF_CTL_EPS_T (a sample when one is due), n when h = n Ts within
  * 1e-9 relative (n samples on the inputs held over the step); any other h is refused with
@@ -52,13 +39,18 @@ static inline qf_status qf_ctl_samples(double h, double Ts, const qf_env *env, i
     *n = 1;
     if (h <= Ts + QF_CTL_EPS_T) return QF_OK;
     double k = nearbyint(h / Ts);  /* Python round(): half to even, as nearbyint in the default mode */
-    if (fabs(h - k * Ts) <= 1e-9 * h && k < 2147483647.0) {
+    char bh[32], bts[32], br[32];
+    if (fabs(h - k * Ts) <= 1e-9 * h) {
+        if (k > QF_CTL_MAX_SAMPLES) {
+            env->log(env, QF_ERROR, "communication step %s s would run %.0f samples of Ts = %s s, more than %d "
+                     "in one step", qf_repr_double(h, bh, 32), k, qf_repr_double(Ts, bts, 32), QF_CTL_MAX_SAMPLES);
+            return QF_ERROR;
+        }
         *n = (int)k;
         return QF_OK;
     }
-    char bh[32], bts[32], br[32];
     env->log(env, QF_ERROR, "communication step %s s is not a whole multiple of the sample period Ts = %s s "
-             "(h / Ts = %s)", qf_ctl_repr(h, bh, 32), qf_ctl_repr(Ts, bts, 32), qf_ctl_repr(h / Ts, br, 32));
+             "(h / Ts = %s)", qf_repr_double(h, bh, 32), qf_repr_double(Ts, bts, 32), qf_repr_double(h / Ts, br, 32));
     return QF_ERROR;
 }
 
@@ -103,8 +95,8 @@ static inline qf_status qf_ctl_end(qf_ctl_clock *c, double t, double h, const do
         if (!isfinite(u[i])) {
             char b[4][32];
             env->log(env, QF_ERROR, "control law returned a non-finite command [%s, %s, %s, %s]",
-                     qf_ctl_repr(u[0], b[0], 32), qf_ctl_repr(u[1], b[1], 32), qf_ctl_repr(u[2], b[2], 32),
-                     qf_ctl_repr(u[3], b[3], 32));
+                     qf_repr_double(u[0], b[0], 32), qf_repr_double(u[1], b[1], 32), qf_repr_double(u[2], b[2], 32),
+                     qf_repr_double(u[3], b[3], 32));
             return QF_ERROR;
         }
     }

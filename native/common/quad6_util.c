@@ -4,54 +4,8 @@
 #include <stdlib.h>
 #include <string.h>
 #include "quad6_util.h"
+#include "qf_repr.h"
 #include "qjson.h"
-
-void qf6_repr(double v, char *buf, size_t n) {
-    if (isnan(v)) { snprintf(buf, n, "nan"); return; }
-    if (isinf(v)) { snprintf(buf, n, v > 0 ? "inf" : "-inf"); return; }
-    if (v == 0.0) { snprintf(buf, n, signbit(v) ? "-0.0" : "0.0"); return; }
-    char e[40];
-    int p;
-    for (p = 1; p <= 17; p++) {  /* shortest digits that read back to v */
-        snprintf(e, sizeof e, "%.*e", p - 1, v);
-        if (strtod(e, NULL) == v) break;
-    }
-    /* e = [-]d[.ddd]e[+-]XX: collect the digits and the decimal exponent */
-    char digits[24];
-    int nd = 0, neg = (e[0] == '-');
-    const char *c = e + neg;
-    for (; *c && *c != 'e'; c++)
-        if (*c >= '0' && *c <= '9') digits[nd++] = *c;
-    while (nd > 1 && digits[nd - 1] == '0') nd--;  /* %.*e may pad zeros */
-    digits[nd] = '\0';
-    int exp10 = atoi(c + 1);       /* v = d.ddd x 10^exp10 */
-    int decpt = exp10 + 1;          /* v = 0.dddd x 10^decpt (Python's decpt) */
-    char out[64];
-    size_t k = 0;
-    if (neg) out[k++] = '-';
-    if (decpt > -4 && decpt <= 16) {
-        /* fixed notation (Python: -4 < decpt <= 16) */
-        if (decpt <= 0) {
-            out[k++] = '0'; out[k++] = '.';
-            for (int i = 0; i < -decpt; i++) out[k++] = '0';
-            for (int i = 0; i < nd; i++) out[k++] = digits[i];
-        } else {
-            for (int i = 0; i < decpt; i++) out[k++] = i < nd ? digits[i] : '0';
-            out[k++] = '.';
-            if (nd > decpt) for (int i = decpt; i < nd; i++) out[k++] = digits[i];
-            else out[k++] = '0';
-        }
-        out[k] = '\0';
-    } else {
-        out[k++] = digits[0];
-        if (nd > 1) {
-            out[k++] = '.';
-            for (int i = 1; i < nd; i++) out[k++] = digits[i];
-        }
-        snprintf(out + k, sizeof out - k, "e%c%02d", exp10 < 0 ? '-' : '+', exp10 < 0 ? -exp10 : exp10);
-    }
-    snprintf(buf, n, "%s", out);
-}
 
 void qf6_fmt_g(double v, int prec, char *buf, size_t n) {
     if (isnan(v)) { snprintf(buf, n, "nan"); return; }
@@ -90,7 +44,7 @@ void qf6_repr_list(const double *v, int len, char *buf, size_t n) {
     k += (size_t)snprintf(buf + k, n - k, "[");
     for (int i = 0; i < len && k < n; i++) {
         char r[40];
-        qf6_repr(v[i], r, sizeof r);
+        qf_repr_double(v[i], r, sizeof r);
         k += (size_t)snprintf(buf + k, n - k, "%s%s", i ? ", " : "", r);
     }
     if (k < n) snprintf(buf + k, n - k, "]");

@@ -5,9 +5,8 @@
 #define QF_QUAD6_UTIL_H
 #include <stddef.h>
 #include "qfmu.h"
+#include "qf_repr.h"  /* qf_repr_double: Python repr(float) */
 
-/* Python repr(float): shortest round-trip digits, "1.0", "0.01", "1e-05", "nan", "-inf". */
-void qf6_repr(double v, char *buf, size_t n);
 /* Python format(v, ".<prec>g") (as C %g, but "nan"/"inf" without glibc's "-nan"). */
 void qf6_fmt_g(double v, int prec, char *buf, size_t n);
 /* Python repr(str) of a UTF-8 string: 'text' with escapes (\\, \n, \t, \r, \xNN). */

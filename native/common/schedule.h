@@ -1,6 +1,6 @@
 /* schedule - text helpers shared by the signal models (Setpoints, Disturbance) and the
  * testbed plant's messages, equal to their Python counterparts:
- *  - qf_repr_double: Python's repr() of a float ("0.1", "1e-05", "inf", "nan", "-0.0");
+ *  - qf_repr_double (qf_repr.h, included here): Python's repr() of a float;
  *  - qf_ascii_repr: Python's ascii() of a str given as UTF-8 (quotes chosen as Python does);
  *  - qf_parse_rows: the row grammar of signals/schedule.py (_parse_rows), same messages;
  *  - qf_numeric_rows, qf_choice_from_code: the numeric forms of the String parameters
@@ -8,14 +8,13 @@
 #ifndef QF_SCHEDULE_H
 #define QF_SCHEDULE_H
 #include <stddef.h>
+#include "qf_repr.h"
 
 /* longest ascii() text of a row (a 4096-byte String, every byte escaped as \xNN, quotes) */
 #define QF_ROW_REPR_MAX (4 * 4096 + 8)
 /* a buffer that holds any message of qf_parse_rows (the row quoted twice, at most) */
 #define QF_MESSAGE_MAX (2 * QF_ROW_REPR_MAX + 256)
 
-/* Python repr(x): shortest digits that read back as x (via printf/strtod), Python's layout. */
-void qf_repr_double(double x, char *out, size_t outlen);
 /* Python ascii(s) of the len bytes at s, read as UTF-8 (an invalid byte is written \xNN). */
 void qf_ascii_repr(const char *s, size_t len, char *out, size_t outlen);
 /* Append printf-formatted text to a NUL-terminated buffer (truncating at outlen). */

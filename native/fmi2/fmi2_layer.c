@@ -1,4 +1,6 @@
-/* fmi2_layer.c - the FMI 2.0 Co-Simulation layer every native FMU of this project links.
+/* fmi2_layer.c - the FMI 2.0 layer every native FMU of this project links: Co-Simulation, and
+ * Model Exchange in the same binary when the model offers it (QF_MODEL_EXCHANGE in the
+ * generated qf_config.h; the ME calls are then exported too, DESIGN section 11).
  *
  * The model (native/models/<Model>.c) implements the contract of qfmu.h; the build
  * (fmu_support/native_build.py) generates <Model>_vars.c with the variable table. This
@@ -12,6 +14,7 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
+#include "qf_config.h"
 #include "qf_layer.h"
 
 const int QF_FMI_VERSION = 2;
@@ -53,9 +56,9 @@ static void emit2(qf_inst *inst, qf_status status, const char *category, const c
 
 /* ------------------------------------------------------------------ call checks */
 
-#define ANY_MODE (QFM_INSTANTIATED | QFM_INIT | QFM_STEP | QFM_TERMINATED | QFM_ERROR)
-#define GET_MODES (QFM_INIT | QFM_STEP | QFM_TERMINATED | QFM_ERROR)
-#define SET_MODES (QFM_INSTANTIATED | QFM_INIT | QFM_STEP)
+#define ANY_MODE (QFM_INSTANTIATED | QFM_INIT | QFM_STEP | QFM_TERMINATED | QFM_ERROR | QFM_EVENT | QFM_CONT)
+#define GET_MODES (QFM_INIT | QFM_STEP | QFM_TERMINATED | QFM_ERROR | QFM_EVENT | QFM_CONT)
+#define SET_MODES (QFM_INSTANTIATED | QFM_INIT | QFM_STEP | QFM_EVENT | QFM_CONT)
 
 static qf_inst *begin(fmi2Component c, const char *fn, int modes) {
     qf_inst *inst = (qf_inst *)c;
@@ -70,6 +73,26 @@ static qf_inst *begin(fmi2Component c, const char *fn, int modes) {
 
 #define BEGIN(fn, modes)                         \
     qf_inst *inst = begin(c, fn, modes);         \
+    if (!inst) return fmi2Error
+
+/* a call of one interface on an instance of the other: error with a message */
+static qf_inst *begin_iface(fmi2Component c, const char *fn, int modes, int me) {
+    qf_inst *inst = (qf_inst *)c;
+    if (!inst) return NULL;
+    inst->error_logged = 0;
+    if (inst->me != me) {
+        qf_log(inst, QF_ERROR, "%s is a %s call; this instance was instantiated for %s", fn,
+               me ? "Model Exchange" : "Co-Simulation", inst->me ? "Model Exchange" : "Co-Simulation");
+        return NULL;
+    }
+    return begin(c, fn, modes);
+}
+
+#define BEGIN_CS(fn, modes)                           \
+    qf_inst *inst = begin_iface(c, fn, modes, 0);     \
+    if (!inst) return fmi2Error
+#define BEGIN_ME(fn, modes)                           \
+    qf_inst *inst = begin_iface(c, fn, modes, 1);     \
     if (!inst) return fmi2Error
 
 static int null_args(qf_inst *inst, const char *fn, const void *vr, size_t nvr, const void *value) {
@@ -130,11 +153,22 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         return NULL;
     }
     const char *why = NULL;
+#if QF_MODEL_EXCHANGE
+    int type_ok = fmuType == fmi2CoSimulation || fmuType == fmi2ModelExchange;
+    const char *type_why = "fmi2Instantiate: unknown fmuType (neither fmi2ModelExchange nor fmi2CoSimulation)";
+#else
+    int type_ok = fmuType == fmi2CoSimulation;
+    const char *type_why = "fmi2Instantiate: this FMU supports Co-Simulation only";
+#endif
     if (!instanceName || !*instanceName) why = "fmi2Instantiate: the instance name is NULL or empty";
-    else if (fmuType != fmi2CoSimulation) why = "fmi2Instantiate: this FMU supports Co-Simulation only";
+    else if (!type_ok) why = type_why;
     else if (!fmuGUID || strcmp(fmuGUID, QF_TOKEN) != 0) why = "fmi2Instantiate: wrong GUID";
+#if QF_MODEL_EXCHANGE
+    else if (fmuType == fmi2ModelExchange && qf_layer_check_me_model(inst, "fmi2Instantiate") != QF_OK)
+        why = "fmi2Instantiate: refused (see the message before)";
+#endif
     if (why) {
-        if (fmuGUID && strcmp(fmuGUID, QF_TOKEN) != 0 && fmuType == fmi2CoSimulation && instanceName && *instanceName)
+        if (fmuGUID && strcmp(fmuGUID, QF_TOKEN) != 0 && type_ok && instanceName && *instanceName)
             qf_log(inst, QF_ERROR, "%s %s (the modelDescription.xml says %s): the binary and the "
                    "modelDescription are of different builds", why, fmuGUID, QF_TOKEN);
         else
@@ -146,6 +180,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     if (fmuResourceLocation && *fmuResourceLocation && !inst->resource_dir)
         qf_log(inst, QF_WARNING, "fmi2Instantiate: resource location %s is not a local file URI; "
                "the model has no resources folder", fmuResourceLocation);
+    inst->me = fmuType == fmi2ModelExchange;
     return inst;
 }
 
@@ -191,11 +226,15 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
         return fmi2Error;
     }
     inst->mode = QFM_STEP;
+#if QF_MODEL_EXCHANGE
+    if (inst->me && qf_layer_enter_initial_event_mode(inst, "fmi2ExitInitializationMode") != QF_OK)
+        return fmi2Error;
+#endif
     return (st == QF_WARNING || inst->error_logged) ? (inst->error_logged ? fmi2Error : fmi2Warning) : fmi2OK;
 }
 
 fmi2Status fmi2Terminate(fmi2Component c) {
-    BEGIN("fmi2Terminate", QFM_STEP);
+    BEGIN("fmi2Terminate", QFM_STEP | QFM_EVENT | QFM_CONT);
     inst->mode = QFM_TERMINATED;
     return fmi2OK;
 }
@@ -211,6 +250,7 @@ fmi2Status fmi2Reset(fmi2Component c) {
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
     BEGIN("fmi2GetReal", GET_MODES);
     if (null_args(inst, "fmi2GetReal", vr, nvr, value)) return fmi2Error;
+    if (qf_layer_refresh(inst) != QF_OK) return fmi2Error;
     qf_status st = QF_OK;
     for (size_t i = 0; i < nvr; i++)
         if (qf_get_real(inst, vr[i], &value[i]) != QF_OK) st = QF_ERROR;
@@ -220,6 +260,7 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[]) {
     BEGIN("fmi2GetInteger", GET_MODES);
     if (null_args(inst, "fmi2GetInteger", vr, nvr, value)) return fmi2Error;
+    if (qf_layer_refresh(inst) != QF_OK) return fmi2Error;
     qf_status st = QF_OK;
     for (size_t i = 0; i < nvr; i++)
         if (qf_get_integer(inst, vr[i], &value[i]) != QF_OK) st = QF_ERROR;
@@ -229,6 +270,7 @@ fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[]) {
     BEGIN("fmi2GetBoolean", GET_MODES);
     if (null_args(inst, "fmi2GetBoolean", vr, nvr, value)) return fmi2Error;
+    if (qf_layer_refresh(inst) != QF_OK) return fmi2Error;
     qf_status st = QF_OK;
     for (size_t i = 0; i < nvr; i++) {
         int b;
@@ -241,6 +283,7 @@ fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[]) {
     BEGIN("fmi2GetString", GET_MODES);
     if (null_args(inst, "fmi2GetString", vr, nvr, value)) return fmi2Error;
+    if (qf_layer_refresh(inst) != QF_OK) return fmi2Error;
     qf_status st = QF_OK;
     for (size_t i = 0; i < nvr; i++)
         if (qf_get_string(inst, vr[i], &value[i]) != QF_OK) st = QF_ERROR;
@@ -308,6 +351,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
                FMUstate ? "the pointer" : "NULL");
         return fmi2Error;
     }
+    if (!qf_state_fits(inst, (const qf_state *)FMUstate, "fmi2SetFMUstate")) return fmi2Error;
     qf_state_set(inst, (const qf_state *)FMUstate);
     return fmi2OK;
 }
@@ -406,7 +450,7 @@ fmi2Status fmi2CancelStep(fmi2Component c) {
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
                       fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
     (void)noSetFMUStatePriorToCurrentPoint;
-    BEGIN("fmi2DoStep", QFM_STEP);
+    BEGIN_CS("fmi2DoStep", QFM_STEP);
     char a[40], b[40];
     if (inst->terminated) {
         qf_log(inst, QF_ERROR, "fmi2DoStep: the model asked to end the simulation at t=%s; no further steps",
@@ -488,3 +532,124 @@ fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2Stri
     if (value) *value = "";
     return fmi2Discard;
 }
+
+/* ------------------------------------------------------------------ Model Exchange */
+
+#if QF_MODEL_EXCHANGE
+
+#define ME_EVAL_MODES (QFM_EVENT | QFM_CONT | QFM_TERMINATED | QFM_ERROR)
+
+/* the event of the current event mode, also when the host skipped fmi2NewDiscreteStates */
+static fmi2Status new_discrete_states(qf_inst *inst, const char *fn, fmi2EventInfo *info) {
+    qf_me_event_info ev;
+    qf_status st = qf_layer_event_update(inst, fn, &ev);
+    if (info) {
+        info->newDiscreteStatesNeeded = fmi2False;
+        info->terminateSimulation = ev.terminate ? fmi2True : fmi2False;
+        info->nominalsOfContinuousStatesChanged = fmi2False;
+        info->valuesOfContinuousStatesChanged = ev.states_changed ? fmi2True : fmi2False;
+        info->nextEventTimeDefined = ev.next_time_defined ? fmi2True : fmi2False;
+        info->nextEventTime = ev.next_time_defined ? ev.next_time : 0.0;
+    } else if (st != QF_ERROR && (ev.terminate || ev.next_time_defined)) {
+        char a[40];
+        qf_log(inst, QF_WARNING, "%s: fmi2NewDiscreteStates was not called in this event mode; the FMU handled "
+               "the event itself, and the host missed %s", fn,
+               ev.terminate ? "the request to end the simulation" : "the next time event");
+        if (ev.next_time_defined) qf_log(inst, QF_WARNING, "%s: the missed next time event is at t=%s", fn,
+                                         qf_repr(ev.next_time, a));
+        return fmi2Warning;
+    }
+    switch (st) {
+        case QF_OK: return fmi2OK;
+        case QF_WARNING: return fmi2Warning;
+        case QF_TERMINATE: return fmi2OK;  /* terminateSimulation = fmi2True */
+        default: return fmi2Error;
+    }
+}
+
+fmi2Status fmi2EnterEventMode(fmi2Component c) {
+    BEGIN_ME("fmi2EnterEventMode", QFM_CONT);
+    qf_layer_enter_event_mode(inst);
+    return fmi2OK;
+}
+
+fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *fmi2eventInfo) {
+    BEGIN_ME("fmi2NewDiscreteStates", QFM_EVENT);
+    if (!fmi2eventInfo) {
+        qf_log(inst, QF_ERROR, "fmi2NewDiscreteStates: NULL eventInfo pointer");
+        return fmi2Error;
+    }
+    return new_discrete_states(inst, "fmi2NewDiscreteStates", fmi2eventInfo);
+}
+
+fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) {
+    BEGIN_ME("fmi2EnterContinuousTimeMode", QFM_EVENT);
+    char a[40];
+    fmi2Status st = fmi2OK;
+    if (inst->event_pending) {
+        st = new_discrete_states(inst, "fmi2EnterContinuousTimeMode", NULL);
+        if (st == fmi2Error) return fmi2Error;
+    }
+    if (inst->terminated) {
+        qf_log(inst, QF_ERROR, "fmi2EnterContinuousTimeMode: the model asked to end the simulation at t=%s "
+               "(terminateSimulation); call fmi2Terminate", qf_repr(inst->last_successful_time, a));
+        return fmi2Error;
+    }
+    inst->mode = QFM_CONT;
+    return st;
+}
+
+fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi2Boolean *enterEventMode, fmi2Boolean *terminateSimulation) {
+    (void)noSetFMUStatePriorToCurrentPoint;
+    BEGIN_ME("fmi2CompletedIntegratorStep", QFM_CONT);
+    if (!enterEventMode || !terminateSimulation) {
+        qf_log(inst, QF_ERROR, "fmi2CompletedIntegratorStep: NULL %s pointer",
+               !enterEventMode ? "enterEventMode" : "terminateSimulation");
+        return fmi2Error;
+    }
+    int enter = 0, term = 0;
+    qf_status st = qf_layer_completed_step(inst, "fmi2CompletedIntegratorStep", &enter, &term);
+    *enterEventMode = enter ? fmi2True : fmi2False;
+    *terminateSimulation = term ? fmi2True : fmi2False;
+    switch (st) {
+        case QF_OK: return fmi2OK;
+        case QF_WARNING: return fmi2Warning;
+        case QF_TERMINATE: return fmi2OK;
+        default: return fmi2Error;
+    }
+}
+
+fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) {
+    BEGIN_ME("fmi2SetTime", QFM_EVENT | QFM_CONT);
+    return qf_layer_set_time(inst, "fmi2SetTime", time) == QF_OK ? fmi2OK : fmi2Error;
+}
+
+fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx) {
+    BEGIN_ME("fmi2SetContinuousStates", QFM_EVENT | QFM_CONT);
+    return qf_layer_set_states(inst, "fmi2SetContinuousStates", x, nx) == QF_OK ? fmi2OK : fmi2Error;
+}
+
+fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx) {
+    BEGIN_ME("fmi2GetDerivatives", ME_EVAL_MODES);
+    return qf_layer_get_derivatives(inst, "fmi2GetDerivatives", derivatives, nx) == QF_OK ? fmi2OK : fmi2Error;
+}
+
+fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni) {
+    BEGIN_ME("fmi2GetEventIndicators", ME_EVAL_MODES);
+    return qf_layer_get_indicators(inst, "fmi2GetEventIndicators", eventIndicators, ni) == QF_OK ? fmi2OK
+                                                                                                : fmi2Error;
+}
+
+fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
+    BEGIN_ME("fmi2GetContinuousStates", ME_EVAL_MODES);
+    return qf_layer_get_states(inst, "fmi2GetContinuousStates", x, nx) == QF_OK ? fmi2OK : fmi2Error;
+}
+
+fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx) {
+    BEGIN_ME("fmi2GetNominalsOfContinuousStates", ANY_MODE);
+    return qf_layer_get_nominals(inst, "fmi2GetNominalsOfContinuousStates", x_nominal, nx) == QF_OK ? fmi2OK
+                                                                                                   : fmi2Error;
+}
+
+#endif

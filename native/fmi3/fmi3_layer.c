@@ -1,16 +1,20 @@
-/* fmi3_layer.c - the FMI 3.0 Co-Simulation layer every native FMU of this project links
+/* fmi3_layer.c - the FMI 3.0 layer every native FMU of this project links
  * (the FMI 3.0 twin of native/fmi2/fmi2_layer.c, over the same layer core and model).
  *
  * Variables: Float64 (qfmu Real), Int32 (Integer), Boolean, String scalars. Co-Simulation
- * only, with eventModeUsed and earlyReturnAllowed false; fmi3DoStep never asks for event
+ * with eventModeUsed and earlyReturnAllowed false; fmi3DoStep never asks for event
  * handling, returns terminateSimulation = true when the model asks to end (QF_TERMINATE),
- * never returns early. FMU state get/set/serialize as in FMI 2.0 (same serialized form).
- * Every other FMI 3.0 function returns fmi3Error with a message saying it is not supported. */
+ * never returns early. Model Exchange in the same binary when the model offers it
+ * (QF_MODEL_EXCHANGE in the generated qf_config.h): fmi3InstantiateModelExchange, event
+ * mode, continuous-time mode, no fmi3EvaluateDiscreteStates. FMU state get/set/serialize as in
+ * FMI 2.0 (same serialized form). Every other FMI 3.0 function returns fmi3Error with a
+ * message saying it is not supported. */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "fmi3Functions.h"
+#include "qf_config.h"
 #include "qf_layer.h"
 
 const int QF_FMI_VERSION = 3;
@@ -38,9 +42,9 @@ static void emit3(qf_inst *inst, qf_status status, const char *category, const c
     h->logger(h->env, to_fmi3(status == QF_TERMINATE ? QF_WARNING : status), category, message);
 }
 
-#define ANY_MODE (QFM_INSTANTIATED | QFM_INIT | QFM_STEP | QFM_TERMINATED | QFM_ERROR)
-#define GET_MODES (QFM_INIT | QFM_STEP | QFM_TERMINATED | QFM_ERROR)
-#define SET_MODES (QFM_INSTANTIATED | QFM_INIT | QFM_STEP)
+#define ANY_MODE (QFM_INSTANTIATED | QFM_INIT | QFM_STEP | QFM_TERMINATED | QFM_ERROR | QFM_EVENT | QFM_CONT)
+#define GET_MODES (QFM_INIT | QFM_STEP | QFM_TERMINATED | QFM_ERROR | QFM_EVENT | QFM_CONT)
+#define SET_MODES (QFM_INSTANTIATED | QFM_INIT | QFM_STEP | QFM_EVENT | QFM_CONT)
 
 static qf_inst *begin(fmi3Instance c, const char *fn, int modes) {
     qf_inst *inst = (qf_inst *)c;
@@ -55,6 +59,26 @@ static qf_inst *begin(fmi3Instance c, const char *fn, int modes) {
 
 #define BEGIN(fn, modes)                         \
     qf_inst *inst = begin(instance, fn, modes);  \
+    if (!inst) return fmi3Error
+
+/* a call of one interface on an instance of the other: error with a message */
+static qf_inst *begin_iface(fmi3Instance c, const char *fn, int modes, int me) {
+    qf_inst *inst = (qf_inst *)c;
+    if (!inst) return NULL;
+    inst->error_logged = 0;
+    if (inst->me != me) {
+        qf_log(inst, QF_ERROR, "%s is a %s call; this instance was instantiated for %s", fn,
+               me ? "Model Exchange" : "Co-Simulation", inst->me ? "Model Exchange" : "Co-Simulation");
+        return NULL;
+    }
+    return begin(c, fn, modes);
+}
+
+#define BEGIN_CS(fn, modes)                              \
+    qf_inst *inst = begin_iface(instance, fn, modes, 0); \
+    if (!inst) return fmi3Error
+#define BEGIN_ME(fn, modes)                              \
+    qf_inst *inst = begin_iface(instance, fn, modes, 1); \
     if (!inst) return fmi3Error
 
 static int bad_args(qf_inst *inst, const char *fn, const void *vr, size_t nvr, const void *values, size_t nValues) {
@@ -72,8 +96,13 @@ static int bad_args(qf_inst *inst, const char *fn, const void *vr, size_t nvr, c
 
 static fmi3Status unsupported(fmi3Instance instance, const char *fn) {
     qf_inst *inst = (qf_inst *)instance;
+#if QF_MODEL_EXCHANGE
+    if (inst) qf_log(inst, QF_ERROR, "%s is not supported by this FMU (Co-Simulation without event mode, Model "
+                     "Exchange; scalar Float64/Int32/Boolean/String variables)", fn);
+#else
     if (inst) qf_log(inst, QF_ERROR, "%s is not supported by this FMU (Co-Simulation, scalar Float64/Int32/"
                      "Boolean/String variables, no event mode)", fn);
+#endif
     return fmi3Error;
 }
 
@@ -150,11 +179,40 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String in
                                           fmi3String resourcePath, fmi3Boolean visible, fmi3Boolean loggingOn,
                                           fmi3InstanceEnvironment instanceEnvironment,
                                           fmi3LogMessageCallback logMessage) {
+#if QF_MODEL_EXCHANGE
+    (void)visible;
+    Host *h = (Host *)calloc(1, sizeof(Host));
+    if (!h) return NULL;
+    h->logger = logMessage;
+    h->env = instanceEnvironment;
+    qf_inst *inst = qf_inst_new(instanceName, resourcePath, emit3, h, loggingOn ? 1 : 0);
+    if (!inst) {
+        if (logMessage) logMessage(instanceEnvironment, fmi3Error, "logStatusError",
+                                   "fmi3InstantiateModelExchange: out of memory");
+        free(h);
+        return NULL;
+    }
+    const char *why = NULL;
+    if (!instanceName || !*instanceName) why = "the instance name is NULL or empty";
+    else if (!instantiationToken || strcmp(instantiationToken, QF_TOKEN) != 0)
+        why = "wrong instantiationToken (the binary and the modelDescription are of different builds)";
+    else if (qf_layer_check_me_model(inst, "fmi3InstantiateModelExchange") != QF_OK)
+        why = "refused (see the message before)";
+    if (why) {
+        qf_log(inst, QF_ERROR, "fmi3InstantiateModelExchange: %s", why);
+        qf_inst_free(inst);
+        free(h);
+        return NULL;
+    }
+    inst->me = 1;
+    return inst;
+#else
     (void)instantiationToken; (void)resourcePath; (void)visible; (void)loggingOn;
     if (logMessage) logMessage(instanceEnvironment, fmi3Error, "logStatusError",
                                "fmi3InstantiateModelExchange: this FMU supports Co-Simulation only");
     (void)instanceName;
     return NULL;
+#endif
 }
 
 fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3String instantiationToken,
@@ -208,17 +266,21 @@ fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
         return fmi3Error;
     }
     inst->mode = QFM_STEP;
+#if QF_MODEL_EXCHANGE
+    if (inst->me && qf_layer_enter_initial_event_mode(inst, "fmi3ExitInitializationMode") != QF_OK)
+        return fmi3Error;
+#endif
     if (inst->error_logged) return fmi3Error;
     return st == QF_WARNING ? fmi3Warning : fmi3OK;
 }
 
 fmi3Status fmi3EnterStepMode(fmi3Instance instance) {
-    BEGIN("fmi3EnterStepMode", QFM_STEP);
+    BEGIN_CS("fmi3EnterStepMode", QFM_STEP);
     return fmi3OK;  /* no event mode: the instance is in step mode after initialization */
 }
 
 fmi3Status fmi3Terminate(fmi3Instance instance) {
-    BEGIN("fmi3Terminate", QFM_STEP);
+    BEGIN("fmi3Terminate", QFM_STEP | QFM_EVENT | QFM_CONT);
     inst->mode = QFM_TERMINATED;
     return fmi3OK;
 }
@@ -235,6 +297,7 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], 
                           size_t nValues) {
     BEGIN("fmi3GetFloat64", GET_MODES);
     if (bad_args(inst, "fmi3GetFloat64", vr, nvr, values, nValues)) return fmi3Error;
+    if (qf_layer_refresh(inst) != QF_OK) return fmi3Error;
     qf_status st = QF_OK;
     for (size_t i = 0; i < nvr; i++)
         if (qf_get_real(inst, vr[i], &values[i]) != QF_OK) st = QF_ERROR;
@@ -245,6 +308,7 @@ fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference vr[], si
                         size_t nValues) {
     BEGIN("fmi3GetInt32", GET_MODES);
     if (bad_args(inst, "fmi3GetInt32", vr, nvr, values, nValues)) return fmi3Error;
+    if (qf_layer_refresh(inst) != QF_OK) return fmi3Error;
     qf_status st = QF_OK;
     for (size_t i = 0; i < nvr; i++) {
         int v;
@@ -258,6 +322,7 @@ fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], 
                           size_t nValues) {
     BEGIN("fmi3GetBoolean", GET_MODES);
     if (bad_args(inst, "fmi3GetBoolean", vr, nvr, values, nValues)) return fmi3Error;
+    if (qf_layer_refresh(inst) != QF_OK) return fmi3Error;
     qf_status st = QF_OK;
     for (size_t i = 0; i < nvr; i++) {
         int v;
@@ -271,6 +336,7 @@ fmi3Status fmi3GetString(fmi3Instance instance, const fmi3ValueReference vr[], s
                          size_t nValues) {
     BEGIN("fmi3GetString", GET_MODES);
     if (bad_args(inst, "fmi3GetString", vr, nvr, values, nValues)) return fmi3Error;
+    if (qf_layer_refresh(inst) != QF_OK) return fmi3Error;
     qf_status st = QF_OK;
     for (size_t i = 0; i < nvr; i++)
         if (qf_get_string(inst, vr[i], &values[i]) != QF_OK) st = QF_ERROR;
@@ -342,6 +408,7 @@ fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
                FMUState ? "the pointer" : "NULL");
         return fmi3Error;
     }
+    if (!qf_state_fits(inst, (const qf_state *)FMUState, "fmi3SetFMUState")) return fmi3Error;
     qf_state_set(inst, (const qf_state *)FMUState);
     return fmi3OK;
 }
@@ -410,7 +477,7 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
                       fmi3Boolean *eventHandlingNeeded, fmi3Boolean *terminateSimulation, fmi3Boolean *earlyReturn,
                       fmi3Float64 *lastSuccessfulTime) {
     (void)noSetFMUStatePriorToCurrentPoint;
-    BEGIN("fmi3DoStep", QFM_STEP);
+    BEGIN_CS("fmi3DoStep", QFM_STEP);
     char a[40], b[40];
     if (!eventHandlingNeeded || !terminateSimulation || !earlyReturn || !lastSuccessfulTime) {
         qf_log(inst, QF_ERROR, "fmi3DoStep: NULL output pointer (eventHandlingNeeded, terminateSimulation, "
@@ -460,10 +527,12 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
 
 /* ------------------------------------------------------------------ not supported */
 
+#if !QF_MODEL_EXCHANGE
 fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
     
     return unsupported(instance, "fmi3EnterEventMode");
 }
+#endif
 
 fmi3Status fmi3GetFloat32(fmi3Instance instance,
         const fmi3ValueReference valueReferences[],
@@ -774,6 +843,7 @@ fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance instance) {
     return unsupported(instance, "fmi3EvaluateDiscreteStates");
 }
 
+#if !QF_MODEL_EXCHANGE
 fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance,
         fmi3Boolean* discreteStatesNeedUpdate,
         fmi3Boolean* terminateSimulation,
@@ -784,12 +854,16 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance,
     (void)discreteStatesNeedUpdate; (void)terminateSimulation; (void)nominalsOfContinuousStatesChanged; (void)valuesOfContinuousStatesChanged; (void)nextEventTimeDefined; (void)nextEventTime;
     return unsupported(instance, "fmi3UpdateDiscreteStates");
 }
+#endif
 
+#if !QF_MODEL_EXCHANGE
 fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance) {
     
     return unsupported(instance, "fmi3EnterContinuousTimeMode");
 }
+#endif
 
+#if !QF_MODEL_EXCHANGE
 fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
         fmi3Boolean noSetFMUStatePriorToCurrentPoint,
         fmi3Boolean* enterEventMode,
@@ -797,59 +871,76 @@ fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
     (void)noSetFMUStatePriorToCurrentPoint; (void)enterEventMode; (void)terminateSimulation;
     return unsupported(instance, "fmi3CompletedIntegratorStep");
 }
+#endif
 
+#if !QF_MODEL_EXCHANGE
 fmi3Status fmi3SetTime(fmi3Instance instance,
         fmi3Float64 time) {
     (void)time;
     return unsupported(instance, "fmi3SetTime");
 }
+#endif
 
+#if !QF_MODEL_EXCHANGE
 fmi3Status fmi3SetContinuousStates(fmi3Instance instance,
         const fmi3Float64 continuousStates[],
         size_t nContinuousStates) {
     (void)continuousStates; (void)nContinuousStates;
     return unsupported(instance, "fmi3SetContinuousStates");
 }
+#endif
 
+#if !QF_MODEL_EXCHANGE
 fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance,
         fmi3Float64 derivatives[],
         size_t nContinuousStates) {
     (void)derivatives; (void)nContinuousStates;
     return unsupported(instance, "fmi3GetContinuousStateDerivatives");
 }
+#endif
 
+#if !QF_MODEL_EXCHANGE
 fmi3Status fmi3GetEventIndicators(fmi3Instance instance,
         fmi3Float64 eventIndicators[],
         size_t nEventIndicators) {
     (void)eventIndicators; (void)nEventIndicators;
     return unsupported(instance, "fmi3GetEventIndicators");
 }
+#endif
 
+#if !QF_MODEL_EXCHANGE
 fmi3Status fmi3GetContinuousStates(fmi3Instance instance,
         fmi3Float64 continuousStates[],
         size_t nContinuousStates) {
     (void)continuousStates; (void)nContinuousStates;
     return unsupported(instance, "fmi3GetContinuousStates");
 }
+#endif
 
+#if !QF_MODEL_EXCHANGE
 fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance,
         fmi3Float64 nominals[],
         size_t nContinuousStates) {
     (void)nominals; (void)nContinuousStates;
     return unsupported(instance, "fmi3GetNominalsOfContinuousStates");
 }
+#endif
 
+#if !QF_MODEL_EXCHANGE
 fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance,
         size_t* nEventIndicators) {
     (void)nEventIndicators;
     return unsupported(instance, "fmi3GetNumberOfEventIndicators");
 }
+#endif
 
+#if !QF_MODEL_EXCHANGE
 fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance,
         size_t* nContinuousStates) {
     (void)nContinuousStates;
     return unsupported(instance, "fmi3GetNumberOfContinuousStates");
 }
+#endif
 
 fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance,
         const fmi3ValueReference valueReferences[],
@@ -868,3 +959,149 @@ fmi3Status fmi3ActivateModelPartition(fmi3Instance instance,
     return unsupported(instance, "fmi3ActivateModelPartition");
 }
 
+
+/* ------------------------------------------------------------------ Model Exchange */
+
+#if QF_MODEL_EXCHANGE
+
+#define ME_EVAL_MODES (QFM_EVENT | QFM_CONT | QFM_TERMINATED | QFM_ERROR)
+
+static fmi3Status me_status(qf_status st) {
+    switch (st) {
+        case QF_OK: return fmi3OK;
+        case QF_WARNING: return fmi3Warning;
+        case QF_TERMINATE: return fmi3OK;  /* terminateSimulation = fmi3True */
+        default: return fmi3Error;
+    }
+}
+
+fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
+    BEGIN_ME("fmi3EnterEventMode", QFM_CONT);
+    qf_layer_enter_event_mode(inst);
+    return fmi3OK;
+}
+
+fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discreteStatesNeedUpdate,
+                                    fmi3Boolean *terminateSimulation, fmi3Boolean *nominalsOfContinuousStatesChanged,
+                                    fmi3Boolean *valuesOfContinuousStatesChanged, fmi3Boolean *nextEventTimeDefined,
+                                    fmi3Float64 *nextEventTime) {
+    BEGIN_ME("fmi3UpdateDiscreteStates", QFM_EVENT);
+    if (!discreteStatesNeedUpdate || !terminateSimulation || !nominalsOfContinuousStatesChanged ||
+        !valuesOfContinuousStatesChanged || !nextEventTimeDefined || !nextEventTime) {
+        qf_log(inst, QF_ERROR, "fmi3UpdateDiscreteStates: NULL output pointer (discreteStatesNeedUpdate, "
+               "terminateSimulation, nominalsOfContinuousStatesChanged, valuesOfContinuousStatesChanged, "
+               "nextEventTimeDefined and nextEventTime are required)");
+        return fmi3Error;
+    }
+    qf_me_event_info ev;
+    qf_status st = qf_layer_event_update(inst, "fmi3UpdateDiscreteStates", &ev);
+    *discreteStatesNeedUpdate = fmi3False;
+    *terminateSimulation = ev.terminate ? fmi3True : fmi3False;
+    *nominalsOfContinuousStatesChanged = fmi3False;
+    *valuesOfContinuousStatesChanged = ev.states_changed ? fmi3True : fmi3False;
+    *nextEventTimeDefined = ev.next_time_defined ? fmi3True : fmi3False;
+    *nextEventTime = ev.next_time_defined ? ev.next_time : 0.0;
+    return me_status(st);
+}
+
+fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance) {
+    BEGIN_ME("fmi3EnterContinuousTimeMode", QFM_EVENT);
+    char a[40];
+    fmi3Status ret = fmi3OK;
+    if (inst->event_pending) {  /* the host skipped fmi3UpdateDiscreteStates: handle the event here */
+        qf_me_event_info ev;
+        qf_status st = qf_layer_event_update(inst, "fmi3EnterContinuousTimeMode", &ev);
+        if (st == QF_ERROR) return fmi3Error;
+        if (ev.terminate || ev.next_time_defined) {
+            qf_log(inst, QF_WARNING, "fmi3EnterContinuousTimeMode: fmi3UpdateDiscreteStates was not called in this "
+                   "event mode; the FMU handled the event itself, and the host missed %s",
+                   ev.terminate ? "the request to end the simulation" : "the next time event");
+            if (ev.next_time_defined) qf_log(inst, QF_WARNING, "fmi3EnterContinuousTimeMode: the missed next time "
+                                             "event is at t=%s", qf_repr(ev.next_time, a));
+            ret = fmi3Warning;
+        }
+    }
+    if (inst->terminated) {
+        qf_log(inst, QF_ERROR, "fmi3EnterContinuousTimeMode: the model asked to end the simulation at t=%s "
+               "(terminateSimulation); call fmi3Terminate", qf_repr(inst->last_successful_time, a));
+        return fmi3Error;
+    }
+    inst->mode = QFM_CONT;
+    return ret;
+}
+
+fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance, fmi3Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi3Boolean *enterEventMode, fmi3Boolean *terminateSimulation) {
+    (void)noSetFMUStatePriorToCurrentPoint;
+    BEGIN_ME("fmi3CompletedIntegratorStep", QFM_CONT);
+    if (!enterEventMode || !terminateSimulation) {
+        qf_log(inst, QF_ERROR, "fmi3CompletedIntegratorStep: NULL %s pointer",
+               !enterEventMode ? "enterEventMode" : "terminateSimulation");
+        return fmi3Error;
+    }
+    int enter = 0, term = 0;
+    qf_status st = qf_layer_completed_step(inst, "fmi3CompletedIntegratorStep", &enter, &term);
+    *enterEventMode = enter ? fmi3True : fmi3False;
+    *terminateSimulation = term ? fmi3True : fmi3False;
+    return me_status(st);
+}
+
+fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time) {
+    BEGIN_ME("fmi3SetTime", QFM_EVENT | QFM_CONT);
+    return qf_layer_set_time(inst, "fmi3SetTime", time) == QF_OK ? fmi3OK : fmi3Error;
+}
+
+fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 continuousStates[],
+                                   size_t nContinuousStates) {
+    BEGIN_ME("fmi3SetContinuousStates", QFM_EVENT | QFM_CONT);
+    return qf_layer_set_states(inst, "fmi3SetContinuousStates", continuousStates, nContinuousStates) == QF_OK
+               ? fmi3OK : fmi3Error;
+}
+
+fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[],
+                                             size_t nContinuousStates) {
+    BEGIN_ME("fmi3GetContinuousStateDerivatives", ME_EVAL_MODES);
+    return qf_layer_get_derivatives(inst, "fmi3GetContinuousStateDerivatives", derivatives, nContinuousStates) ==
+                   QF_OK ? fmi3OK : fmi3Error;
+}
+
+fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[], size_t nEventIndicators) {
+    BEGIN_ME("fmi3GetEventIndicators", ME_EVAL_MODES);
+    return qf_layer_get_indicators(inst, "fmi3GetEventIndicators", eventIndicators, nEventIndicators) == QF_OK
+               ? fmi3OK : fmi3Error;
+}
+
+fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuousStates[], size_t nContinuousStates) {
+    BEGIN_ME("fmi3GetContinuousStates", ME_EVAL_MODES);
+    return qf_layer_get_states(inst, "fmi3GetContinuousStates", continuousStates, nContinuousStates) == QF_OK
+               ? fmi3OK : fmi3Error;
+}
+
+fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[],
+                                             size_t nContinuousStates) {
+    BEGIN_ME("fmi3GetNominalsOfContinuousStates", ANY_MODE);
+    return qf_layer_get_nominals(inst, "fmi3GetNominalsOfContinuousStates", nominals, nContinuousStates) == QF_OK
+               ? fmi3OK : fmi3Error;
+}
+
+fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators) {
+    BEGIN_ME("fmi3GetNumberOfEventIndicators", ANY_MODE);
+    if (!nEventIndicators) {
+        qf_log(inst, QF_ERROR, "fmi3GetNumberOfEventIndicators: NULL nEventIndicators pointer");
+        return fmi3Error;
+    }
+    *nEventIndicators = QF_NZ;
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nContinuousStates) {
+    BEGIN_ME("fmi3GetNumberOfContinuousStates", ANY_MODE);
+    if (!nContinuousStates) {
+        qf_log(inst, QF_ERROR, "fmi3GetNumberOfContinuousStates: NULL nContinuousStates pointer");
+        return fmi3Error;
+    }
+    *nContinuousStates = QF_NX;
+    return fmi3OK;
+}
+
+#endif

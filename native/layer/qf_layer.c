@@ -3,6 +3,7 @@
  * Message texts follow fmu_support/shell.py (the pythonfmu flavour) word for word where
  * the shell has the case, so both flavours tell a user the same thing. */
 #include "qf_layer.h"
+#include "qf_repr.h"
 
 #include <math.h>
 #include <stdarg.h>
@@ -58,64 +59,13 @@ const char *qf_mode_name(int mode) {
         case QFM_STEP: return QF_FMI_VERSION == 3 ? "step mode" : "step complete (initialized)";
         case QFM_TERMINATED: return "terminated";
         case QFM_ERROR: return "error (after a failed call)";
+        case QFM_EVENT: return "event mode";
+        case QFM_CONT: return "continuous-time mode";
     }
     return "unknown";
 }
 
-const char *qf_repr(double x, char *buf) {
-    if (isnan(x)) return strcpy(buf, "nan");
-    if (isinf(x)) return strcpy(buf, x > 0 ? "inf" : "-inf");
-    if (x == 0.0) return strcpy(buf, signbit(x) ? "-0.0" : "0.0");
-    char e[40];
-    int p;
-    for (p = 1; p <= 17; p++) {  /* shortest digits that round-trip, as Python's repr */
-        snprintf(e, sizeof e, "%.*e", p - 1, x);
-        if (strtod(e, NULL) == x) break;
-    }
-    /* e = [-]d[.ddd]e[+-]XX */
-    const char *s = e;
-    int neg = 0;
-    if (*s == '-') { neg = 1; s++; }
-    char digits[24];
-    int nd = 0;
-    while (*s && *s != 'e') {
-        if (*s != '.') digits[nd++] = *s;
-        s++;
-    }
-    while (nd > 1 && digits[nd - 1] == '0') nd--;
-    digits[nd] = '\0';
-    int exp10 = atoi(s + 1);
-    int decpt = exp10 + 1;
-    char *o = buf;
-    if (neg) *o++ = '-';
-    if (decpt <= -4 || decpt > 16) {
-        *o++ = digits[0];
-        if (nd > 1) {
-            *o++ = '.';
-            memcpy(o, digits + 1, (size_t)(nd - 1));
-            o += nd - 1;
-        }
-        sprintf(o, "e%c%02d", exp10 < 0 ? '-' : '+', exp10 < 0 ? -exp10 : exp10);
-    } else if (decpt <= 0) {
-        *o++ = '0';
-        *o++ = '.';
-        for (int i = 0; i < -decpt; i++) *o++ = '0';
-        memcpy(o, digits, (size_t)nd);
-        o[nd] = '\0';
-    } else if (decpt >= nd) {
-        memcpy(o, digits, (size_t)nd);
-        o += nd;
-        for (int i = 0; i < decpt - nd; i++) *o++ = '0';
-        strcpy(o, ".0");
-    } else {
-        memcpy(o, digits, (size_t)decpt);
-        o += decpt;
-        *o++ = '.';
-        memcpy(o, digits + decpt, (size_t)(nd - decpt));
-        o[nd - decpt] = '\0';
-    }
-    return buf;
-}
+const char *qf_repr(double x, char *buf) { return qf_repr_double(x, buf, 32); }
 
 const char *qf_bound_str(double x, qf_type type, char *buf) {
     if (isinf(x) || isnan(x)) return strcpy(buf, "None");
@@ -218,6 +168,13 @@ static void env_log(const qf_env *env, qf_status status, const char *fmt, ...) {
                  qf_repr(inst->context_h, b));
         ctx = context;
     }
+    if (status >= QF_ERROR && inst->context >= 3 && inst->context <= 5) {
+        static const char *const what[] = {"evaluation", "event handling", "completed integrator step"};
+        char a[40];
+        snprintf(context, sizeof context, "%s at t=%s failed: ", what[inst->context - 3],
+                 qf_repr(inst->context_t, a));
+        ctx = context;
+    }
     emit_text(inst, status, ctx, text ? text : fmt);
     free(text);
 }
@@ -270,6 +227,15 @@ qf_inst *qf_inst_new(const char *instance_name, const char *resource_uri, qf_emi
         qf_inst_free(inst);
         return NULL;
     }
+#if QF_MODEL_EXCHANGE
+    inst->me_dx = (double *)calloc(QF_NX ? QF_NX : 1, sizeof(double));
+    inst->me_x = (double *)calloc(QF_NX ? QF_NX : 1, sizeof(double));
+    inst->me_z = (double *)calloc(QF_NZ ? QF_NZ : 1, sizeof(double));
+    if (!inst->me_dx || !inst->me_x || !inst->me_z) {
+        qf_inst_free(inst);
+        return NULL;
+    }
+#endif
     inst->resource_dir = uri_to_path(resource_uri);
     inst->emit = emit;
     inst->host = host;
@@ -288,6 +254,9 @@ void qf_inst_free(qf_inst *inst) {
     free(inst->instance_name);
     free(inst->resource_dir);
     free(inst->string_buf);
+    free(inst->me_dx);
+    free(inst->me_x);
+    free(inst->me_z);
     free(inst);
 }
 
@@ -301,6 +270,8 @@ void qf_inst_reset(qf_inst *inst) {
     inst->stop_time = 0.0;
     inst->env.time = 0.0;
     inst->context = 0;
+    inst->dirty = 1;          /* inst->me stays: a reset instance keeps its interface */
+    inst->event_pending = 0;
 }
 
 /* ------------------------------------------------------------------ variables */
@@ -342,18 +313,28 @@ const qf_var *qf_check_settable(qf_inst *inst, unsigned int vr, qf_type expected
         qf_log(inst, QF_ERROR, "fixed parameter '%s' cannot be set after initialization", v->name);
         return NULL;
     }
+    if (v->causality == QF_PARAMETER && inst->mode == QFM_CONT) {
+        qf_log(inst, QF_ERROR, "tunable parameter '%s' can be set in event mode only, not in continuous-time mode",
+               v->name);
+        return NULL;
+    }
     return v;
 }
 
-/* after a successful set in step mode, let the model react; refused -> old value back */
+/* after a successful set once initialized (step mode; ME: event or continuous-time mode), let
+ * the model react; refused -> old value back. Applied -> the ME evaluation is stale. */
 static qf_status after_set(qf_inst *inst, const qf_var *v, const void *old, size_t size) {
-    if (inst->mode != QFM_STEP) return QF_OK;
+    if (!(inst->mode & (QFM_STEP | QFM_EVENT | QFM_CONT))) {
+        inst->dirty = 1;
+        return QF_OK;
+    }
     inst->env.time = inst->time;
     qf_status st = qf_after_set(inst->data, v, &inst->env);
     if (st == QF_ERROR || st == QF_DISCARD || st == QF_TERMINATE) {
         memcpy(inst->data + v->offset, old, size);
         return QF_ERROR;
     }
+    inst->dirty = 1;
     return QF_OK;
 }
 
@@ -527,6 +508,7 @@ qf_state *qf_state_get(qf_inst *inst, qf_state *reuse) {
     s->mode = inst->mode;
     s->terminated = inst->terminated;
     s->stop_defined = inst->stop_defined;
+    s->event_pending = inst->event_pending;
     s->time = inst->time;
     s->start_time = inst->start_time;
     s->stop_time = inst->stop_time;
@@ -537,10 +519,26 @@ qf_state *qf_state_get(qf_inst *inst, qf_state *reuse) {
 
 int qf_state_valid(const qf_state *s) { return s && s->magic == QF_STATE_MAGIC; }
 
+int qf_state_fits(qf_inst *inst, const qf_state *s, const char *fn) {
+    if ((s->mode & (QFM_EVENT | QFM_CONT)) && !inst->me) {
+        qf_log(inst, QF_ERROR, "%s: the FMU state was taken from a Model Exchange instance (%s); this instance "
+               "is Co-Simulation", fn, qf_mode_name(s->mode));
+        return 0;
+    }
+    if (s->mode == QFM_STEP && inst->me) {
+        qf_log(inst, QF_ERROR, "%s: the FMU state was taken from a Co-Simulation instance (%s); this instance "
+               "is Model Exchange", fn, qf_mode_name(s->mode));
+        return 0;
+    }
+    return 1;
+}
+
 void qf_state_set(qf_inst *inst, const qf_state *s) {
     inst->mode = s->mode;
     inst->terminated = s->terminated;
     inst->stop_defined = s->stop_defined;
+    inst->event_pending = s->event_pending;
+    inst->dirty = 1;
     inst->time = s->time;
     inst->start_time = s->start_time;
     inst->stop_time = s->stop_time;
@@ -561,7 +559,8 @@ void qf_state_free(qf_state *s) {
  *  12  uint32   sizeof(ModelData)
  *  16  uint64   payload length in bytes
  *  24  uint64   FNV-1a 64 of QF_MODEL_IDENTIFIER "\n" QF_TOKEN (which model)
- *  32  payload: int32 mode, terminated, stop_defined, 0; float64 time, start_time,
+ *  32  payload: int32 mode, terminated, stop_defined, event_pending (Model Exchange; 0 in
+ *      Co-Simulation, and in states written before Model Exchange existed); float64 time, start_time,
  *      stop_time, last_successful_time; then ModelData
  *  32+payload  uint64 FNV-1a 64 of every byte before it */
 #define SER_MAGIC "QFMUSER"
@@ -599,7 +598,7 @@ void qf_serialize(const qf_state *s, unsigned char *out) {
     u64 = model_hash();
     memcpy(out + 24, &u64, 8);
     unsigned char *p = out + SER_HEADER;
-    int32_t ints[4] = {s->mode, s->terminated, s->stop_defined, 0};
+    int32_t ints[4] = {s->mode, s->terminated, s->stop_defined, s->event_pending};
     memcpy(p, ints, 16);
     double d[4] = {s->time, s->start_time, s->stop_time, s->last_successful_time};
     memcpy(p + 16, d, 32);
@@ -656,7 +655,8 @@ qf_state *qf_deserialize(qf_inst *inst, const unsigned char *bytes, size_t size,
     memcpy(ints, bytes + SER_HEADER, 16);
     memcpy(d, bytes + SER_HEADER + 16, 32);
     int m = ints[0];
-    if (m != QFM_INSTANTIATED && m != QFM_INIT && m != QFM_STEP && m != QFM_TERMINATED && m != QFM_ERROR) {
+    if (m != QFM_INSTANTIATED && m != QFM_INIT && m != QFM_STEP && m != QFM_TERMINATED && m != QFM_ERROR &&
+        m != QFM_EVENT && m != QFM_CONT) {
         qf_log(inst, QF_ERROR, "%s: serialized state has an invalid mode %d", fn, m);
         return NULL;
     }
@@ -669,6 +669,7 @@ qf_state *qf_deserialize(qf_inst *inst, const unsigned char *bytes, size_t size,
     s->mode = m;
     s->terminated = ints[1] != 0;
     s->stop_defined = ints[2] != 0;
+    s->event_pending = ints[3] != 0;
     s->time = d[0];
     s->start_time = d[1];
     s->stop_time = d[2];
@@ -678,3 +679,276 @@ qf_state *qf_deserialize(qf_inst *inst, const unsigned char *bytes, size_t size,
         if (QF_VARS[i].type == QF_STRING) s->data[QF_VARS[i].offset + QF_STRING_MAX - 1] = '\0';
     return s;
 }
+
+/* ------------------------------------------------------------------ Model Exchange */
+
+#if QF_MODEL_EXCHANGE
+
+/* "h = 1.0, v = -4.4" of the states in x (at most ~500 characters, then "...") */
+static const char *states_str(const double *x, char *buf, size_t n) {
+    size_t o = 0;
+    buf[0] = '\0';
+    for (size_t i = 0; i < QF_NX && o + 80 < n; i++) {
+        char a[40];
+        o += (size_t)snprintf(buf + o, n - o, "%s%s = %s", i ? ", " : "", QF_ME_STATE_NAMES[i], qf_repr(x[i], a));
+    }
+    if (o + 80 >= n) snprintf(buf + o, n - o, ", ...");
+    return buf;
+}
+
+/* qf_me_eval at the current time into me_dx / me_z, checked */
+static qf_status me_eval(qf_inst *inst) {
+    char a[40], b[40], sx[600];
+    inst->env.time = inst->time;
+    inst->context = 3;
+    inst->context_t = inst->time;
+    int logged_before = inst->error_logged;
+    inst->error_logged = 0;
+    qf_status st = qf_me_eval(inst->data, inst->time, inst->me_dx, inst->me_z, &inst->env);
+    inst->context = 0;
+    int model_logged = inst->error_logged;
+    inst->error_logged |= logged_before;
+    if (st == QF_ERROR || st == QF_DISCARD || st == QF_TERMINATE) {
+        if (!model_logged) {
+            qf_me_get_states(inst->data, inst->me_x);
+            qf_log(inst, QF_ERROR, "evaluation at t=%s failed (the model gave status %d) at %s",
+                   qf_repr(inst->time, a), (int)st, states_str(inst->me_x, sx, sizeof sx));
+        }
+        return QF_ERROR;
+    }
+    for (size_t i = 0; i < QF_NX; i++) {
+        if (!isfinite(inst->me_dx[i])) {
+            qf_me_get_states(inst->data, inst->me_x);
+            qf_log(inst, QF_ERROR, "evaluation at t=%s failed: %s = %s is not finite (a model fault) at %s",
+                   qf_repr(inst->time, a), QF_ME_DERIVATIVE_NAMES[i], qf_repr(inst->me_dx[i], b),
+                   states_str(inst->me_x, sx, sizeof sx));
+            return QF_ERROR;
+        }
+    }
+    for (size_t i = 0; i < QF_NZ; i++) {
+        if (!isfinite(inst->me_z[i])) {
+            qf_me_get_states(inst->data, inst->me_x);
+            qf_log(inst, QF_ERROR, "evaluation at t=%s failed: event indicator %s = %s is not finite "
+                   "(a model fault) at %s", qf_repr(inst->time, a), QF_ME_INDICATOR_NAMES[i],
+                   qf_repr(inst->me_z[i], b), states_str(inst->me_x, sx, sizeof sx));
+            return QF_ERROR;
+        }
+    }
+    for (size_t i = 0; i < QF_NVARS; i++) {
+        const qf_var *v = &QF_VARS[i];
+        if (v->type == QF_REAL && v->causality == QF_OUTPUT && !isfinite(*FIELD(inst, v, double))) {
+            qf_me_get_states(inst->data, inst->me_x);
+            qf_log(inst, QF_ERROR, "evaluation at t=%s failed: output %s = %s is not finite (a model fault) at %s",
+                   qf_repr(inst->time, a), v->name, qf_repr(*FIELD(inst, v, double), b),
+                   states_str(inst->me_x, sx, sizeof sx));
+            return QF_ERROR;
+        }
+    }
+    inst->dirty = 0;
+    return st;
+}
+
+qf_status qf_layer_refresh(qf_inst *inst) {
+    if (!inst->me || !inst->dirty || !(inst->mode & (QFM_EVENT | QFM_CONT))) return QF_OK;
+    qf_status st = me_eval(inst);
+    return st == QF_ERROR ? QF_ERROR : QF_OK;
+}
+
+qf_status qf_layer_check_me_model(qf_inst *inst, const char *fn) {
+    if (QF_NX != QF_ME_NX_DECLARED || QF_NZ != QF_ME_NZ_DECLARED || QF_NX == 0) {
+        qf_log(inst, QF_ERROR, "%s: the model has QF_NX = %zu continuous states and QF_NZ = %zu event indicators, "
+               "the modelDescription declares %zu and %zu (a build fault: the binary and its declaration differ)",
+               fn, QF_NX, QF_NZ, QF_ME_NX_DECLARED, QF_ME_NZ_DECLARED);
+        return QF_ERROR;
+    }
+    return QF_OK;
+}
+
+/* every state finite, or an error naming the first that is not */
+static qf_status check_states(qf_inst *inst, const char *fn, const char *what) {
+    qf_me_get_states(inst->data, inst->me_x);
+    for (size_t i = 0; i < QF_NX; i++) {
+        if (!isfinite(inst->me_x[i])) {
+            char a[40], b[40];
+            qf_log(inst, QF_ERROR, "%s: %s state %s = %s at t=%s is not finite (a model fault); the instance "
+                   "stops here", fn, what, QF_ME_STATE_NAMES[i], qf_repr(inst->me_x[i], a), qf_repr(inst->time, b));
+            return QF_ERROR;
+        }
+    }
+    return QF_OK;
+}
+
+qf_status qf_layer_enter_initial_event_mode(qf_inst *inst, const char *fn) {
+    if (check_states(inst, fn, "the initial") != QF_OK) {
+        inst->mode = QFM_ERROR;
+        return QF_ERROR;
+    }
+    inst->mode = QFM_EVENT;
+    inst->event_pending = 1;
+    inst->dirty = 1;
+    return QF_OK;
+}
+
+void qf_layer_enter_event_mode(qf_inst *inst) {
+    inst->mode = QFM_EVENT;
+    inst->event_pending = 1;
+    inst->dirty = 1;
+}
+
+int qf_layer_bad_array(qf_inst *inst, const char *fn, const void *p, size_t n, size_t want, const char *what) {
+    if (n != want) {
+        qf_log(inst, QF_ERROR, "%s: %zu %s given, the model has %zu", fn, n, what, want);
+        return 1;
+    }
+    if (n > 0 && !p) {
+        qf_log(inst, QF_ERROR, "%s: NULL pointer for %zu %s", fn, n, what);
+        return 1;
+    }
+    return 0;
+}
+
+qf_status qf_layer_set_time(qf_inst *inst, const char *fn, double t) {
+    char a[40], b[40];
+    if (!isfinite(t)) {
+        qf_log(inst, QF_ERROR, "%s: rejected time %s (not finite); the time stays %s", fn, qf_repr(t, a),
+               qf_repr(inst->time, b));
+        return QF_ERROR;
+    }
+    if (t < inst->start_time) {
+        char c[40];
+        qf_log(inst, QF_ERROR, "%s: rejected time %s (before the start time %s); the time stays %s", fn,
+               qf_repr(t, a), qf_repr(inst->start_time, b), qf_repr(inst->time, c));
+        return QF_ERROR;
+    }
+    if (t != inst->time) inst->dirty = 1;
+    inst->time = t;
+    inst->env.time = t;
+    return QF_OK;
+}
+
+qf_status qf_layer_set_states(qf_inst *inst, const char *fn, const double *x, size_t n) {
+    if (qf_layer_bad_array(inst, fn, x, n, QF_NX, "continuous states")) return QF_ERROR;
+    for (size_t i = 0; i < QF_NX; i++) {
+        if (!isfinite(x[i])) {
+            char a[40];
+            qf_log(inst, QF_ERROR, "%s: rejected state %s = %s (not finite); the states are not changed", fn,
+                   QF_ME_STATE_NAMES[i], qf_repr(x[i], a));
+            return QF_ERROR;
+        }
+    }
+    qf_me_set_states(inst->data, x);
+    inst->dirty = 1;
+    return QF_OK;
+}
+
+qf_status qf_layer_get_derivatives(qf_inst *inst, const char *fn, double *dx, size_t n) {
+    if (qf_layer_bad_array(inst, fn, dx, n, QF_NX, "derivatives")) return QF_ERROR;
+    if (qf_layer_refresh(inst) != QF_OK) return QF_ERROR;
+    memcpy(dx, inst->me_dx, QF_NX * sizeof(double));
+    return QF_OK;
+}
+
+qf_status qf_layer_get_indicators(qf_inst *inst, const char *fn, double *z, size_t n) {
+    if (qf_layer_bad_array(inst, fn, z, n, QF_NZ, "event indicators")) return QF_ERROR;
+    if (qf_layer_refresh(inst) != QF_OK) return QF_ERROR;
+    if (QF_NZ) memcpy(z, inst->me_z, QF_NZ * sizeof(double));
+    return QF_OK;
+}
+
+qf_status qf_layer_get_states(qf_inst *inst, const char *fn, double *x, size_t n) {
+    if (qf_layer_bad_array(inst, fn, x, n, QF_NX, "continuous states")) return QF_ERROR;
+    qf_me_get_states(inst->data, x);
+    return QF_OK;
+}
+
+qf_status qf_layer_get_nominals(qf_inst *inst, const char *fn, double *nominal, size_t n) {
+    if (qf_layer_bad_array(inst, fn, nominal, n, QF_NX, "nominals")) return QF_ERROR;
+    qf_me_nominals(inst->data, nominal);
+    for (size_t i = 0; i < QF_NX; i++) {
+        if (!isfinite(nominal[i]) || !(nominal[i] > 0.0)) {
+            char a[40];
+            qf_log(inst, QF_ERROR, "%s: the model gave the nominal %s for state %s (must be positive and finite; "
+                   "a model fault)", fn, qf_repr(nominal[i], a), QF_ME_STATE_NAMES[i]);
+            return QF_ERROR;
+        }
+    }
+    return QF_OK;
+}
+
+qf_status qf_layer_event_update(qf_inst *inst, const char *fn, qf_me_event_info *info) {
+    char a[40], b[40];
+    memset(info, 0, sizeof *info);
+    inst->env.time = inst->time;
+    inst->context = 4;
+    inst->context_t = inst->time;
+    qf_status st = qf_me_event(inst->data, inst->time, info, &inst->env);
+    inst->context = 0;
+    inst->event_pending = 0;
+    inst->dirty = 1;
+    if (st == QF_ERROR || st == QF_DISCARD) {
+        if (!inst->error_logged)
+            qf_log(inst, QF_ERROR, "%s: event handling at t=%s failed (the model gave status %d)", fn,
+                   qf_repr(inst->time, a), (int)st);
+        inst->mode = QFM_ERROR;
+        return QF_ERROR;
+    }
+    if (check_states(inst, fn, "after the event, the") != QF_OK) {
+        inst->mode = QFM_ERROR;
+        return QF_ERROR;
+    }
+    if (st == QF_TERMINATE) info->terminate = 1;
+    info->states_changed = info->states_changed != 0;
+    info->next_time_defined = info->next_time_defined != 0;
+    if (info->terminate) {
+        info->next_time_defined = 0;
+        inst->terminated = 1;
+        inst->last_successful_time = inst->time;
+        return QF_TERMINATE;
+    }
+    if (info->next_time_defined && !(isfinite(info->next_time) && info->next_time > inst->time)) {
+        qf_log(inst, QF_ERROR, "%s: the model asks for a time event at t=%s, not after the current time %s "
+               "(a model fault)", fn, qf_repr(info->next_time, a), qf_repr(inst->time, b));
+        inst->mode = QFM_ERROR;
+        return QF_ERROR;
+    }
+    inst->last_successful_time = inst->time;
+    return st == QF_WARNING ? QF_WARNING : QF_OK;
+}
+
+qf_status qf_layer_completed_step(qf_inst *inst, const char *fn, int *enter_event_mode, int *terminate) {
+    char a[40];
+    *enter_event_mode = 0;
+    *terminate = 0;
+    if (qf_layer_refresh(inst) != QF_OK) return QF_ERROR;
+    int enter = 0;
+    inst->env.time = inst->time;
+    inst->context = 5;
+    inst->context_t = inst->time;
+    qf_status st = qf_me_completed_step(inst->data, inst->time, &enter, &inst->env);
+    inst->context = 0;
+    if (st == QF_ERROR || st == QF_DISCARD) {
+        if (!inst->error_logged)
+            qf_log(inst, QF_ERROR, "%s: the completed integrator step at t=%s failed (the model gave status %d)", fn,
+                   qf_repr(inst->time, a), (int)st);
+        inst->mode = QFM_ERROR;
+        return QF_ERROR;
+    }
+    if (st == QF_TERMINATE) {
+        *terminate = 1;
+        inst->terminated = 1;
+        inst->last_successful_time = inst->time;
+        return QF_TERMINATE;
+    }
+    *enter_event_mode = enter != 0;
+    inst->last_successful_time = inst->time;
+    return st == QF_WARNING ? QF_WARNING : QF_OK;
+}
+
+#else
+
+qf_status qf_layer_refresh(qf_inst *inst) {
+    (void)inst;
+    return QF_OK;
+}
+
+#endif

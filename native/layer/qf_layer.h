@@ -12,7 +12,12 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "qf_config.h"  /* generated per FMU by fmu_support/native_build.py: QF_MODEL_EXCHANGE */
 #include "qfmu.h"
+
+#ifndef QF_MODEL_EXCHANGE
+#define QF_MODEL_EXCHANGE 0
+#endif
 
 /* Life-cycle states (the FMI 2.0 names; FMI 3.0 maps onto the same set). */
 typedef enum {
@@ -20,7 +25,9 @@ typedef enum {
     QFM_INIT = 2,        /* initialization mode */
     QFM_STEP = 4,        /* initialized: stepComplete (FMI 2.0) / stepMode (FMI 3.0) */
     QFM_TERMINATED = 8,
-    QFM_ERROR = 16       /* a call failed with an error; only get, reset, free, set/get state */
+    QFM_ERROR = 16,      /* a call failed with an error; only get, reset, free, set/get state */
+    QFM_EVENT = 32,      /* Model Exchange: event mode (also right after initialization) */
+    QFM_CONT = 64        /* Model Exchange: continuous-time mode */
 } qf_mode;
 
 typedef struct qf_inst qf_inst;
@@ -38,19 +45,27 @@ struct qf_inst {
     double time;                 /* current communication point */
     double start_time, stop_time;
     double last_successful_time;
-    int context;                 /* call in progress, for model error messages: 0 none, 1 init, 2 step */
+    int context;                 /* call in progress, for model error messages: 0 none, 1 init, 2 step,
+                                  * 3 ME evaluation, 4 ME event, 5 ME completed integrator step */
     double context_t, context_h; /* the step's t and h (formatted only when an error is logged) */
     int error_logged;            /* an error message was logged during the current call */
     qf_emit_fn emit;
     void *host;                  /* the FMI layer's host data (callbacks) */
     unsigned char *data;         /* the model's ModelData, QF_DATA_SIZE bytes */
     char *string_buf;            /* scratch for messages */
+    /* Model Exchange (unused by a Co-Simulation instance) */
+    int me;                      /* instantiated for Model Exchange */
+    int dirty;                   /* time, states or a variable changed since the last qf_me_eval */
+    int event_pending;           /* event mode entered, qf_me_event not yet called for it */
+    double *me_dx, *me_z;        /* derivatives and event indicators of the last qf_me_eval */
+    double *me_x;                /* scratch: QF_NX states */
 };
 
 /* Snapshot of an instance (FMU state): layer fields + a copy of ModelData. */
 typedef struct {
     uint64_t magic;              /* QF_STATE_MAGIC while valid */
     int mode, terminated, stop_defined;
+    int event_pending;           /* Model Exchange (0 otherwise) */
     double time, start_time, stop_time, last_successful_time;
     unsigned char data[];        /* QF_DATA_SIZE bytes */
 } qf_state;
@@ -70,7 +85,11 @@ const char *qf_mode_name(int mode);
 /* ---- messages */
 void qf_log(qf_inst *inst, qf_status status, const char *fmt, ...)
 #if defined(__GNUC__)
+#if defined(__MINGW32__)
+    __attribute__((format(gnu_printf, 3, 4)))  /* mingw's C99 stdio (__USE_MINGW_ANSI_STDIO) */
+#else
     __attribute__((format(printf, 3, 4)))
+#endif
 #endif
     ;
 /* Python's repr() of a float ("1.0", "inf", "nan", "1e+300", "0.1"); buf >= 32 bytes. */
@@ -104,12 +123,56 @@ qf_status qf_call_do_step(qf_inst *inst, double t, double h);
 /* ---- FMU state */
 qf_state *qf_state_get(qf_inst *inst, qf_state *reuse);
 int qf_state_valid(const qf_state *s);
-void qf_state_set(qf_inst *inst, const qf_state *s);
+/* A valid state taken from an instance of the other interface (Model Exchange vs Co-Simulation:
+ * its mode is one the instance cannot be in): logs why (fn names the call) and returns 0. */
+int qf_state_fits(qf_inst *inst, const qf_state *s, const char *fn);
+void qf_state_set(qf_inst *inst, const qf_state *s);  /* also marks the ME evaluation stale */
 void qf_state_free(qf_state *s);
 size_t qf_serialized_size(void);
 void qf_serialize(const qf_state *s, unsigned char *out);
 /* Check every part of the bytes; on success fill *dest (allocated when NULL) and return it;
  * on failure log why and return NULL. */
 qf_state *qf_deserialize(qf_inst *inst, const unsigned char *bytes, size_t size, qf_state *dest);
+
+/* ---- Model Exchange (DESIGN section 11; the contract is the end of qfmu.h)
+ *
+ * Both FMI layers check the call's mode and the instance's interface, then call these; each
+ * logs its own error (naming the call fn, the state, the value) and returns QF_ERROR on bad
+ * input without changing anything. Lazy evaluation: inst->dirty is set by a new time, new
+ * states, a successful set of a variable, an FMU state restore and event handling;
+ * qf_layer_refresh calls the model's qf_me_eval once before the next get that needs fresh values. */
+
+/* Before any get of an ME instance in event or continuous-time mode: qf_me_eval if stale.
+ * QF_OK at once for a Co-Simulation instance, in other modes and when QF_MODEL_EXCHANGE is 0. */
+qf_status qf_layer_refresh(qf_inst *inst);
+
+#if QF_MODEL_EXCHANGE
+/* Generated with QF_VARS (model_exchange=True): the declared states and indicators. */
+extern const size_t QF_ME_NX_DECLARED, QF_ME_NZ_DECLARED;
+extern const char *const QF_ME_STATE_NAMES[], *const QF_ME_DERIVATIVE_NAMES[], *const QF_ME_INDICATOR_NAMES[];
+
+/* The model's QF_NX / QF_NZ equal the declaration (else log a build fault and return QF_ERROR). */
+qf_status qf_layer_check_me_model(qf_inst *inst, const char *fn);
+/* Exit of initialization mode of an ME instance (after qf_call_initialize): states finite,
+ * event mode with the start event pending. QF_ERROR (instance in error mode) otherwise. */
+qf_status qf_layer_enter_initial_event_mode(qf_inst *inst, const char *fn);
+/* Event mode (from continuous-time mode): an event pending, values stale. */
+void qf_layer_enter_event_mode(qf_inst *inst);
+/* 1 (error logged) unless p is non-NULL (or n == 0) and n equals want (what names the array). */
+int qf_layer_bad_array(qf_inst *inst, const char *fn, const void *p, size_t n, size_t want, const char *what);
+qf_status qf_layer_set_time(qf_inst *inst, const char *fn, double t);
+qf_status qf_layer_set_states(qf_inst *inst, const char *fn, const double *x, size_t n);
+qf_status qf_layer_get_derivatives(qf_inst *inst, const char *fn, double *dx, size_t n);
+qf_status qf_layer_get_indicators(qf_inst *inst, const char *fn, double *z, size_t n);
+qf_status qf_layer_get_states(qf_inst *inst, const char *fn, double *x, size_t n);
+qf_status qf_layer_get_nominals(qf_inst *inst, const char *fn, double *nominal, size_t n);
+/* Event mode: the model's qf_me_event at the current time (info checked: a next time event must
+ * be finite and after the current time, the states finite). QF_OK / QF_WARNING, QF_TERMINATE
+ * (info->terminate set; get and terminate still work) or QF_ERROR (the instance is in error mode). */
+qf_status qf_layer_event_update(qf_inst *inst, const char *fn, qf_me_event_info *info);
+/* Continuous-time mode, after an accepted step: outputs fresh, then qf_me_completed_step.
+ * Same statuses as qf_layer_event_update; *terminate set for QF_TERMINATE. */
+qf_status qf_layer_completed_step(qf_inst *inst, const char *fn, int *enter_event_mode, int *terminate);
+#endif
 
 #endif

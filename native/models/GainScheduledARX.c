@@ -236,7 +236,7 @@ static int steady(const ModelData *m, int region, const double Ys[3], double Us[
     }
     if (emax > 1e-6 * (rmax > 1.0 ? rmax : 1.0)) {
         char b[32];
-        snprintf(why, len, "steady state unreachable in region %d: equation residual %s", region, qf_ctl_repr(emax, b, 32));
+        snprintf(why, len, "steady state unreachable in region %d: equation residual %s", region, qf_repr_double(emax, b, 32));
         return -1;
     }
     return 0;
@@ -407,7 +407,7 @@ qf_status qf_initialize(void *data, double start_time, const qf_env *env) {
     if (!(isfinite(m->threshold) && m->threshold >= 0.0)) {
         char b[32];
         env->log(env, QF_ERROR, "ValueError: threshold must be finite and >= 0, got %s",
-                 qf_ctl_repr(m->threshold, b, 32));
+                 qf_repr_double(m->threshold, b, 32));
         return QF_ERROR;
     }
     double u0[4] = {m->u_start_Vf, m->u_start_Vr, m->u_start_Vl, m->u_start_Vb};

@@ -139,7 +139,7 @@ static qf_status read_design(ModelData *m, const qf_env *env) {
     if (!(m->Ts > 0.0)) {
         char b[32];
         env->log(env, QF_ERROR, "LQGDesignError: Ts must be positive, got %s",
-                 qf_ctl_repr(m->Ts, b, 32));
+                 qf_repr_double(m->Ts, b, 32));
         goto done;
     }
     st = QF_OK;

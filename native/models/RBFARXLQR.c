@@ -43,23 +43,6 @@
 
 const size_t QF_DATA_SIZE = sizeof(ModelData);
 
-/* Python repr() of a float, near enough for messages: shortest of %.15g..%.17g that round-trips,
- * with ".0" when it would look like an integer. */
-static const char *repr(double x, char *buf, size_t len)
-{
-    if (isnan(x)) { snprintf(buf, len, "nan"); return buf; }
-    if (isinf(x)) { snprintf(buf, len, x > 0 ? "inf" : "-inf"); return buf; }
-    for (int prec = 15; prec <= 17; prec++) {
-        snprintf(buf, len, "%.*g", prec, x);
-        if (strtod(buf, NULL) == x) break;
-    }
-    if (!strpbrk(buf, ".en")) {
-        size_t l = strlen(buf);
-        if (l + 2 < len) { buf[l] = '.'; buf[l + 1] = '0'; buf[l + 2] = '\0'; }
-    }
-    return buf;
-}
-
 void qf_set_start_values(void *data)
 {
     ModelData *d = (ModelData *)data;
@@ -521,8 +504,8 @@ static int controller_step(ModelData *d, const double *y, const double *ref_in, 
     if (d->dare_info.cold) d->n_fallback++;
     if (rc != QF_DARE_OK) {
         char b0[32], b1[32];
-        snprintf(msg, len, "DARE of the model linearised at w = (%s, %s) not solved: %s", repr(w[0], b0, sizeof b0),
-                 repr(d->dim_w > 1 ? w[1] : NAN, b1, sizeof b1), qf_dare_strerror(rc));
+        snprintf(msg, len, "DARE of the model linearised at w = (%s, %s) not solved: %s", qf_repr_double(w[0], b0, sizeof b0),
+                 qf_repr_double(d->dim_w > 1 ? w[1] : NAN, b1, sizeof b1), qf_dare_strerror(rc));
         return -1;
     }
     d->have_P = 1;
@@ -604,8 +587,8 @@ static qf_status sample_step(void *data, double t, double h, const qf_env *env)
         }
         if (!all_finite(d->u, RBFARX_M)) {
             char b[4][32];
-            env->log(env, QF_ERROR, "control law returned a non-finite command [%s, %s, %s, %s]", repr(d->u[0], b[0], 32),
-                     repr(d->u[1], b[1], 32), repr(d->u[2], b[2], 32), repr(d->u[3], b[3], 32));
+            env->log(env, QF_ERROR, "control law returned a non-finite command [%s, %s, %s, %s]", qf_repr_double(d->u[0], b[0], 32),
+                     qf_repr_double(d->u[1], b[1], 32), qf_repr_double(d->u[2], b[2], 32), qf_repr_double(d->u[3], b[3], 32));
             return QF_ERROR;
         }
         /* next sample on the grid start + k Ts (never accumulated), after this step's start */

@@ -61,15 +61,15 @@ static int check(ModelData *d, char *msg, size_t n) {
     const double vals[5] = {d->radius, d->period, d->z0, d->climb_rate, d->psi};
     for (int i = 0; i < 5; i++)
         if (!isfinite(vals[i])) {
-            qf6_repr(vals[i], v, sizeof v);
+            qf_repr_double(vals[i], v, sizeof v);
             ADD("%s%s must be finite, got %s", bad ? "; " : "", names[i], v);
         }
     if (d->radius < 0.0) {
-        qf6_repr(d->radius, v, sizeof v);
+        qf_repr_double(d->radius, v, sizeof v);
         ADD("%sradius must be >= 0, got %s", bad ? "; " : "", v);
     }
     if (!(d->period > 0.0)) {
-        qf6_repr(d->period, v, sizeof v);
+        qf_repr_double(d->period, v, sizeof v);
         ADD("%speriod must be > 0, got %s", bad ? "; " : "", v);
     }
 #undef ADD
