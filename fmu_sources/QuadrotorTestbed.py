@@ -21,7 +21,8 @@ _DEFAULT = TestbedParams()
 class QuadrotorTestbed(Fmi2Slave):
     description = ("Nonlinear truth model of the distinctive 3-DOF quadrotor testbed of Wu et al. 2013: "
                    "quadratic thrust around a 12 V bias, 40 ms rotor lag, CG below the pivot, friction, "
-                   "reaction and gyroscopic torques, encoder quantization and noise, stops, turbulence.")
+                   "reaction and gyroscopic torques, encoder quantization and noise, rigid inelastic stops, "
+                   "turbulence.")
     author = "quadrotor-fmus"
 
     def __init__(self, **kwargs):
@@ -38,7 +39,8 @@ class QuadrotorTestbed(Fmi2Slave):
                             f"pitch 22, roll 20, yaw 0), quantized and noisy", z0)
         for name, z0 in zip(("pitch", "roll", "yaw"), z):
             self.add_output(name + "_true", "deg", f"true {name} angle, noise-free (for analysis)", z0)
-        self.add_output("stop_contact", "1", "1 while any axis is beyond a mechanical stop, else 0", 0.0)
+        self.add_output("stop_contact", "1", "1 if an axis hit or rested on a mechanical stop during the last "
+                        "communication step, else 0 (Model Exchange: 1 while an axis rests on a stop)", 0.0)
         self.add_parameter("seed", None, "seed of sensor noise and turbulence (portable generator "
                            "prng.Stream(seed, purpose): purpose 1 sensor noise, 2 turbulence)", 0, type="Integer")
         for name, z0 in zip(("pitch0", "roll0", "yaw0"), z):

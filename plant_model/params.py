@@ -148,12 +148,12 @@ class TestbedParams:
     quantization_deg: float = 360.0 / 4096.0
     noise_std_deg: float = 0.02
 
-    # 8. mechanical stops (encoder degrees) with a Hunt-Crossley contact law
+    # 8. mechanical stops (encoder degrees): rigid and inelastic; an axis that reaches one
+    # stops dead there and rests on it while the net torque presses it into the stop
+    # (plant_model/testbed.py, "Mechanical stops")
     pitch_stops_deg: tuple[float, float] = (0.0, 44.0)
     roll_stops_deg: tuple[float, float] = (3.0, 37.0)
     yaw_stops_deg: tuple[float, float] = (-90.0, 90.0)
-    stop_stiffness: float = 800.0  # [N m / rad^1.5]
-    stop_damping: float = 1.5  # Hunt-Crossley lambda [s/rad]
 
     # 9. turbulence: first-order filtered noise on the motor voltages
     turbulence_rms: float = 0.3  # [V]

@@ -26,6 +26,36 @@ the communication step (zero-order hold), at most ``max_substep`` per
 substep; ``tests/test_plant_testbed.py`` shows the error against
 ``solve_ivp(rtol=1e-10)`` stays below 1e-3 deg.
 
+Mechanical stops (docs/design.md section 2, effect 8) are rigid and inelastic.
+Each axis is *free* or *resting* on its lower or upper stop (``mode`` -1 / +1):
+
+* a free axis that reaches a stop is reset to it with rate 0 (an inelastic
+  impact, a state event); it then rests on the stop if its acceleration with
+  rate 0 points into the stop, else it stays free;
+* on the resting axes ``L`` the stops apply reaction torques ``lam`` that keep
+  their acceleration at 0: with ``a = Minv (tau + E lam)`` (``Minv`` the
+  inverse inertia of :func:`body_rhs`, axis order pitch, roll, yaw),
+  ``Minv_LL lam = -(Minv tau)_L`` (:func:`_solve`, Gaussian elimination
+  without pivoting: ``Minv_LL`` is positive definite); the other axes'
+  accelerations include the reaction; a resting axis's angle and rate
+  derivatives are exactly 0 (:func:`constrain`);
+* a resting axis whose reaction would pull (``-mode lam < 0``) is released,
+  the most pulling first, and the set is iterated until consistent
+  (:func:`resolve_modes`).
+
+The Co-Simulation integrator (:func:`integrate`) keeps the RK4 substeps of
+:func:`rk4` (bit-identical while no axis touches a stop); releases are checked
+at the start of each substep; after each substep every free axis is checked
+for a crossing and every resting axis for a pulling reaction; such an event is
+located inside the substep by a bisection of the substep length
+(:data:`BISECTIONS` steps, each re-running the substep from its start), the
+impacts are reset, the resting set resolved, and the rest of the substep is
+integrated (several events per substep, at most :data:`MAX_EVENTS_PER_SUBSTEP`). An initial angle beyond
+a stop starts on the stop (resting; the first substep releases it if the
+torque points away). ``stop_contact()`` is true when an axis hit or rested on
+a stop during the last step. The native twin's Model Exchange interface
+integrates the same right-hand side with the stops as state events.
+
 Noise: the portable generator :class:`prng.Stream` (bit-identical in C), one
 stream per purpose, keyed by the ``seed``:
 
@@ -57,6 +87,9 @@ ANGLE_NAMES = ("pitch", "roll", "yaw")
 PURPOSE_SENSOR = 1  #: prng purpose of the sensor noise stream
 PURPOSE_TURBULENCE = 2  #: prng purpose of the turbulence stream
 MAX_SUBSTEPS = 1000000  #: a step needing more RK4 substeps is refused (it would never end)
+BISECTIONS = 60  #: bisection steps locating a stop impact inside an RK4 substep
+MAX_EVENTS_PER_SUBSTEP = 16  #: more events in one substep are handled at its end, unlocated
+MAX_MODE_ITERATIONS = 12  #: bound of the resting-set iteration (resolve_modes)
 
 
 class PlantDivergedError(ArithmeticError):
@@ -95,6 +128,7 @@ class _Derived:
     mgz: float
     stops: tuple  # ((lo, hi) rad) for pitch, roll, yaw
     inv_tau: float
+    minv: tuple  # inverse inertia in axis order (pitch, roll, yaw), 3 x 3
 
 
 def derive(p: TestbedParams) -> _Derived:
@@ -123,6 +157,8 @@ def derive(p: TestbedParams) -> _Derived:
         Jxx=p.Jr, Jyy=p.Jp, Jzz=p.Jy, Jxy=-p.Jxy, Jxz=-p.Jxz, Jyz=-p.Jyz,
         mgx=mg * p.cg_x, mgy=mg * p.cg_y, mgz=mg * p.cg_z,
         stops=stops, inv_tau=(1.0 / p.tau_motor) if p.tau_motor > 0 else 0.0,
+        # axis order: pitch = Y (index 1), roll = X (0), yaw = Z (2)
+        minv=((Ji[1][1], Ji[0][1], Ji[1][2]), (Ji[0][1], Ji[0][0], Ji[0][2]), (Ji[1][2], Ji[0][2], Ji[2][2])),
     )
 
 
@@ -160,25 +196,9 @@ def thrust_command(v_motor: Sequence[float], p: TestbedParams, d: _Derived) -> l
     return [thrust(w[0], d.ct, d), thrust(w[1], d.ct, d), thrust(w[2], d.ct, d), thrust(w[3], d.ctb, d)]
 
 
-def _stop_torque(angle: float, rate: float, lo: float, hi: float, k: float, lam: float) -> float:
-    """Hunt-Crossley contact torque of a mechanical stop (0 when not in contact).
-
-    ``k dlt^1.5 (1 +- lam rate)``, with ``dlt^1.5`` as ``dlt sqrt(dlt)`` (same in C; never
-    raises on overflow as ``**`` does: a diverging state ends in the non-finite check).
-    """
-    if angle > hi:
-        dlt = angle - hi
-        f = k * (dlt * math.sqrt(dlt)) * (1.0 + lam * rate)
-        return -f if f > 0.0 else 0.0
-    if angle < lo:
-        dlt = lo - angle
-        f = k * (dlt * math.sqrt(dlt)) * (1.0 - lam * rate)
-        return f if f > 0.0 else 0.0
-    return 0.0
-
-
 def body_rhs(x: Sequence[float], F: Sequence[float], p: TestbedParams, d: _Derived) -> list[float]:
-    """Derivative of the 6 body states ``[theta, phi, psi, rates]`` at rotor thrusts ``F`` [N]."""
+    """Derivative of the 6 body states ``[theta, phi, psi, rates]`` at rotor thrusts ``F`` [N],
+    every axis free (the stops' reactions are added by :func:`constrain`)."""
     th, ph, ps, thd, phd, psd = x
     Ff, Fr, Fl, Fb = F
     # thrust torques (XYZ: X roll, Y pitch, Z yaw)
@@ -204,12 +224,6 @@ def body_rhs(x: Sequence[float], F: Sequence[float], p: TestbedParams, d: _Deriv
         ty -= p.b_pitch * thd
         tx -= p.b_roll * phd
         tz -= p.b_yaw * psd
-    # mechanical stops
-    (plo, phi_), (rlo, rhi), (ylo, yhi) = d.stops
-    k, lam = p.stop_stiffness, p.stop_damping
-    ty += _stop_torque(th, thd, plo, phi_, k, lam)
-    tx += _stop_torque(ph, phd, rlo, rhi, k, lam)
-    tz += _stop_torque(ps, psd, ylo, yhi, k, lam)
     # gyroscopic torques: -Omega x (J Omega + H_rotor)
     ox, oy, oz = phd, thd, psd
     hx = hy = hz = 0.0
@@ -232,11 +246,105 @@ def body_rhs(x: Sequence[float], F: Sequence[float], p: TestbedParams, d: _Deriv
     return [thd, phd, psd, ay, ax, az]
 
 
-def rhs(x: Sequence[float], wcmd: Sequence[float], p: TestbedParams, d: _Derived) -> list[float]:
+def _solve(A: list[list[float]], b: list[float]) -> list[float]:
+    """Solve ``A x = b`` (n <= 3, ``A`` positive definite): Gaussian elimination without
+    pivoting, then back substitution; plain floats in a fixed order (C does the same)."""
+    n = len(b)
+    A = [list(r) for r in A]
+    b = list(b)
+    for k in range(n):
+        for i in range(k + 1, n):
+            f = A[i][k] / A[k][k]
+            for j in range(k + 1, n):
+                A[i][j] = A[i][j] - f * A[k][j]
+            b[i] = b[i] - f * b[k]
+    x = [0.0] * n
+    for i in range(n - 1, -1, -1):
+        acc = b[i]
+        for j in range(i + 1, n):
+            acc = acc - A[i][j] * x[j]
+        x[i] = acc / A[i][i]
+    return x
+
+
+def constrain(f: list[float], mode: Sequence[int], d: _Derived) -> tuple[list[float], list[float]]:
+    """The body derivative ``f`` (free, from :func:`body_rhs`) with the stops' reactions on
+    the resting axes (``mode[i]`` -1 lower stop, +1 upper, 0 free): returns the constrained
+    derivative and the reaction torques ``lam`` [N m] (0 on free axes).
+
+    ``Minv_LL lam_L = -a_L``; ``a_i += sum_L Minv_iL lam_L`` on the free axes (in the order of
+    L); angle and rate derivatives of a resting axis are exactly 0. ``f`` itself when every
+    axis is free (the no-contact arithmetic is :func:`body_rhs`'s alone).
+    """
+    lam = [0.0, 0.0, 0.0]
+    if mode[0] == 0 and mode[1] == 0 and mode[2] == 0:
+        return f, lam
+    L = [i for i in range(3) if mode[i] != 0]
+    mi = d.minv
+    sol = _solve([[mi[r][c] for c in L] for r in L], [-f[3 + r] for r in L])
+    out = list(f)
+    for i in range(3):
+        if mode[i] != 0:
+            out[i] = 0.0
+            out[3 + i] = 0.0
+        else:
+            acc = f[3 + i]
+            for r, l in enumerate(L):
+                acc = acc + mi[i][l] * sol[r]
+            out[3 + i] = acc
+    for r, l in enumerate(L):
+        lam[l] = sol[r]
+    return out, lam
+
+
+def body_rhs_modes(x: Sequence[float], F: Sequence[float], mode: Sequence[int], p: TestbedParams,
+                   d: _Derived) -> tuple[list[float], list[float]]:
+    """:func:`body_rhs` with the resting axes' reactions (:func:`constrain`): ``(f, lam)``."""
+    return constrain(body_rhs(x, F, p, d), mode, d)
+
+
+def resolve_modes(body: Sequence[float], F: Sequence[float], mode: Sequence[int], cand: Sequence[int],
+                  p: TestbedParams, d: _Derived) -> list[int]:
+    """A consistent resting set at the body state ``body`` and thrusts ``F``.
+
+    ``cand[i]`` (-1 / +1) marks a free axis just reset onto its lower / upper stop (rate 0):
+    it rests if its acceleration (with the other resting axes' reactions) points into the
+    stop or is 0. A resting axis whose reaction pulls (``-mode lam < 0``) is released, the
+    most pulling first (lowest index on ties), and is no candidate any more. Repeated until
+    nothing changes (at most :data:`MAX_MODE_ITERATIONS` times).
+    """
+    mode = list(mode)
+    cand = list(cand)
+    for _ in range(MAX_MODE_ITERATIONS):
+        f, lam = body_rhs_modes(body, F, mode, p, d)
+        worst, wi = 0.0, -1
+        for i in range(3):
+            if mode[i] != 0:
+                z = -mode[i] * lam[i]
+                if z < worst:
+                    worst, wi = z, i
+        if wi >= 0:
+            mode[wi] = 0
+            cand[wi] = 0
+            continue
+        changed = False
+        for i in range(3):
+            if mode[i] == 0 and cand[i] != 0 and cand[i] * f[3 + i] >= 0.0:
+                mode[i] = cand[i]
+                changed = True
+        if not changed:
+            break
+    return mode
+
+
+def rhs(x: Sequence[float], wcmd: Sequence[float], p: TestbedParams, d: _Derived,
+        mode: Sequence[int] = (0, 0, 0)) -> list[float]:
     """Time derivative of the full 10-state ODE for held steady thrusts ``wcmd`` [N].
 
     This is the model's definition (used as the reference for integrator
-    tests); :func:`rk4` integrates it with the linear rotor lag solved exactly.
+    tests, and the right-hand side of the native Model Exchange interface);
+    :func:`rk4` integrates it with the linear rotor lag solved exactly.
+    ``mode``: the resting modes of the axes (:func:`constrain`).
     """
     if d.inv_tau > 0.0:
         w = x[6:10]
@@ -244,7 +352,7 @@ def rhs(x: Sequence[float], wcmd: Sequence[float], p: TestbedParams, d: _Derived
     else:  # no lag: rotor speed follows the command instantly
         w = wcmd
         dw = [0.0, 0.0, 0.0, 0.0]
-    return body_rhs(x[:6], w, p, d) + dw
+    return body_rhs_modes(x[:6], w, mode, p, d)[0] + dw
 
 
 def substep_grid(h: float, n: int, grading: float) -> list[float]:
@@ -294,6 +402,126 @@ def rk4(x: list[float], wcmd: Sequence[float], h: float, n: int, p: TestbedParam
                 for a, b1, b2, b3, b4 in zip(body, k1, k2, k3, k4)]
         w0 = w1
     return body + w0
+
+
+def _substep(body: list[float], dev: list[float], w0: list[float], wcmd: Sequence[float], s: float,
+             mode: Sequence[int], p: TestbedParams, d: _Derived) -> tuple[list[float], list[float], list[float]]:
+    """One RK4 substep of length ``s`` from ``body`` with the rotor deviation ``dev`` from
+    ``wcmd`` (thrusts ``w0 = wcmd + dev``), the resting modes held: ``(body, dev, w)`` at its
+    end. The same operations as one substep of :func:`rk4` (free axes: identical values)."""
+    it = d.inv_tau
+    half = 0.5 * s
+    if it > 0.0:
+        e_half = math.exp(-half * it)
+        dev = [dv * e_half for dv in dev]
+        wm = [c + dv for c, dv in zip(wcmd, dev)]
+        dev = [dv * e_half for dv in dev]
+        w1 = [c + dv for c, dv in zip(wcmd, dev)]
+    else:
+        wm = w1 = w0
+    k1 = constrain(body_rhs(body, w0, p, d), mode, d)[0]
+    k2 = constrain(body_rhs([a + half * b for a, b in zip(body, k1)], wm, p, d), mode, d)[0]
+    k3 = constrain(body_rhs([a + half * b for a, b in zip(body, k2)], wm, p, d), mode, d)[0]
+    k4 = constrain(body_rhs([a + s * b for a, b in zip(body, k3)], w1, p, d), mode, d)[0]
+    sixth = s / 6.0
+    body = [a + sixth * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(body, k1, k2, k3, k4)]
+    return body, dev, w1
+
+
+def _crossed(body: Sequence[float], mode: Sequence[int], stops) -> list[int] | None:
+    """Free axes beyond a stop: -1 below the lower, +1 above the upper, 0 else; None if none."""
+    out = None
+    for i in range(3):
+        if mode[i] == 0:
+            a = body[i]
+            lo, hi = stops[i]
+            if a < lo or a > hi:
+                if out is None:
+                    out = [0, 0, 0]
+                out[i] = -1 if a < lo else 1
+    return out
+
+
+def _impact(body: list[float], cr: Sequence[int], d: _Derived) -> None:
+    """Inelastic impact of the axes in ``cr``: angle := stop, rate := 0 (in place)."""
+    for i in range(3):
+        if cr[i] != 0:
+            body[i] = d.stops[i][0] if cr[i] < 0 else d.stops[i][1]
+            body[3 + i] = 0.0
+
+
+def _pulling(body: Sequence[float], w: Sequence[float], mode: Sequence[int], p: TestbedParams,
+             d: _Derived) -> bool:
+    """Whether a resting axis's reaction pulls at ``body`` and thrusts ``w`` (a release is due)."""
+    if mode[0] == 0 and mode[1] == 0 and mode[2] == 0:
+        return False
+    lam = body_rhs_modes(body, w, mode, p, d)[1]
+    return any(mode[i] != 0 and -mode[i] * lam[i] < 0.0 for i in range(3))
+
+
+def integrate(x: list[float], mode: Sequence[int], wcmd: Sequence[float], h: float, n: int,
+              p: TestbedParams, d: _Derived) -> tuple[list[float], list[int], bool, int]:
+    """Advance ``x`` by ``h`` with ``n`` uniform RK4 substeps, inputs held, with the rigid stops.
+
+    Before each substep the resting set is made consistent (releases); after it, an event is
+    due if a free axis is beyond a stop (impact) or a resting axis's reaction pulls (release):
+    it is located by bisecting the substep length (each try re-runs the substep from its start),
+    the impacts are reset, the resting set is resolved, and the rest of the substep follows.
+
+    Returns ``(x, mode, contact, events)``: the new state, the resting modes, whether an
+    axis hit or rested on a stop during the step, and the number of impacts. Equal to
+    :func:`rk4` bit for bit while no axis touches a stop.
+    """
+    body = list(x[:6])
+    it = d.inv_tau
+    if it > 0.0:
+        dev = [wi - c for wi, c in zip(x[6:10], wcmd)]
+    else:
+        dev = [0.0, 0.0, 0.0, 0.0]
+    w0 = [c + dv for c, dv in zip(wcmd, dev)]
+    mode = list(mode)
+    contact = mode[0] != 0 or mode[1] != 0 or mode[2] != 0
+    events = 0
+    stops = d.stops
+    dt = h / n
+    for _ in range(n):
+        if mode[0] != 0 or mode[1] != 0 or mode[2] != 0:  # releases at the start of each substep
+            mode = resolve_modes(body, w0, mode, (0, 0, 0), p, d)
+        b1, dev1, w1 = _substep(body, dev, w0, wcmd, dt, mode, p, d)
+        cr = _crossed(b1, mode, stops)
+        rel = _pulling(b1, w1, mode, p, d)
+        rem = dt
+        k = 0
+        while cr is not None or rel:  # locate the event in [0, rem] from (body, dev, w0)
+            contact = True
+            if k < MAX_EVENTS_PER_SUBSTEP:
+                lo, hi = 0.0, rem
+                for _ in range(BISECTIONS):
+                    mid = 0.5 * (lo + hi)
+                    bm, dm, wm = _substep(body, dev, w0, wcmd, mid, mode, p, d)
+                    cm = _crossed(bm, mode, stops)
+                    if cm is not None or _pulling(bm, wm, mode, p, d):
+                        hi, b1, dev1, w1, cr = mid, bm, dm, wm, cm
+                    else:
+                        lo = mid
+            else:  # too many: handled at the end of the substep, unlocated
+                hi = rem
+            if cr is not None:
+                _impact(b1, cr, d)
+                events += 1
+            mode = resolve_modes(b1, w1, mode, cr if cr is not None else (0, 0, 0), p, d)
+            k += 1
+            rem = rem - hi
+            body, dev, w0 = b1, dev1, w1
+            if not rem > 0.0 or k > MAX_EVENTS_PER_SUBSTEP:
+                break
+            b1, dev1, w1 = _substep(body, dev, w0, wcmd, rem, mode, p, d)
+            cr = _crossed(b1, mode, stops)
+            rel = _pulling(b1, w1, mode, p, d)
+        body, dev, w0 = b1, dev1, w1
+        if mode[0] != 0 or mode[1] != 0 or mode[2] != 0:
+            contact = True
+    return body + w0, mode, contact, events
 
 
 def motor_voltages(V: Sequence[float], dV: Sequence[float], turb: Sequence[float],
@@ -351,7 +579,17 @@ class TestbedPlant:
         ang = [(float(initial_deg[i]) - z[i]) * DEG for i in range(3)]
         # rotors already spinning at the driver bias; the yaw rotor at rest
         F0 = thrust_command([p.V_bias, p.V_bias, p.V_bias, 0.0], p, self._d)
+        # an initial angle beyond a stop starts on the stop, resting (released by the first
+        # substep if the torque points away)
+        self.mode = [0, 0, 0]
+        for i, (lo, hi) in enumerate(self._d.stops):
+            if ang[i] < lo:
+                ang[i], self.mode[i] = lo, -1
+            elif ang[i] > hi:
+                ang[i], self.mode[i] = hi, 1
         self.x = ang + [0.0, 0.0, 0.0] + F0
+        self.contact = self.mode != [0, 0, 0]
+        self.events = 0
         self.turb = [0.0, 0.0, 0.0, 0.0]
         self.rng_sensor = Stream(self.seed, PURPOSE_SENSOR)
         self.rng_turbulence = Stream(self.seed, PURPOSE_TURBULENCE)
@@ -360,12 +598,16 @@ class TestbedPlant:
 
     def get_state(self) -> dict[str, Any]:
         """Complete internal state as JSON-able data (the generator streams included)."""
-        return {"x": list(self.x), "turb": list(self.turb), "t": self.t,
+        return {"x": list(self.x), "mode": list(self.mode), "contact": self.contact, "events": self.events,
+                "turb": list(self.turb), "t": self.t,
                 "y_meas": list(self.y_meas), "rng_sensor": self.rng_sensor.get_state(),
                 "rng_turbulence": self.rng_turbulence.get_state()}
 
     def set_state(self, s: dict[str, Any]) -> None:
         self.x = [float(v) for v in s["x"]]
+        self.mode = [int(v) for v in s["mode"]]
+        self.contact = bool(s["contact"])
+        self.events = int(s["events"])
         self.turb = [float(v) for v in s["turb"]]
         self.t = float(s["t"])
         self.y_meas = [float(v) for v in s["y_meas"]]
@@ -382,8 +624,14 @@ class TestbedPlant:
         return (self.x[0] / DEG + z[0], self.x[1] / DEG + z[1], self.x[2] / DEG + z[2])
 
     def stop_contact(self) -> bool:
-        """True when any axis is beyond a mechanical stop."""
-        return any(not (lo <= self.x[i] <= hi) for i, (lo, hi) in enumerate(self._d.stops))
+        """True when an axis hit or rested on a mechanical stop during the last step (after
+        reset: when an axis starts on a stop)."""
+        return self.contact
+
+    @property
+    def resting(self) -> tuple[int, int, int]:
+        """Resting modes of (pitch, roll, yaw): -1 on the lower stop, +1 on the upper, 0 free."""
+        return tuple(self.mode)
 
     def _measure(self) -> list[float]:
         """``y = q floor((angle + std e) / q + 0.5)`` (e: 3 normals of the sensor stream).
@@ -434,11 +682,12 @@ class TestbedPlant:
         vm = motor_voltages(V, dV, self.turb, p)
         Fcmd = thrust_command(vm, p, self._d)
         n = max(1, math.ceil(r))
-        x = rk4(self.x, Fcmd, h, n, p, self._d)
+        x, mode, contact, events = integrate(self.x, self.mode, Fcmd, h, n, p, self._d)
         for name, v in zip(STATE_NAMES, x):
             if not math.isfinite(v):
                 raise PlantDivergedError(f"state {name} = {v!r} is not finite at t = {self.t + h:.6g} s")
         self.x = x
+        self.mode, self.contact, self.events = mode, contact, self.events + events
         if p.turbulence_rms > 0.0:
             self.turb = turbulence_step(self.turb, h, p, self.rng_turbulence)
         self.t += h

@@ -105,9 +105,8 @@ def _random_params(rng: random.Random) -> tuple[dict, dict]:
     if rng.random() < 0.4:
         o["max_substep"] = rng.uniform(0.004, 0.02)
         o["turbulence_tau"] = rng.choice([0.0, rng.uniform(0.1, 2.0)])
-    if rng.random() < 0.3:
-        o["stop_stiffness"] = rng.uniform(100, 3000)
-        o["stop_damping"] = rng.uniform(0.0, 4.0)
+    if rng.random() < 0.3:  # start beyond a stop (the plant starts resting on it)
+        o["pitch_stops_deg"] = [rng.uniform(15, 21), rng.uniform(23, 30)]
     fmu = {"seed": rng.randrange(-2 ** 31, 2 ** 31), "noise_std": rng.choice([0.0, 0.02, rng.uniform(0, 0.2)]),
            "quantization": rng.choice([0.0, 360.0 / 4096.0, rng.uniform(0.01, 0.3)]),
            "turbulence_rms": rng.choice([0.0, 0.3, rng.uniform(0, 1.5)]), "Vmax": rng.uniform(8.0, 24.0),
@@ -266,8 +265,11 @@ def _diverge(pair):
 
 
 def test_divergence_is_an_error_with_the_python_message_never_a_nan_output(libs):
-    """Negative viscous friction pumps energy in until the state overflows."""
-    pj = json.dumps({"b_pitch": -50.0, "b_roll": -50.0, "b_yaw": -50.0, "stop_stiffness": 1e7})
+    """Negative viscous friction pumps energy in until the state overflows (no stops: 1e999 is an
+    infinite stop in both JSON readers; rigid stops would hold the state finite)."""
+    inf_stops = "[-1e999, 1e999]"
+    pj = ('{"b_pitch": -50.0, "b_roll": -50.0, "b_yaw": -50.0, '
+          f'"pitch_stops_deg": {inf_stops}, "roll_stops_deg": {inf_stops}, "yaw_stops_deg": {inf_stops}}}')
     pair = Pair(libs, "QuadrotorTestbed", {"params_json": pj})
     assert pair.rc == 0 and not pair.py_failed
     k, rc, ok = _diverge(pair)
@@ -432,7 +434,8 @@ def test_python_repr_and_ascii_helpers(libs, tmp_path):
     acc.write_text('#include "schedule.h"\n#define E __attribute__((visibility("default")))\n'
                    "E void r(double x, char *o) { qf_repr_double(x, o, 64); }\n"
                    "E void a(const char *s, size_t n, char *o) { qf_ascii_repr(s, n, o, 4096); }\n")
-    so = compile_native_library([acc, NATIVE / "common" / "schedule.c"], tmp_path / "h.so", [NATIVE / "common"])
+    so = compile_native_library([acc, NATIVE / "common" / "schedule.c", NATIVE / "common" / "qf_repr.c"], tmp_path / "h.so",
+                                [NATIVE / "common"])
     lib = ctypes.CDLL(str(so))
     lib.r.argtypes = [ctypes.c_double, ctypes.c_char_p]
     lib.a.argtypes = [ctypes.c_char_p, ctypes.c_size_t, ctypes.c_char_p]

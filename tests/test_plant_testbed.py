@@ -91,18 +91,70 @@ def test_saturation_at_vmax():
 
 
 def test_stops_hold_under_full_voltage_without_blow_up():
-    """Full voltage for 20 s drives each axis into its stop: finite, small penetration."""
+    """Full voltage for 20 s drives each axis into its stop: rigid stops, no penetration at all;
+    the axes rest on them (angle exactly at the stop, rate exactly 0) after a bounded number of
+    impacts, and stop_contact says so."""
     p = TestbedParams().noiseless()
+    stops = (p.pitch_stops_deg, p.roll_stops_deg, p.yaw_stops_deg)
     for V in ([24, -24, -24, 24], [-24, 24, 24, -24], [0, 24, -24, 0], [0, -24, 24, 0]):
         pl = TestbedPlant(p)
         for _ in range(200):
             pl.step(V, [0.0] * 4, 0.1)
-        pitch, roll, yaw = pl.angles_deg
+            for a, (lo, hi) in zip(pl.angles_deg, stops):
+                assert lo - 1e-9 <= a <= hi + 1e-9
         assert all(math.isfinite(v) for v in pl.x)
-        assert p.pitch_stops_deg[0] - 2.0 < pitch < p.pitch_stops_deg[1] + 2.0
-        assert p.roll_stops_deg[0] - 2.0 < roll < p.roll_stops_deg[1] + 2.0
-        assert p.yaw_stops_deg[0] - 2.0 < yaw < p.yaw_stops_deg[1] + 2.0
-        assert pl.stop_contact()
+        assert pl.stop_contact() and pl.resting != (0, 0, 0)
+        for i, m in enumerate(pl.resting):
+            if m:
+                assert pl.angles_deg[i] == pytest.approx(stops[i][0 if m < 0 else 1], abs=1e-12)
+                assert pl.x[i] == (pl._d.stops[i][0] if m < 0 else pl._d.stops[i][1]) and pl.x[3 + i] == 0.0
+        assert 1 <= pl.events <= 6  # one inelastic impact per axis (and stop): no chattering
+    # the state (resting modes included) round-trips
+    s = pl.get_state()
+    q = TestbedPlant(p)
+    q.set_state(s)
+    assert q.resting == pl.resting and q.get_state() == s
+    a = [pl.step([0.0] * 4, [0.0] * 4, 0.1) for _ in range(20)]
+    assert [q.step([0.0] * 4, [0.0] * 4, 0.1) for _ in range(20)] == a
+
+
+def test_a_resting_axis_is_released_when_the_torque_turns_away():
+    """Pitch pressed onto its upper stop, then the command reversed: released at the first
+    substep, it leaves the stop, stop_contact goes back to 0; an initial angle beyond a stop
+    starts resting on it."""
+    p = TestbedParams().noiseless()
+    pl = TestbedPlant(p)
+    for _ in range(30):
+        pl.step([-10.0, 5.0, 5.0, 4.0], [0.0] * 4, 0.1)
+    assert pl.resting[0] == 1 and pl.angles_deg[0] == pytest.approx(p.pitch_stops_deg[1], abs=1e-12)
+    pl.step([10.0, -5.0, -5.0, 4.0], [0.0] * 4, 0.1)
+    assert pl.resting[0] == 0 and pl.angles_deg[0] < p.pitch_stops_deg[1] - 0.1 and pl.stop_contact()
+    for _ in range(3):
+        pl.step([0.0] * 4, [0.0] * 4, 0.1)
+    assert not pl.stop_contact()
+    q = TestbedPlant(p, initial_deg=(50.0, 20.0, 0.0))
+    assert q.resting == (1, 0, 0) and q.angles_deg[0] == pytest.approx(44.0, abs=1e-12) and q.stop_contact()
+
+
+def test_stop_parameters_of_the_contact_law_are_gone():
+    """The Hunt-Crossley stiffness and damping went with the compliant contact: unknown keys."""
+    with pytest.raises(ValueError, match="unknown TestbedParams fields: stop_damping, stop_stiffness"):
+        TestbedParams.from_dict({"stop_stiffness": 800.0, "stop_damping": 1.5})
+
+
+def test_integrate_is_rk4_bit_for_bit_without_contact():
+    """The stop-aware integrator changes nothing while no axis touches a stop."""
+    from plant_model.testbed import integrate
+
+    p = TestbedParams().noiseless()
+    d = derive(p)
+    law = _pd_excitation(p, N=50, seed=3)
+    x = list(TestbedPlant(p).x)
+    for k in range(50):
+        F = thrust_command(motor_voltages(law(x, k), [0] * 4, [0] * 4, p), p, d)
+        y, mode, contact, events = integrate(x, [0, 0, 0], F, 0.1, 8, p, d)
+        assert y == rk4(x, F, 0.1, 8, p, d) and mode == [0, 0, 0] and not contact and events == 0
+        x = y
 
 
 def test_gravity_makes_trim_depend_on_posture():

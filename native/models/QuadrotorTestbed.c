@@ -47,7 +47,6 @@ void tb_params_default(tb_params *p) {
     p->pitch_stops_deg[0] = 0.0; p->pitch_stops_deg[1] = 44.0;
     p->roll_stops_deg[0] = 3.0; p->roll_stops_deg[1] = 37.0;
     p->yaw_stops_deg[0] = -90.0; p->yaw_stops_deg[1] = 90.0;
-    p->stop_stiffness = 800.0; p->stop_damping = 1.5;
     p->turbulence_rms = 0.3; p->turbulence_tau = 0.5;
     p->max_substep = 0.0125;
 }
@@ -68,7 +67,7 @@ static const field FIELDS[] = {
     {"pitch_stops_deg", F_STOPS, offsetof(tb_params, pitch_stops_deg)},
     {"roll_stops_deg", F_STOPS, offsetof(tb_params, roll_stops_deg)},
     {"yaw_stops_deg", F_STOPS, offsetof(tb_params, yaw_stops_deg)},
-    NUM(stop_stiffness), NUM(stop_damping), NUM(turbulence_rms), NUM(turbulence_tau), NUM(max_substep),
+    NUM(turbulence_rms), NUM(turbulence_tau), NUM(max_substep),
 };
 #define NFIELDS (sizeof FIELDS / sizeof FIELDS[0])
 #define FD(p, f) (*(double *)((char *)(p) + (f)->off))
@@ -346,6 +345,10 @@ static void derive(const tb_params *p, tb_derived *d) {
         d->stops[i][1] = (st[i][1] - ENCODER_ZERO_DEG[i]) * DEG;
     }
     d->inv_tau = p->tau_motor > 0 ? 1.0 / p->tau_motor : 0.0;
+    /* axis order: pitch = Y, roll = X, yaw = Z */
+    d->minv[0][0] = d->i11; d->minv[0][1] = d->i01; d->minv[0][2] = d->i12;
+    d->minv[1][0] = d->i01; d->minv[1][1] = d->i00; d->minv[1][2] = d->i02;
+    d->minv[2][0] = d->i12; d->minv[2][1] = d->i02; d->minv[2][2] = d->i22;
 }
 
 /* thrust(): F = c w |w| (reverse: rev times that), or c w */
@@ -372,21 +375,6 @@ static void thrust_command(const double vm[4], const tb_params *p, const tb_deri
     F[3] = thrust(w3, d->ctb, d);
 }
 
-/* _stop_torque(): Hunt-Crossley k dlt^1.5 (1 +- lam rate), dlt^1.5 = dlt sqrt(dlt) */
-static double stop_torque(double angle, double rate, double lo, double hi, double k, double lam) {
-    if (angle > hi) {
-        double dlt = angle - hi;
-        double f = k * (dlt * sqrt(dlt)) * (1.0 + lam * rate);
-        return f > 0.0 ? -f : 0.0;
-    }
-    if (angle < lo) {
-        double dlt = lo - angle;
-        double f = k * (dlt * sqrt(dlt)) * (1.0 - lam * rate);
-        return f > 0.0 ? f : 0.0;
-    }
-    return 0.0;
-}
-
 /* The parts of body_rhs() that depend on the thrusts only: computed once per distinct thrust
  * vector of an RK4 substep (k2 and k3 share theirs, k1 reuses the previous k4's); the same
  * operations on the same values as Python's body_rhs, so the same results. */
@@ -407,10 +395,11 @@ static void thrust_part_of(const double F[4], const tb_params *p, const tb_deriv
     }
 }
 
-/* body_rhs(): derivative of [theta, phi, psi, rates] at thrusts F (given as their thrust_part) */
+/* body_rhs(): derivative of [theta, phi, psi, rates] at thrusts F (given as their thrust_part),
+ * every axis free (the stops' reactions: constrain()) */
 static void body_rhs(const double x[6], const thrust_part *fp, const tb_params *p, const tb_derived *d,
                      double out[6]) {
-    double th = x[0], ph = x[1], ps = x[2], thd = x[3], phd = x[4], psd = x[5];
+    double th = x[0], ph = x[1], thd = x[3], phd = x[4], psd = x[5];
     double tx = fp->tx, ty = fp->ty, tz = fp->tz;
     if (d->mgx != 0.0 || d->mgy != 0.0 || d->mgz != 0.0) {
         /* r_cg x m g_body, g_body = g (sin th, -cos th sin ph, -cos th cos ph) */
@@ -430,10 +419,6 @@ static void body_rhs(const double x[6], const thrust_part *fp, const tb_params *
         tx -= p->b_roll * phd;
         tz -= p->b_yaw * psd;
     }
-    double k = p->stop_stiffness, lam = p->stop_damping;
-    ty += stop_torque(th, thd, d->stops[0][0], d->stops[0][1], k, lam);
-    tx += stop_torque(ph, phd, d->stops[1][0], d->stops[1][1], k, lam);
-    tz += stop_torque(ps, psd, d->stops[2][0], d->stops[2][1], k, lam);
     /* gyroscopic torques: -Omega x (J Omega + H_rotor) */
     double ox = phd, oy = thd, oz = psd;
     double hx = 0.0, hy = 0.0, hz = 0.0;
@@ -457,43 +442,230 @@ static void body_rhs(const double x[6], const thrust_part *fp, const tb_params *
     out[0] = thd; out[1] = phd; out[2] = psd; out[3] = ay; out[4] = ax; out[5] = az;
 }
 
-/* rk4(): n uniform RK4 substeps of the body, rotor lag from its exact exponential solution */
-static void rk4(double x[10], const double wcmd[4], double h, long n, const tb_params *p, const tb_derived *d) {
-    double body[6], dev[4], w0[4], wm[4], w1[4], k1[6], k2[6], k3[6], k4[6], tmp[6];
+/* _solve(): A x = b for n <= 3 (A positive definite), Gaussian elimination without pivoting */
+static void solve_small(int n, double A[3][3], double b[3], double x[3]) {
+    for (int k = 0; k < n; k++)
+        for (int i = k + 1; i < n; i++) {
+            double f = A[i][k] / A[k][k];
+            for (int j = k + 1; j < n; j++) A[i][j] = A[i][j] - f * A[k][j];
+            b[i] = b[i] - f * b[k];
+        }
+    for (int i = n - 1; i >= 0; i--) {
+        double acc = b[i];
+        for (int j = i + 1; j < n; j++) acc = acc - A[i][j] * x[j];
+        x[i] = acc / A[i][i];
+    }
+}
+
+static int any_mode(const int mode[3]) { return mode[0] != 0 || mode[1] != 0 || mode[2] != 0; }
+
+/* constrain(): the stops' reactions lam on the resting axes (mode -1 lower, +1 upper), in place on
+ * the body derivative f; Minv_LL lam = -a_L, a_i += sum_L Minv_iL lam_L on the free axes, angle and
+ * rate derivatives of a resting axis exactly 0. lam (may be NULL) is 0 on free axes. */
+static void constrain(double f[6], const int mode[3], const tb_derived *d, double lam[3]) {
+    if (lam) lam[0] = lam[1] = lam[2] = 0.0;
+    if (!any_mode(mode)) return;
+    int L[3], n = 0;
+    for (int i = 0; i < 3; i++) if (mode[i] != 0) L[n++] = i;
+    double A[3][3], b[3], sol[3];
+    for (int r = 0; r < n; r++) {
+        for (int c = 0; c < n; c++) A[r][c] = d->minv[L[r]][L[c]];
+        b[r] = -f[3 + L[r]];
+    }
+    solve_small(n, A, b, sol);
+    for (int i = 0; i < 3; i++) {
+        if (mode[i] != 0) {
+            f[i] = 0.0;
+            f[3 + i] = 0.0;
+        } else {
+            double acc = f[3 + i];
+            for (int r = 0; r < n; r++) acc = acc + d->minv[i][L[r]] * sol[r];
+            f[3 + i] = acc;
+        }
+    }
+    if (lam) for (int r = 0; r < n; r++) lam[L[r]] = sol[r];
+}
+
+/* body_rhs_modes(): body_rhs with the resting axes' reactions. The ONE right-hand side of both
+ * interfaces: the CS RK4 stages and Model Exchange's derivatives. */
+static void body_rhs_modes(const double x[6], const thrust_part *fp, const int mode[3], const tb_params *p,
+                           const tb_derived *d, double out[6], double lam[3]) {
+    body_rhs(x, fp, p, d, out);
+    constrain(out, mode, d, lam);
+}
+
+#define MAX_MODE_ITERATIONS 12
+#define BISECTIONS 60
+#define MAX_EVENTS_PER_SUBSTEP 16
+
+/* resolve_modes(): a consistent resting set at body state x and thrusts fp; cand[i] -1 / +1 marks a
+ * free axis just reset onto its lower / upper stop (it rests if its acceleration points into the stop
+ * or is 0); the most pulling resting axis (-mode lam < 0) is released first and is no candidate any
+ * more; until nothing changes. */
+static void resolve_modes(const double x[6], const thrust_part *fp, int mode[3], const int cand_in[3],
+                          const tb_params *p, const tb_derived *d) {
+    int cand[3] = {cand_in[0], cand_in[1], cand_in[2]};
+    for (int it = 0; it < MAX_MODE_ITERATIONS; it++) {
+        double f[6], lam[3];
+        body_rhs_modes(x, fp, mode, p, d, f, lam);
+        double worst = 0.0;
+        int wi = -1;
+        for (int i = 0; i < 3; i++)
+            if (mode[i] != 0) {
+                double z = -(double)mode[i] * lam[i];
+                if (z < worst) { worst = z; wi = i; }
+            }
+        if (wi >= 0) {
+            mode[wi] = 0;
+            cand[wi] = 0;
+            continue;
+        }
+        int changed = 0;
+        for (int i = 0; i < 3; i++)
+            if (mode[i] == 0 && cand[i] != 0 && (double)cand[i] * f[3 + i] >= 0.0) {
+                mode[i] = cand[i];
+                changed = 1;
+            }
+        if (!changed) break;
+    }
+}
+
+/* exp(-s/2 / tau_motor): the rotor lag's decay over half a substep of length s */
+static double half_decay(double s, const tb_derived *d) {
+    return d->inv_tau > 0.0 ? exp(-(0.5 * s) * d->inv_tau) : 0.0;
+}
+
+/* _substep(): one RK4 substep of length s from body with rotor deviation dev (thrusts w0 = wcmd + dev,
+ * their thrust_part f0), modes held; the body, dev, w and thrust_part at its end. e_half is
+ * half_decay(s) (computed once for the uniform substeps). */
+static void substep(const double body[6], const double dev[4], const double w0[4], const thrust_part *f0,
+                    const double wcmd[4], double s, double e_half, const int mode[3], const tb_params *p,
+                    const tb_derived *d, double body1[6], double dev1[4], double w1[4], thrust_part *f1) {
+    double it = d->inv_tau, half = 0.5 * s, wm[4], k1[6], k2[6], k3[6], k4[6], tmp[6];
+    thrust_part fm;
+    if (it > 0.0) {
+        for (int i = 0; i < 4; i++) { dev1[i] = dev[i] * e_half; wm[i] = wcmd[i] + dev1[i]; }
+        for (int i = 0; i < 4; i++) { dev1[i] = dev1[i] * e_half; w1[i] = wcmd[i] + dev1[i]; }
+        thrust_part_of(wm, p, d, &fm);
+        thrust_part_of(w1, p, d, f1);
+    } else {  /* wm = w1 = w0 */
+        for (int i = 0; i < 4; i++) { dev1[i] = dev[i]; w1[i] = w0[i]; }
+        fm = *f0;
+        *f1 = *f0;
+    }
+    body_rhs_modes(body, f0, mode, p, d, k1, NULL);
+    for (int i = 0; i < 6; i++) tmp[i] = body[i] + half * k1[i];
+    body_rhs_modes(tmp, &fm, mode, p, d, k2, NULL);
+    for (int i = 0; i < 6; i++) tmp[i] = body[i] + half * k2[i];
+    body_rhs_modes(tmp, &fm, mode, p, d, k3, NULL);
+    for (int i = 0; i < 6; i++) tmp[i] = body[i] + s * k3[i];
+    body_rhs_modes(tmp, f1, mode, p, d, k4, NULL);
+    double sixth = s / 6.0;
+    for (int i = 0; i < 6; i++) body1[i] = body[i] + sixth * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+}
+
+/* _crossed(): free axes beyond a stop (-1 below the lower, +1 above the upper); 1 if any */
+static int crossed(const double body[6], const int mode[3], const tb_derived *d, int cr[3]) {
+    int any = 0;
+    for (int i = 0; i < 3; i++) {
+        cr[i] = 0;
+        if (mode[i] == 0) {
+            double a = body[i];
+            if (a < d->stops[i][0] || a > d->stops[i][1]) {
+                cr[i] = a < d->stops[i][0] ? -1 : 1;
+                any = 1;
+            }
+        }
+    }
+    return any;
+}
+
+/* _impact(): inelastic impact of the axes in cr: angle := stop, rate := 0 */
+static void impact(double body[6], const int cr[3], const tb_derived *d) {
+    for (int i = 0; i < 3; i++)
+        if (cr[i] != 0) {
+            body[i] = cr[i] < 0 ? d->stops[i][0] : d->stops[i][1];
+            body[3 + i] = 0.0;
+        }
+}
+
+/* _pulling(): whether a resting axis's reaction pulls at body x and thrusts fp (a release is due) */
+static int pulling(const double x[6], const thrust_part *fp, const int mode[3], const tb_params *p,
+                   const tb_derived *d) {
+    if (!any_mode(mode)) return 0;
+    double f[6], lam[3];
+    body_rhs_modes(x, fp, mode, p, d, f, lam);
+    for (int i = 0; i < 3; i++)
+        if (mode[i] != 0 && -(double)mode[i] * lam[i] < 0.0) return 1;
+    return 0;
+}
+
+/* integrate(): n uniform RK4 substeps of the body with the rigid stops, rotor lag from its exact
+ * exponential solution; bit-identical to plain RK4 while no axis touches a stop. Releases before
+ * each substep; after it, an impact (free axis beyond a stop) or a release (a resting axis's reaction
+ * pulls) is located by bisecting the substep length, then the resting set is resolved and the rest of
+ * the substep follows. Updates x, mode; returns whether an axis hit or rested on a stop; adds the
+ * impacts to *events. */
+static int integrate(double x[10], int mode[3], const double wcmd[4], double h, long n, const tb_params *p,
+                     const tb_derived *d, long long *events) {
+    double body[6], dev[4], w0[4], b1[6], dev1[4], w1[4], bm[6], dm[4], wm[4];
     double it = d->inv_tau;
+    int cr[3], cm[3], zero[3] = {0, 0, 0};
+    thrust_part f0, f1, fmid;
     for (int i = 0; i < 6; i++) body[i] = x[i];
     for (int i = 0; i < 4; i++) dev[i] = it > 0.0 ? x[6 + i] - wcmd[i] : 0.0;
     for (int i = 0; i < 4; i++) w0[i] = wcmd[i] + dev[i];
+    int contact = any_mode(mode);
     double dt = h / (double)n;  /* [h / n] * n */
-    double half = 0.5 * dt;
-    double e_half = it > 0.0 ? exp(-half * it) : 0.0;  /* the same in every substep */
-    thrust_part f0, fm, f1;
+    double e_dt = half_decay(dt, d);  /* the same in every uniform substep */
     thrust_part_of(w0, p, d, &f0);
     for (long s = 0; s < n; s++) {
-        if (it > 0.0) {
-            for (int i = 0; i < 4; i++) { dev[i] = dev[i] * e_half; wm[i] = wcmd[i] + dev[i]; }
-            for (int i = 0; i < 4; i++) { dev[i] = dev[i] * e_half; w1[i] = wcmd[i] + dev[i]; }
-            thrust_part_of(wm, p, d, &fm);
-            thrust_part_of(w1, p, d, &f1);
-        } else {  /* wm = w1 = w0 */
-            for (int i = 0; i < 4; i++) { wm[i] = w0[i]; w1[i] = w0[i]; }
-            fm = f0;
-            f1 = f0;
+        if (any_mode(mode)) resolve_modes(body, &f0, mode, zero, p, d);  /* releases */
+        substep(body, dev, w0, &f0, wcmd, dt, e_dt, mode, p, d, b1, dev1, w1, &f1);
+        int hit = crossed(b1, mode, d, cr);
+        int rel = pulling(b1, &f1, mode, p, d);
+        double rem = dt;
+        int k = 0;
+        while (hit || rel) {  /* locate the event in [0, rem] from (body, dev, w0) */
+            contact = 1;
+            double hi = rem;
+            if (k < MAX_EVENTS_PER_SUBSTEP) {
+                double lo = 0.0;
+                for (int b = 0; b < BISECTIONS; b++) {
+                    double mid = 0.5 * (lo + hi);
+                    substep(body, dev, w0, &f0, wcmd, mid, half_decay(mid, d), mode, p, d, bm, dm, wm, &fmid);
+                    int hm = crossed(bm, mode, d, cm);
+                    if (hm || pulling(bm, &fmid, mode, p, d)) {
+                        hi = mid;
+                        memcpy(b1, bm, sizeof b1); memcpy(dev1, dm, sizeof dev1); memcpy(w1, wm, sizeof w1);
+                        f1 = fmid;
+                        memcpy(cr, cm, sizeof cr);
+                    } else {
+                        lo = mid;
+                    }
+                }
+            }  /* else: too many, handled at the end of the substep, unlocated */
+            if (any_mode(cr)) {
+                impact(b1, cr, d);
+                (*events)++;
+            }
+            resolve_modes(b1, &f1, mode, cr, p, d);
+            k++;
+            rem = rem - hi;
+            memcpy(body, b1, sizeof body); memcpy(dev, dev1, sizeof dev); memcpy(w0, w1, sizeof w0);
+            f0 = f1;
+            if (!(rem > 0.0) || k > MAX_EVENTS_PER_SUBSTEP) break;
+            substep(body, dev, w0, &f0, wcmd, rem, half_decay(rem, d), mode, p, d, b1, dev1, w1, &f1);
+            hit = crossed(b1, mode, d, cr);
+            rel = pulling(b1, &f1, mode, p, d);
         }
-        body_rhs(body, &f0, p, d, k1);
-        for (int i = 0; i < 6; i++) tmp[i] = body[i] + half * k1[i];
-        body_rhs(tmp, &fm, p, d, k2);
-        for (int i = 0; i < 6; i++) tmp[i] = body[i] + half * k2[i];
-        body_rhs(tmp, &fm, p, d, k3);
-        for (int i = 0; i < 6; i++) tmp[i] = body[i] + dt * k3[i];
-        body_rhs(tmp, &f1, p, d, k4);
-        double sixth = dt / 6.0;
-        for (int i = 0; i < 6; i++) body[i] = body[i] + sixth * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
-        for (int i = 0; i < 4; i++) w0[i] = w1[i];
+        memcpy(body, b1, sizeof body); memcpy(dev, dev1, sizeof dev); memcpy(w0, w1, sizeof w0);
         f0 = f1;
+        if (any_mode(mode)) contact = 1;
     }
     for (int i = 0; i < 6; i++) x[i] = body[i];
     for (int i = 0; i < 4; i++) x[6 + i] = w0[i];
+    return contact;
 }
 
 /* motor_voltages(): bias + clip(V + dV, +-Vmax) + turbulence */
@@ -513,13 +685,9 @@ static void angles_deg(const ModelData *m, double a[3]) {
     for (int i = 0; i < 3; i++) a[i] = m->x[i] / DEG + ENCODER_ZERO_DEG[i];
 }
 
-/* TestbedPlant._measure(): y = q floor((angle + std e) / q + 0.5); -1 with a message if not finite */
-static int measure(ModelData *m, double y[3], char *err, size_t errlen) {
-    double ang[3];
-    angles_deg(m, ang);
-    double s = m->p.noise_std_deg;
-    if (s > 0.0)
-        for (int i = 0; i < 3; i++) ang[i] = ang[i] + s * qf_prng_normal(&m->rng_sensor);
+/* quantization of _measure(): y = q floor((angle + noise) / q + 0.5) of the noisy angles ang (encoder
+ * degrees); -1 with a message (time t) if not finite */
+static int quantize(const ModelData *m, const double ang[3], double t, double y[3], char *err, size_t errlen) {
     double q = m->p.quantization_deg;
     for (int i = 0; i < 3; i++) {
         double r = q > 0.0 ? ang[i] / q + 0.5 : ang[i];
@@ -528,12 +696,42 @@ static int measure(ModelData *m, double y[3], char *err, size_t errlen) {
             qf_repr_double(ang[i], ra, sizeof ra);
             qf_repr_double(q, rq, sizeof rq);
             snprintf(err, errlen, "measured %s = %s (quantization %s deg) is not finite at t = %.6g s",
-                     ANGLE_NAMES[i], ra, rq, m->t);
+                     ANGLE_NAMES[i], ra, rq, t);
             return -1;
         }
         y[i] = q > 0.0 ? q * floor(r) : ang[i];
     }
     return 0;
+}
+
+/* the sensor noise sample: std e (3 normals of the sensor stream) while noise_std_deg > 0, else 0 */
+static void draw_sensor_noise(ModelData *m) {
+    double s = m->p.noise_std_deg;
+    for (int i = 0; i < 3; i++) m->noise[i] = s > 0.0 ? s * qf_prng_normal(&m->rng_sensor) : 0.0;
+}
+
+/* the true angles plus the held noise sample (nothing added while noise_std_deg is 0) */
+static void noisy_angles(const ModelData *m, double ang[3]) {
+    angles_deg(m, ang);
+    if (m->p.noise_std_deg > 0.0)
+        for (int i = 0; i < 3; i++) ang[i] = ang[i] + m->noise[i];
+}
+
+/* TestbedPlant._measure(): a new noise sample, y = q floor((angle + std e) / q + 0.5); -1 with a message
+ * if not finite */
+static int measure(ModelData *m, double y[3], char *err, size_t errlen) {
+    double ang[3];
+    draw_sensor_noise(m);
+    noisy_angles(m, ang);
+    return quantize(m, ang, m->t, y, err, errlen);
+}
+
+/* turbulence_step(): exact Ornstein-Uhlenbeck step over h (4 normals of the turbulence stream) */
+static void turbulence_step(ModelData *m, double h) {
+    const tb_params *p = &m->p;
+    double a = p->turbulence_tau > 0 ? exp(-h / p->turbulence_tau) : 0.0;
+    double s = p->turbulence_rms * sqrt(1.0 - a * a);
+    for (int i = 0; i < 4; i++) m->turb[i] = a * m->turb[i] + s * qf_prng_normal(&m->rng_turbulence);
 }
 
 /* QuadrotorTestbed._publish() */
@@ -542,9 +740,7 @@ static void publish(ModelData *m) {
     m->pitch = m->y_meas[0]; m->roll = m->y_meas[1]; m->yaw = m->y_meas[2];
     angles_deg(m, a);
     m->pitch_true = a[0]; m->roll_true = a[1]; m->yaw_true = a[2];
-    int contact = 0;  /* stop_contact(): any axis outside [lo, hi] */
-    for (int i = 0; i < 3; i++) if (!(m->d.stops[i][0] <= m->x[i] && m->x[i] <= m->d.stops[i][1])) contact = 1;
-    m->stop_contact = contact ? 1.0 : 0.0;
+    m->stop_contact = m->contact ? 1.0 : 0.0;  /* stop_contact(): hit or rested during the last step */
 }
 
 /* ------------------------------------------------------------------ the qfmu contract */
@@ -562,6 +758,7 @@ void qf_set_start_values(void *data) {
     m->turbulence_rms = 0.3;
     m->Vmax = 24.0;
     m->params_json[0] = '\0';
+    m->noise_period = 0.1;
     m->initialized = 0;
 }
 
@@ -576,14 +773,27 @@ qf_status qf_initialize(void *data, double start_time, const qf_env *env) {
     derive(&m->p, &m->d);
     /* TestbedPlant.reset(initial_deg, t0) */
     double init[3] = {m->pitch0, m->roll0, m->yaw0};
-    for (int i = 0; i < 3; i++) m->x[i] = (init[i] - ENCODER_ZERO_DEG[i]) * DEG;
+    for (int i = 0; i < 3; i++) {
+        /* an initial angle beyond a stop starts on the stop, resting */
+        double a = (init[i] - ENCODER_ZERO_DEG[i]) * DEG;
+        m->mode[i] = 0;
+        if (a < m->d.stops[i][0]) { a = m->d.stops[i][0]; m->mode[i] = -1; }
+        else if (a > m->d.stops[i][1]) { a = m->d.stops[i][1]; m->mode[i] = 1; }
+        m->x[i] = a;
+    }
     for (int i = 3; i < 6; i++) m->x[i] = 0.0;
     double vb[4] = {m->p.V_bias, m->p.V_bias, m->p.V_bias, 0.0};
     thrust_command(vb, &m->p, &m->d, m->x + 6);  /* rotors spinning at the driver bias */
+    m->contact = any_mode(m->mode);
+    m->events = 0;
     for (int i = 0; i < 4; i++) m->turb[i] = 0.0;
     qf_prng_init(&m->rng_sensor, (int64_t)m->seed, PURPOSE_SENSOR, 0);
     qf_prng_init(&m->rng_turbulence, (int64_t)m->seed, PURPOSE_TURBULENCE, 0);
     m->t = start_time;
+    m->t_start = start_time;
+    m->grid_k = 0;
+    for (int i = 0; i < 10; i++) m->dx[i] = 0.0;
+    for (int i = 0; i < 6; i++) m->z[i] = 1.0;
     if (measure(m, m->y_meas, err, sizeof err) != 0) {
         env->log(env, QF_ERROR, "%s", err);
         return QF_ERROR;
@@ -591,6 +801,11 @@ qf_status qf_initialize(void *data, double start_time, const qf_env *env) {
     m->initialized = 1;
     publish(m);
     return QF_OK;
+}
+
+static void held_inputs(const ModelData *m, double V[4], double dV[4]) {
+    V[0] = m->Vf; V[1] = m->Vr; V[2] = m->Vl; V[3] = m->Vb;
+    dV[0] = m->dVf; dV[1] = m->dVr; dV[2] = m->dVl; dV[3] = m->dVb;
 }
 
 qf_status qf_do_step(void *data, double t, double h, const qf_env *env) {
@@ -607,7 +822,8 @@ qf_status qf_do_step(void *data, double t, double h, const qf_env *env) {
         env->log(env, QF_ERROR, "step size h = %s must be positive and finite", r1);
         return QF_ERROR;
     }
-    double V[4] = {m->Vf, m->Vr, m->Vl, m->Vb}, dV[4] = {m->dVf, m->dVr, m->dVl, m->dVb};
+    double V[4], dV[4];
+    held_inputs(m, V, dV);
     for (int i = 0; i < 4; i++)
         if (!isfinite(V[i])) {
             qf_repr_double(V[i], r1, sizeof r1);
@@ -630,12 +846,14 @@ qf_status qf_do_step(void *data, double t, double h, const qf_env *env) {
         return QF_ERROR;
     }
     double vm[4], Fcmd[4], x[10];
+    int mode[3] = {m->mode[0], m->mode[1], m->mode[2]};
+    long long events = 0;
     motor_voltages(V, dV, m->turb, p, vm);
     thrust_command(vm, p, &m->d, Fcmd);
     long n = (long)ceil(r);
     if (n < 1) n = 1;
     memcpy(x, m->x, sizeof x);
-    rk4(x, Fcmd, h, n, p, &m->d);
+    int contact = integrate(x, mode, Fcmd, h, n, p, &m->d, &events);
     for (int i = 0; i < 10; i++)
         if (!isfinite(x[i])) {
             qf_repr_double(x[i], r1, sizeof r1);
@@ -643,11 +861,10 @@ qf_status qf_do_step(void *data, double t, double h, const qf_env *env) {
             return QF_ERROR;  /* state unchanged, as in Python */
         }
     memcpy(m->x, x, sizeof x);
-    if (p->turbulence_rms > 0.0) {  /* turbulence_step(): exact Ornstein-Uhlenbeck step */
-        double a = p->turbulence_tau > 0 ? exp(-h / p->turbulence_tau) : 0.0;
-        double s = p->turbulence_rms * sqrt(1.0 - a * a);
-        for (int i = 0; i < 4; i++) m->turb[i] = a * m->turb[i] + s * qf_prng_normal(&m->rng_turbulence);
-    }
+    memcpy(m->mode, mode, sizeof mode);
+    m->contact = contact;
+    m->events += events;
+    if (p->turbulence_rms > 0.0) turbulence_step(m, h);
     m->t += h;
     if (measure(m, m->y_meas, err, sizeof err) != 0) {
         env->log(env, QF_ERROR, "%s", err);
@@ -659,5 +876,179 @@ qf_status qf_do_step(void *data, double t, double h, const qf_env *env) {
 
 qf_status qf_after_set(void *data, const qf_var *var, const qf_env *env) {
     (void)data; (void)var; (void)env;
+    return QF_OK;
+}
+
+/* ------------------------------------------------------------------ Model Exchange (qfmu.h)
+ * States x[0..9] (the CS state: angles, rates, rotor thrusts), derivatives dx from body_rhs_modes (the
+ * CS RK4's right-hand side) and the rotor lag dF = (Fcmd - F) / tau_motor (tau_motor = 0: F is no
+ * moving state, dF = 0, and the body sees Fcmd, as in CS). Noise: zero-order hold on the grid
+ * t_start + k noise_period, advanced only at time events, from the CS streams in the CS order
+ * (turbulence over noise_period, then the 3 sensor normals), so the CS plant stepped with
+ * h = noise_period draws the same sequence. Stops: state events (indicators z: free axis
+ * angle - lower stop and upper stop - angle; resting axis the reaction with the sign that is positive
+ * while resting is valid, 1.0 for the other stop). */
+const size_t QF_NX = 10;
+const size_t QF_NZ = 6;
+
+void qf_me_get_states(const void *data, double *x) {
+    const ModelData *m = data;
+    for (int i = 0; i < 10; i++) x[i] = m->x[i];
+}
+
+void qf_me_set_states(void *data, const double *x) {
+    ModelData *m = data;
+    for (int i = 0; i < 10; i++) m->x[i] = x[i];
+}
+
+void qf_me_nominals(const void *data, double *nominal) {
+    (void)data;
+    for (int i = 0; i < 10; i++) nominal[i] = 1.0;  /* rad, rad/s, N: all of order 1 */
+}
+
+/* the steady thrusts Fcmd of the held inputs and turbulence; F the thrusts the body sees */
+static void me_thrusts(const ModelData *m, double Fcmd[4], double F[4]) {
+    double V[4], dV[4], vm[4];
+    held_inputs(m, V, dV);
+    motor_voltages(V, dV, m->turb, &m->p, vm);
+    thrust_command(vm, &m->p, &m->d, Fcmd);
+    for (int i = 0; i < 4; i++) F[i] = m->d.inv_tau > 0.0 ? m->x[6 + i] : Fcmd[i];
+}
+
+qf_status qf_me_eval(void *data, double t, double *dx, double *z, const qf_env *env) {
+    ModelData *m = data;
+    char err[512], r1[40];
+    if (!m->initialized) {
+        env->log(env, QF_ERROR, "plant not initialised (initialization failed earlier)");
+        return QF_ERROR;
+    }
+    double Fcmd[4], F[4], f[6], lam[3], it = m->d.inv_tau;
+    thrust_part fp;
+    me_thrusts(m, Fcmd, F);
+    thrust_part_of(F, &m->p, &m->d, &fp);
+    body_rhs_modes(m->x, &fp, m->mode, &m->p, &m->d, f, lam);
+    for (int i = 0; i < 6; i++) m->dx[i] = f[i];
+    for (int i = 0; i < 4; i++) m->dx[6 + i] = it > 0.0 ? (Fcmd[i] - m->x[6 + i]) * it : 0.0;
+    for (int i = 0; i < 10; i++)
+        if (!isfinite(m->dx[i])) {
+            qf_repr_double(m->dx[i], r1, sizeof r1);
+            env->log(env, QF_ERROR, "derivative of state %s = %s is not finite at t = %.6g s", STATE_NAMES[i], r1, t);
+            return QF_ERROR;
+        }
+    for (int i = 0; i < 3; i++) {
+        double lo = m->d.stops[i][0], hi = m->d.stops[i][1];
+        if (m->mode[i] == 0) {
+            m->z[2 * i] = m->x[i] - lo;
+            m->z[2 * i + 1] = hi - m->x[i];
+        } else if (m->mode[i] < 0) {
+            m->z[2 * i] = lam[i];
+            m->z[2 * i + 1] = 1.0;
+        } else {
+            m->z[2 * i] = 1.0;
+            m->z[2 * i + 1] = -lam[i];
+        }
+    }
+    double ang[3], y[3];
+    noisy_angles(m, ang);
+    if (quantize(m, ang, t, y, err, sizeof err) != 0) {
+        env->log(env, QF_ERROR, "%s", err);
+        return QF_ERROR;
+    }
+    m->pitch = y[0]; m->roll = y[1]; m->yaw = y[2];
+    angles_deg(m, ang);
+    m->pitch_true = ang[0]; m->roll_true = ang[1]; m->yaw_true = ang[2];
+    m->stop_contact = any_mode(m->mode) ? 1.0 : 0.0;  /* ME: 1 while an axis rests on a stop */
+    if (dx) for (int i = 0; i < 10; i++) dx[i] = m->dx[i];
+    if (z) for (int i = 0; i < 6; i++) z[i] = m->z[i];
+    return QF_OK;
+}
+
+qf_status qf_me_event(void *data, double t, qf_me_event_info *info, const qf_env *env) {
+    ModelData *m = data;
+    const tb_params *p = &m->p;
+    const tb_derived *d = &m->d;
+    info->states_changed = 0;
+    info->terminate = 0;
+    info->next_time_defined = 0;
+    info->next_time = 0.0;
+    if (!m->initialized) {
+        env->log(env, QF_ERROR, "plant not initialised (initialization failed earlier)");
+        return QF_ERROR;
+    }
+    m->t = t;
+    /* (a) time events: the noise grid points reached (within 1e-9 noise_period) */
+    double T = m->noise_period;
+    double behind = (t - m->t_start) / T - (double)m->grid_k;
+    if (behind > 1e7) {  /* the host skipped the announced time events by far: catching up would hang */
+        char r1[40], r2[40];
+        qf_repr_double(m->t_start + (double)(m->grid_k + 1) * T, r1, sizeof r1);
+        qf_repr_double(t, r2, sizeof r2);
+        env->log(env, QF_ERROR, "event at t = %s: the time event of the noise grid at t = %s (noise_period) was "
+                 "not honoured by the host; more than 1e7 grid points behind", r2, r1);
+        return QF_ERROR;
+    }
+    for (;;) {
+        double tn = m->t_start + (double)(m->grid_k + 1) * T;
+        if (!(t >= tn - 1e-9 * T)) break;
+        m->grid_k++;
+        if (p->turbulence_rms > 0.0) turbulence_step(m, T);  /* as CS after a step of h = T */
+        draw_sensor_noise(m);
+    }
+    /* (b) state events: a free axis at or over a stop hits it; a resting axis whose reaction pulls is
+     * released (resolve_modes) */
+    int cand[3] = {0, 0, 0}, old[3] = {m->mode[0], m->mode[1], m->mode[2]};
+    for (int i = 0; i < 3; i++) {
+        if (m->mode[i] != 0) {
+            /* a resting axis is exactly on its stop at rest: undo the solver's round-off (a released
+             * axis then starts exactly at the stop, its indicator exactly 0, not a hair beyond) */
+            double stop = m->mode[i] < 0 ? d->stops[i][0] : d->stops[i][1];
+            if (m->x[i] != stop || m->x[3 + i] != 0.0) {
+                m->x[i] = stop;
+                m->x[3 + i] = 0.0;
+                info->states_changed = 1;
+            }
+            continue;
+        }
+        double a = m->x[i], w = m->x[3 + i];
+        if (a < d->stops[i][0] || (a == d->stops[i][0] && w <= 0.0)) cand[i] = -1;
+        else if (a > d->stops[i][1] || (a == d->stops[i][1] && w >= 0.0)) cand[i] = 1;
+        if (cand[i] != 0) {
+            double stop = cand[i] < 0 ? d->stops[i][0] : d->stops[i][1];
+            if (a != stop || w != 0.0) {
+                m->events++;
+                info->states_changed = 1;
+            }
+        }
+    }
+    impact(m->x, cand, d);
+    double Fcmd[4], F[4];
+    me_thrusts(m, Fcmd, F);
+    if (!(d->inv_tau > 0.0))  /* no lag: the thrust states follow the command (unused, as in CS) */
+        for (int i = 0; i < 4; i++)
+            if (m->x[6 + i] != Fcmd[i]) {
+                m->x[6 + i] = Fcmd[i];
+                info->states_changed = 1;
+            }
+    if (any_mode(m->mode) || any_mode(cand)) {
+        thrust_part fp;
+        thrust_part_of(F, p, d, &fp);
+        resolve_modes(m->x, &fp, m->mode, cand, p, d);
+    }
+    for (int i = 0; i < 3; i++) if (m->mode[i] != old[i]) info->states_changed = 1;  /* new right-hand side */
+    info->next_time_defined = 1;
+    info->next_time = m->t_start + (double)(m->grid_k + 1) * T;
+    return qf_me_eval(m, t, NULL, NULL, env);  /* outputs and indicators of the new mode */
+}
+
+qf_status qf_me_completed_step(void *data, double t, int *enter_event_mode, const qf_env *env) {
+    ModelData *m = data;
+    char r1[40];
+    *enter_event_mode = 0;
+    for (int i = 0; i < 10; i++)
+        if (!isfinite(m->x[i])) {
+            qf_repr_double(m->x[i], r1, sizeof r1);
+            env->log(env, QF_ERROR, "state %s = %s is not finite at t = %.6g s", STATE_NAMES[i], r1, t);
+            return QF_ERROR;
+        }
     return QF_OK;
 }

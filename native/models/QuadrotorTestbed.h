@@ -18,8 +18,7 @@ typedef struct {
     double kappa, kappa_yaw, spin_f, spin_r, spin_l, spin_b, h_rotor;
     int body_gyro;
     double quantization_deg, noise_std_deg;
-    double pitch_stops_deg[2], roll_stops_deg[2], yaw_stops_deg[2];
-    double stop_stiffness, stop_damping;
+    double pitch_stops_deg[2], roll_stops_deg[2], yaw_stops_deg[2];  /* rigid, inelastic stops */
     double turbulence_rms, turbulence_tau;
     double max_substep;
 } tb_params;
@@ -34,6 +33,7 @@ typedef struct {
     double mgx, mgy, mgz;
     double stops[3][2];         /* (lo, hi) rad for pitch, roll, yaw */
     double inv_tau;
+    double minv[3][3];          /* inverse inertia in axis order (pitch, roll, yaw) */
 } tb_derived;
 
 typedef struct {
@@ -57,6 +57,16 @@ typedef struct {
     double y_meas[3];
     qf_prng rng_sensor;         /* prng purpose 1 */
     qf_prng rng_turbulence;     /* prng purpose 2 */
+    int mode[3];                /* resting modes of pitch, roll, yaw: -1 lower stop, +1 upper, 0 free */
+    int contact;                /* CS: an axis hit or rested on a stop during the last step */
+    long long events;           /* stop impacts so far */
+    double noise[3];            /* held sensor noise sample [deg], added to the true angles */
+    /* Model Exchange (DESIGN section 11; the ME variables are in fmu_support/me_variables.py) */
+    double noise_period;        /* FMU parameter: period of the noise grid (time events) */
+    double dx[10];              /* der(x) */
+    double z[6];                /* event indicators: lower, upper stop of pitch, roll, yaw */
+    double t_start;             /* the noise grid is t_start + k noise_period */
+    long long grid_k;           /* index of the last grid point whose noise was drawn */
 } ModelData;
 
 /* For tests and tools: the default TestbedParams, and params from a params_json text and the
