@@ -29,8 +29,9 @@ _TESTBED_STATES = (
 )
 _TESTBED_INDICATORS = tuple(
     (f"z_{axis}_{side}", f"z[{2 * i + k}]",
-     f"event indicator of the {side} stop of {axis}: angle minus stop while free, "
-     f"the stop's reaction torque while resting on it")
+     f"event indicator of the {side} stop of {axis}: while free, the distance to the stop (positive "
+     f"inside); while resting on it, its reaction torque, signed positive while resting is valid; 1 "
+     f"while resting on the other stop")
     for i, axis in enumerate(("pitch", "roll", "yaw")) for k, side in enumerate(("lower", "upper")))
 
 _QUAD6_STATES = (("x", "m"), ("y", "m"), ("z", "m"), ("xdot", "m/s"), ("ydot", "m/s"), ("zdot", "m/s"),
@@ -47,7 +48,8 @@ _QUAD6_INDICATORS = (
 def _testbed(vr: int) -> list[NativeVar]:
     out = [NativeVar("noise_period", vr, "Real", "parameter", "fixed",
                      "Model Exchange only: period of the zero-order-hold grid on which sensor noise and "
-                     "turbulence are drawn (time events); Co-Simulation draws at every communication point",
+                     "turbulence are drawn (time events at start + k noise_period); Co-Simulation draws at "
+                     "every communication point, so CS stepped with h = noise_period draws the same samples",
                      start=0.1, unit="s", lo=1e-6, hi=1e6)]
     vr += 1
     for name, fld, unit, dunit, what in _TESTBED_STATES:
@@ -64,7 +66,12 @@ def _testbed(vr: int) -> list[NativeVar]:
 
 
 def _quad6(vr: int) -> list[NativeVar]:
-    out = []
+    out = [NativeVar("noise_period", vr, "Real", "parameter", "fixed",
+                     "Model Exchange only: period of the zero-order-hold grid on which the sensor noise is "
+                     "drawn (time events at start + k noise_period); Co-Simulation draws at every "
+                     "communication point, so CS stepped with h = noise_period draws the same samples",
+                     start=0.01, unit="s", lo=1e-6, hi=1e6)]
+    vr += 1
     for i, (name, unit) in enumerate(_QUAD6_STATES):
         out.append(NativeVar(f"der({name})", vr, "Real", "local", "continuous", f"time derivative of {name}",
                              unit=_DER_UNIT[unit], initial="calculated", field=f"dxs[{i}]", derivative_of=name))

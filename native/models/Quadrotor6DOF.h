@@ -1,5 +1,7 @@
 /* Quadrotor6DOF - native twin of plant_model/quadrotor6dof.py (QuadrotorPlant) behind the
- * shell fmu_sources/Quadrotor6DOF.py: one ModelData holds a whole instance. */
+ * shell fmu_sources/Quadrotor6DOF.py: one ModelData holds a whole instance.
+ * Co-Simulation (as the twin) and Model Exchange (qfmu.h; states xs = the outputs x..r,
+ * derivatives dxs, event indicators zi; fmu_support/me_variables.py declares them). */
 #ifndef QF_QUADROTOR6DOF_H
 #define QF_QUADROTOR6DOF_H
 #include "qfmu.h"
@@ -30,6 +32,14 @@ typedef struct {
     double t;                  /* time of xs */
     double noise_std[12];
     qf_prng rng;               /* prng.Stream(seed, Q6_SENSOR_NOISE_PURPOSE) */
+    double noise[12];          /* the noise sample of the latest measurement: ym = xs + noise */
+    /* Model Exchange (fmu_support/me_variables.py: der(x).. -> dxs, indicators -> zi) */
+    double noise_period;       /* parameter: the ZOH grid of the sensor noise (time events) */
+    double dxs[12];            /* der(x) .. der(r) */
+    double zi[3];              /* z - z_floor, max_tilt - |phi|, max_tilt - |theta| */
+    double me_t0;              /* start time: the noise grid is me_t0 + k noise_period */
+    long long me_k;            /* index of the next noise grid point (1 after qf_initialize) */
+    int me_noisy;              /* 1 when some noise std is > 0 (else no time events) */
 } ModelData;
 
 #endif
