@@ -12,7 +12,11 @@ algebraic loops iterated or refused, step rejection with FMU state
 a per-call timeout; see :mod:`cosim.master`.  FMI 2.0 and FMI 3.0
 (co-simulation, scalar variables) FMUs mix in one system; every FMI 2.0 type
 and the FMI 3.0 Float/Int/UInt/Boolean/String scalars connect.  A component
-that asks to end the simulation ends the run there (``Result.termination``).  Manual stepping:
+that asks to end the simulation ends the run there (``Result.termination``).
+Model Exchange FMUs (FMI 2.0 and 3.0) are integrated by the master with
+CVode between communication points, with time, state and step events
+(``interface={"plant": "me"}``, ``MeOptions``; :mod:`cosim.me`); the
+default interface is Co-Simulation.  Manual stepping:
 :class:`cosim.Simulation`.  System files: :func:`load_system`,
 :func:`write_ssd`, :func:`write_ssp`.  One container FMU of a loop:
 :func:`export_container` (:mod:`cosim.container`).  Command line:
@@ -38,9 +42,10 @@ from .errors import (AlgebraicLoopError, FmuCallError, SystemValidationError, Un
                      UndeclaredDependencyWarning)
 from .graph import algebraic_loops
 from .master import ALGORITHMS, DISCARD_MODES, LOOP_MODES, Simulation, StepControl, stepping_order
-from .results import Result, StepRejection, Termination, match_names, plot_csv, plot_result, read_csv, write_csv
+from .me import MeOptions
+from .results import Event, Result, StepRejection, Termination, match_names, plot_csv, plot_result, read_csv, write_csv
 from .ssp import read_ssd, read_ssp, write_ssd, write_ssp
-from .system import Component, Connection, ParameterValue, System, connect_by_name
+from .system import INTERFACES, Component, Connection, ParameterValue, System, connect_by_name
 from .validation import check_system, unconnected_inputs, validate_system
 
 __all__ = [
@@ -70,6 +75,9 @@ __all__ = [
     "StepControl",
     "StepRejection",
     "Termination",
+    "Event",
+    "MeOptions",
+    "INTERFACES",
     "ALGORITHMS",
     "LOOP_MODES",
     "DISCARD_MODES",
@@ -138,7 +146,9 @@ def simulate(
     **options
         Passed to :class:`Simulation`: ``algebraic_loops``, ``loop_tolerance``,
         ``loop_max_iterations``, ``on_discard``, ``max_halvings``,
-        ``step_control``, ``call_timeout``, ``validate``, ``logging_on``.
+        ``step_control``, ``call_timeout``, ``validate``, ``logging_on``,
+        ``interface`` (e.g. ``{"plant": "me"}``: run that component through
+        Model Exchange), ``me_options`` (:class:`MeOptions`).
 
     Returns
     -------

@@ -11,6 +11,12 @@
 ``--fmu-dir DIR`` (run, validate, container, ssp): take every component's FMU
 from DIR by file name, e.g. ``--fmu-dir fmus/native`` for the C flavour.
 
+``--interface NAME=me`` (run, validate, ssp; repeatable, or ``a=me,b=cs``):
+run component NAME through Model Exchange (the master integrates it with
+CVode; ``--me-rtol``, ``--me-atol``, ``--me-max-step``) instead of the
+system file's choice (default Co-Simulation); ``ssp`` writes the choice into
+the system file (``cosim:Interface`` annotation).
+
 Exit codes: 0 success (also when a component asked to end the simulation
 early: a note names it and the time, every row is written), 2 invalid system
 or failure during the run (the rows recorded up to the failure are still
@@ -51,6 +57,12 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--rtol", type=float, default=None, help="error-controlled step: relative tolerance")
     run.add_argument("--max-doublings", type=int, default=0, help="error-controlled step: largest step h * 2**N")
     run.add_argument("--timeout", type=float, default=None, help="per FMI call timeout [s]")
+    run.add_argument("--me-rtol", type=float, default=None,
+                     help="Model Exchange components: CVode relative tolerance (default 1e-8)")
+    run.add_argument("--me-atol", type=float, default=None,
+                     help="Model Exchange components: absolute tolerance (default rtol * nominal of each state)")
+    run.add_argument("--me-max-step", type=float, default=None,
+                     help="Model Exchange components: largest internal CVode step [s] (default: none)")
     run.add_argument("--variables", nargs="+", default=None, help="CSV columns (names or suffixes, e.g. pitch)")
     run.add_argument("--every", type=int, default=1, help="write every N-th row (downsampling)")
     val = sub.add_parser("validate", help="check a system file and list every problem")
@@ -71,7 +83,37 @@ def _parser() -> argparse.ArgumentParser:
     for sp in (run, val, cont, ssp):
         sp.add_argument("--fmu-dir", default=None, metavar="DIR",
                         help="take every component's FMU from DIR by file name (e.g. fmus/native, fmus/fmi3)")
+    for sp in (run, val, ssp):
+        sp.add_argument("--interface", action="append", default=None, metavar="NAME=me|cs",
+                        help="FMI interface of component NAME: me (Model Exchange, integrated by the master) or cs "
+                             "(Co-Simulation, the default); repeatable, or comma-separated")
     return p
+
+
+def parse_interfaces(values: Sequence[str] | None) -> dict[str, str]:
+    """``["plant=me", "a=me,b=cs"]`` -> ``{"plant": "me", "a": "me", "b": "cs"}``.
+
+    Raises
+    ------
+    ValueError
+        For an entry that is not NAME=INTERFACE or an unknown interface.
+    """
+    from .system import normalize_interface
+
+    out: dict[str, str] = {}
+    for value in values or ():
+        for item in value.split(","):
+            item = item.strip()
+            if not item:
+                continue
+            name, sep, interface = item.partition("=")
+            if not sep or not name.strip():
+                raise ValueError(f"--interface {item!r}: expected NAME=me or NAME=cs")
+            try:
+                out[name.strip()] = normalize_interface(interface)
+            except ValueError as exc:
+                raise ValueError(f"--interface {item!r}: {exc}") from None
+    return out
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -93,6 +135,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     try:
         system = load_system(args.system, fmu_dir=args.fmu_dir)
+        if getattr(args, "interface", None):
+            system = system.with_interfaces(parse_interfaces(args.interface))
         if args.command == "validate":
             problems = validate_system(system)
             for p in problems:
@@ -115,6 +159,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             out = export_container(system, args.out, sequential=args.sequential, step=args.step)
             print(f"{system.name}: container FMU -> {out}")
             return 0
+        me_options = None
+        if args.me_rtol is not None or args.me_atol is not None or args.me_max_step is not None:
+            from .me import MeOptions
+
+            me_options = MeOptions(**{k: v for k, v in (("rtol", args.me_rtol), ("atol", args.me_atol),
+                                                        ("max_step", args.me_max_step)) if v is not None})
         control = None
         if args.atol is not None or args.rtol is not None:
             control = StepControl(atol=args.atol or 0.0, rtol=args.rtol or 0.0,
@@ -136,6 +186,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             max_halvings=args.max_halvings,
             step_control=control,
             call_timeout=args.timeout,
+            me_options=me_options,
         )
     except SystemValidationError as err:
         print(f"error: {err}", file=sys.stderr)
@@ -151,6 +202,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if result.termination is not None:
         print(f"note: {result.termination.message}", file=sys.stderr)
     extra = f", {len(result.rejections)} rejected steps" if result.rejections else ""
+    for name, st in result.me_stats.items():
+        extra += (f", '{name}' Model Exchange (CVode rtol {st['rtol']:g}: {st['cvode_steps']} steps, "
+                  f"{st['time_events']} time / {st['state_events']} state / {st['step_events']} step events)")
     if result.termination is not None:
         extra += f", ended early at t = {result.termination.time:g} by '{result.termination.component}'"
     print(

@@ -80,6 +80,11 @@ def container_description(system: System, *, sequential: bool = False, step: flo
     multi = [c.name for c in system.components if c.step_multiple != 1]
     if multi:
         raise ValueError(f"{system.label}: a container has one step; multi-rate components {', '.join(multi)}")
+    me = [c.name for c in system.components if getattr(c, "interface", "cs") == "me"]
+    if me:
+        raise ValueError(f"{system.label}: a container embeds Co-Simulation FMUs; component"
+                         f"{'s' if len(me) > 1 else ''} {', '.join(me)} set to Model Exchange "
+                         "(the container cannot integrate it)")
     infos = {c.name: fmu_info(system.resolve(c)) for c in system.components}
     names = [c.name for c in system.components]
     order = stepping_order(names, infos, system.connections, label=system.label) if sequential else names

@@ -41,6 +41,8 @@ class Failures:
 
     def _error(self, inst: _Instance, call: str, status: int | None, t: float, reason: str) -> FmuCallError:
         inst.failed_status = status
+        if inst.me is not None and call == "fmi2DoStep":
+            call = "Model Exchange integration"
         if inst.fmi == "fmi3" and call.startswith("fmi2"):
             call = "fmi3" + _FMI3_NAMES.get(call[4:], call[4:])
         return FmuCallError(

@@ -85,7 +85,24 @@ class FmuInfo:
 
     @property
     def model_identifier(self) -> str:
-        return self.model_description.coSimulation.modelIdentifier
+        """The Co-Simulation model identifier (the Model Exchange one for an ME-only FMU)."""
+        md = self.model_description
+        return (md.coSimulation or md.modelExchange).modelIdentifier
+
+    @property
+    def has_me(self) -> bool:
+        """The FMU has a <ModelExchange> element."""
+        return self.model_description.modelExchange is not None
+
+    @property
+    def has_cs(self) -> bool:
+        """The FMU has a <CoSimulation> element."""
+        return self.model_description.coSimulation is not None
+
+    def interface_element(self, interface: str):
+        """The fmpy ``CoSimulation`` (interface "cs") or ``ModelExchange`` ("me") element, or None."""
+        md = self.model_description
+        return md.modelExchange if interface == "me" else md.coSimulation
 
     @property
     def fmi_major(self) -> int:

@@ -1,5 +1,6 @@
 """Loading and freeing the FMU instances of a simulation: fmpy's FMU2Slave /
-FMU3Slave, the log sink of each instance, the raw C functions the stepping
+FMU3Slave (Model Exchange: FMU2Model / FMU3Model behind a
+:class:`cosim.me.MeComponent`), the log sink of each instance, the raw C functions the stepping
 loop calls (FMI 3.0 adapted to the FMI 2.0 argument lists), and the
 shutdown rules of FMI 2.0 (no call after fmi2Fatal, no fmi2Terminate after
 fmi2Error, no dlclose).
@@ -10,8 +11,8 @@ import ctypes
 from typing import Callable
 
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import FMU2Slave
-from fmpy.fmi3 import FMU3Slave
+from fmpy.fmi2 import FMU2Model, FMU2Slave
+from fmpy.fmi3 import FMU3Model, FMU3Slave
 
 from .failures import _STATUS
 from .fmilog import make_callbacks, release
@@ -46,11 +47,19 @@ class Lifecycle:
     def _load(self, inst: _Instance) -> None:
         md = inst.info.model_description
         fmi3 = inst.fmi == "fmi3"
+        me = inst.interface == "me"
+        if me:
+            from .me import MeComponent
+
+            inst.me = MeComponent(self, inst, self.me_options)
+            cls, element = (FMU3Model if fmi3 else FMU2Model), md.modelExchange
+        else:
+            cls, element = (FMU3Slave if fmi3 else FMU2Slave), md.coSimulation
         try:
-            fmu = (FMU3Slave if fmi3 else FMU2Slave)(
+            fmu = cls(
                 guid=md.guid,
                 unzipDirectory=str(extracted_dir(inst.path)),
-                modelIdentifier=md.coSimulation.modelIdentifier,
+                modelIdentifier=element.modelIdentifier,
                 instanceName=inst.name,
             )
         except Exception as exc:  # fmpy raises plain Exception for a missing/unloadable library
@@ -63,9 +72,11 @@ class Lifecycle:
                     _sink(int(status), _name, (category or b"").decode("utf-8", "replace"),
                           (message or b"").decode("utf-8", "replace"))
 
-                # no event mode, no early return: plain fixed communication steps
-                fmu.instantiate(visible=False, loggingOn=self.logging_on, eventModeUsed=False,
-                                earlyReturnAllowed=False, logMessage=log_message)
+                if me:
+                    fmu.instantiate(visible=False, loggingOn=self.logging_on, logMessage=log_message)
+                else:  # no event mode, no early return: plain fixed communication steps
+                    fmu.instantiate(visible=False, loggingOn=self.logging_on, eventModeUsed=False,
+                                    earlyReturnAllowed=False, logMessage=log_message)
             else:
                 # one process-wide logger routes messages by instance (see cosim.fmilog)
                 cb, inst.log_key = make_callbacks(sink)
@@ -83,6 +94,16 @@ class Lifecycle:
             after_instantiate(fmu)  # pythonfmu: sys.path duplicates, a clean process exit
         f = fmu._functions
         inst.c = fmu.component
+        if me:  # the master integrates it: doStep, state and input setting are the MeComponent's
+            m = inst.me
+            m.attach(fmu)
+            inst.do_step = m.do_step
+            inst.get_state, inst.set_state, inst.free_state = m.get_state, m.set_state, m.free_state
+            for port in inst.out_ports:
+                port.func = _fmi2_arguments(f[port.get_call]) if fmi3 else f[port.get_call]
+            for port in inst.in_ports:
+                port.func = m.input_setter(port, _fmi2_arguments(f[port.set_call]) if fmi3 else f[port.set_call])
+            return
         if fmi3:
             inst.do_step = self._fmi3_do_step(inst, f["fmi3DoStep"])
             inst.get_state, inst.set_state, inst.free_state = fmu.getFMUState, fmu.setFMUState, fmu.freeFMUState
@@ -109,6 +130,8 @@ class Lifecycle:
         except FMICallException as exc:
             raise self._error(inst, exc.function, exc.status, t0, str(exc)) from exc
         inst.state = "initializing"
+        if inst.me is not None:
+            inst.me.entered_initialization()
 
     def _exit_initialization(self, inst: _Instance, t0: float) -> None:
         """fmi2ExitInitializationMode (FMI 3.0: fmi3ExitInitializationMode)."""
@@ -118,6 +141,9 @@ class Lifecycle:
         except FMICallException as exc:
             raise self._error(inst, exc.function, exc.status, t0, str(exc)) from exc
         inst.state = "initialized"
+        if inst.me is not None:  # Model Exchange: now in Event Mode, the initial event iteration
+            self._mark(inst, f"{inst.fmi}{'NewDiscreteStates' if inst.fmi == 'fmi2' else 'UpdateDiscreteStates'}", t0)
+            inst.me.exited_initialization(t0)
 
     def _fmi3_do_step(self, inst: _Instance, f: Callable) -> Callable:
         """fmi3DoStep with the argument list of fmi2DoStep; a terminateSimulation
@@ -129,7 +155,7 @@ class Lifecycle:
             term.value = False  # an FMU that does not write the flag asks nothing
             st = f(c, t, h, no_set_prior, pe, pt, pr, pl)
             if term.value and self._term_request is None:
-                self._term_request = (inst, t, st)
+                self._term_request = (inst, t, st, "fmi3DoStep set terminateSimulation")
             return st
 
         return do_step
@@ -157,6 +183,8 @@ class Lifecycle:
         # exception corrupts the interpreter: a segfault at the next GC).
         fatal = {inst.path for inst in self._instances if inst.failed_status == 4}
         for inst in self._instances:
+            if inst.me is not None:
+                inst.me.close()  # the solver first (its callbacks call the FMU)
             fmu = inst.fmu
             if fmu is None:
                 continue

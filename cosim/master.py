@@ -4,6 +4,13 @@ and :class:`~fmpy.fmi3.FMU3Slave` (FMI 3.0: no event mode, no early return;
 scalar variables only; an FMI 3.0 instance's functions are adapted to the
 FMI 2.0 argument lists, so the stepping loop is the same for both).
 
+Model Exchange (``interface={"plant": "me"}``, a component's
+``cosim:Interface`` annotation, ``--interface plant=me``): the master
+integrates the FMU between communication points with CVode, with time,
+state and step events (:mod:`cosim.me`); to the schemes below it is a
+component stepped by the master like any other (``Result.events`` lists its
+events, ``Result.me_stats`` its solver work).
+
 Types: every connected value travels through one small port per FMI type
 and direction (:mod:`cosim.ports`): Real (Float64) outputs go straight into
 the shared buffer, Real inputs are gathered from it; Integer, Enumeration,
@@ -51,6 +58,15 @@ Options (all selectable from :func:`cosim.simulate` and the CLI)
 communication points ``t0 + j m h`` with step ``m h``; its inputs are set
 only then (held over its step) and its outputs become visible to the others
 at the end of its step.  The others see its previous outputs until then.
+
+*libcosim's step hints*: a system read from an SSP with an
+``osp:FixedStepAlgorithm baseStepSize`` different from its own step
+(``cosim:StepSize``) and ``osp:StepSizeHint`` per component (``System.osp_base_step``,
+``Component.step_hint``) runs under Jacobi on that base step with those multiples
+(:meth:`System.libcosim_plan`), as libcosim does; Gauss-Seidel keeps the system's
+own step.  The shipped testbed systems use this: a Jacobi master at the
+controllers' 0.1 s adds one sample of delay to the plant-controller loop and
+drives the testbed into its stops, on the 0.01 s base step the delay is 0.01 s.
 
 *Algebraic loops* (``algebraic_loops="iterate"``): the loop groups (strongly
 connected components of the direct-feedthrough connections) are iterated at
@@ -112,6 +128,7 @@ from .fmuinfo import fmu_info
 from .graph import stepping_order
 from .instances import Lifecycle
 from .loops import Loops, _undeclared_message, plan_stepping
+from .me import MeOptions
 from .ports import PortIO, _Instance
 from .results import Result, StepRejection, Termination
 from .rollback import Rollback, StepControl
@@ -179,6 +196,14 @@ class Simulation(PortIO, Schemes, Rollback, Loops, Lifecycle, Failures):
         ``loggingOn`` of fmi2Instantiate (default True: pythonfmu FMUs send
         nothing, not even errors, when it is off).  Messages are kept per
         instance (last 200) and quoted in :class:`FmuCallError`.
+    interface : dict of str to str, optional
+        FMI interface per component name, ``"cs"`` or ``"me"`` (e.g.
+        ``{"plant": "me"}``), over the system's own (``Component.interface``,
+        default Co-Simulation).  A Model Exchange component is integrated by
+        the master with CVode (:mod:`cosim.me`).
+    me_options : MeOptions, optional
+        Solver settings of the Model Exchange components (default
+        ``MeOptions()``: relative tolerance 1e-8, absolute ``1e-8 * nominal``).
 
     Examples
     --------
@@ -206,8 +231,19 @@ class Simulation(PortIO, Schemes, Rollback, Loops, Lifecycle, Failures):
         call_timeout: float | None = None,
         validate: bool = True,
         logging_on: bool = True,
+        interface: dict[str, str] | None = None,
+        me_options: MeOptions | None = None,
     ):
         _check_options(algorithm, algebraic_loops, on_discard, call_timeout)
+        if me_options is not None and not isinstance(me_options, MeOptions):
+            raise ValueError(f"me_options must be a cosim.MeOptions, not {type(me_options).__name__}")
+        system = system.with_interfaces(interface)
+        if algorithm == "jacobi" and step is None:
+            # a system file written for libcosim's fixed-step (Jacobi) master carries its base
+            # step and per-component step hints: Jacobi here runs the same plan, so both masters
+            # give the same rows; Gauss-Seidel keeps the system's own step (cosim:StepSize)
+            system = system.libcosim_plan()
+        self.me_options = me_options if me_options is not None else MeOptions()
         self.system = system
         self.algorithm = algorithm
         self.algebraic_loops = algebraic_loops
@@ -231,7 +267,8 @@ class Simulation(PortIO, Schemes, Rollback, Loops, Lifecycle, Failures):
         self.logging_on = logging_on
 
         self._instances = [
-            _Instance(c.name, system.resolve(c), fmu_info(system.resolve(c)), multiple=int(c.step_multiple))
+            _Instance(c.name, system.resolve(c), fmu_info(system.resolve(c)), multiple=int(c.step_multiple),
+                      interface=c.interface)
             for c in system.components
         ]
         for inst in self._instances:
@@ -264,7 +301,7 @@ class Simulation(PortIO, Schemes, Rollback, Loops, Lifecycle, Failures):
         self._k = 0
         #: set when a component asked to end the simulation (see :class:`~cosim.results.Termination`)
         self.termination: Termination | None = None
-        self._term_request: tuple | None = None  # (instance, t, status) from an FMI 3.0 doStep
+        self._term_request: tuple | None = None  # (instance, t, status, reason): FMI 3.0 doStep, ME at a point
         self._n_rows = 0
         self._initialized = False
         self._closed = False
@@ -284,7 +321,8 @@ class Simulation(PortIO, Schemes, Rollback, Loops, Lifecycle, Failures):
         if self._multirate and self.loops:
             raise ValueError("algebraic loop iteration is not supported with multi-rate components")
         if self.on_discard == "retry" or self.step_control is not None:
-            cannot = [i.name for i in self._instances if not i.info.model_description.coSimulation.canGetAndSetFMUstate]
+            cannot = [i.name + (" (Model Exchange)" if i.interface == "me" else "") for i in self._instances
+                      if not i.info.interface_element(i.interface).canGetAndSetFMUstate]
             if cannot:
                 raise ValueError(f"{self.system.label}: step rejection needs fmi2GetFMUstate/fmi2SetFMUstate, "
                                  f"which component{'s' if len(cannot) > 1 else ''} {', '.join(cannot)} cannot do")
@@ -351,6 +389,9 @@ class Simulation(PortIO, Schemes, Rollback, Loops, Lifecycle, Failures):
             self._check_nan(inst, t0, f"{inst.fmi}ExitInitializationMode", t0)
         self._record(t0)
         self._initialized = True
+        for inst in self._instances:  # a Model Exchange FMU that asked to end in its initial event iteration
+            if inst.me is not None and inst.me.pending_termination is not None and self.termination is None:
+                self._terminated(_Terminated(inst, t0, inst.me.pending_termination))
         if self._watchdog is not None:
             self._watchdog.active = False
         self._wall += _time.perf_counter() - wall0
@@ -362,7 +403,9 @@ class Simulation(PortIO, Schemes, Rollback, Loops, Lifecycle, Failures):
         try:
             if not self._initialized:
                 self.initialize()
-            if self.step_control is not None:
+            if self.termination is not None:
+                pass  # a Model Exchange FMU asked to end in its initial event iteration: row 0 only
+            elif self.step_control is not None:
                 wall0 = _time.perf_counter()
                 wd = self._watchdog
                 if wd is not None:
@@ -393,7 +436,10 @@ class Simulation(PortIO, Schemes, Rollback, Loops, Lifecycle, Failures):
         """Set an input by hand (meant for unconnected inputs in manual stepping)."""
         inst = self._by_name[component]
         try:
-            self._set_value(inst, variable, value)
+            if inst.me is not None and inst.state == "initialized":
+                inst.me.set_by_name(self._set_value, variable, value)
+            else:
+                self._set_value(inst, variable, value)
         except FMICallException as exc:
             self._fail(inst, exc.function, exc.status, self.time)
 
@@ -428,6 +474,9 @@ class Simulation(PortIO, Schemes, Rollback, Loops, Lifecycle, Failures):
             rejections=list(self._rejections),
             multiples={i.name: i.multiple for i in self._instances if i.multiple != 1},
             termination=self.termination,
+            events=sorted((e for i in self._instances if i.me is not None for e in i.me.events),
+                          key=lambda e: e.time),
+            me_stats={i.name: i.me.stats_dict() for i in self._instances if i.me is not None},
         )
 
     def __enter__(self) -> "Simulation":

@@ -113,6 +113,8 @@ class _Instance:
     get_state: Callable | None = None
     set_state: Callable | None = None
     free_state: Callable | None = None
+    interface: str = "cs"  # "cs" Co-Simulation, "me" Model Exchange (integrated by the master)
+    me: object = None  # cosim.me.MeComponent of an ME instance
 
 
 def real_output_slots(instances: Sequence[_Instance]) -> np.ndarray:
@@ -278,6 +280,8 @@ class PortIO:
 
     def _check_nan(self, inst: _Instance, t: float, after: str, t_out: float | None = None) -> None:
         """Fail if a Real output of ``inst`` is NaN (after the call ``after`` at ``t``)."""
+        if inst.me is not None and after == "fmi2DoStep":
+            after = "the Model Exchange integration (CVode)"
         if t_out is None:
             t_out = t + self.step_size
         values = self._buf[inst.out_slice]

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["Result", "StepRejection", "Termination", "write_csv", "read_csv", "plot_result", "plot_csv", "match_names"]
+__all__ = ["Result", "StepRejection", "Termination", "Event", "write_csv", "read_csv", "plot_result", "plot_csv", "match_names"]
 
 
 @dataclass(frozen=True)
@@ -58,6 +58,34 @@ class Termination:
     def message(self) -> str:
         return (f"component '{self.component}' asked to end the simulation at t = {self.time:.9g} "
                 f"({self.reason}); the run ended there")
+
+
+@dataclass(frozen=True)
+class Event:
+    """An event of a Model Exchange component during the integration (see :mod:`cosim.me`).
+
+    Attributes
+    ----------
+    component : str
+    time : float
+        When it happened (a state event: the root CVode located).
+    kind : str
+        ``"time"`` (nextEventTime reached), ``"state"`` (an event indicator
+        crossed zero), ``"step"`` (completedIntegratorStep asked for it),
+        joined by ``+`` when several coincide.  Input changes at
+        communication points are events too; they are only counted
+        (``Result.me_stats``), not listed.
+    indicators : tuple of int
+        State events: the (0-based) event indicators that crossed zero.
+    directions : tuple of int
+        Their directions (+1 rising, -1 falling), as CVode reports them.
+    """
+
+    component: str
+    time: float
+    kind: str
+    indicators: tuple[int, ...] = ()
+    directions: tuple[int, ...] = ()
 
 
 def match_names(names: Sequence[str], wanted: Sequence[str]) -> list[str]:
@@ -116,6 +144,12 @@ class Result:
     termination : Termination or None
         Set when a component asked to end the simulation: the run ended
         early at ``termination.time`` (``complete`` stays True).
+    events : list of Event
+        Time, state and step events of the Model Exchange components, in time order.
+    me_stats : dict of str to dict
+        Per Model Exchange component: tolerance, macro steps, CVode calls,
+        internal steps, right-hand-side evaluations, resets, events by kind,
+        wall-clock seconds inside its steps.
 
     String outputs are ``object`` fields holding ``str``; every other field
     is float64 (Integer and Boolean values exactly, Int64/UInt64 up to 2**53).
@@ -134,6 +168,8 @@ class Result:
     rejections: list[StepRejection] = field(default_factory=list)
     multiples: dict[str, int] = field(default_factory=dict)
     termination: Termination | None = None
+    events: list[Event] = field(default_factory=list)
+    me_stats: dict[str, dict] = field(default_factory=dict)
 
     @property
     def ended_early(self) -> bool:

@@ -133,7 +133,7 @@ class Rollback:
                 n += size
                 if self._term_request is not None:
                     self._k = n // 2 ** sc.max_halvings
-                    raise _Terminated(self._term_request[0], t + H, "fmi3DoStep set terminateSimulation")
+                    raise _Terminated(self._term_request[0], t + H, self._term_request[3])
                 if err <= 0.125 and 2 * size <= size_max:
                     size *= 2  # local error ~ H^2: doubling keeps err <= 0.5
                 continue

@@ -159,8 +159,8 @@ class Schemes:
                 buf[0] = t0 + self._k * h
                 self._rows[self._n_rows] = buf
                 self._n_rows += 1
-                if self._term_request is not None:  # an FMI 3.0 FMU asked to end after a completed step
-                    raise _Terminated(self._term_request[0], self.time, "fmi3DoStep set terminateSimulation")
+                if self._term_request is not None:  # an FMU asked to end after a completed step (FMI 3.0 CS, ME)
+                    raise _Terminated(self._term_request[0], self.time, self._term_request[3])
         except _Terminated as end:
             self._terminated(end)
         self._wall += _time.perf_counter() - wall0
@@ -185,8 +185,8 @@ class Schemes:
                     self._advance(t0, unit, k * size, size, 0)
                 self._k = k + 1
                 self._record(t0 + self._k * h)
-                if self._term_request is not None:  # an FMI 3.0 FMU asked to end after a completed step
-                    raise _Terminated(self._term_request[0], self.time, "fmi3DoStep set terminateSimulation")
+                if self._term_request is not None:  # an FMU asked to end after a completed step (FMI 3.0 CS, ME)
+                    raise _Terminated(self._term_request[0], self.time, self._term_request[3])
         except _Terminated as end:
             self._terminated(end)
         except CallTimeout:

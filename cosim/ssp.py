@@ -17,8 +17,16 @@ multi-rate step multiple of a component from its annotation of type
       </ssd:Annotations>
     </ssd:Component>
 
+The same annotation selects the FMI interface a component runs through
+(default Co-Simulation; Model Exchange is integrated by the master, see
+:mod:`cosim.me`)::
+
+    <ssc:Annotation type="org.quadrotor-fmus.cosim">
+      <cosim:Interface value="ModelExchange"/>   <!-- or "CoSimulation" -->
+    </ssc:Annotation>
+
 Other tools ignore the annotation (libcosim then steps every component at
-the base step).
+the base step, through Co-Simulation).
 
 What is written is what libcosim's SSP parser needs (docs/design.md section 5):
 the literal prefixes ``ssd:``, ``ssc:``, ``ssv:``, ``osp:``, every connector
@@ -56,11 +64,18 @@ SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
 SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
 OSP = "http://opensimulationplatform.com/SSP/OSPAnnotations"
 COSIM = "urn:quadrotor-fmus:cosim:1"
-NAMESPACES = {"ssd": SSD, "ssc": SSC, "ssv": SSV, "osp": OSP, "cosim": COSIM}
+OMS = "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd"
+NAMESPACES = {"ssd": SSD, "ssc": SSC, "ssv": SSV, "osp": OSP, "cosim": COSIM, "oms": OMS}
 OSP_ANNOTATION = "com.opensimulationplatform"
+#: OMSimulator's annotation type: its command line needs oms:SimulationInformation on ssd:System
+OMS_ANNOTATION = "org.openmodelica"
+#: the one name of every component's parameter set: an importer that applies one named set
+#: (rather than every set bound to a component) gets every binding
+PARAMETER_SET_NAME = "parameters"
 #: Annotation type of this master's own settings on a component:
 #: ``<ssc:Annotation type="org.quadrotor-fmus.cosim"><cosim:StepMultiple value="2"/></ssc:Annotation>``
-#: (multi-rate: the component steps every 2 base steps with twice the step).
+#: (multi-rate: the component steps every 2 base steps with twice the step),
+#: ``<cosim:Interface value="ModelExchange"/>`` (the master integrates the FMU).
 COSIM_ANNOTATION = "org.quadrotor-fmus.cosim"
 SSP_ENTRY = "SystemStructure.ssd"
 
@@ -200,6 +215,44 @@ def _read_step_multiple(el: ET.Element, where: str, problems: list[str]) -> int:
     return multiple
 
 
+#: how the cosim:Interface annotation spells the interfaces (written); reading
+#: also accepts "cs" / "me" (see :func:`cosim.system.normalize_interface`)
+INTERFACE_VALUES = {"cs": "CoSimulation", "me": "ModelExchange"}
+
+
+def _read_interface(el: ET.Element, where: str, problems: list[str]) -> str:
+    """The cosim:Interface annotation of a component (default "cs")."""
+    from .system import normalize_interface
+
+    interface = "cs"
+    for ann in el.iter(_q("ssc", "Annotation")):
+        if ann.get("type") != COSIM_ANNOTATION:
+            continue
+        it = ann.find(_q("cosim", "Interface"))
+        if it is not None:
+            try:
+                interface = normalize_interface(it.get("value", ""))
+            except ValueError:
+                problems.append(f"{where}: cosim:Interface value={it.get('value')!r} is not "
+                                "'CoSimulation' or 'ModelExchange'")
+    return interface
+
+
+def _read_step_hint(el: ET.Element, where: str, problems: list[str]) -> float | None:
+    """libcosim's osp:StepSizeHint of a component [s], or None."""
+    for ann in el.iter(_q("ssc", "Annotation")):
+        if ann.get("type") != OSP_ANNOTATION:
+            continue
+        hint = ann.find(_q("osp", "StepSizeHint"))
+        if hint is not None:
+            value = _float_attr(hint, "value", f"{where}: osp:StepSizeHint", problems)
+            if value is not None and not (value > 0 and math.isfinite(value)):
+                problems.append(f"{where}: osp:StepSizeHint value={value!r} is not a positive step")
+                return None
+            return value
+    return None
+
+
 def _read_component(el: ET.Element, base: Path, shown, problems: list[str]) -> Component | None:
     """One ssd:Component: name, FMU source, parameter bindings, step multiple."""
     if el.tag != _q("ssd", "Component"):
@@ -223,7 +276,9 @@ def _read_component(el: ET.Element, base: Path, shown, problems: list[str]) -> C
     except ValueError:
         pass
     multiple = _read_step_multiple(el, where, problems)
-    return Component(cname, src, params, step_multiple=multiple)
+    interface = _read_interface(el, where, problems)
+    hint = _read_step_hint(el, where, problems)
+    return Component(cname, src, params, step_multiple=multiple, interface=interface, step_hint=hint)
 
 
 def _read_components(system_el: ET.Element, base: Path, shown, problems: list[str]) -> list[Component]:
@@ -255,9 +310,11 @@ def _read_connections(system_el: ET.Element, shown, problems: list[str]) -> list
     return connections
 
 
-def _read_experiment(root: ET.Element, shown, problems: list[str]) -> tuple[float, float | None, float | None]:
-    """ssd:DefaultExperiment: start time, stop time and the osp:FixedStepAlgorithm step."""
-    start_time, stop_time, step = 0.0, None, None
+def _read_experiment(root: ET.Element, shown,
+                     problems: list[str]) -> tuple[float, float | None, float | None, float | None]:
+    """ssd:DefaultExperiment: start time, stop time, this master's step (``cosim:StepSize``,
+    else the osp:FixedStepAlgorithm step) and libcosim's base step when it differs."""
+    start_time, stop_time, step, mine = 0.0, None, None, None
     de = root.find(_q("ssd", "DefaultExperiment"))
     if de is not None:
         where = f"{shown}: ssd:DefaultExperiment"
@@ -268,7 +325,12 @@ def _read_experiment(root: ET.Element, shown, problems: list[str]) -> tuple[floa
             attr = "baseStepSize" if fixed.get("baseStepSize") is not None else "stepSize"
             step = _float_attr(fixed, attr, f"{where}: osp:FixedStepAlgorithm", problems)
             break
-    return start_time, stop_time, step
+        for ann in de.iter(_q("ssc", "Annotation")):
+            if ann.get("type") == COSIM_ANNOTATION and ann.find(_q("cosim", "StepSize")) is not None:
+                mine = _float_attr(ann.find(_q("cosim", "StepSize")), "value", f"{where}: cosim:StepSize", problems)
+    if mine is not None and step is not None and mine != step:
+        return start_time, stop_time, mine, step
+    return start_time, stop_time, step if mine is None else mine, None
 
 
 def read_ssd(path: str | Path, *, base_dir: Path | None = None, label: Path | None = None) -> System:
@@ -308,7 +370,7 @@ def read_ssd(path: str | Path, *, base_dir: Path | None = None, label: Path | No
 
     components = _read_components(system_el, base, shown, problems)
     connections = _read_connections(system_el, shown, problems)
-    start_time, stop_time, step = _read_experiment(root, shown, problems)
+    start_time, stop_time, step, osp_base = _read_experiment(root, shown, problems)
     if problems:
         raise SystemValidationError(problems)
     return System(
@@ -320,6 +382,7 @@ def read_ssd(path: str | Path, *, base_dir: Path | None = None, label: Path | No
         step_size=step,
         base_dir=base,
         source_file=Path(shown),
+        osp_base_step=osp_base,
     )
 
 
@@ -400,7 +463,7 @@ def _python_type(value: ParameterValue) -> str:
 
 
 def _parameter_set(c, info) -> ET.Element:
-    pset = ET.Element(_q("ssv", "ParameterSet"), {"version": "1.0", "name": f"{c.name}_parameters"})
+    pset = ET.Element(_q("ssv", "ParameterSet"), {"version": "1.0", "name": PARAMETER_SET_NAME})
     params = ET.SubElement(pset, _q("ssv", "Parameters"))
     for pname, value in c.parameters.items():
         var = info.variables.get(pname)
@@ -463,10 +526,20 @@ def _build_tree(system: System, sources: dict[str, str],
                 binding = ET.SubElement(bindings, _q("ssd", "ParameterBinding"))
                 values = ET.SubElement(binding, _q("ssd", "ParameterValues"))
                 values.append(pset)
-        if getattr(c, "step_multiple", 1) != 1:
+        multiple, interface = getattr(c, "step_multiple", 1), getattr(c, "interface", "cs")
+        hint = c.step_hint if c.step_hint is not None else (
+            multiple * system.step_size if system.step_size is not None and system.osp_base_step is None else None)
+        if multiple != 1 or interface != "cs" or hint is not None:
             anns = ET.SubElement(comp, _q("ssd", "Annotations"))
-            ann = ET.SubElement(anns, _q("ssc", "Annotation"), {"type": COSIM_ANNOTATION})
-            ET.SubElement(ann, _q("cosim", "StepMultiple"), {"value": str(int(c.step_multiple))})
+            if hint is not None:  # libcosim: this component's step (its decimation factor on the base step)
+                osp = ET.SubElement(anns, _q("ssc", "Annotation"), {"type": OSP_ANNOTATION})
+                ET.SubElement(osp, _q("osp", "StepSizeHint"), {"value": repr(float(hint))})
+            if multiple != 1 or interface != "cs":
+                ann = ET.SubElement(anns, _q("ssc", "Annotation"), {"type": COSIM_ANNOTATION})
+                if multiple != 1:
+                    ET.SubElement(ann, _q("cosim", "StepMultiple"), {"value": str(int(multiple))})
+                if interface != "cs":
+                    ET.SubElement(ann, _q("cosim", "Interface"), {"value": INTERFACE_VALUES[interface]})
     if problems:
         raise SystemValidationError(problems)
     if system.connections:
@@ -491,11 +564,25 @@ def _build_tree(system: System, sources: dict[str, str],
     de_attrs = {"startTime": repr(float(system.start_time))}
     if system.stop_time is not None:
         de_attrs["stopTime"] = repr(float(system.stop_time))
+    base = system.osp_base_step if system.osp_base_step is not None else system.step_size
+    if base is not None:
+        # OMSimulator's command line refuses a system without its SimulationInformation
+        # (a fixed-step master on the base step; it ignores the other annotations)
+        oms_ann = ET.SubElement(ET.SubElement(sys_el, _q("ssd", "Annotations")), _q("ssc", "Annotation"),
+                                {"type": OMS_ANNOTATION})
+        info_el = ET.SubElement(ET.SubElement(oms_ann, _q("oms", "Annotations")), _q("oms", "SimulationInformation"))
+        ET.SubElement(info_el, _q("oms", "FixedStepMaster"), {"description": "oms-ma", "stepSize": repr(float(base)),
+                                                               "absoluteTolerance": "0.0001",
+                                                               "relativeTolerance": "0.0001"})
     de = ET.SubElement(root, _q("ssd", "DefaultExperiment"), de_attrs)
-    if system.step_size is not None:
-        ann = ET.SubElement(ET.SubElement(de, _q("ssd", "Annotations")), _q("ssc", "Annotation"), {"type": OSP_ANNOTATION})
+    if base is not None:
+        anns = ET.SubElement(de, _q("ssd", "Annotations"))
+        ann = ET.SubElement(anns, _q("ssc", "Annotation"), {"type": OSP_ANNOTATION})
         alg = ET.SubElement(ann, _q("osp", "Algorithm"))
-        ET.SubElement(alg, _q("osp", "FixedStepAlgorithm"), {"baseStepSize": repr(float(system.step_size))})
+        ET.SubElement(alg, _q("osp", "FixedStepAlgorithm"), {"baseStepSize": repr(float(base))})
+        if system.osp_base_step is not None:  # this master's own step, when libcosim's base step differs
+            mine = ET.SubElement(anns, _q("ssc", "Annotation"), {"type": COSIM_ANNOTATION})
+            ET.SubElement(mine, _q("cosim", "StepSize"), {"value": repr(float(system.step_size))})
     ET.indent(root, space="  ")
     return ET.ElementTree(root), external
 

@@ -10,6 +10,8 @@ from .errors import SystemValidationError
 
 __all__ = [
     "ParameterValue",
+    "INTERFACES",
+    "normalize_interface",
     "Component",
     "Connection",
     "System",
@@ -17,6 +19,22 @@ __all__ = [
 ]
 
 ParameterValue = Union[float, int, bool, str]
+
+#: FMI interface a component runs through: "cs" Co-Simulation (the FMU steps
+#: itself, the default), "me" Model Exchange (the master integrates it, see
+#: :mod:`cosim.me`).
+INTERFACES = ("cs", "me")
+_INTERFACE_NAMES = {"cs": "cs", "cosimulation": "cs", "co-simulation": "cs",
+                    "me": "me", "modelexchange": "me", "model-exchange": "me"}
+
+
+def normalize_interface(value: object) -> str:
+    """"cs" or "me" from any accepted spelling ("cs", "CoSimulation", "me",
+    "ModelExchange", "model-exchange", case-insensitive); ValueError otherwise."""
+    key = str(value).strip().lower().replace("_", "-")
+    if key not in _INTERFACE_NAMES:
+        raise ValueError(f"interface {value!r} is not one of 'cs' (CoSimulation) or 'me' (ModelExchange)")
+    return _INTERFACE_NAMES[key]
 
 
 @dataclass
@@ -39,15 +57,27 @@ class Component:
         with step ``step_multiple * h`` (default 1).  In SSP: the component
         annotation ``org.quadrotor-fmus.cosim`` with
         ``<cosim:StepMultiple value="m"/>`` (see :mod:`cosim.ssp`).
+    interface : {"cs", "me"}
+        Run the FMU through Co-Simulation (default) or Model Exchange (the
+        master integrates it with CVode between communication points, see
+        :mod:`cosim.me`).  In SSP: ``<cosim:Interface value="ModelExchange"/>``
+        in the same annotation.
+    step_hint : float or None
+        libcosim's ``osp:StepSizeHint`` [s]: this component's step on the
+        system's ``osp_base_step`` grid (see :meth:`System.libcosim_plan`);
+        None: ``step_multiple`` times the system step.
     """
 
     name: str
     source: Path
     parameters: dict[str, ParameterValue] = field(default_factory=dict)
     step_multiple: int = 1
+    interface: str = "cs"
+    step_hint: float | None = None
 
     def __post_init__(self) -> None:
         self.source = Path(self.source)
+        self.interface = normalize_interface(self.interface)
 
 
 @dataclass(frozen=True)
@@ -82,7 +112,14 @@ class System:
     stop_time : float or None
         From the SSP DefaultExperiment; may be given at run time instead.
     step_size : float or None
-        Communication step (SSP: ``osp:FixedStepAlgorithm baseStepSize``).
+        Communication step of this master (SSP: ``osp:FixedStepAlgorithm
+        baseStepSize``, or ``cosim:StepSize`` when the two differ).
+    osp_base_step : float or None
+        The base step a single-rate fixed-step (Jacobi) master such as
+        libcosim runs, when it differs from ``step_size``: with the
+        components' ``step_hint`` it runs the sampled loops multi-rate, so a
+        Jacobi master adds one base step of delay to the plant-controller
+        loop instead of one controller period (see :meth:`libcosim_plan`).
     base_dir : Path or None
         Directory relative component sources are resolved against (the
         directory of the system file); None means the working directory.
@@ -98,6 +135,7 @@ class System:
     step_size: float | None = None
     base_dir: Path | None = None
     source_file: Path | None = field(default=None, compare=False)
+    osp_base_step: float | None = None
 
     def __post_init__(self) -> None:
         self.components = list(self.components)
@@ -161,6 +199,60 @@ class System:
             components=[replace(c, source=folder / c.source.name, parameters=dict(c.parameters))
                         for c in self.components],
         )
+
+    def with_interfaces(self, interfaces: dict[str, str] | None) -> "System":
+        """A copy with the interface of the named components changed, e.g.
+        ``{"plant": "me"}`` (see :class:`Component`); None or {}: this system.
+
+        Raises
+        ------
+        SystemValidationError
+            Naming every unknown component and every value that is not an
+            interface (all listed).
+        """
+        if not interfaces:
+            return self
+        names = [c.name for c in self.components]
+        problems = []
+        wanted: dict[str, str] = {}
+        for name, value in interfaces.items():
+            if name not in names:
+                problems.append(f"{self.label}: interface {name}={value}: no component '{name}' "
+                                f"(components: {', '.join(names)})")
+                continue
+            try:
+                wanted[name] = normalize_interface(value)
+            except ValueError as exc:
+                problems.append(f"{self.label}: component '{name}': {exc}")
+        if problems:
+            raise SystemValidationError(problems)
+        return replace(self, components=[replace(c, parameters=dict(c.parameters), interface=wanted.get(c.name, c.interface))
+                                         for c in self.components])
+
+    def libcosim_plan(self) -> "System":
+        """The system as libcosim runs it: step ``osp_base_step``, each component every
+        ``max(1, round(step_hint / osp_base_step))`` base steps (libcosim's decimation
+        factor); this system when it has no ``osp_base_step``.
+
+        Raises
+        ------
+        SystemValidationError
+            When a hint is not a whole multiple of the base step (1e-9 relative).
+        """
+        base = self.osp_base_step
+        if base is None:
+            return self
+        problems, comps = [], []
+        for c in self.components:
+            hint = c.step_hint if c.step_hint is not None else base
+            m = max(1, round(hint / base))
+            if abs(m * base - hint) > 1e-9 * hint:
+                problems.append(f"{self.label}: component '{c.name}': osp:StepSizeHint {hint!r} is not a whole "
+                                f"multiple of the base step {base!r}")
+            comps.append(replace(c, parameters=dict(c.parameters), step_multiple=int(m)))
+        if problems:
+            raise SystemValidationError(problems)
+        return replace(self, components=comps, step_size=base, osp_base_step=None)
 
     def with_connections_by_name(self) -> "System":
         """A copy whose connections are :func:`connect_by_name` of its components."""

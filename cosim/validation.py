@@ -33,22 +33,32 @@ def _load_infos(system: System, problems: list[str]) -> dict[str, FmuInfo]:
         except (OSError, ValueError) as exc:
             problems.append(f"{where}: {exc}")
             continue
-        if _check_fmu(where, path, info, problems):
+        if _check_fmu(where, path, info, problems, getattr(c, "interface", "cs")):
             infos[c.name] = info
     return infos
 
 
-def _check_fmu(where: str, path, info: FmuInfo, problems: list[str]) -> bool:
-    """FMI 2.0 or 3.0, co-simulation, scalar inputs and outputs; False when the FMU cannot be used at all."""
+def _check_fmu(where: str, path, info: FmuInfo, problems: list[str], interface: str = "cs") -> bool:
+    """FMI 2.0 or 3.0, the interface asked for (co-simulation by default, or
+    model exchange), scalar inputs and outputs; False when the FMU cannot be used at all."""
     md = info.model_description
     if md.fmiVersion not in ("2.0",) and not md.fmiVersion.startswith("3."):
         problems.append(
             f"{where}: FMU {path.name} is FMI {md.fmiVersion}, the master needs FMI 2.0 or 3.0"
         )
         return False
-    if md.coSimulation is None:
+    if interface == "me" and md.modelExchange is None:
         problems.append(
-            f"{where}: FMU {path.name} does not support co-simulation (no <CoSimulation> element)"
+            f"{where}: FMU {path.name} does not support Model Exchange (no <ModelExchange> element), "
+            "so it cannot run with interface 'me'; run it as Co-Simulation (the default)"
+        )
+        return False
+    if interface != "me" and md.coSimulation is None:
+        hint = (" It does support Model Exchange: select it for this component (interface={name: 'me'}, "
+                "--interface NAME=me, or <cosim:Interface value=\"ModelExchange\"/> in the system file)"
+                if md.modelExchange is not None else "")
+        problems.append(
+            f"{where}: FMU {path.name} does not support co-simulation (no <CoSimulation> element).{hint}"
         )
         return False
     # every input and output is set or recorded: each must be a scalar the master handles

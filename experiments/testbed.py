@@ -75,11 +75,17 @@ class TestbedExperiment:
         plant_params = {"seed": int(self.seed)}
         if tuple(start) != ENCODER_ZERO_DEG:
             plant_params.update(pitch0=float(start[0]), roll0=float(start[1]), yaw0=float(start[2]))
+        # libcosim (a single-rate Jacobi master) runs the loop on a 0.01 s base step: plant and
+        # controller every base step (the controller still samples every Ts = 0.1 s, on the
+        # plant's newest angles), the signal sources at 0.1 s. Our Gauss-Seidel keeps the 0.1 s
+        # step; our Jacobi follows the hints (cosim.System.libcosim_plan).
+        fine, coarse = LIBCOSIM_BASE_STEP, self.step
         comps = [
-            Component("setpoints", fmu_dir / "Setpoints.fmu", {"schedule": self.schedule}),
-            Component("disturbance", fmu_dir / "Disturbance.fmu", {"pulses": self.pulses}),
-            Component("plant", fmu_dir / "QuadrotorTestbed.fmu", plant_params),
-            Component("controller", self.controller_source or fmu_dir / f"{self.controller}.fmu", ctrl_params),
+            Component("setpoints", fmu_dir / "Setpoints.fmu", {"schedule": self.schedule}, step_hint=coarse),
+            Component("disturbance", fmu_dir / "Disturbance.fmu", {"pulses": self.pulses}, step_hint=coarse),
+            Component("plant", fmu_dir / "QuadrotorTestbed.fmu", plant_params, step_hint=fine),
+            Component("controller", self.controller_source or fmu_dir / f"{self.controller}.fmu", ctrl_params,
+                      step_hint=fine),
         ]
         conns = (
             [Connection("plant", a, "controller", a) for a in ANGLES]
@@ -88,7 +94,13 @@ class TestbedExperiment:
             + [Connection("disturbance", "d" + v, "plant", "d" + v) for v in VOLTS]
         )
         return System(name=self.name, components=comps, connections=conns, start_time=0.0,
-                      stop_time=self.stop_time, step_size=self.step, base_dir=base_dir)
+                      stop_time=self.stop_time, step_size=self.step, base_dir=base_dir,
+                      osp_base_step=LIBCOSIM_BASE_STEP)
+
+
+#: The base step the testbed system files give libcosim and other single-rate Jacobi masters
+#: (osp:FixedStepAlgorithm baseStepSize): one tenth of the controllers' sample period.
+LIBCOSIM_BASE_STEP = 0.01
 
 
 #: The foundation experiment: from horizontal to (30, 25, 10) and back.

@@ -15,7 +15,6 @@ import argparse
 import shutil
 import sys
 import time
-import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
 
@@ -34,6 +33,7 @@ def build_models(models: list[Model], dest: Path, quiet: bool = False) -> list[P
     out = []
     for m in models:
         t0 = time.perf_counter()
+        extra = {"model_exchange": True} if m.model_exchange else {}  # CS and ME in one FMU
         path = build_native_fmu(
             m.identifier,
             list(m.variables),
@@ -42,6 +42,7 @@ def build_models(models: list[Model], dest: Path, quiet: bool = False) -> list[P
             description=m.description,
             include_dirs=(m.folder,),
             step_size=m.step_size,
+            **extra,
         )
         out.append(Path(path))
         if not quiet:
@@ -69,7 +70,8 @@ def case_system(case: Case, fmu_dir: Path = DEFAULT_DEST, h: float | None = None
     project = [p.fmu_name for p in case.parts if p.model is None]
     pdir = project_fmu_dir(project, fmu_dir.parent) if project else None
     comps = [Component(p.name, (fmu_dir if p.model is not None else pdir) / f"{p.fmu_name}.fmu",
-                       dict(p.parameters), step_multiple=p.step_multiple) for p in case.parts]
+                       dict(p.parameters), step_multiple=p.step_multiple, interface=p.interface)
+             for p in case.parts]
     conns = []
     for a, b in case.connections:
         (ea, ca), (eb, cb) = a.split(".", 1), b.split(".", 1)
@@ -81,35 +83,11 @@ def case_system(case: Case, fmu_dir: Path = DEFAULT_DEST, h: float | None = None
 def write_case_ssp(case: Case, path: Path, fmu_dir: Path = DEFAULT_DEST, h: float | None = None) -> Path:
     """Write the case's ``.ssp`` (step ``h``, default ``case.steps[0]``).
 
-    A multi-rate component gets, besides this project's ``cosim:StepMultiple``,
-    libcosim's ``osp:StepSizeHint`` (its step in seconds)."""
+    cosim's writer gives every component, besides this project's ``cosim:StepMultiple``
+    where it is multi-rate, libcosim's ``osp:StepSizeHint`` (its step in seconds)."""
     from cosim import write_ssp
-    from cosim.ssp import NAMESPACES, OSP_ANNOTATION, SSP_ENTRY
 
-    system = case_system(case, fmu_dir, h)
-    write_ssp(system, path)
-    multi = {p.name: p.step_multiple * system.step_size for p in case.parts if p.step_multiple != 1}
-    if multi:
-        with zipfile.ZipFile(path) as z:
-            entries = [(i, z.read(i.filename)) for i in z.infolist()]
-        for prefix, uri in NAMESPACES.items():
-            ET.register_namespace(prefix, uri)
-        q = lambda p, t: f"{{{NAMESPACES[p]}}}{t}"  # noqa: E731
-        with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:
-            for info, data in entries:
-                if info.filename == SSP_ENTRY:
-                    root = ET.fromstring(data)
-                    for comp in root.iter(q("ssd", "Component")):
-                        if comp.get("name") in multi:
-                            anns = comp.find(q("ssd", "Annotations"))
-                            if anns is None:
-                                anns = ET.SubElement(comp, q("ssd", "Annotations"))
-                            ann = ET.SubElement(anns, q("ssc", "Annotation"), {"type": OSP_ANNOTATION})
-                            ET.SubElement(ann, q("osp", "StepSizeHint"), {"value": repr(multi[comp.get("name")])})
-                    ET.indent(root, space="  ")
-                    data = ET.tostring(root, encoding="UTF-8", xml_declaration=True)
-                z.writestr(info, data)
-    return path
+    return write_ssp(case_system(case, fmu_dir, h), path)
 
 
 def ssd_text(ssp: Path) -> str:

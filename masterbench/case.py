@@ -29,6 +29,7 @@ FEATURES = {
     "multi-rate": "components stepped at different communication steps",
     "loop-iteration": "algebraic loops iterated to their fixed point at every communication point",
     "rollback": "a discarded step retried shorter from saved FMU states",
+    "model-exchange": "Model Exchange FMUs integrated by the master between communication points (events)",
 }
 
 
@@ -38,13 +39,19 @@ Var = NativeVar
 
 @dataclass(frozen=True)
 class Model:
-    """A native (C) FMU of the suite: ``<identifier>.c`` and ``.h`` in ``folder``."""
+    """A native (C) FMU of the suite: ``<identifier>.c`` and ``.h`` in ``folder``.
+
+    ``model_exchange``: the FMU offers Model Exchange besides Co-Simulation
+    (built with ``build_native_fmu(..., model_exchange=True)``; the model
+    provides the ME hooks of ``native/include/qfmu.h``).
+    """
 
     identifier: str
     folder: Path
     variables: tuple[Var, ...]
     description: str
     step_size: float | None = None
+    model_exchange: bool = False
 
     @property
     def c_source(self) -> Path:
@@ -53,13 +60,20 @@ class Model:
 
 @dataclass(frozen=True)
 class Part:
-    """A component of a case's system: an instance of a suite model (or an FMU file)."""
+    """A component of a case's system: an instance of a suite model (or an FMU file).
+
+    ``interface``: "cs" (Co-Simulation, default) or "me" (the master runs
+    the part through Model Exchange; the system file says so with the
+    ``cosim:Interface`` annotation, and the case needs the master feature
+    "model-exchange").
+    """
 
     name: str
     model: Model | None  # None: ``fmu`` names a project FMU
     parameters: dict = field(default_factory=dict)
     step_multiple: int = 1
     fmu: str | None = None  # project FMU (e.g. "QuadrotorTestbed"), for cases over the project's own FMUs
+    interface: str = "cs"
 
     @property
     def fmu_name(self) -> str:
@@ -74,6 +88,9 @@ class Run:
     without a row at the start time simply has none); ``error`` is the
     master's error text, None when the run completed; ``us_per_step`` the
     wall-clock microseconds per macro step of the stepping loop.
+    ``events``: the events a master reports for its Model Exchange
+    components, ``{"component": ..., "time": ..., "kind": "state" | ...}``
+    each (empty when it reports none).
     """
 
     h: float
@@ -84,6 +101,7 @@ class Run:
     n_steps: int = 0
     note: str = ""
     unsupported: str | None = None  # the master refused the case (its reason)
+    events: list = field(default_factory=list)
 
     def column(self, name: str) -> np.ndarray:
         return np.asarray(self.values[name], dtype=float)
@@ -93,13 +111,13 @@ class Run:
         return cls(h=float(d["h"]), time=np.asarray(d.get("time", []), dtype=float),
                    values={k: np.asarray(v, dtype=float) for k, v in d.get("values", {}).items()},
                    error=d.get("error"), us_per_step=d.get("us_per_step"), n_steps=int(d.get("n_steps", 0)),
-                   note=d.get("note", ""), unsupported=d.get("unsupported"))
+                   note=d.get("note", ""), unsupported=d.get("unsupported"), events=list(d.get("events", [])))
 
     def to_json(self) -> dict:
         return {"h": self.h, "time": [float(x) for x in self.time],
                 "values": {k: [float(x) for x in v] for k, v in self.values.items()},
                 "error": self.error, "us_per_step": self.us_per_step, "n_steps": self.n_steps, "note": self.note,
-                "unsupported": self.unsupported}
+                "unsupported": self.unsupported, "events": list(self.events)}
 
 
 @dataclass(frozen=True)
@@ -185,6 +203,12 @@ class Case:
     @property
     def folder(self) -> Path:
         return Path(__file__).resolve().parent / "cases" / self.name.replace("-", "_")
+
+    @property
+    def needs_all(self) -> frozenset[str]:
+        """``needs`` plus "model-exchange" when a part runs as Model Exchange."""
+        me = any(p.interface == "me" for p in self.parts)
+        return frozenset(self.needs) | ({"model-exchange"} if me else frozenset())
 
     @property
     def models(self) -> list[Model]:

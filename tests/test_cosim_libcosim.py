@@ -26,6 +26,7 @@ import pytest
 import pythonfmu.builder  # noqa: F401,E402
 
 from cosim import Component, Connection, FmuCallError, System, UnconnectedInputWarning, simulate, write_ssp
+from cosim import load_system as cosim_load
 
 FIXTURES = Path(__file__).parent / "fmu_fixtures" / "cosim"
 
@@ -140,3 +141,50 @@ def test_shipped_system_runs_the_same_in_libcosim(ssd, libcosim_runs):
         for name in ours.names:
             np.testing.assert_allclose(theirs[name], ours[name][1:], atol=1e-9, rtol=0,
                                        err_msg=f"{ssd.name} ({mode} parameters): {name}")
+
+
+TESTBED_SYSTEMS = [p for p in SYSTEMS if p.stem.startswith("testbed_")]
+
+
+@pytest.fixture(scope="module")
+def libcosim_full_testbed_runs(fmu_dir, tmp_path_factory):
+    """Every shipped testbed system on the native FMUs, whole experiment: libcosim's run of
+    the SSP cosim writes, and our default Gauss-Seidel run: {stem: (ours_gs, theirs)}."""
+    tmp = tmp_path_factory.mktemp("libcosim_full")
+    jobs, ours = [], {}
+    for ssd in TESTBED_SYSTEMS:
+        system = cosim_load(ssd).with_fmu_dir(fmu_dir / "native")
+        assert system.osp_base_step == 0.01, f"{ssd.name}: no libcosim base step"
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UnconnectedInputWarning)
+            ours[ssd.stem] = simulate(system)
+        n = int(round((system.stop_time - system.start_time) / system.osp_base_step))
+        ssp = write_ssp(system, tmp / f"{ssd.stem}.ssp")
+        jobs.append((ssp, n, tmp / f"{ssd.stem}.csv"))
+    theirs = run_libcosim_many(jobs)
+    return {stem: (ours[stem], th) for stem, th in zip(ours, theirs)}
+
+
+def _tracking(res) -> tuple[float, float]:
+    """RMS error of the three true angles against their setpoints [deg], fraction of rows at a stop."""
+    err = np.concatenate([np.asarray(res[f"plant.{a}_true"]) - np.asarray(res[f"setpoints.{a}_ref"])
+                          for a in ("pitch", "roll", "yaw")])
+    return float(np.sqrt(np.mean(err ** 2))), float(np.mean(np.asarray(res["plant.stop_contact"]) > 0))
+
+
+@pytest.mark.parametrize("ssd", TESTBED_SYSTEMS, ids=[p.stem for p in TESTBED_SYSTEMS])
+def test_libcosim_runs_the_testbed_loop_multi_rate_off_the_stops(ssd, libcosim_full_testbed_runs):
+    """With the step hints of the shipped files (base 0.01 s; plant and controller every base
+    step, signals every 0.1 s) libcosim's Jacobi follows the setpoints like our Gauss-Seidel:
+    no stop contact where ours has none, the tracking error within 25 % + 0.2 deg of ours.
+    (A single-rate Jacobi at 0.1 s drives these loops into the stops: about 11 deg RMS.)"""
+    ours, theirs = libcosim_full_testbed_runs[ssd.stem]
+    rms_gs, stop_gs = _tracking(ours)
+    rms_lc, stop_lc = _tracking(theirs)
+    print(f"\n{ssd.stem}: RMS tracking error libcosim {rms_lc:.3f} deg vs cosim Gauss-Seidel {rms_gs:.3f} deg; "
+          f"rows at a stop {100 * stop_lc:.1f} % vs {100 * stop_gs:.1f} %")
+    if stop_gs == 0.0:
+        assert stop_lc == 0.0
+    else:
+        assert stop_lc <= stop_gs + 0.01
+    assert rms_lc <= 1.25 * rms_gs + 0.2

@@ -106,12 +106,15 @@ def test_libcosim_runs_native_ssp_without_python_setup(native_dir, tmp_path):
                     assert not any(n.startswith("resources/") and n.endswith(".py") for n in fmu.namelist()), \
                         f"{info.filename} in the SSP is not the native flavour"
     names = [("plant", "pitch"), ("plant", "roll"), ("plant", "yaw"), ("controller", "Vf"), ("controller", "Vb")]
-    n = 100
+    n = 1000  # libcosim's base steps (the file's osp:FixedStepAlgorithm, 0.01 s): 10 s
     run = subprocess.run([sys.executable, "-c", LIBCOSIM_SCRIPT, str(ssp), json.dumps(names), str(n)],
                          capture_output=True, text=True, timeout=300, env=_no_python_env())
     assert run.returncode == 0, f"libcosim failed:\n{run.stderr[-3000:]}"
     rows = np.array(json.loads(run.stdout))
-    ours = cosim.simulate(system, stop_time=n * system.step_size, fmu_dir=native_dir, algorithm="jacobi")
+    assert system.osp_base_step == 0.01
+    # our Jacobi follows the same step hints (cosim.System.libcosim_plan)
+    ours = cosim.simulate(system, stop_time=n * system.osp_base_step, fmu_dir=native_dir, algorithm="jacobi")
+    assert len(ours) == n + 1
     worst = max(float(np.max(np.abs(rows[:, j] - ours[f"{c}.{v}"][1:]))) for j, (c, v) in enumerate(names))
     print(f"libcosim (no LD_PRELOAD, no PYTHONPATH) vs cosim jacobi on native FMUs: {worst:.3g}")
     assert worst <= 1e-9
@@ -133,7 +136,9 @@ def test_container_of_native_fmus_equals_our_master(native_dir, tmp_path, sequen
                             start_values=container_start_values(fmu))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", cosim.UnconnectedInputWarning)
-        ours = cosim.simulate(system, stop_time=stop, algorithm=algorithm)
+        # the container steps every FMU at the system's own step (single rate): so does our master
+        # with that step given (the file's osp step hints are libcosim's)
+        ours = cosim.simulate(system, stop_time=stop, algorithm=algorithm, step=system.step_size)
     assert len(got) == len(ours)
     worst = max(float(np.max(np.abs(got[n] - ours[n]))) for n in ours.names)
     print(f"container of native FMUs ({algorithm}): {len(ours.names)} outputs x {len(ours)} rows, "

@@ -17,6 +17,7 @@ NAMES = (
     "feedthrough-chain",
     "timeout",
     "quadrotor-physical-lqr",
+    "state-event",
 )
 
 

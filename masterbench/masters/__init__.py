@@ -53,7 +53,7 @@ class Master:
 
     def unsupported(self, case: Case) -> str | None:
         """The reason this master cannot express ``case``, or None."""
-        missing = sorted(case.needs - self.features)
+        missing = sorted(case.needs_all - self.features)
         if not missing:
             return None
         return "; ".join(self.missing_reasons.get(f, f"no {FEATURES[f]}") for f in missing)

@@ -19,7 +19,8 @@ class CosimMaster(Master):
     }
 
     def __init__(self, name: str, algorithm: str, *, options: dict | None = None,
-                 features: frozenset[str] = frozenset({"multi-rate"}), tags: frozenset[str] | None = None,
+                 features: frozenset[str] = frozenset({"multi-rate", "model-exchange"}),
+                 tags: frozenset[str] | None = None,
                  description: str = ""):
         self.name = name
         self.algorithm = algorithm
@@ -58,5 +59,7 @@ class CosimMaster(Master):
         note = ""
         if getattr(result, "rejections", None):
             note = f"{len(result.rejections)} step rejections"
+        events = [{"component": e.component, "time": float(e.time), "kind": e.kind}
+                  for e in getattr(result, "events", [])]
         return Run(h, np.asarray(result.time, dtype=float), values, error=err,
-                   us_per_step=wall / n * 1e6 if n else None, n_steps=n, note=note)
+                   us_per_step=wall / n * 1e6 if n else None, n_steps=n, note=note, events=events)

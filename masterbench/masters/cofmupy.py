@@ -60,9 +60,44 @@ def ensure_venv(venv: Path = VENV, log=print) -> Path:
     return py
 
 
+def system_config(system, iterative: bool = False) -> dict:
+    """cofmupy's JSON configuration of a :class:`cosim.System` (its parameters as initial values)."""
+    fmus = [{"id": c.name, "name": c.name, "path": str(system.resolve(c)),
+             "initialization": {k: v for k, v in c.parameters.items()}} for c in system.components]
+    by_source: dict[tuple[str, str], list] = {}
+    for k in system.connections:
+        by_source.setdefault((k.start_element, k.start_connector), []).append(
+            {"id": k.end_element, "variable": k.end_connector, "type": "fmu", "unit": ""})
+    conns = [{"source": {"id": a, "variable": b, "type": "fmu", "unit": ""}, "target": t}
+             for (a, b), t in by_source.items()]
+    return {"root": "", "edge_sep": " -> ", "cosim_method": "jacobi", "iterative": iterative,
+            "fmus": fmus, "connections": conns}
+
+
+def run_config(config: dict, h: float, n_steps: int, outputs: list[str], workdir: Path) -> dict:
+    """Run a cofmupy configuration in its venv: ``{"time": [...], "values": {name: [...]}, "error": ...}``."""
+    py = venv_python()
+    cfg, out, job = workdir / "cofmupy.json", workdir / "cofmupy_out.json", workdir / "cofmupy_job.json"
+    cfg.write_text(json.dumps(config, indent=1))
+    job.write_text(json.dumps({"config": str(cfg), "h": h, "n_steps": n_steps, "outputs": outputs,
+                               "out": str(out)}))
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "LD_PRELOAD")}
+    # a copy beside the job: run from this folder, ``import cofmupy`` would find this adapter
+    runner = workdir / RUNNER.name
+    shutil.copyfile(RUNNER, runner)
+    p = subprocess.run([str(py), "-I", str(runner), str(job)], capture_output=True, text=True, env=env,
+                       cwd=str(workdir))
+    if not out.is_file():
+        tail = " | ".join(p.stderr.strip().splitlines()[-3:])
+        how = f"signal {-p.returncode}" if p.returncode < 0 else f"exit code {p.returncode}"
+        return {"time": [], "values": {}, "error": f"cofmupy crashed ({how}): {tail}", "us_per_step": None}
+    return json.loads(out.read_text())
+
+
 class Cofmupy(Master):
     features = frozenset()
     missing_reasons = {
+        "model-exchange": "cofmupy imports Co-Simulation FMUs only (fmpy FMU2Slave)",
         "multi-rate": "cofmupy steps every FMU with the one step size given to do_step",
         "rollback": "cofmupy does not retry a discarded step",
         "loop-iteration": "cofmupy's default master does not iterate loops",
@@ -86,42 +121,19 @@ class Cofmupy(Master):
     def config(self, case: Case, fmu_dir: Path, h: float) -> dict:
         from ..build import case_system
 
-        system = case_system(case, fmu_dir, h)
-        fmus = [{"id": c.name, "name": c.name, "path": str(system.resolve(c)),
-                 "initialization": {k: v for k, v in c.parameters.items()}} for c in system.components]
-        by_source: dict[tuple[str, str], list] = {}
-        for k in system.connections:
-            by_source.setdefault((k.start_element, k.start_connector), []).append(
-                {"id": k.end_element, "variable": k.end_connector, "type": "fmu", "unit": ""})
-        conns = [{"source": {"id": a, "variable": b, "type": "fmu", "unit": ""}, "target": t}
-                 for (a, b), t in by_source.items()]
-        return {"root": "", "edge_sep": " -> ", "cosim_method": "jacobi", "iterative": self.iterative,
-                "fmus": fmus, "connections": conns}
+        return system_config(case_system(case, fmu_dir, h), self.iterative)
 
     def run(self, case: Case, h: float, ctx: Context) -> Run:
         py = venv_python()
         if not py.is_file():
             return Run(h, np.zeros(0), {}, unsupported="cofmupy unavailable: its venv was not made "
                                                         "(masterbench.masters.cofmupy.ensure_venv)")
-        tag = f"{self.name}_h{h:g}"
-        cfg = ctx.workdir / f"{tag}.json"
-        cfg.write_text(json.dumps(self.config(case, ctx.fmu_dir, h), indent=1))
-        out = ctx.workdir / f"{tag}_out.json"
-        job = ctx.workdir / f"{tag}_job.json"
+        work = ctx.workdir / f"{self.name}_h{h:g}"
+        work.mkdir(parents=True, exist_ok=True)
         n = int(round((case.stop_time - case.start_time) / h))
-        job.write_text(json.dumps({"config": str(cfg), "h": h, "n_steps": n, "outputs": list(case.outputs),
-                                   "out": str(out)}))
-        env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "LD_PRELOAD")}
-        # a copy beside the job: run from this folder, ``import cofmupy`` would find this adapter
-        runner = ctx.workdir / RUNNER.name
-        shutil.copyfile(RUNNER, runner)
-        p = subprocess.run([str(py), "-I", str(runner), str(job)], capture_output=True, text=True, env=env,
-                           cwd=str(ctx.workdir))
-        if not out.is_file():
-            tail = " | ".join(p.stderr.strip().splitlines()[-3:])
-            how = f"signal {-p.returncode}" if p.returncode < 0 else f"exit code {p.returncode}"
-            return Run(h, np.zeros(0), {}, error=f"cofmupy crashed ({how}): {tail}")
-        d = json.loads(out.read_text())
+        d = run_config(self.config(case, ctx.fmu_dir, h), h, n, list(case.outputs), work)
+        if not d["time"] and d["error"] and d["error"].startswith("cofmupy crashed"):
+            return Run(h, np.zeros(0), {}, error=d["error"])
         t = np.asarray(d["time"], dtype=float)
         return Run(h, t, {k: np.asarray(v, dtype=float) for k, v in d["values"].items()}, error=d["error"],
                    us_per_step=d["us_per_step"], n_steps=len(t))

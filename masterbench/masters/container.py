@@ -21,6 +21,7 @@ from . import Master
 class Container(Master):
     features = frozenset()
     missing_reasons = {
+        "model-exchange": "a container embeds Co-Simulation FMUs only; it cannot integrate a Model Exchange FMU",
         "multi-rate": "a container has one step size for all embedded FMUs",
         "rollback": "a container cannot get/set its FMU state, so a discarded step cannot be retried",
         "loop-iteration": "a container does not iterate algebraic loops",

@@ -30,6 +30,7 @@ class Libcosim(Master):
     description = "libcosim via libcosimpy: CosimExecution.from_ssp_file, fixed-step (Jacobi) algorithm"
     features = frozenset({"multi-rate"})
     missing_reasons = {
+        "model-exchange": "libcosim imports Co-Simulation FMUs only (no Model Exchange, no solver of its own)",
         "rollback": "libcosim's fixed-step algorithm does not retry a discarded step",
         "loop-iteration": "libcosim's fixed-step algorithm does not iterate algebraic loops",
     }
