@@ -14,10 +14,13 @@ Three flavours of the same FMUs (same file names, same variables):
   (``masterbench.build``; full builds with the native flavour only);
 * ``fmus/native/<Name>.fmu``: C, FMI 2.0 CS, for every FMU whose
   ``native/models/<Name>.c`` exists (built by `fmu_support.native_build`, with
-  the pythonfmu twin's variables and the same resources);
+  the pythonfmu twin's variables and the same resources); the plants also Model
+  Exchange, in the same FMU (their extra variables: ``fmu_support.me_variables``);
 * ``fmus/fmi3/<Name>.fmu``: the same C model behind the FMI 3.0 layer.
 
-Without a C compiler only the pythonfmu flavour is built (with a note).
+Native binaries: x86-64 Linux always; x86-64 Windows and (FMI 3.0) ARM64 Linux where
+Debian's cross compilers are installed (``fmu_support.cross``; a note names each platform
+skipped). Without a C compiler only the pythonfmu flavour is built (with a note).
 
 Usage::
 
@@ -150,6 +153,16 @@ def build(dest: Path = ROOT / "fmus", only: list[str] | None = None, quiet: bool
             print(f"note: no C compiler (gcc, cc, clang or $CC) on this machine: the native flavours "
                   f"({', '.join(native_wanted)}) were skipped; only the pythonfmu FMUs are built", file=sys.stderr)
             native_wanted = []
+        else:
+            from fmu_support import cross
+
+            for version, flavour in ((2, "native"), (3, "fmi3")):
+                if flavour not in native_wanted:
+                    continue
+                for t in cross.skipped(version):
+                    print(f"note: no {t.compilers[0]} (Debian package {t.package}): the {flavour} FMUs carry no "
+                          f"{t.folder(version)} binaries (x86-64 Linux and sources/ only for that platform)",
+                          file=sys.stderr)
     out = []
     for spec in FMUS:
         if only and spec.name not in only:

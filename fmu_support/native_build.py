@@ -48,6 +48,8 @@ from pathlib import Path
 from typing import Iterable, Mapping, Optional, Sequence
 from xml.etree import ElementTree as ET
 
+from fmu_support import cross  # the platforms and their compilers and flags
+
 __all__ = [
     "NativeVar",
     "NativeBuildError",
@@ -70,7 +72,7 @@ __all__ = [
 ROOT = Path(__file__).resolve().parent.parent
 NATIVE_DIR = ROOT / "native"
 GENERATION_TOOL = "quadrotor-fmus native_build (C model + shared FMI layer, no Python)"
-CFLAGS = ["-std=c99", "-O2", "-fPIC", "-shared", "-Wall", "-Wextra", "-fvisibility=hidden"]
+CFLAGS = list(cross.LINUX_FLAGS)
 
 _TYPES = ("Real", "Integer", "Boolean", "String")
 _CAUSALITIES = ("parameter", "input", "output", "local")
@@ -691,17 +693,20 @@ def _headers(dirs: Iterable[Path]) -> list[Path]:
 
 
 def compile_native_library(sources: Sequence[Path], out: Path, include_dirs: Sequence[Path], *,
-                           cc: Optional[str] = None, extra_flags: Sequence[str] = ()) -> Path:
+                           cc: Optional[str] = None, extra_flags: Sequence[str] = (),
+                           flags: Optional[Sequence[str]] = None) -> Path:
     """Compile ``sources`` into the shared library ``out`` with the project's flags (and -lm).
 
-    Also usable by tests to build a model without any FMI layer (give the model, its
-    test accessor and ``native/common/*.c``; include ``native/include`` and ``native/common``).
+    ``flags`` default: the Linux flags (``CFLAGS``); a cross build passes its target's
+    (``fmu_support.cross``). Also usable by tests to build a model without any FMI layer
+    (give the model, its test accessor and ``native/common/*.c``; include
+    ``native/include`` and ``native/common``).
     """
     cc = cc or find_c_compiler()
     if not cc:
         raise NativeBuildError("no C compiler (gcc, cc, clang or $CC) found")
-    cmd = [cc, *CFLAGS, *extra_flags, *[f"-I{d}" for d in include_dirs], "-o", str(out),
-           *[str(s) for s in sources], "-lm"]
+    cmd = [cc, *(CFLAGS if flags is None else flags), *extra_flags, *[f"-I{d}" for d in include_dirs], "-o",
+           str(out), *[str(s) for s in sources], "-lm"]
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     if res.returncode != 0:
         raise NativeBuildError(f"compiling {out.name} failed:\n$ {' '.join(cmd)}\n{res.stderr}")
@@ -710,26 +715,27 @@ def compile_native_library(sources: Sequence[Path], out: Path, include_dirs: Seq
     return out
 
 
-def _compile_cached(sources: Sequence[Path], out: Path, src_dir: Path) -> None:
-    """`compile_native_library` of the flat ``sources/`` folder, cached by content.
+def _compile_cached(sources: Sequence[Path], out: Path, src_dir: Path, target: "cross.Target" = cross.HOST) -> None:
+    """`compile_native_library` of the flat ``sources/`` folder for ``target``, cached by content.
 
     The key is the compiler, the flags and every file of ``src_dir`` (names and bytes),
     so an unchanged model is not recompiled (``$FMU_SUPPORT_CACHE`` or
     ``~/.cache/fmu_support/native``; ``QF_NO_BUILD_CACHE=1`` turns the cache off).
     """
-    cc = find_c_compiler()
+    cc = find_c_compiler() if target is cross.HOST else target.compiler()
     if not cc:
-        raise NativeBuildError("no C compiler (gcc, cc, clang or $CC) found")
+        raise NativeBuildError(f"no C compiler for {target.key} found (Debian package {target.package})")
+    flags = CFLAGS if target is cross.HOST else list(target.flags)
     from fmu_support.build import _cache_dir
 
-    h = hashlib.sha256("\0".join([cc, *CFLAGS, *map(str, [s.name for s in sources])]).encode())
+    h = hashlib.sha256("\0".join([cc, *flags, *map(str, [s.name for s in sources])]).encode())
     for f in sorted(src_dir.iterdir()):
         h.update(f.name.encode() + b"\0" + f.read_bytes() + b"\0")
-    cached = _cache_dir() / "native" / f"{out.stem}_{h.hexdigest()[:24]}.so"
+    cached = _cache_dir() / "native" / f"{out.stem}_{h.hexdigest()[:24]}{target.suffix}"
     if os.environ.get("QF_NO_BUILD_CACHE") != "1" and cached.is_file():
         shutil.copyfile(cached, out)
         return
-    compile_native_library(sources, out, [src_dir], cc=cc)
+    compile_native_library(sources, out, [src_dir], cc=cc, flags=flags)
     try:
         cached.parent.mkdir(parents=True, exist_ok=True)
         tmp = cached.with_suffix(f".{os.getpid()}.tmp")
@@ -857,13 +863,22 @@ def build_native_fmu(model_identifier: str, variables: list[NativeVar], c_source
         c_names = [*[f.name for f in c_sources], vars_name, *[f.name for f in common], "qf_layer.c", layer.name]
         (src / "buildDescription.xml").write_bytes(_build_description(model_identifier, c_names))
 
-        plat = "linux64" if fmi_version == 2 else "x86_64-linux"
-        bindir = tmp / "binaries" / plat
-        bindir.mkdir(parents=True)
-        so = bindir / f"{model_identifier}.so"
-        _compile_cached([src / n for n in c_names], so, src)
-        _check_no_python_symbols(so)
-        _check_exports(so, f"fmi{fmi_version}")
+        binaries = []  # (platform folder, file): x86-64 Linux, and what cross compilers this machine has
+        for target in cross.targets(fmi_version):
+            plat = target.folder(fmi_version)
+            bindir = tmp / "binaries" / plat
+            bindir.mkdir(parents=True)
+            lib = bindir / f"{model_identifier}{target.suffix}"
+            _compile_cached([src / n for n in c_names], lib, src, target)
+            if target.suffix == ".so":
+                _check_no_python_symbols(lib)
+                _check_exports(lib, f"fmi{fmi_version}")
+            else:
+                foreign = cross.check_windows_imports(lib)
+                if foreign:
+                    raise NativeBuildError(f"{model_identifier} ({plat}): {lib.name} imports {', '.join(foreign)}, "
+                                           "which a bare Windows lacks (only Windows system DLLs are allowed)")
+            binaries.append((plat, lib))
 
         if fmi_version == 2:
             md = _model_description_2(model_identifier, variables, token, description, step_size, c_names,
@@ -874,7 +889,8 @@ def build_native_fmu(model_identifier: str, variables: list[NativeVar], c_source
         fmu_tmp = tmp / f"{model_identifier}.fmu"
         with zipfile.ZipFile(fmu_tmp, "w", zipfile.ZIP_DEFLATED) as z:
             z.writestr("modelDescription.xml", md)
-            z.write(so, f"binaries/{plat}/{so.name}")
+            for plat, lib in binaries:
+                z.write(lib, f"binaries/{plat}/{lib.name}")
             for f in sorted(src.iterdir()):
                 z.write(f, f"sources/{f.name}")
             for name, data in (resources or {}).items():
