@@ -5,6 +5,9 @@
 #include <math.h>
 #include <stddef.h>
 #include <time.h>
+#ifdef _WIN32
+#include <windows.h>  /* Sleep (kernel32) */
+#endif
 
 #include "qfmu.h"
 #include "MbBlocker.h"
@@ -35,14 +38,18 @@ qf_status qf_do_step(void *data, double t, double h, const qf_env *env)
 {
     ModelData *d = (ModelData *)data;
     if (!d->blocked && t >= d->block_at - 1e-12) {
-        struct timespec rest;
         d->blocked = 1;
         env->log(env, QF_WARNING, "doStep blocks for %g s of wall-clock time", d->block_seconds);
+#ifdef _WIN32
+        Sleep((DWORD)(d->block_seconds * 1000.0));
+#else
+        struct timespec rest;
         rest.tv_sec = (time_t)d->block_seconds;
         rest.tv_nsec = (long)((d->block_seconds - floor(d->block_seconds)) * 1e9);
         while (nanosleep(&rest, &rest) != 0) {
             /* interrupted by a signal: sleep the rest */
         }
+#endif
     }
     d->y = t + h;
     return QF_OK;
