@@ -20,7 +20,7 @@ from fmu_support.quad6_controller_shell import Quad6ControllerShell as Fmi2Slave
 from controller_fmu.lqg import LQGDesign
 from controller_fmu.quad6 import Quad6LQG as _Law
 from fmu_support.shell import ModelError
-from signals.numeric import LQG_READING_CODES, choice_from_code
+from signals.choices import LQG_READING_CODES, choice_from_code
 
 DESIGN_FILE = "quad6_lqg_designs.json"
 

@@ -3,7 +3,7 @@
 Core: ``signals.trajectory.Trajectory``.
 """
 from fmu_support.shell import ModelError, ShellSlave as Fmi2Slave
-from signals.numeric import TRAJECTORY_KINDS, choice_from_code
+from signals.choices import TRAJECTORY_KINDS, choice_from_code
 from signals.trajectory import Trajectory as _Trajectory, TrajectoryError
 
 _D = _Trajectory()

@@ -33,6 +33,7 @@ from __future__ import annotations
 import math
 from typing import Any, Callable, Mapping, Optional, Sequence
 
+from signals.choices import LQG_READING_CODES, TRAJECTORY_KINDS, choice_from_code  # noqa: F401 (re-exported)
 from signals.schedule import PulseSchedule, ScheduleError, SetpointSchedule
 
 #: most rows of the numeric setpoint schedule (the shipped schedules have at most 18)
@@ -43,10 +44,6 @@ PULSES_ROWS_MAX = 16
 SCHEDULE_COLUMNS = ("t", "pitch", "roll", "yaw")
 #: columns of a numeric pulse row: ``pulses_<column>_<i>``
 PULSES_COLUMNS = ("t_start", "duration", "dVf", "dVr", "dVl", "dVb")
-#: Trajectory ``kind_code`` k > 0 means ``TRAJECTORY_KINDS[k - 1]``
-TRAJECTORY_KINDS = ("circle", "helix")
-#: Quad6LQG ``reading_code`` k > 0 means ``LQG_READING_CODES[k - 1]``
-LQG_READING_CODES = ("state_reference", "matlab", "matlab_qxu_neg")
 
 
 def row_name(prefix: str, column: str, i: int) -> str:
@@ -91,16 +88,6 @@ def pulses_from_numbers(get: Callable[[str], Any], n: int) -> PulseSchedule:
         if not r[1] > 0.0:
             raise ScheduleError(f"parameter pulses_duration_{i} = {r[1]!r}: must be positive")
     return PulseSchedule.from_rows(rows)
-
-
-def choice_from_code(name: str, code: int, choices: Sequence[str], string_name: str) -> Optional[str]:
-    """The choice selected by an Integer code: None for 0 (use the String), ``choices[code - 1]``."""
-    if code == 0:
-        return None
-    if 1 <= code <= len(choices):
-        return choices[code - 1]
-    alts = ", ".join(f"{k} ({c!r})" for k, c in enumerate(choices, start=1))
-    raise ValueError(f"parameter {name} = {code}: expected 0 (use the String parameter {string_name}), {alts}")
 
 
 # ----------------------------------------------------------------------------- writing

@@ -59,7 +59,8 @@ def test_controller_fmus_no_longer_ship_other_controllers():
                 "controller_fmu.physical_lqr", "sysid.rbfarx"} & gs
     assert "sysid.rbfarx" in closure("RBFARXLQR")
     assert not {m for m in closure("QuadrotorTestbed") if m.startswith(("controller_fmu", "sysid", "signals"))}
-    assert closure("Trajectory") == {"fmu_support", "fmu_support.shell", "signals", "signals.trajectory"}
+    assert closure("Trajectory") == {"fmu_support", "fmu_support.shell", "signals", "signals.choices",
+                                     "signals.trajectory"}
 
 
 # ---------------------------------------------------------------------- isolation
