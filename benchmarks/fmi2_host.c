@@ -1,10 +1,17 @@
 /* fmi2_host.c - a minimal FMI 2.0 co-simulation host with no Python in the process.
  *
- * What a user's own C importer does: dlopen each FMU's binaries/linux64/<id>.so, call the
- * FMI 2.0 functions, and step the components one after another (Gauss-Seidel) in the order
- * given, exchanging Real values through a table of slots. benchmarks/c_host.py writes
- * the plan from a system file with cosim's reader, so the stepping order, parameters and
- * connections are those of our master; the host's result must equal the master's.
+ * What a user's own C importer does: load each FMU's binary (Linux: dlopen
+ * binaries/linux64/<id>.so; Windows: LoadLibrary binaries/win64/<id>.dll), call the FMI 2.0
+ * functions, and step the components one after another (Gauss-Seidel) in the order given,
+ * exchanging Real values through a table of slots. benchmarks/c_host.py writes the plan from
+ * a system file with cosim's reader, so the stepping order, parameters and connections are
+ * those of our master; the host's result must equal the master's. benchmarks/fmi3_host.c is
+ * the same host for FMI 3.0.
+ *
+ * Builds with any C99 compiler for Linux (cc ... -ldl) and for Windows (mingw-w64:
+ * x86_64-w64-mingw32-gcc ... -static); the platform folder is chosen at compile time.
+ * FMI 2.0 names no ARM platform (linux64 is "64-bit Linux" whatever the machine), so an
+ * aarch64 build of this host loads binaries/linux64 too; ours carry x86-64 code there.
  *
  * Plan (text, one directive per line):
  *   step H | steps N | slots S
@@ -12,12 +19,25 @@
  *   param r|i|b VR VALUE        param s VR rest-of-line
  *   in VR SLOT                   (input VR <- slot)
  *   out VR SLOT                  (output VR -> slot)
- * Output: CSV "time,slot0,..." after initialization and after every macro step; with
- * --time instead, no rows but one line "init_s A step_s B" (wall clock, CLOCK_MONOTONIC).
+ * UNZIPDIR is a path of the host's platform (on Windows "Z:\\tmp\\x" or "C:/x"; no spaces).
+ * Output: CSV "time,slot0,..." (%.17g, '\n' line ends on every platform) after initialization
+ * and after every macro step; with --time instead, no rows but one line "init_s A step_s B"
+ * (wall clock, monotonic).
  * Exit status: 0 on success, 1 on a bad plan, 2 on an FMU call that failed.
  */
+#ifdef _WIN32
+#define __USE_MINGW_ANSI_STDIO 1 /* C99 printf/strtod: "%.17g" round-trips as on glibc */
+#include <fcntl.h>
+#include <io.h>
+#include <windows.h>
+#define PLATFORM "win64"
+#define LIBEXT ".dll"
+#else
 #define _POSIX_C_SOURCE 200809L
 #include <dlfcn.h>
+#define PLATFORM "linux64"
+#define LIBEXT ".so"
+#endif
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -29,9 +49,74 @@
 #define MAXV 128
 #define MAXP 64
 
+/* ------------------------------------------------------------------ platform */
+#ifdef _WIN32
+typedef HMODULE lib_t;
+static lib_t lib_open(const char *path) {
+    char p[2048];
+    snprintf(p, sizeof p, "%s", path);
+    for (char *c = p; *c; c++) if (*c == '/') *c = '\\';  /* LoadLibrary wants backslashes */
+    /* the DLL's own folder first for the DLLs it depends on (FMI 2.0 section 2.1) */
+    return LoadLibraryExA(p, NULL, LOAD_WITH_ALTERED_SEARCH_PATH);
+}
+static void *lib_sym(lib_t lib, const char *fn) {
+    FARPROC f = GetProcAddress(lib, fn);
+    void *p;
+    memcpy(&p, &f, sizeof p);  /* function pointer -> void * without a cast warning */
+    return p;
+}
+static void lib_close(lib_t lib) { FreeLibrary(lib); }
+static const char *lib_error(void) {
+    static char msg[512];
+    DWORD e = GetLastError();
+    int n = snprintf(msg, sizeof msg, "error %lu: ", (unsigned long)e);
+    FormatMessageA(FORMAT_MESSAGE_FROM_SYSTEM | FORMAT_MESSAGE_IGNORE_INSERTS, NULL, e, 0, msg + n,
+                   (DWORD)(sizeof msg - (size_t)n), NULL);
+    msg[strcspn(msg, "\r\n")] = '\0';
+    return msg;
+}
+static double now(void) {
+    LARGE_INTEGER f, c;
+    QueryPerformanceFrequency(&f);
+    QueryPerformanceCounter(&c);
+    return (double)c.QuadPart / (double)f.QuadPart;
+}
+static void platform_init(void) { _setmode(_fileno(stdout), _O_BINARY); }
+#else
+typedef void *lib_t;
+static lib_t lib_open(const char *path) { return dlopen(path, RTLD_NOW | RTLD_LOCAL); }
+static void *lib_sym(lib_t lib, const char *fn) { return dlsym(lib, fn); }
+static void lib_close(lib_t lib) { dlclose(lib); }
+static const char *lib_error(void) { const char *e = dlerror(); return e ? e : "unknown error"; }
+static double now(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+static void platform_init(void) {}
+#endif
+
+/* "file:" URI of a local folder: file:///C:/x on Windows, file:///tmp/x elsewhere;
+ * backslashes become '/', anything but unreserved characters, '/' and ':' is %-encoded. */
+static void file_uri(char *out, size_t n, const char *dir, const char *sub) {
+    char path[2048];
+    snprintf(path, sizeof path, "%s/%s", dir, sub);
+    size_t o = (size_t)snprintf(out, n, "file://%s", path[0] == '/' ? "" : "/");
+    for (const char *c = path; *c && o + 4 < n; c++) {
+        unsigned char ch = (unsigned char)(*c == '\\' ? '/' : *c);
+        if ((ch >= 'A' && ch <= 'Z') || (ch >= 'a' && ch <= 'z') || (ch >= '0' && ch <= '9') ||
+            strchr("-._~/:", ch))
+            out[o++] = (char)ch;
+        else
+            o += (size_t)snprintf(out + o, n - o, "%%%02X", ch);
+    }
+    out[o] = '\0';
+}
+
+/* ------------------------------------------------------------------ host */
 typedef struct {
     char name[128], dir[1024], id[128], guid[256];
-    void *lib;
+    lib_t lib;
     fmi2Component c;
     fmi2InstantiateTYPE *instantiate;
     fmi2FreeInstanceTYPE *freeInstance;
@@ -70,7 +155,7 @@ static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status sta
 }
 
 static void *sym(Comp *k, const char *fn) {
-    void *p = dlsym(k->lib, fn);
+    void *p = lib_sym(k->lib, fn);
     if (!p) { fprintf(stderr, "%s: no symbol %s\n", k->name, fn); exit(2); }
     return p;
 }
@@ -94,12 +179,6 @@ static void read_outputs(Comp *k, double t) {
 
 static int quiet;
 
-static double now(void) {
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
-
 static void print_row(double t) {
     if (quiet) return;
     printf("%.17g", t);
@@ -108,6 +187,7 @@ static void print_row(double t) {
 }
 
 int main(int argc, char **argv) {
+    platform_init();
     if (argc == 3 && !strcmp(argv[2], "--time")) quiet = 1;
     else if (argc != 2) { fprintf(stderr, "usage: %s PLAN [--time]\n", argv[0]); return 1; }
     FILE *f = fopen(argv[1], "r");
@@ -116,7 +196,7 @@ int main(int argc, char **argv) {
     char line[8192];
     Comp *cur = NULL;
     while (fgets(line, sizeof line, f)) {
-        line[strcspn(line, "\n")] = '\0';
+        line[strcspn(line, "\r\n")] = '\0';
         char kw[32];
         if (sscanf(line, "%31s", kw) != 1) continue;
         if (!strcmp(kw, "step")) h = strtod(line + 5, NULL);
@@ -152,10 +232,10 @@ int main(int argc, char **argv) {
     fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
     for (int i = 0; i < ncomp; i++) {
         Comp *k = &comps[i];
-        char path[2048], res[2048];
-        snprintf(path, sizeof path, "%s/binaries/linux64/%s.so", k->dir, k->id);
-        k->lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
-        if (!k->lib) { fprintf(stderr, "%s: dlopen: %s\n", k->name, dlerror()); return 2; }
+        char path[2048], res[4096];
+        snprintf(path, sizeof path, "%s/binaries/" PLATFORM "/%s" LIBEXT, k->dir, k->id);
+        k->lib = lib_open(path);
+        if (!k->lib) { fprintf(stderr, "%s: cannot load %s: %s\n", k->name, path, lib_error()); return 2; }
         k->instantiate = (fmi2InstantiateTYPE *)sym(k, "fmi2Instantiate");
         k->freeInstance = (fmi2FreeInstanceTYPE *)sym(k, "fmi2FreeInstance");
         k->setupExperiment = (fmi2SetupExperimentTYPE *)sym(k, "fmi2SetupExperiment");
@@ -168,7 +248,7 @@ int main(int argc, char **argv) {
         k->setBoolean = (fmi2SetBooleanTYPE *)sym(k, "fmi2SetBoolean");
         k->setString = (fmi2SetStringTYPE *)sym(k, "fmi2SetString");
         k->doStep = (fmi2DoStepTYPE *)sym(k, "fmi2DoStep");
-        snprintf(res, sizeof res, "file://%s/resources", k->dir);
+        file_uri(res, sizeof res, k->dir, "resources");
         k->c = k->instantiate(k->name, fmi2CoSimulation, k->guid, res, &cb, fmi2False, fmi2False);
         if (!k->c) { fprintf(stderr, "%s: fmi2Instantiate returned NULL\n", k->name); return 2; }
         for (int p = 0; p < k->n_par; p++) {
@@ -212,7 +292,7 @@ int main(int argc, char **argv) {
     for (int i = 0; i < ncomp; i++) {
         comps[i].terminate(comps[i].c);
         comps[i].freeInstance(comps[i].c);
-        dlclose(comps[i].lib);
+        lib_close(comps[i].lib);
     }
     free(slots);
     for (int i = 0; i < ncomp; i++) for (int p = 0; p < comps[i].n_par; p++) free(comps[i].par_val[p]);
