@@ -41,7 +41,9 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("system", help="system file (.ssd or .ssp)")
     run.add_argument("--stop-time", type=float, default=None, help="stop time [s] (default: from the system file)")
     run.add_argument("--start-time", type=float, default=None, help="start time [s] (default: from the system file)")
-    run.add_argument("--step", type=float, default=None, help="communication step [s] (default: baseStepSize)")
+    run.add_argument("--step", type=float, default=None,
+                     help="communication step [s] (default: the file's own step; under Jacobi libcosim's base step and "
+                          "step hints when the file has them)")
     run.add_argument("--out", required=True, help="CSV file for the results")
     run.add_argument("--plot", default=None, help="PNG file for a plot of the results")
     run.add_argument("--algorithm", choices=ALGORITHMS, default="gauss-seidel")

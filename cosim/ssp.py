@@ -373,6 +373,12 @@ def read_ssd(path: str | Path, *, base_dir: Path | None = None, label: Path | No
     start_time, stop_time, step, osp_base = _read_experiment(root, shown, problems)
     if problems:
         raise SystemValidationError(problems)
+    if osp_base is None and step is not None:
+        # a hint equal to the component's own step (step_multiple x step, as the writer puts it
+        # for libcosim) says nothing more: keep it unset, so a written system reads back equal
+        for c in components:
+            if c.step_hint is not None and abs(c.step_hint - c.step_multiple * step) <= 1e-12 * c.step_hint:
+                c.step_hint = None
     return System(
         name=name,
         components=components,

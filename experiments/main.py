@@ -73,8 +73,11 @@ SEEDS = (3, 4, 5)
 
 
 def run_testbed(fmu_dir: Path, out_dir: Path, progress: Progress, kinds=tuple(KINDS),
-                controllers=None, seeds=SEEDS, failures: list | None = None) -> tuple[dict, dict]:
+                controllers=None, seeds=SEEDS, failures: list | None = None,
+                interface: dict | None = None) -> tuple[dict, dict]:
     """Run every (controller, kind, seed); returns (results, data arrays of the first seed).
+
+    ``interface`` as :func:`cosim.simulate` (``{"plant": "me"}``: the plant as Model Exchange).
 
     A run that fails (``cosim.FmuCallError``, e.g. a user's controller) is
     appended to ``failures`` and that (controller, kind) left out; the other
@@ -94,7 +97,8 @@ def run_testbed(fmu_dir: Path, out_dir: Path, progress: Progress, kinds=tuple(KI
             for i, seed in enumerate(seeds):
                 system.component("plant").parameters["seed"] = int(seed)
                 try:
-                    res = cosim.simulate(system, output=out_dir / "runs" / f"{e.name}_seed{seed}.csv")
+                    res = cosim.simulate(system, output=out_dir / "runs" / f"{e.name}_seed{seed}.csv",
+                                         interface=interface)
                 except cosim.FmuCallError as err:
                     failures.append(dict(controller=c.key, kind=kind, seed=int(seed),
                                          error=str(err).splitlines()[0]))
@@ -280,8 +284,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--campaign-flights", type=int, default=None, metavar="N",
                     help="flights per controller of the campaign section (default 200)")
     ap.add_argument("--workers", type=int, default=None, help="campaign worker processes (default: one per core)")
+    ap.add_argument("--interface", action="append", default=[], metavar="COMPONENT=cs|me",
+                    help="run a component through Model Exchange (plant=me: the native plants; the campaign "
+                         "keeps Co-Simulation)")
     a = ap.parse_args(argv)
     a.fmus, a.out = a.fmus.resolve(), a.out.resolve()  # system files resolve relative paths against themselves
+    try:
+        interface = dict(item.split("=", 1) for item in a.interface) or None
+    except ValueError:
+        print(f"--interface takes COMPONENT=cs|me, got {a.interface}", file=sys.stderr)
+        return 2
     t0 = time.perf_counter()
     kinds = tuple(a.only or KINDS)
     try:
@@ -303,7 +315,7 @@ def main(argv: list[str] | None = None) -> int:
     with_campaign = not (a.no_extra or a.no_campaign)
     progress = Progress(len(ctrls) * len(kinds) + len(extras) + int(with_campaign))
     failures: list[dict] = []
-    results, arrays = run_testbed(a.fmus, a.out, progress, kinds, ctrls, tuple(a.seeds), failures)
+    results, arrays = run_testbed(a.fmus, a.out, progress, kinds, ctrls, tuple(a.seeds), failures, interface)
     sections = testbed_sections(results, arrays, a.out, ctrls, failures)
     all_results = {"testbed": results, "failed_runs": failures}
     for mod in extras:
@@ -313,7 +325,10 @@ def main(argv: list[str] | None = None) -> int:
             import inspect
 
             # sections that run FMUs take them from --fmus too (any flavour: fmus/native, fmus/fmi3)
-            kw = {"fmu_dir": a.fmus} if "fmu_dir" in inspect.signature(m.report_section).parameters else {}
+            params = inspect.signature(m.report_section).parameters
+            kw = {"fmu_dir": a.fmus} if "fmu_dir" in params else {}
+            if interface and "interface" in params:
+                kw["interface"] = interface
             sec, res = m.report_section(a.out, **kw)
             sections.append(sec)
             all_results[mod.split(".")[-1]] = res

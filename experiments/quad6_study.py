@@ -163,8 +163,10 @@ def write_systems(dest: Path | str = ROOT / "systems", fmu_dir: Path | str = ROO
 # ----------------------------------------------------------------------------- runs
 def run_fmu(traj: str, case_name: str, label: str, *, fmu_dir: Path | str = ROOT / "fmus",
             duration: float = DURATION, seed: int = 0,
-            cases: dict[str, q6.StudyCase] | None = None) -> q6.RunResult:
-    """One case through the FMUs with :func:`cosim.simulate`; a crash ends the run early."""
+            cases: dict[str, q6.StudyCase] | None = None, interface: dict | None = None) -> q6.RunResult:
+    """One case through the FMUs with :func:`cosim.simulate`; a crash ends the run early.
+
+    ``interface`` as :func:`cosim.simulate` (``{"plant": "me"}``: the plant as Model Exchange)."""
     import cosim
 
     system = quad6_system(traj, case_name, label, fmu_dir=fmu_dir, duration=duration, seed=seed, cases=cases)
@@ -173,11 +175,15 @@ def run_fmu(traj: str, case_name: str, label: str, *, fmu_dir: Path | str = ROOT
         with warnings.catch_warnings():
             # the disturbance is the plant's unconnected dU1..dU4 inputs, bound on purpose
             warnings.simplefilter("ignore", getattr(cosim, "UnconnectedInputWarning", UserWarning))
-            res = cosim.simulate(system)
+            res = cosim.simulate(system, interface=interface)
     except cosim.FmuCallError as err:
         if err.result is None:
             raise
         res, crashed = err.result, str(err)
+    if crashed is None and res.termination is not None:
+        # the Model Exchange plant ends the run at the crash's state event (terminateSimulation)
+        # where the Co-Simulation one fails the step: a crash either way
+        crashed = res.termination.message
     T = np.asarray(res.time)
     X = np.column_stack([res["plant." + n] for n in qp.STATE_NAMES])
     Rf = np.column_stack([res["trajectory." + n] for n in q6.REF_NAMES])
@@ -257,7 +263,7 @@ class Study:
 
 def run_study(*, via: str = "fmu", fmu_dir: Path | str = ROOT / "fmus", duration: float = DURATION,
               seed: int = 0, trajectories: Sequence[str] = TRAJECTORIES, cases: Sequence[str] = CASES,
-              controllers: Sequence[str] | None = None) -> Study:
+              controllers: Sequence[str] | None = None, interface: dict | None = None) -> Study:
     """Run the study (``via`` ``"fmu"``: cosim over the built FMUs; ``"inprocess"``: the cores)."""
     if via not in ("fmu", "inprocess"):
         raise ValueError(f"via must be 'fmu' or 'inprocess', got {via!r}")
@@ -268,7 +274,8 @@ def run_study(*, via: str = "fmu", fmu_dir: Path | str = ROOT / "fmus", duration
         for case in cases:
             for label in labels:
                 if via == "fmu":
-                    rr = run_fmu(traj, case, label, fmu_dir=fmu_dir, duration=duration, seed=seed)
+                    rr = run_fmu(traj, case, label, fmu_dir=fmu_dir, duration=duration, seed=seed,
+                                 interface=interface)
                 else:
                     rr = run_inprocess(traj, case, label, duration=duration, seed=seed)
                 runs[(traj, case, label)] = rr
@@ -491,7 +498,7 @@ def _cell(row: StudyRow, i: int) -> Any:
 
 
 def report_section(out_dir: Path, progress: Any = None, *, fmu_dir: Path | str | None = None,
-                   duration: float = DURATION):
+                   duration: float = DURATION, interface: dict | None = None):
     """The 6-DOF study for the main report: ``(Section, results dict)``.
 
     Runs every case through the FMUs in ``fmu_dir`` (default ``ROOT/"fmus"``) with the
@@ -509,7 +516,7 @@ def report_section(out_dir: Path, progress: Any = None, *, fmu_dir: Path | str |
         raise MissingFmuError(f"6-DOF study: {', '.join(m + '.fmu' for m in missing)} not found in {fmu_dir}; "
                               f"build them with: python build_fmus.py")
     out_dir = Path(out_dir)
-    study = run_study(via="fmu", fmu_dir=fmu_dir, duration=duration)
+    study = run_study(via="fmu", fmu_dir=fmu_dir, duration=duration, interface=interface)
     res = study_results(study)
     fig_dir = out_dir / "figures"
     files = plot_study(study, fig_dir, labels=FIGURE_LABELS, input_cases=FIGURE_INPUT_CASES)

@@ -69,7 +69,9 @@ def test_testbed_loop_as_container_equals_master(fmu_dir, tmp_path, sequential, 
     stop = 4.0
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UnconnectedInputWarning)
-        ours = simulate(system, stop_time=stop, algorithm=algorithm)
+        # the container steps every FMU at the system's own step: so does our master with that
+        # step given (the file's osp step hints are for libcosim)
+        ours = simulate(system, stop_time=stop, algorithm=algorithm, step=system.step_size)
     assert_same(run_container(fmu, stop, system.step_size), ours, f"testbed container ({algorithm})")
 
 

@@ -749,8 +749,8 @@ def test_masterbench_state_event_case(suite, tmp_path):
 
     def run(h, shift_events=True, drop=0):
         t = np.arange(int(round(2.0 / h)) + 1) * h
-        ev = [float(np.ceil(x / h) * h) if shift_events else x for x in impact_times()][drop:]
-        return Run(h, t, {"ball.h": height(t), "ball.bounces": np.full(len(t), 12.0)},
+        ev = [float(np.ceil(x / h) * h) if shift_events else x for x in impact_times(H0, G, E, V_MIN)][drop:]
+        return Run(h, t, {"ball.h": height(t, H0, G, E, V_MIN), "ball.bounces": np.full(len(t), 12.0)},
                    events=[{"component": "ball", "time": x, "kind": "state"} for x in ev])
 
     assert case.score(case, [run(0.01, False), run(0.1, False)]).status == "pass"

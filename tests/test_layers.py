@@ -60,7 +60,7 @@ def package_files() -> list[Path]:
 
 def test_the_layer_table_names_every_package():
     assert LAYERS == ["prng", "plant_model", "signals", "metrics", "sysid", "controller_fmu", "fmu_support",
-                      "cosim", "experiments", "masterbench", "benchmarks"]
+                      "cosim", "experiments", "masterbench", "benchmarks", "release"]
     for p in LAYERS:
         assert (ROOT / p / "__init__.py").is_file(), p
 

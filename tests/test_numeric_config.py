@@ -364,10 +364,13 @@ def loop_built(built) -> Path:
 def _numbers_only_run(ssd: Path, folder: Path) -> dict[str, np.ndarray]:
     """A host that knows no String: it applies the Real/Integer/Boolean parameters of the
     file, drops every String (as OMSimulator does), and steps the components Gauss-Seidel
-    in file order at the file's step (each component's inputs from the newest outputs)."""
+    in file order at the file's Gauss-Seidel step (``cosim:StepSize``, else the osp base step:
+    the step hints for single-rate Jacobi masters do not apply to a Gauss-Seidel host)."""
     root = ET.parse(ssd).getroot()
     ns = {"ssd": SSD[1:-1]}
-    step = float(root.find(".//{http://opensimulationplatform.com/SSP/OSPAnnotations}FixedStepAlgorithm")
+    mine = root.find(".//{urn:quadrotor-fmus:cosim:1}StepSize")
+    step = float(mine.get("value") if mine is not None else
+                 root.find(".//{http://opensimulationplatform.com/SSP/OSPAnnotations}FixedStepAlgorithm")
                  .get("baseStepSize"))
     de = root.find(".//ssd:DefaultExperiment", ns)
     t0, t1 = float(de.get("startTime")), float(de.get("stopTime"))

@@ -140,12 +140,17 @@ def test_ssd_files_load_and_match_the_study(tmp_path, fmu_dir):
     """systems/quad6_*.ssd: one per case, read back equal to the system built here."""
     files = st.write_systems(tmp_path, fmu_dir)
     assert len(files) == len(st.TRAJECTORIES) * len(st.CASES) * len(st.CONTROLLERS)
+    from signals.choices import LQG_READING_CODES
+    from signals.numeric import numeric_form
+
     back = cosim.load_system(tmp_path / "quad6_helix_disturbance_noise_lqg2dof.ssd")
     ref = st.quad6_system("helix", "disturbance+noise", "LQG-2DOF", fmu_dir=fmu_dir.resolve())
-    assert back.resolved().components == ref.resolved().components
+    # the files carry the numeric form of the String choices (any host can set them)
+    assert back.resolved().components == numeric_form(ref).resolved().components
     assert set(map(str, back.connections)) == set(map(str, ref.connections))
     assert back.step_size == pytest.approx(0.01) and back.stop_time == pytest.approx(st.DURATION)
-    assert back.component("controller").parameters["reading"] == q6.MAIN_READING
+    assert ref.component("controller").parameters["reading"] == q6.MAIN_READING
+    assert back.component("controller").parameters["reading_code"] == LQG_READING_CODES.index(q6.MAIN_READING) + 1
 
 
 def test_committed_systems_are_what_write_systems_writes(fmu_dir):

@@ -27,7 +27,7 @@ ROOT = Path(__file__).resolve().parent.parent
 # what runs inside the unpacked bundle: no repository module may be importable
 _ISOLATE = f"""
 import sys
-sys.path[:] = [p for p in sys.path if p and not p.startswith({str(ROOT)!r})]
+sys.path[:] = [p for p in sys.path if p and (not p.startswith({str(ROOT)!r}) or "site-packages" in p)]
 sys.meta_path[:] = [f for f in sys.meta_path if "editable" not in type(f).__module__.lower()
                     and "editable" not in repr(f).lower()]
 for m in ("cosim", "plant_model", "fmu_support", "release"):
@@ -43,6 +43,10 @@ for m in ("cosim", "plant_model", "fmu_support", "release"):
 @pytest.fixture(scope="module")
 def bundle(fmu_dir, tmp_path_factory) -> Path:
     """The zip built from the session's FMUs, unpacked in an empty folder; the unpacked top folder."""
+    if not list((fmu_dir / "masterbench").glob("*.ssp")):  # build_fmus.py's main() builds them; build() not
+        from masterbench.build import build as build_masterbench
+
+        build_masterbench(fmu_dir / "masterbench", quiet=True)
     out = build_bundle(tmp_path_factory.mktemp("dist"), fmu_dir, ROOT / "systems")
     assert out.name == f"quadrotor-fmus-{version()}.zip"
     dest = tmp_path_factory.mktemp("user")
@@ -95,18 +99,20 @@ def test_every_fmu_simulates_in_fmpy_without_the_repository(bundle):
         out = {}
         for fmu in sorted(Path(".").glob("*/*.fmu")):
             md = read_model_description(str(fmu))
-            step = md.defaultExperiment.stepSize if md.defaultExperiment and md.defaultExperiment.stepSize else 0.1
+            step = float(md.defaultExperiment.stepSize) if md.defaultExperiment and md.defaultExperiment.stepSize else 0.1
             types = ["CoSimulation"] + (["ModelExchange"] if md.modelExchange is not None else [])
             for t in types:
                 r = simulate_fmu(str(fmu), fmi_type=t, stop_time=20 * step, output_interval=step)
                 vals = [float(r[n][-1]) for n in r.dtype.names if n != "time"
                         and np.issubdtype(r[n].dtype, np.floating)]
-                out[f"{fmu}:{t}"] = [len(r), all(math.isfinite(v) for v in vals)]
+                out[f"{fmu}:{t}"] = [len(r), all(math.isfinite(v) for v in vals), float(r["time"][-1]), 20 * step]
         print(json.dumps(out))
     """, bundle)
     assert len(report) >= 3 * 11 + 4  # 11 FMUs in 3 flavours, the plants twice more (ME, both FMI versions)
-    for key, (rows, finite) in report.items():
-        assert rows == 21 and finite, key
+    for key, (rows, finite, t_end, stop) in report.items():
+        # Model Exchange adds a row at every event (the noise grid's time events)
+        assert (rows == 21 if key.endswith("CoSimulation") else rows >= 21) and finite, key
+        assert abs(t_end - stop) <= 1e-9 * stop, key
 
 
 def test_one_ssp_runs_in_libcosim_without_the_repository(bundle):
@@ -125,17 +131,17 @@ def test_one_ssp_runs_in_libcosim_without_the_repository(bundle):
         ref = {(i.name.decode(), v.name.decode()): v.reference for i in ex.slave_infos()
                for v in ex.slave_variables(i.index)}
         pl, sp = idx["plant"], idx["setpoints"]
-        err, contact, n = [], 0, 600
+        err, contact, n = [], 0, 6000  # 60 s on the file's 0.01 s base step
         for _ in range(n):
             ex.step(1)
             p = obs.last_real_values(pl, [ref[("plant", "pitch_true")]])[0]
             r = obs.last_real_values(sp, [ref[("setpoints", "pitch_ref")]])[0]
             contact += obs.last_real_values(pl, [ref[("plant", "stop_contact")]])[0] > 0
             err.append(p - r)
-        e = np.array(err[100:])
+        e = np.array(err[1000:])  # after the first 10 s
         print(json.dumps({"rms_pitch_error": float(np.sqrt(np.mean(e ** 2))), "contact_rows": int(contact),
                           "t": ex.status().current_time * 1e-9}))
     """, bundle)
     print(f"\nlibcosim, bundle ssp/testbed_physicallqr_one_by_one.ssp: {report}")
     assert report["contact_rows"] == 0
-    assert report["rms_pitch_error"] < 3.0
+    assert report["rms_pitch_error"] < 1.0  # our Gauss-Seidel: 0.44 deg

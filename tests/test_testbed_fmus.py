@@ -87,7 +87,9 @@ def test_fmu_loop_equals_the_pure_cores(fmu_dir):
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
 def test_master_on_the_shipped_system_equals_the_pure_cores(fmu_dir, algorithm):
     system = system_with_fmus(ROOT / "systems" / "testbed_physical_lqr.ssd", fmu_dir)
-    res = cosim.simulate(system, stop_time=20.0, algorithm=algorithm)
+    # at the system's own 0.1 s step, both schemes (the in-process reference steps at 0.1 s;
+    # without step=, Jacobi would follow the file's libcosim step hints)
+    res = cosim.simulate(system, stop_time=20.0, algorithm=algorithm, step=system.step_size)
     cp = system.component("controller").parameters
     u0 = [cp["u_start_" + v] for v in ("Vf", "Vr", "Vl", "Vb")]
     core = core_run(PHYSICAL_LQR_STEPS.schedule, "", PHYSICAL_LQR_STEPS.seed, 20.0, u0, algorithm)
