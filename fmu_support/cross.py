@@ -13,7 +13,9 @@ where Debian's cross compilers are installed it also carries
 
 ``targets(fmi_version)`` lists the platforms this machine can build, ``skipped`` the ones
 it cannot with the Debian package that would make them; ``sources/`` in every FMU
-rebuilds it anywhere else (macOS, 32-bit, ...).
+rebuilds it anywhere else (macOS, 32-bit, ...). ``QF_PLATFORMS=host`` (or a comma list of
+``host``, ``win64``, ``aarch64``) limits a build to those platforms (the test suite's own
+small FMUs are built for the host only).
 """
 from __future__ import annotations
 

@@ -15,14 +15,25 @@ import pythonfmu.builder  # noqa: F401
 
 ROOT = Path(__file__).resolve().parent.parent
 
+# The small FMUs the tests build for themselves carry x86-64 Linux binaries only (the cross
+# builds triple a native build's time); the project's FMUs (fmu_dir) carry every platform
+# this machine can build (fmu_support.cross), as build_fmus.py makes them.
+os.environ.setdefault("QF_PLATFORMS", "host")
+
 
 @pytest.fixture(scope="session")
 def fmu_dir(tmp_path_factory) -> Path:
-    """Every FMU of build_fmus.py, built into a temporary folder (validated by build_fmu)."""
+    """Every FMU of build_fmus.py, built into a temporary folder (validated by build_fmu),
+    with the binaries of every platform the machine's compilers make."""
     import build_fmus
 
     out = tmp_path_factory.mktemp("build") / "fmus"  # named fmus/, as in the repository
-    build_fmus.build(out, quiet=True)
+    saved = os.environ.pop("QF_PLATFORMS", None)
+    try:
+        build_fmus.build(out, quiet=True)
+    finally:
+        if saved is not None:
+            os.environ["QF_PLATFORMS"] = saved
     return out
 
 
