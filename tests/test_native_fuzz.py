@@ -4,7 +4,10 @@ set/get/doStep/state/serialize calls with NaN, inf, huge values, odd step sizes,
 out-of-order calls and corrupted state bytes.
 
 Pass: the process never crashes (no signal, exit 0), no call returns fmi2Fatal/fmi3Fatal,
-and no Real output is non-finite after a step that returned OK.
+and no Real output is non-finite after a step that returned OK. FMUs with Model Exchange
+(the plants) are fuzzed as ME instances in every other sequence too (ME calls in any mode,
+odd times and states, Euler integrations with events; no non-finite derivative, indicator or
+output with an OK status).
 
 ``FUZZ_SEQUENCES`` / ``FUZZ_CALLS`` (environment) scale the run (default 40 x 60);
 ``FUZZ_SEED`` changes the seeds. ``FUZZ_ASAN=1`` rebuilds each FMU's binary from its
@@ -94,7 +97,9 @@ def test_fuzz_layer_test_model(fixture_fmus, version, tmp_path):
 @pytest.mark.skipif(not BUILT, reason="no native FMUs built in fmus/ (python build_fmus.py)")
 @pytest.mark.parametrize("fmu", BUILT, ids=[f"{p.parent.name}/{p.stem}" for p in BUILT])
 def test_fuzz_built_native_fmu(fmu, tmp_path):
-    fuzz(fmu, SEED + sum(map(ord, fmu.stem)), tmp_path)
+    report = fuzz(fmu, SEED + sum(map(ord, fmu.stem)), tmp_path)
+    # the plants are Model Exchange FMUs too: every other sequence drives an ME instance
+    assert report["model_exchange"] == (fmu.stem in ("QuadrotorTestbed", "Quadrotor6DOF")), report
 
 
 @pytest.mark.skipif(bool(BUILT), reason="fmus/native and fmus/fmi3 exist: fuzzed one by one above")
