@@ -795,7 +795,13 @@ def test_masterbench_state_event_case(suite, tmp_path):
 
 PLANT_VARIABLES = {"Quadrotor6DOF": ("x", "y", "z", "phi", "theta", "psi"),
                    "QuadrotorTestbed": ("pitch_true", "roll_true", "yaw_true")}
-FLAVOURS = {2: ROOT / "fmus" / "native", 3: ROOT / "fmus" / "fmi3"}
+#: the project's native plants in both FMI versions: the session's build (tests/conftest.py fmu_dir)
+FLAVOURS: dict[int, Path] = {}
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _project_fmus(fmu_dir):
+    FLAVOURS.update({2: fmu_dir / "native", 3: fmu_dir / "fmi3"})
 TESTBED_SYSTEMS = sorted(SYSTEMS.glob("testbed_*.ssd"))
 PLANT_SYSTEMS = TESTBED_SYSTEMS + sorted(SYSTEMS.glob("quad6_*.ssd"))
 

@@ -37,7 +37,6 @@ import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-TWIN = ROOT / "fmus" / "Quadrotor6DOF.fmu"
 SYSTEM = ROOT / "systems" / "quad6_circle_clean_lqr.ssd"
 NAME = "Quadrotor6DOF"
 STATES = ("x", "y", "z", "xdot", "ydot", "zdot", "phi", "theta", "psi", "p", "q", "r")
@@ -49,31 +48,32 @@ NOISE = dict(seed=11, noise_pos=0.01, noise_vel=0.02, noise_angle=0.002, noise_r
 
 pytestmark = [
     pytest.mark.skipif(shutil.which("gcc") is None and shutil.which("cc") is None, reason="no C compiler"),
-    pytest.mark.skipif(not TWIN.is_file(), reason="fmus/Quadrotor6DOF.fmu (the pythonfmu twin) not built"),
 ]
 
 
 # ---------------------------------------------------------------------------------- fixtures
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory) -> dict[int, Path]:
-    """{2: FMI 2.0 FMU, 3: FMI 3.0 FMU}, both CS + ME, built as build_fmus.py builds them."""
+def fmus(tmp_path_factory, fmu_dir) -> dict[int, Path]:
+    """{2: FMI 2.0 FMU, 3: FMI 3.0 FMU}, both CS + ME, built as build_fmus.py builds them
+    (from the pythonfmu twin of the session's build, tests/conftest.py fmu_dir)."""
     from fmpy import read_model_description
 
     from fmu_support.me_variables import me_variables
     from fmu_support.native_build import build_native_fmu, model_sources, variables_from_model_description
 
-    variables = variables_from_model_description(TWIN)
+    twin = fmu_dir / f"{NAME}.fmu"
+    variables = variables_from_model_description(twin)
     me = me_variables(NAME, variables)
     assert me is not None
     out = tmp_path_factory.mktemp("me_quad6")
-    description = read_model_description(str(TWIN)).description or ""
+    description = read_model_description(str(twin)).description or ""
     return {v: build_native_fmu(NAME, variables + me, model_sources(NAME), out / f"fmi{v}", fmi_version=v,
                                 step_size=H, description=description, model_exchange=True)
             for v in (2, 3)}
 
 
 @pytest.fixture(scope="module")
-def recorded():
+def recorded(fmu_dir):
     """(start values of the plant, commands U[k] held on [t_k, t_k + H)) of a closed-loop CS run of
     systems/quad6_circle_clean_lqr.ssd on the native FMUs, first REPLAY_T seconds; and the run."""
     import warnings
@@ -82,7 +82,7 @@ def recorded():
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the plant's unconnected dU1..dU4 keep 0
-        res = cosim.simulate(SYSTEM, fmu_dir=ROOT / "fmus" / "native")
+        res = cosim.simulate(SYSTEM, fmu_dir=fmu_dir / "native")
     assert res.order.index("plant") < res.order.index("controller")  # plant steps [t_k, t_k+1) on row k's U
     data = res.data
     n = int(round(REPLAY_T / res.step))
