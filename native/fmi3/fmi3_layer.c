@@ -10,6 +10,7 @@
  * FMI 2.0 (same serialized form). Every other FMI 3.0 function returns fmi3Error with a
  * message saying it is not supported. */
 #include <math.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -136,6 +137,42 @@ fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, siz
 
 /* ------------------------------------------------------------------ life cycle */
 
+/* The part both instantiate functions share: the host record, the instance, the checks of the
+ * name and the token and then `extra` (the interface's own refusal, or NULL); NULL with the
+ * reason logged when refused. */
+static qf_inst *instantiate3(const char *fn, fmi3String instanceName, fmi3String instantiationToken,
+                             fmi3String resourcePath, fmi3Boolean loggingOn,
+                             fmi3InstanceEnvironment instanceEnvironment, fmi3LogMessageCallback logMessage,
+                             const char *extra) {
+    Host *h = (Host *)calloc(1, sizeof(Host));
+    if (!h) return NULL;
+    h->logger = logMessage;
+    h->env = instanceEnvironment;
+    /* FMI 3.0 gives a plain path ending in '/'; the layer core also accepts it */
+    qf_inst *inst = qf_inst_new(instanceName, resourcePath, emit3, h, loggingOn ? 1 : 0);
+    if (!inst) {
+        if (logMessage) {
+            char msg[96];
+            snprintf(msg, sizeof msg, "%s: out of memory", fn);
+            logMessage(instanceEnvironment, fmi3Error, "logStatusError", msg);
+        }
+        free(h);
+        return NULL;
+    }
+    const char *why = NULL;
+    if (!instanceName || !*instanceName) why = "the instance name is NULL or empty";
+    else if (!instantiationToken || strcmp(instantiationToken, QF_TOKEN) != 0)
+        why = "wrong instantiationToken (the binary and the modelDescription are of different builds)";
+    else why = extra;
+    if (why) {
+        qf_log(inst, QF_ERROR, "%s: %s", fn, why);
+        qf_inst_free(inst);
+        free(h);
+        return NULL;
+    }
+    return inst;
+}
+
 fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String instantiationToken,
                                          fmi3String resourcePath, fmi3Boolean visible, fmi3Boolean loggingOn,
                                          fmi3Boolean eventModeUsed, fmi3Boolean earlyReturnAllowed,
@@ -147,32 +184,12 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
     (void)visible;
     (void)requiredIntermediateVariables;
     (void)intermediateUpdate;
-    Host *h = (Host *)calloc(1, sizeof(Host));
-    if (!h) return NULL;
-    h->logger = logMessage;
-    h->env = instanceEnvironment;
-    /* FMI 3.0 gives a plain path ending in '/'; the layer core also accepts it */
-    qf_inst *inst = qf_inst_new(instanceName, resourcePath, emit3, h, loggingOn ? 1 : 0);
-    if (!inst) {
-        if (logMessage) logMessage(instanceEnvironment, fmi3Error, "logStatusError",
-                                   "fmi3InstantiateCoSimulation: out of memory");
-        free(h);
-        return NULL;
-    }
     const char *why = NULL;
-    if (!instanceName || !*instanceName) why = "the instance name is NULL or empty";
-    else if (!instantiationToken || strcmp(instantiationToken, QF_TOKEN) != 0)
-        why = "wrong instantiationToken (the binary and the modelDescription are of different builds)";
-    else if (eventModeUsed) why = "eventModeUsed = true is not supported (hasEventMode=\"false\")";
+    if (eventModeUsed) why = "eventModeUsed = true is not supported (hasEventMode=\"false\")";
     else if (earlyReturnAllowed) why = "earlyReturnAllowed = true is not supported";
     else if (nRequiredIntermediateVariables > 0) why = "intermediate variables are not supported";
-    if (why) {
-        qf_log(inst, QF_ERROR, "fmi3InstantiateCoSimulation: %s", why);
-        qf_inst_free(inst);
-        free(h);
-        return NULL;
-    }
-    return inst;
+    return instantiate3("fmi3InstantiateCoSimulation", instanceName, instantiationToken, resourcePath, loggingOn,
+                        instanceEnvironment, logMessage, why);
 }
 
 fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String instantiationToken,
@@ -181,25 +198,12 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String in
                                           fmi3LogMessageCallback logMessage) {
 #if QF_MODEL_EXCHANGE
     (void)visible;
-    Host *h = (Host *)calloc(1, sizeof(Host));
-    if (!h) return NULL;
-    h->logger = logMessage;
-    h->env = instanceEnvironment;
-    qf_inst *inst = qf_inst_new(instanceName, resourcePath, emit3, h, loggingOn ? 1 : 0);
-    if (!inst) {
-        if (logMessage) logMessage(instanceEnvironment, fmi3Error, "logStatusError",
-                                   "fmi3InstantiateModelExchange: out of memory");
-        free(h);
-        return NULL;
-    }
-    const char *why = NULL;
-    if (!instanceName || !*instanceName) why = "the instance name is NULL or empty";
-    else if (!instantiationToken || strcmp(instantiationToken, QF_TOKEN) != 0)
-        why = "wrong instantiationToken (the binary and the modelDescription are of different builds)";
-    else if (qf_layer_check_me_model(inst, "fmi3InstantiateModelExchange") != QF_OK)
-        why = "refused (see the message before)";
-    if (why) {
-        qf_log(inst, QF_ERROR, "fmi3InstantiateModelExchange: %s", why);
+    qf_inst *inst = instantiate3("fmi3InstantiateModelExchange", instanceName, instantiationToken, resourcePath,
+                                 loggingOn, instanceEnvironment, logMessage, NULL);
+    if (!inst) return NULL;
+    if (qf_layer_check_me_model(inst, "fmi3InstantiateModelExchange") != QF_OK) {
+        Host *h = (Host *)inst->host;
+        qf_log(inst, QF_ERROR, "fmi3InstantiateModelExchange: refused (see the message before)");
         qf_inst_free(inst);
         free(h);
         return NULL;
