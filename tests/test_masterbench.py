@@ -11,7 +11,10 @@ suite exists to show (issue 12):
 * Gauss-Seidel survives the stiff case at h = 0.02 s where Jacobi diverges.
 
 The cofmupy adapter needs its own venv from PyPI (about 1.5 min the first
-time): one test, skipped when the venv cannot be made.
+time): one test, skipped when the venv cannot be made.  So does Ecos
+(ecospy, about 30 s the first time, and Debian's libtbb12): one test that
+checks its rows against the exact Jacobi recurrence of the two-mass
+oscillator, skipped only when ecospy or libtbb12 cannot be installed.
 """
 from __future__ import annotations
 
@@ -210,3 +213,103 @@ def test_cofmupy_in_its_own_venv(suite_fmus, tmp_path):
     cell = results[0].scores["cofmupy"]
     assert cell.status == "pass", cell
     assert 0.95 < cell.order < 1.05
+
+
+def _jacobi_two_mass(h: float, n: int, m2_multiple: int = 1, gauss_seidel: bool = False) -> np.ndarray:
+    """Rows (m1.x, m2.x) after each of ``n`` steps of an exact Jacobi master on the two-mass case.
+
+    Each MbMass steps its own mass exactly for a held input, so a Jacobi
+    step is z_i <- expm(M_i h_i) [z_i, x_other(t)] with the augmented matrix
+    M_i of the mass and its held input: the scheme's own answer to rounding,
+    O(h) away from both the closed form and a Gauss-Seidel master.  With
+    ``m2_multiple`` = k, m2 steps k h every k-th base step and (Ecos's
+    decimation) its new position is connected at once, one base step
+    before the end of its step.  ``gauss_seidel``: m2 takes m1's new
+    position instead (for the contrast).
+    """
+    from scipy.linalg import expm
+
+    from masterbench.cases.two_mass import K1, K2, KC, M1, M2, X10
+
+    def step_map(m, k, dt):
+        return expm(np.array([[0.0, 1.0, 0.0], [-(k + KC) / m, 0.0, KC / m], [0.0, 0.0, 0.0]]) * dt)[:2]
+
+    e1, e2 = step_map(M1, K1, h), step_map(M2, K2, m2_multiple * h)
+    z1, z2 = np.array([X10, 0.0]), np.array([0.0, 0.0])
+    rows = np.zeros((n, 2))
+    for s in range(n):
+        x1, x2 = z1[0], z2[0]  # the outputs at the start of the step: what Jacobi connects
+        z1 = e1 @ np.array([z1[0], z1[1], x2])
+        if s % m2_multiple == 0:
+            z2 = e2 @ np.array([z2[0], z2[1], z1[0] if gauss_seidel else x1])
+        rows[s] = z1[0], z2[0]
+    return rows
+
+
+def test_ecos_in_its_own_venv(suite_fmus, tmp_path):
+    """Ecos (PyPI ecospy, its C++ engine) in build/ecos-venv (made here if missing: about 30 s).
+
+    Its rows equal the exact Jacobi recurrence within 1e-12 m (measured:
+    1.6e-15): on multi-rate through the suite (every step of the sweep; the
+    case passes its closed-form criterion at order 1 and m2 steps at 2 h
+    from osp:StepSizeHint), and on two-mass at h = 0.01 s through the
+    adapter alone (within the case's 5e-3 m of the closed form).  Skipped
+    only when the venv cannot be made or ``import ecospy`` fails (no
+    PyPI, no libtbb12), with that reason.
+    """
+    from masterbench.case import Context, max_abs_error
+    from masterbench.cases.two_mass import oscillator_reference
+    from masterbench.masters.ecos import _log_note, ssd_signature
+
+    ecos = load_master("ecos")
+    why = ecos.prepare(log=lambda *a: None)
+    if why is not None:
+        pytest.skip(why)
+    types, sets = ssd_signature(suite_fmus / "types.ssp")
+    assert (types["src.count"], types["src.odd"], types["src.label"], types["sink.ok"]) == \
+        ("Integer", "Boolean", "String", "Real") and sets == []
+    assert ssd_signature(suite_fmus / "two-mass.ssp")[1] == ["parameters"]
+    assert _log_note("[2026-01-01 00:00:00.000] [ecos] [debug] [/tmp/ecos_ssp_0a-1/resources/A.fmu] fmi2Warning "
+                     "[a//tmp/ecos_ssp_0a-1/resources/A.fmu t=1] refused\n[x] [ecos] [debug] Initialized.") == \
+        "Ecos log: [debug] [A.fmu] fmi2Warning [a/A.fmu t=1] refused"
+
+    def check_rows(case, r, multiple):
+        n = int(round((case.stop_time - case.start_time) / r.h))
+        assert r.error is None and len(r.time) == n and abs(r.time[-1] - case.stop_time) < 1e-9, (case.name, r)
+        got = np.column_stack([r.column("m1.x"), r.column("m2.x")])
+        dev = np.max(np.abs(got - _jacobi_two_mass(r.h, n, multiple)))
+        assert dev < 1e-12, (case.name, r.h, dev)
+
+    case = load("multi-rate")
+    cell = run_suite([case], [ecos], tmp_path, suite_fmus, log=lambda *a: None)[0].scores["ecos"]
+    assert cell.status == "pass" and "m2 stepped at 2 h" in cell.note, cell
+    assert 0.97 < cell.order < 1.03 and cell.us_per_step > 0, cell
+    runs = [Run.from_json(d) for d in json.loads((tmp_path / "runs" / case.name / "ecos" / "runs.json")
+                                                 .read_text())["runs"]]
+    assert [r.h for r in runs] == list(case.steps)
+    for r in runs:
+        check_rows(case, r, 2)
+
+    case = load("two-mass")
+    ctx = Context(ssp=suite_fmus / "two-mass.ssp", fmu_dir=suite_fmus, workdir=tmp_path / "two-mass")
+    ctx.workdir.mkdir()
+    r = ecos.run(case, 0.01, ctx)  # not the file's step: the adapter writes the SSP at h
+    check_rows(case, r, 1)
+    assert max_abs_error(r, oscillator_reference(), ["m1.x", "m2.x"]) < 5e-3
+    # a Gauss-Seidel master is O(h) away (3.6e-3 m here): 1e-12 tells the schemes apart
+    assert np.max(np.abs(_jacobi_two_mass(0.01, 400) - _jacobi_two_mass(0.01, 400, gauss_seidel=True))) > 1e-4
+
+
+def test_ecos_not_available_names_the_missing_library(tmp_path):
+    """Without libtbb12 ``import ecospy`` fails; the column says so (a fake venv Python, no Ecos needed)."""
+    from masterbench.masters.ecos import check_import
+
+    fake = tmp_path / "python"
+    fake.write_text("#!/bin/sh\necho 'OSError: libtbb.so.12: cannot open shared object file: No such file or "
+                    "directory' >&2\nexit 1\n")
+    fake.chmod(0o755)
+    why = check_import(fake)
+    assert why.startswith("Ecos not available: ecospy's libecosc.so needs Debian's libtbb12 "
+                          "(apt-get install libtbb12): OSError: libtbb.so.12"), why
+    fake.write_text("#!/bin/sh\necho 'ModuleNotFoundError: No module named ecospy' >&2\nexit 1\n")
+    assert check_import(fake) == "Ecos not available: import ecospy failed: ModuleNotFoundError: No module named ecospy"

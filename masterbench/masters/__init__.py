@@ -22,7 +22,7 @@ from ..case import FEATURES, Case, Run
 __all__ = ["Master", "MODULES", "all_masters", "load"]
 
 #: adapter modules, in the order of the matrix columns
-MODULES = ("cosim_jacobi", "cosim_gauss_seidel", "libcosim", "cofmupy", "container")
+MODULES = ("cosim_jacobi", "cosim_gauss_seidel", "libcosim", "ecos", "cofmupy", "container")
 
 
 class Master:
