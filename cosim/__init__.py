@@ -17,15 +17,20 @@ Model Exchange FMUs (FMI 2.0 and 3.0) are integrated by the master with
 CVode between communication points, with time, state and step events
 (``interface={"plant": "me"}``, ``MeOptions``; :mod:`cosim.me`); the
 default interface is Co-Simulation.  Manual stepping:
-:class:`cosim.Simulation`.  System files: :func:`load_system`,
+:class:`cosim.Simulation`.  Many runs of one system without reloading the
+FMUs: a :class:`Pool` of instances (``pool=``) and
+:meth:`Simulation.rerun` with new parameter and start values (fmi2Reset /
+fmi3Reset between runs; :mod:`cosim.component`).  System files: :func:`load_system`,
 :func:`write_ssd`, :func:`write_ssp`.  One container FMU of a loop:
 :func:`export_container` (:mod:`cosim.container`).  Command line:
 ``python -m cosim run|validate|plot|container|ssp`` (:mod:`cosim.cli`).
 
 Where things are: the system model (:mod:`~cosim.system`), its files
 (:mod:`~cosim.ssp`) and checks (:mod:`~cosim.validation`, :mod:`~cosim.graph`,
-:mod:`~cosim.fmuinfo`); the master (:mod:`~cosim.master`) is mixed from
-instance loading and shutdown (:mod:`~cosim.instances`), the per-type ports of
+:mod:`~cosim.fmuinfo`); the component layer, one object per loaded FMU
+instance, and the pool that keeps them (:mod:`~cosim.component`); the master
+(:mod:`~cosim.master`) is mixed from binding the instances to a run and
+shutdown (:mod:`~cosim.instances`), the per-type ports of
 the shared buffer (:mod:`~cosim.ports`), the stepping schemes and the one hot
 loop (:mod:`~cosim.schemes`), step rejection and step control
 (:mod:`~cosim.rollback`), loop iteration (:mod:`~cosim.loops`), failures and
@@ -38,6 +43,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from .component import FmuComponent, Pool
 from .errors import (AlgebraicLoopError, FmuCallError, SystemValidationError, UnconnectedInputWarning,
                      UndeclaredDependencyWarning)
 from .graph import algebraic_loops
@@ -52,6 +58,8 @@ __all__ = [
     "simulate",
     "load_system",
     "Simulation",
+    "Pool",
+    "FmuComponent",
     "Result",
     "System",
     "Component",
@@ -148,7 +156,9 @@ def simulate(
         ``loop_max_iterations``, ``on_discard``, ``max_halvings``,
         ``step_control``, ``call_timeout``, ``validate``, ``logging_on``,
         ``interface`` (e.g. ``{"plant": "me"}``: run that component through
-        Model Exchange), ``me_options`` (:class:`MeOptions`).
+        Model Exchange), ``me_options`` (:class:`MeOptions`), ``pool``
+        (:class:`Pool`: take the instances from it and give them back, to be
+        reused by the next run after fmi2Reset).
 
     Returns
     -------

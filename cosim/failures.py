@@ -5,11 +5,6 @@ fmi2Terminated, FMI 3.0 terminateSimulation; see :mod:`cosim.master`).
 """
 from __future__ import annotations
 
-import ctypes
-
-from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import fmi2Boolean, fmi2Terminated
-
 from .errors import FmuCallError
 from .ports import _Instance
 from .results import Termination
@@ -41,6 +36,7 @@ class Failures:
 
     def _error(self, inst: _Instance, call: str, status: int | None, t: float, reason: str) -> FmuCallError:
         inst.failed_status = status
+        self._failed.add(inst.name)  # its instance is freed, never kept for another run
         if inst.me is not None and call == "fmi2DoStep":
             call = "Model Exchange integration"
         if inst.fmi == "fmi3" and call.startswith("fmi2"):
@@ -106,12 +102,7 @@ class Failures:
         inst.errors_seen = inst.errors_logged
         if fresh_errors:  # a discard with an error message is a failure, not a request
             return None
-        flag = fmi2Boolean(0)
-        try:
-            st = inst.fmu.fmi2GetBooleanStatus(inst.c, fmi2Terminated, ctypes.byref(flag))
-        except FMICallException:
-            return None
-        if st <= 1 and flag.value:
+        if self._components[inst.name].termination_requested():
             return "fmi2DoStep returned fmi2Discard and fmi2GetBooleanStatus(fmi2Terminated) is true"
         return None
 

@@ -1,5 +1,6 @@
 """The co-simulation master: fixed-step Gauss-Seidel or Jacobi over FMI 2.0
-and FMI 3.0 co-simulation FMUs loaded with fmpy's :class:`~fmpy.fmi2.FMU2Slave`
+and FMI 3.0 co-simulation FMUs, each instance a
+:class:`~cosim.component.FmuComponent` over fmpy's :class:`~fmpy.fmi2.FMU2Slave`
 and :class:`~fmpy.fmi3.FMU3Slave` (FMI 3.0: no event mode, no early return;
 scalar variables only; an FMI 3.0 instance's functions are adapted to the
 FMI 2.0 argument lists, so the stepping loop is the same for both).
@@ -110,7 +111,9 @@ initialization, run, result.  The work is done in mixins, one concern each:
   put / doStep / get operations whose order is the scheme);
 - :mod:`cosim.rollback`: state save/restore, step rejection, step doubling;
 - :mod:`cosim.loops`: fixed-point iteration of algebraic loops;
-- :mod:`cosim.instances`: loading, instantiating and freeing the FMUs;
+- :mod:`cosim.instances`: taking the FMU instances (:mod:`cosim.component`:
+  one :class:`~cosim.component.FmuComponent` per instance, kept in a
+  :class:`~cosim.component.Pool`) for a run and giving them back;
 - :mod:`cosim.failures`: failed calls, call timeouts, requested termination.
 """
 from __future__ import annotations
@@ -118,6 +121,7 @@ from __future__ import annotations
 import math
 import time as _time
 import warnings
+from collections import deque
 
 import numpy as np
 from fmpy.fmi1 import FMICallException
@@ -129,7 +133,8 @@ from .graph import stepping_order
 from .instances import Lifecycle
 from .loops import Loops, _undeclared_message, plan_stepping
 from .me import MeOptions
-from .ports import PortIO, _Instance
+from .component import Pool
+from .ports import _LOG_LINES, PortIO, _Instance
 from .results import Result, StepRejection, Termination
 from .rollback import Rollback, StepControl
 from .schemes import Schemes
@@ -204,6 +209,20 @@ class Simulation(PortIO, Schemes, Rollback, Loops, Lifecycle, Failures):
     me_options : MeOptions, optional
         Solver settings of the Model Exchange components (default
         ``MeOptions()``: relative tolerance 1e-8, absolute ``1e-8 * nominal``).
+    pool : Pool, optional
+        Take the FMU instances from this :class:`~cosim.component.Pool` and
+        give them back when the run closes, for the next run (of this or
+        another simulation) to reuse after fmi2Reset / fmi3Reset instead of
+        loading and instantiating again.  None (default): the simulation's
+        own instances, freed when it closes.
+
+    Re-running
+    ----------
+    :meth:`rerun` runs the simulation again from the start, with other
+    parameter and start values if given; with a ``pool`` it reuses the
+    instances of the previous run (reset), otherwise it instantiates again.
+    Both give the rows a new simulation of the same system gives, bit for
+    bit.
 
     Examples
     --------
@@ -212,6 +231,11 @@ class Simulation(PortIO, Schemes, Rollback, Loops, Lifecycle, Failures):
     ...     while sim.time < 5.0:
     ...         sim.step()
     ...     partial = sim.result
+
+    >>> with cosim.Pool() as pool:                                  # doctest: +SKIP
+    ...     sim = Simulation(system, stop_time=20.0, pool=pool)
+    ...     nominal = sim.run()
+    ...     heavier = sim.rerun(parameters={"plant": {"Jp": 0.03}})   # the same instances, reset
     """
 
     def __init__(
@@ -233,8 +257,11 @@ class Simulation(PortIO, Schemes, Rollback, Loops, Lifecycle, Failures):
         logging_on: bool = True,
         interface: dict[str, str] | None = None,
         me_options: MeOptions | None = None,
+        pool: Pool | None = None,
     ):
         _check_options(algorithm, algebraic_loops, on_discard, call_timeout)
+        if pool is not None and not isinstance(pool, Pool):
+            raise ValueError(f"pool must be a cosim.Pool, not {type(pool).__name__}")
         if me_options is not None and not isinstance(me_options, MeOptions):
             raise ValueError(f"me_options must be a cosim.MeOptions, not {type(me_options).__name__}")
         system = system.with_interfaces(interface)
@@ -265,6 +292,11 @@ class Simulation(PortIO, Schemes, Rollback, Loops, Lifecycle, Failures):
             raise SystemValidationError([f"{system.label}: no step size"])
         self.step_size = float(h)
         self.logging_on = logging_on
+        self._own_pool = pool is None
+        self._pool = Pool() if pool is None else pool
+        self._components: dict = {}  # component name -> its FmuComponent in this run
+        self._failed: set[str] = set()  # components whose call failed in this run (freed at close)
+        self._overrides: dict[str, dict] = {}  # rerun's parameter and start values per component
 
         self._instances = [
             _Instance(c.name, system.resolve(c), fmu_info(system.resolve(c)), multiple=int(c.step_multiple),
@@ -306,7 +338,9 @@ class Simulation(PortIO, Schemes, Rollback, Loops, Lifecycle, Failures):
         self._initialized = False
         self._closed = False
         self._wall = 0.0
+        self._setup_wall = 0.0
         self._plan_cache: list[tuple] | None = None  # the macro step's plan (cosim.schemes)
+        self._fused_cache: tuple | None = None  # (plan, its fused form) (cosim.schemes)
         self._watchdog: Watchdog | None = None
         self._rejections: list[StepRejection] = []
         self._saved_buf: list = []
@@ -361,12 +395,17 @@ class Simulation(PortIO, Schemes, Rollback, Loops, Lifecycle, Failures):
             self._watchdog = Watchdog(self.call_timeout)
             self._watchdog.active = True
         mark = self._mark
+        overrides = self._overrides
+        self._plan_cache = None  # the plan holds the run's instance handles and functions
         try:
             for inst in self._instances:
                 mark(inst, "fmi2Instantiate", t0)
                 self._load(inst)
                 mark(inst, "fmi2SetXXX (parameters)", t0)
-                self._set_parameters(inst, comps[inst.name].parameters)
+                params = comps[inst.name].parameters
+                if inst.name in overrides:
+                    params = {**params, **overrides[inst.name]}
+                self._set_parameters(inst, params)
             for inst in self._instances:
                 self._enter_initialization(inst, t0)
             self._propagate(t0)
@@ -394,7 +433,8 @@ class Simulation(PortIO, Schemes, Rollback, Loops, Lifecycle, Failures):
                 self._terminated(_Terminated(inst, t0, inst.me.pending_termination))
         if self._watchdog is not None:
             self._watchdog.active = False
-        self._wall += _time.perf_counter() - wall0
+        self._setup_wall = _time.perf_counter() - wall0
+        self._wall += self._setup_wall
 
     def run(self) -> Result:
         """Initialize (if needed), step to the stop time, close; returns the result."""
@@ -424,6 +464,122 @@ class Simulation(PortIO, Schemes, Rollback, Loops, Lifecycle, Failures):
             return self._make_result(complete=True)
         finally:
             self.close()
+
+    def rerun(self, *, parameters: dict[str, dict] | None = None,
+              start_values: dict[str, dict] | None = None) -> Result:
+        """Run again from the start (:meth:`run`), with other values if given.
+
+        Parameters
+        ----------
+        parameters : dict of str to dict, optional
+            ``{component: {parameter: value}}``: values of variables with
+            causality ``parameter``, over the system's own bindings
+            (``Component.parameters``) for this run only.
+        start_values : dict of str to dict, optional
+            ``{component: {variable: value}}``: start values of inputs (or
+            parameters), likewise, set after ``parameters``.
+
+        With a ``pool`` the instances of the previous run are reused after
+        fmi2Reset / fmi3Reset (an instance on which the previous run failed
+        is replaced by a new one); the rows are those of a new simulation of
+        the system with the same values, bit for bit.  The first call may
+        come before any :meth:`run`.
+
+        Raises
+        ------
+        SystemValidationError
+            Before anything runs, if a value names no component, no
+            settable variable of it, or does not fit its type (every
+            problem listed).
+        FmuCallError, AlgebraicLoopError
+            As :meth:`run`.
+        """
+        self._overrides = self._check_overrides(parameters, start_values)
+        if self._initialized or self._closed:
+            if not self._closed:
+                self.close()
+            self._reset_run()
+        return self.run()
+
+    def _check_overrides(self, parameters, start_values) -> dict[str, dict]:
+        from .validation import _check_parameter
+
+        problems: list[str] = []
+        merged: dict[str, dict] = {}
+        for what, given in (("parameters", parameters), ("start_values", start_values)):
+            for comp, values in (given or {}).items():
+                inst = self._by_name.get(comp)
+                if inst is None:
+                    problems.append(f"{self.system.label}: {what}: no component '{comp}' "
+                                    f"(components: {', '.join(self._by_name)})")
+                    continue
+                for name, value in dict(values).items():
+                    var = inst.info.variables.get(name)
+                    if what == "parameters" and var is not None and var.causality != "parameter":
+                        problems.append(f"{self.system.label}: parameters of component '{comp}': '{name}' has "
+                                        f"causality '{var.causality}', not parameter (start values of inputs "
+                                        "go in start_values)")
+                        continue
+                    _check_parameter(self.system.label, comp, inst.info, name, value, problems)
+                    merged.setdefault(comp, {})[name] = value
+        if problems:
+            raise SystemValidationError(problems)
+        return merged
+
+    def _reset_run(self) -> None:
+        """Back to the state before :meth:`initialize`: no instances, no rows (the layout,
+        the stepping order and the buffers stay)."""
+        self._k = 0
+        self._n_rows = 0
+        self.termination = None
+        self._term_request = None
+        self._initialized = False
+        self._closed = False
+        self._wall = self._setup_wall = 0.0
+        self._plan_cache = None
+        self._watchdog = None
+        self._rejections = []
+        self._saved_buf = []
+        self._strings[:] = [b""]
+        self._string_ids.clear()
+        self._string_ids[b""] = 0
+        self._buf[:] = 0.0
+        self._components = {}
+        self._failed = set()
+        if self._own_pool:
+            self._pool = Pool()
+        for inst in self._instances:
+            inst.fmu = None
+            inst.log = deque(maxlen=_LOG_LINES)
+            inst.callbacks = None
+            inst.log_key = 0
+            inst.state = "new"
+            inst.failed_status = None
+            inst.states = []
+            inst.errors_logged = inst.errors_seen = 0
+            inst.c = None
+            inst.do_step = inst.get_state = inst.set_state = inst.free_state = None
+            inst.me = None
+
+    def component(self, name: str):
+        """The :class:`~cosim.component.FmuComponent` that runs component ``name`` (from
+        :meth:`initialize` on; after :meth:`close`, the one that ran it last)."""
+        try:
+            return self._components[name]
+        except KeyError:
+            raise KeyError(f"{self.system.label}: component {name!r} has no instance now "
+                           f"(initialized: {self._initialized}, closed: {self._closed})") from None
+
+    @property
+    def wall_times(self) -> dict[str, float]:
+        """Wall-clock seconds of the current (or last) run: ``setup`` (instances from the
+        pool, parameters, initialization, row 0) and ``steps`` (the macro steps)."""
+        return {"setup": self._setup_wall, "steps": self._wall - self._setup_wall}
+
+    @property
+    def pool(self) -> Pool:
+        """The pool the instances come from (the simulation's own when none was given)."""
+        return self._pool
 
     def get(self, name: str) -> float | str:
         """Latest recorded value of output ``"component.variable"``."""

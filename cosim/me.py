@@ -412,8 +412,10 @@ class MeComponent:
     event handling and the CVode integration behind ``do_step``.
 
     Made by :meth:`cosim.instances.Lifecycle._load` for a component with
-    ``interface="me"``; ``inst.do_step``, ``inst.get_state`` / ``set_state``
-    / ``free_state`` and the input ports' set functions are its methods, so
+    ``interface="me"``, one per run (the FMU instance, a
+    :class:`~cosim.component.FmuComponent`, may serve many runs);
+    ``inst.do_step``, ``inst.get_state`` / ``set_state`` / ``free_state``
+    and the input ports' set functions are its methods, so
     the schemes (:mod:`cosim.schemes`) and rollback (:mod:`cosim.rollback`)
     drive it like a Co-Simulation FMU.
     """
@@ -446,11 +448,11 @@ class MeComponent:
 
     # ------------------------------------------------------------------ loading
 
-    def attach(self, fmu) -> None:
-        """The instantiated fmpy FMU2Model / FMU3Model."""
-        self.fmu = fmu
-        self.c = fmu.component
-        self.raw = fmu._functions
+    def attach(self, component) -> None:
+        """The instantiated :class:`~cosim.component.FmuComponent` (fmpy FMU2Model / FMU3Model)."""
+        self.fmu = component.fmu
+        self.c = component.handle
+        self.raw = component.functions
         self.mode = "instantiated"
 
     def input_setter(self, port, raw_set):

@@ -1,4 +1,6 @@
-"""What a Python host of pythonfmu FMUs works around: :func:`after_instantiate`.
+"""What a Python host of pythonfmu FMUs works around (after every
+instantiation, :mod:`cosim.component` calls :func:`dedupe_sys_path` and
+:func:`guard_exit`).
 
 1. pythonfmu inserts the FMU's resources folder into ``sys.path`` at every
    fmi2Instantiate (1,000 runs: 1,000 entries, and every import scans them
@@ -28,7 +30,7 @@ import struct
 import sys
 import threading
 
-__all__ = ["after_instantiate", "dedupe_sys_path", "guard_exit"]
+__all__ = ["dedupe_sys_path", "guard_exit"]
 
 _SYMBOL = b"finalizePythonInterpreter"
 _RTLD_LAZY, _RTLD_NOLOAD, _RTLD_NODELETE = 0x1, 0x4, 0x1000
@@ -74,12 +76,6 @@ def dedupe_sys_path() -> None:
     seen: set[str] = set()
     if len(sys.path) != len(set(sys.path)):
         sys.path[:] = [p for p in sys.path if not (p in seen or seen.add(p))]
-
-
-def after_instantiate(fmu) -> None:
-    """Call after fmpy's ``FMU2Slave.instantiate`` (any FMU; a no-op for non-pythonfmu ones)."""
-    dedupe_sys_path()
-    guard_exit(fmu.dll.fmi2GetVersion)
 
 
 def guard_exit(function) -> bool:

@@ -27,6 +27,11 @@ The ORDER of the plan is the scheme, so one loop runs both:
 - Gauss-Seidel: per component in stepping order put, doStep, get
   (``put a, do a, get a, put b, do b, get b, ...``).
 
+Gauss-Seidel over components with one Real input port and one Real output
+port at most (every shipped system) runs the same calls in the same order
+from a *fused* plan, one tuple per component (:meth:`Schemes._fused_plan`):
+a third of the loop's iterations.
+
 Within a component its Real port comes first, then the others.  The plan is
 flat, with an int kind and the C functions and ctypes arguments already in
 the tuple, for speed: per operation one tuple unpacking and one or two int
@@ -34,6 +39,20 @@ comparisons, no attribute lookups, no per-step branching on the scheme.
 After the plan, per macro step: one NaN test of the buffer (on a NaN the
 first component in stepping order with a NaN output is named), the row
 recorded inline, and an FMI 3.0 terminateSimulation request honoured.
+
+The plan for a compiled executor
+--------------------------------
+:meth:`Schemes.executor_plan` gives the same plan with the raw C side of
+every operation: the FMI function's name and C address and the instance
+handle, from the component (:class:`cosim.component.FmuComponent`, the one
+place that holds them), and the port's value references and value arrays
+(the REAL outputs' arrays lie over the shared buffer, the REAL inputs are
+gathered from the buffer slots ``idx``).  An executor in C can run the macro
+steps from it (one plan per step, the row recorded after each) and hand back
+to this loop at any status above fmi2Warning, a NaN, or an FMI 3.0
+terminateSimulation request.  A DO of a Model Exchange component is the
+master's CVode integration and its input sets may be events (``function``
+0: Python only).
 
 The generic path
 ----------------
@@ -53,6 +72,7 @@ meets a LOOP operation.
 from __future__ import annotations
 
 import time as _time
+from typing import NamedTuple
 
 import numpy as np
 
@@ -64,8 +84,57 @@ from .watchdog import CallTimeout
 DO, GET_REAL, PUT_REAL, PUT, GET, LOOP = range(6)
 
 
+class ExecutorOp(NamedTuple):
+    """One operation of :meth:`Schemes.executor_plan` (see the module docstring)."""
+
+    kind: int  # DO, GET_REAL, PUT_REAL, PUT or GET
+    component: str
+    call: str  # the FMI function, e.g. "fmi2DoStep", "fmi3GetFloat64"
+    function: int  # its C address (0: done in Python, a Model Exchange DO)
+    handle: int  # the instance pointer (fmi2Component / fmi3Instance)
+    vr: object  # ctypes array of value references (None for DO)
+    n: int
+    vals: object  # ctypes value array (REAL outputs: over the shared buffer)
+    idx: np.ndarray | None  # PUT_REAL: the buffer slots gathered into vals
+    port: object  # the cosim.ports._Port (None for DO)
+
+
 class Schemes:
     """Mixin of :class:`~cosim.master.Simulation`: the macro step."""
+
+    def executor_plan(self) -> list[ExecutorOp]:
+        """The plain fixed-step plan with the raw C side of every operation, for a
+        compiled executor (see the module docstring); after :meth:`initialize`.
+
+        Raises
+        ------
+        RuntimeError
+            Before initialization or after close, or when the simulation does not
+            run the plain loop (multi-rate, loop iteration, step rejection, step
+            control or a call timeout need the generic path).
+        """
+        if not self._initialized or self._closed:
+            raise RuntimeError("executor_plan() needs an initialized simulation that is not closed")
+        if not self._plain:
+            raise RuntimeError(f"{self.system.label}: this simulation needs the generic path (multi-rate, loop "
+                               "iteration, step rejection, step control or a call timeout): no executor plan")
+        plan = self._plan_cache
+        if plan is None:
+            plan = self._plan_cache = self._plan()
+        ops = []
+        for kind, inst, _c, _f, _vr, _n, _vals, _idx, _view, port in plan:
+            comp = self._components[inst.name]
+            if kind == DO:
+                call = f"{inst.fmi}DoStep"
+                ops.append(ExecutorOp(kind, inst.name, call, 0 if inst.me is not None else comp.address(call),
+                                      comp.handle, None, 0, None, None, None))
+            else:
+                put = kind in (PUT_REAL, PUT)
+                call = port.set_call if put else port.get_call
+                python = put and inst.me is not None  # an ME input set may be an event (cosim.me)
+                ops.append(ExecutorOp(kind, inst.name, call, 0 if python else comp.address(call), comp.handle,
+                                      port.vr, port.n, port.vals, port.where if put else None, port))
+        return ops
 
     def _plan(self) -> list[tuple]:
         """The operations of one macro step, in scheme order (see the module
@@ -93,6 +162,35 @@ class Schemes:
         return [op for i in ordered
                 for op in puts(i) + do(i) + gets(i) + ([loop(last[i.name])] if i.name in last else [])]
 
+    def _fused_plan(self, plan: list[tuple]) -> list[tuple]:
+        cached = self._fused_cache
+        if cached is not None and cached[0] is plan:
+            return cached[1]
+        fused = self._fuse()
+        self._fused_cache = (plan, fused)
+        return fused
+
+    def _fuse(self) -> list[tuple]:
+        """Gauss-Seidel over components whose ports are one Real input port and one
+        Real output port at most (the usual case): the plan with each component's
+        put, doStep and get in one tuple (the same calls in the same order, fewer
+        iterations of the hot loop); empty when that does not apply."""
+        if self.algorithm != "gauss-seidel":
+            return []
+        fused = []
+        for inst in self._ordered:
+            if any(p.kind != REAL for p in inst.in_ports + inst.out_ports) or len(inst.in_ports) > 1 \
+                    or len(inst.out_ports) > 1:
+                return []
+            pin = inst.in_ports[0] if inst.in_ports else None
+            pout = inst.out_ports[0] if inst.out_ports else None
+            fused.append((inst, inst.c, inst.do_step,
+                          pin.n if pin else 0, pin and pin.func, pin and pin.vr, pin and pin.vals,
+                          pin and pin.where, pin and pin.view,
+                          pout.n if pout else 0, pout and pout.func, pout and pout.vr, pout and pout.vals,
+                          pin and pin.set_call, pout and pout.get_call))
+        return fused
+
     def step(self, n: int = 1) -> float:
         """Take ``n`` macro steps; returns the new time.
 
@@ -119,6 +217,7 @@ class Schemes:
         plan = self._plan_cache
         if plan is None:
             plan = self._plan_cache = self._plan()
+        fused = self._fused_plan(plan)
         ordered = self._ordered
         fail = self._fail
         step_failed = self._step_failed
@@ -127,7 +226,21 @@ class Schemes:
             for _ in range(n):
                 t = t0 + self._k * h
                 # the hot loop: the plan's order is the scheme (module docstring)
-                for kind, inst, c, func, vr, nv, vals, idx, view, port in plan:
+                for (inst, c, do_step, n_in, set_real, in_vr, in_vals, idx, view, n_out, get_real, out_vr,
+                     out_vals, set_call, get_call) in fused:
+                    if n_in:
+                        take(idx, out=view)
+                        st = set_real(c, in_vr, n_in, in_vals)
+                        if st > 1:
+                            fail(inst, set_call, st, t)
+                    st = do_step(c, t, h, 1)
+                    if st > 1:
+                        step_failed(inst, st, t)
+                    if n_out:
+                        st = get_real(c, out_vr, n_out, out_vals)
+                        if st > 1:
+                            fail(inst, get_call, st, t)
+                for kind, inst, c, func, vr, nv, vals, idx, view, port in plan if not fused else ():
                     if kind == DO:
                         st = func(c, t, h, 1)
                         if st > 1:

@@ -88,33 +88,37 @@ def run_testbed(fmu_dir: Path, out_dir: Path, progress: Progress, kinds=tuple(KI
     results: dict = {}
     arrays: dict = {}
     failures = [] if failures is None else failures
-    for c in controllers if controllers is not None else available_controllers(fmu_dir):
-        for kind in kinds:
-            e = experiment(c, kind)
-            t_start = progress.start(f"{e.name} (seeds {', '.join(map(str, seeds))})")
-            system = _system(c, e, fmu_dir, out_dir)
-            runs = []
-            for i, seed in enumerate(seeds):
-                system.component("plant").parameters["seed"] = int(seed)
-                try:
-                    res = cosim.simulate(system, output=out_dir / "runs" / f"{e.name}_seed{seed}.csv",
-                                         interface=interface)
-                except cosim.FmuCallError as err:
-                    failures.append(dict(controller=c.key, kind=kind, seed=int(seed),
-                                         error=str(err).splitlines()[0]))
-                    runs = []
-                    break
-                runs.append(analyse(res.data, e.pulses))
-                if i == 0:
-                    arrays[(c.key, kind)] = res.data
-            if not runs:
-                progress.end(t_start, " FAILED (see the report's failed runs)")
-                continue
-            results.setdefault(c.key, {})[kind] = combine(runs)
-            res_data = arrays[(c.key, kind)]
-            run_figure(res_data, out_dir / "figures" / f"{e.name}.png", f"{c.label}: {kind.replace('_', ' ')}",
-                       show_region=(c.key == "GainScheduledARX"), show_disturbance=(kind == "anti_disturbance"))
-            progress.end(t_start)
+    pool = cosim.Pool()  # the runs share their FMU instances (fmi2Reset between runs: the same rows)
+    try:
+        for c in controllers if controllers is not None else available_controllers(fmu_dir):
+            for kind in kinds:
+                e = experiment(c, kind)
+                t_start = progress.start(f"{e.name} (seeds {', '.join(map(str, seeds))})")
+                system = _system(c, e, fmu_dir, out_dir)
+                runs = []
+                for i, seed in enumerate(seeds):
+                    system.component("plant").parameters["seed"] = int(seed)
+                    try:
+                        res = cosim.simulate(system, output=out_dir / "runs" / f"{e.name}_seed{seed}.csv",
+                                             interface=interface, pool=pool)
+                    except cosim.FmuCallError as err:
+                        failures.append(dict(controller=c.key, kind=kind, seed=int(seed),
+                                             error=str(err).splitlines()[0]))
+                        runs = []
+                        break
+                    runs.append(analyse(res.data, e.pulses))
+                    if i == 0:
+                        arrays[(c.key, kind)] = res.data
+                if not runs:
+                    progress.end(t_start, " FAILED (see the report's failed runs)")
+                    continue
+                results.setdefault(c.key, {})[kind] = combine(runs)
+                res_data = arrays[(c.key, kind)]
+                run_figure(res_data, out_dir / "figures" / f"{e.name}.png", f"{c.label}: {kind.replace('_', ' ')}",
+                           show_region=(c.key == "GainScheduledARX"), show_disturbance=(kind == "anti_disturbance"))
+                progress.end(t_start)
+    finally:
+        pool.close()
     return results, arrays
 
 

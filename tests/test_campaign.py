@@ -13,7 +13,7 @@ import pytest
 
 from experiments.campaign import plants, stats
 from experiments.campaign.cli import make_campaign
-from experiments.campaign.flights import COLUMNS, Rig, fly
+from experiments.campaign.flights import COLUMNS, FlightRunner, flight_metrics, fly
 from experiments.campaign.report import read_csv
 from experiments.main import main
 
@@ -46,17 +46,19 @@ def test_draw_depends_only_on_seed_and_flight():
         plants.draw(7, 5, 0.95)
 
 
-def test_a_flight_equals_the_cosim_master_and_instances_are_reused(fmu_dir):
-    """The rig's loop is the master's Gauss-Seidel loop: same values as cosim.simulate, before and after reset."""
+@pytest.mark.parametrize("flavour", ["pythonfmu", "fmi3"])
+def test_a_flight_is_a_cosim_run_and_instances_are_reused(fmu_dir, flavour):
+    """A flight is cosim's run of the system: the same rows as cosim.simulate, before and
+    after fmi2Reset / fmi3Reset; every instance is made once per process."""
     import cosim
 
-    camp = make_campaign(["PhysicalLQR", "LQG2"], [], "simultaneous", 3, 0.2, 7, fmu_dir, 12.0)
-    rig = Rig()
-    try:
+    fmus = fmu_dir if flavour == "pythonfmu" else fmu_dir / "fmi3"
+    camp = make_campaign(["PhysicalLQR", "LQG2"], [], "simultaneous", 3, 0.2, 7, fmus, 12.0)
+    with FlightRunner() as runner:
         for job in camp.jobs():
             plant = plants.draw(7, 2, 0.2)
-            first = rig.run(job.system, {"plant": plant.fmu_parameters()})
-            again = rig.run(job.system, {"plant": plant.fmu_parameters()})  # after fmi2Reset
+            first = runner.run(job.system, {"plant": plant.fmu_parameters()}).data
+            again = runner.run(job.system, {"plant": plant.fmu_parameters()}).data  # after reset
             system = job.system
             system.component("plant").parameters.update(plant.fmu_parameters())
             ref = cosim.simulate(system).data
@@ -64,9 +66,8 @@ def test_a_flight_equals_the_cosim_master_and_instances_are_reused(fmu_dir):
             for name in ref.dtype.names:
                 assert np.array_equal(first[name], ref[name]), name
                 assert np.array_equal(again[name], ref[name]), name
-        assert rig.instantiations == 5  # setpoints, disturbance, plant, two controllers: created once
-    finally:
-        rig.close()
+        assert runner.instantiations == 5  # setpoints, disturbance, plant, two controllers: made once
+        assert runner.pool.reuses == 2 * 2 * 4 - 5  # two systems flown twice, four components each
 
 
 def test_flights_csv_identical_with_1_and_2_workers_and_replay_equals_the_row(fmu_dir, tmp_path, capsys):
@@ -140,32 +141,63 @@ def test_missing_fmus_are_refused(tmp_path, capsys):
 
 
 def test_failing_flights_are_rows_with_a_reason(fmu_dir, tmp_path):
-    """An FMU error and a stop contact are failed rows; the rig goes on, and later flights are unchanged."""
+    """An FMU error and a stop contact are failed rows; the runner goes on, and later flights are unchanged."""
     from pythonfmu.builder import FmuBuilder
 
     broken = Path(FmuBuilder.build_FMU(USER_FIXTURE / "UserBroken.py", dest=tmp_path))
     camp = make_campaign(["PhysicalLQR", "LQG1"], [f"UserBroken={broken}"], "simultaneous", 2, 0.2, 7,
                          fmu_dir, 12.0)
     jobs = {j.controller: j for j in camp.jobs()}
-    rig = Rig()
-    try:
-        bad = fly(rig, jobs["UserBroken"], 0)
+    with FlightRunner() as runner:
+        bad = fly(runner, jobs["UserBroken"], 0)
         assert bad["status"] == "failed"
-        assert bad["reason"].startswith("controller: fmi2DoStep returned fmi2Discard at t = 2 s")  # stops at 2 s
+        # stops at 2 s, with the FMU's own message
+        assert bad["reason"].startswith("controller: fmi2DoStep returned fmi2Discard at t = 2 s: [Error] ")
+        assert bad["reason"].endswith("UserBroken: broken at t=2.0")
         assert bad["transient_pitch"] is None and bad["Jp"] == plants.draw(7, 0, 0.2).values["Jp"]
-        stop = fly(rig, jobs["LQG1"], 0)  # the 1-DOF LQG overshoots into a stop on this step (nominal too)
+        stop = fly(runner, jobs["LQG1"], 0)  # the 1-DOF LQG overshoots into a stop on this step (nominal too)
         assert stop["status"] == "failed" and stop["reason"].startswith("hit a mechanical stop at t = ")
         assert stop["stop_contact"] == 1 and stop["ss_std_pitch"] is not None  # it ran to its end
-        after = fly(rig, jobs["PhysicalLQR"], 1)
-        again = fly(rig, jobs["UserBroken"], 1)
+        after = fly(runner, jobs["PhysicalLQR"], 1)
+        again = fly(runner, jobs["UserBroken"], 1)
         assert again["status"] == "failed" and "fmi2DoStep" in again["reason"]
-    finally:
-        rig.close()
-    fresh = Rig()
-    try:
+        # setpoints, disturbance, plant and three controllers, the broken one made anew after its failure
+        assert runner.instantiations == 7
+    with FlightRunner() as fresh:
         assert fly(fresh, jobs["PhysicalLQR"], 1) == after
-    finally:
-        fresh.close()
+
+
+def test_a_controller_that_asks_to_end_is_a_result_in_cosim_and_in_a_flight(fmu_dir, tmp_path):
+    """UserEnds asks to end the simulation at t = 2 s (fmi2Discard, fmi2Terminated true):
+    cosim.simulate ends the run there with Result.termination; the flight is the same
+    run: status ok, the metrics of its rows up to t = 2 s, the termination as reason."""
+    from pythonfmu.builder import FmuBuilder
+
+    import cosim
+
+    ends = Path(FmuBuilder.build_FMU(USER_FIXTURE / "UserEnds.py", dest=tmp_path))
+    camp = make_campaign(["PhysicalLQR"], [f"UserEnds={ends}"], "simultaneous", 2, 0.2, 7, fmu_dir, 12.0)
+    job = {j.controller: j for j in camp.jobs()}["UserEnds"]
+    plant = plants.draw(7, 0, 0.2)
+    system = job.system
+    system.component("plant").parameters.update(plant.fmu_parameters())
+    ref = cosim.simulate(system)
+    assert ref.termination is not None and ref.termination.component == "controller"
+    assert ref.termination.time == pytest.approx(2.0) and ref.time[-1] == pytest.approx(2.0)
+    with FlightRunner() as runner:
+        row = fly(runner, job, 0)
+        assert fly(runner, job, 0) == row  # again, on the same (reset) instances
+        assert runner.instantiations == 4
+    assert row["status"] == "ok"
+    assert row["reason"] == ref.termination.message
+    assert row["reason"].startswith("component 'controller' asked to end the simulation at t = 2 (fmi2DoStep "
+                                    "returned fmi2Discard and fmi2GetBooleanStatus(fmi2Terminated) is true)")
+    expected = flight_metrics(ref.data, job.pulses)
+    assert {k: row[k] for k in expected} == expected
+    # 2 s of flight: no setpoint step has come (the first is at 5 s), so no step metric; the
+    # effort of the rows there is (UserEnds holds Vb = 5 V from its first step)
+    assert row["transient_pitch"] is None and row["ss_std_pitch"] is None
+    assert row["max_abs_u"] == 5.0 and row["effort"] > 0 and row["stop_contact"] == 0
 
 
 def test_bootstrap_interval_of_a_known_case():

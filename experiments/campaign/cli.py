@@ -289,7 +289,7 @@ def _quiet_close(client) -> None:
 
 def replay_main(argv: list[str] | None = None) -> int:
     """``campaign-replay DIR FLIGHT [--controller KEY]``: fly one flight again, alone, print its rows as JSON."""
-    from experiments.campaign.flights import COLUMNS, Rig, fly
+    from experiments.campaign.flights import COLUMNS, FlightRunner, fly
 
     ap = argparse.ArgumentParser(prog="python -m experiments campaign-replay",
                                  description="fly one flight of a campaign again, alone; print its rows as JSON")
@@ -316,10 +316,7 @@ def replay_main(argv: list[str] | None = None) -> int:
             print(f"campaign-replay: no controller {a.controller!r} in the campaign ({', '.join(camp.keys)})",
                   file=sys.stderr)
             return 2
-    rig = Rig()
-    try:
-        rows = [fly(rig, j, a.flight) for j in jobs]
-    finally:
-        rig.close()
+    with FlightRunner() as runner:
+        rows = [fly(runner, j, a.flight) for j in jobs]
     print(json.dumps([{c: r[c] for c in COLUMNS} for r in rows], indent=1))
     return 0

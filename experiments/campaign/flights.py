@@ -1,44 +1,47 @@
-"""One batch of campaign flights, with the FMUs loaded once per process.
+"""One batch of campaign flights, each a ``cosim`` run, with the FMUs loaded once per process.
 
 A flight is one closed-loop run of a testbed experiment (the main job's
 system ``setpoints, disturbance -> plant <-> controller``, see
 :mod:`experiments.systems`) on one drawn plant (:mod:`experiments.campaign.plants`),
 followed by the main job's metrics (:func:`experiments.analysis.analyse`).
 
-:class:`Rig` keeps, per process, one fmpy instance per (component, FMU file):
-the shared library is loaded and the instance created once, and every later
-flight starts with ``fmi2Reset`` and sets its parameters again. ``cosim``'s
-:class:`cosim.Simulation` creates its instances per run and has no reset, so
-this module steps the four FMUs itself, with exactly the master's
-Gauss-Seidel semantics (stepping order from :func:`cosim.stepping_order`,
-initial values propagated before and after initialization mode, inputs set
-from the outputs of the components stepped before); a test checks that a
-flight equals ``cosim.simulate`` of the same system value for value.
+The run is the master's: :class:`FlightRunner` keeps, per process, one
+:class:`cosim.Pool` of FMU instances and one :class:`cosim.Simulation` per
+system, and a flight is :meth:`cosim.Simulation.rerun` with the plant's
+parameters.  The shared libraries are loaded and the instances made once
+per process; every later flight starts from fmi2Reset / fmi3Reset
+(:mod:`cosim.component`).  So a flight is what ``cosim.simulate`` of the
+same system gives, bit for bit (tested), with every stepping scheme, type,
+FMI version and interface of the master, and the master's handling of
+failures and requested termination.
 
-A flight never raises: one that makes an FMU return fmi2Error (the plant
-refuses a diverging state), gives a NaN, or touches a mechanical stop (plant
-output ``stop_contact``) is a row with ``status = "failed"`` and its
-``reason``. An instance that failed is freed and created anew for the next
-flight; after fmi2Fatal the FMU file is extracted again (FMI 2.0 allows no
-further call into that copy of the library).
+A flight never raises; its row says how it went:
+
+- ``status = "ok"``, ``reason = ""``: it ran to its end;
+- a component asked to end the simulation (FMI 2.0: fmi2Discard with
+  fmi2Terminated; FMI 3.0: terminateSimulation): as in the main job a
+  result, not a failure: ``status = "ok"``, the metrics of the rows up to
+  that point, and ``reason`` the master's message
+  (:attr:`cosim.Termination.message`: who asked, when, how);
+- ``status = "failed"`` with its ``reason``: an FMU call failed (fmi2Error,
+  say the plant refusing a diverging state; a discard without a request to
+  end; a NaN output): the component, the call, the time and the FMU's last
+  error message; or the flight touched a mechanical stop (plant output
+  ``stop_contact``).  An instance on which a flight failed is freed and made
+  anew for the next flight; after fmi2Fatal the FMU file is extracted again
+  (FMI 2.0 allows no further call into that copy of the library).
 """
 from __future__ import annotations
 
+import copy
 import math
-import shutil
-import tempfile
-from collections import deque
-from dataclasses import dataclass, field
-from pathlib import Path
+import warnings
+from dataclasses import dataclass
 
 import numpy as np
 
-from cosim.pythonfmu_host import after_instantiate
 from experiments.analysis import AXES, analyse
 from experiments.campaign.plants import PARAM_NAMES, draw
-
-#: FMI 2.0 status names by value
-_STATUS = ["fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal", "fmi2Pending"]
 
 #: the pulses scenario's window after a pulse [s] (8 s apart, 1 s long): a pulse not
 #: recovered from counts with it, as in :mod:`experiments.claims`
@@ -51,6 +54,9 @@ METRICS = (
 )
 #: columns of flights.csv, in order
 COLUMNS = ["flight", "controller", "seed", "status", "reason"] + list(PARAM_NAMES) + METRICS
+
+#: Simulations kept per process (one per system flown; a campaign has one per controller)
+_KEPT_SYSTEMS = 16
 
 
 @dataclass(frozen=True)
@@ -68,321 +74,73 @@ class FlightJob:
     spread: float
 
 
-class FlightError(Exception):
-    """A flight cannot go on; ``reason`` is the text of its row."""
+class FlightRunner:
+    """The flights of one process: a :class:`cosim.Pool` of FMU instances and one
+    re-runnable :class:`cosim.Simulation` per system flown.
 
+    ``options`` go to every :class:`cosim.Simulation` (e.g. ``algorithm``,
+    ``interface``); the default is the main job's (Gauss-Seidel, Co-Simulation).
+    """
 
-@dataclass(eq=False)
-class _Unit:
-    """One FMU instance kept across flights."""
+    def __init__(self, **options) -> None:
+        import cosim
 
-    name: str
-    path: Path
-    info: object
-    fmu: object = None
-    callbacks: object = None
-    log_key: int = 0
-    log: deque = field(default_factory=lambda: deque(maxlen=50))
-    state: str = "new"  # new, instantiated, used, dead
-    c: object = None
-    fn: dict = field(default_factory=dict)
-
-
-class Rig:
-    """The FMU instances of one process, reused flight after flight."""
-
-    def __init__(self) -> None:
-        self._units: dict[tuple[str, str], _Unit] = {}
-        self._dirs: dict[str, Path] = {}  # FMU file -> extraction dir in use
-        self._tmp: Path | None = None
-        self._paths: dict[tuple[str, str], Path] = {}  # (base dir, source) -> resolved FMU file
+        self.pool = cosim.Pool()
+        self.options = options
+        self._sims: list[tuple[object, object]] = []  # (copy of the system, its Simulation)
         self.flights = 0
-        self.instantiations = 0
 
-    # ------------------------------------------------------------ instances
+    @property
+    def instantiations(self) -> int:
+        """FMU instances made so far (the others were reused after fmi2Reset)."""
+        return self.pool.instantiations
 
-    def _extract(self, path: Path, fresh: bool = False) -> Path:
-        from cosim.fmuinfo import extracted_dir
+    def simulation(self, system):
+        """The process's :class:`cosim.Simulation` of ``system`` (made at its first flight)."""
+        for known, sim in self._sims:
+            if known == system:
+                return sim
+        import cosim
 
-        key = str(path)
-        if not fresh and key in self._dirs:
-            return self._dirs[key]
-        if not fresh:
-            d = extracted_dir(path)
-        else:  # a second copy of the library: the first is unusable after fmi2Fatal
-            from fmpy import extract
+        known = copy.deepcopy(system)  # a caller may change its system later: the key must not
+        with warnings.catch_warnings():  # an input left at its start value is the experiment's design
+            warnings.simplefilter("ignore", cosim.UnconnectedInputWarning)
+            sim = cosim.Simulation(copy.deepcopy(system), pool=self.pool, **self.options)
+        self._sims.append((known, sim))
+        if len(self._sims) > _KEPT_SYSTEMS:
+            self._sims.pop(0)
+        return sim
 
-            if self._tmp is None:
-                self._tmp = Path(tempfile.mkdtemp(prefix="campaign_fmus_"))
-            d = Path(tempfile.mkdtemp(prefix=path.stem + "_", dir=self._tmp))
-            extract(str(path), unzipdir=str(d))
-        self._dirs[key] = d
-        return d
-
-    def _unit(self, name: str, path: Path) -> _Unit:
-        from cosim.fmuinfo import fmu_info
-
-        key = (name, str(path))
-        u = self._units.get(key)
-        if u is None or u.state == "dead":
-            u = _Unit(name, path, fmu_info(path))
-            self._units[key] = u
-        if u.state == "new":
-            self._instantiate(u)
-        elif u.state == "used":
-            st = u.fn["fmi2Reset"](u.c)
-            if st > 1:  # cannot reset: start over with a new instance
-                self._free(u)
-                self._instantiate(u)
-            else:
-                u.state = "instantiated"
-                u.log.clear()
-        return u
-
-    def _instantiate(self, u: _Unit) -> None:
-        from fmpy.fmi2 import FMU2Slave
-
-        from cosim.fmilog import make_callbacks
-
-        md = u.info.model_description
-        d = self._extract(u.path)
-        log = u.log
-
-        def sink(status: int, instance: str, category: str, text: str) -> None:
-            log.append(f"[{_STATUS[status] if 0 <= status < 6 else status}] {text}".rstrip())
-
-        try:
-            fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(d), modelIdentifier=md.coSimulation.modelIdentifier,
-                            instanceName=u.name)
-            cb, u.log_key = make_callbacks(sink)
-            fmu.instantiate(callbacks=cb, loggingOn=True)
-        except Exception as exc:  # fmpy raises plain Exception when loading or instantiating fails
-            u.state = "dead"
-            raise FlightError(f"{u.name}: cannot instantiate {u.path.name}: {exc}") from None
-        after_instantiate(fmu)  # pythonfmu: sys.path duplicates, a clean process exit
-        u.fmu, u.callbacks, u.c = fmu, cb, fmu.component
-        u.fn = fmu._functions
-        u.state = "instantiated"
-        self.instantiations += 1
-
-    def _free(self, u: _Unit) -> None:
-        from cosim.fmilog import release
-
-        if u.fmu is not None:
-            try:
-                u.fn["fmi2FreeInstance"](u.c)
-            except Exception:  # shutting down: never hide the flight's own error
-                pass
-            release(u.log_key)
-        u.fmu = None
-        u.state = "new"
-
-    def _failed(self, u: _Unit, status: int) -> None:
-        """After a failed call: fmi2Error/Discard -> free (new instance next time);
-        fmi2Fatal -> no further call into that library copy."""
-        if status >= 4:
-            from cosim.fmilog import release
-
-            for v in self._units.values():
-                if v.path == u.path and v.fmu is not None:
-                    release(v.log_key)
-                    v.fmu, v.state = None, "dead"
-            self._extract(u.path, fresh=True)
-        else:
-            self._free(u)
+    def run(self, system, overrides: dict | None = None):
+        """Run ``system`` (a :class:`cosim.System`) with ``overrides``
+        ({component: {parameter: value}}) over its own parameters; returns the
+        :class:`cosim.Result`.  Raises what :meth:`cosim.Simulation.rerun` raises."""
+        self.flights += 1
+        return self.simulation(system).rerun(parameters=overrides)
 
     def close(self) -> None:
-        for u in self._units.values():
-            if u.fmu is not None and u.state != "dead":
-                if u.state == "used":
-                    try:
-                        u.fn["fmi2Terminate"](u.c)
-                    except Exception:
-                        pass
-                self._free(u)
-        self._units.clear()
-        if self._tmp is not None:
-            shutil.rmtree(self._tmp, ignore_errors=True)
-            self._tmp = None
+        """Free every instance kept."""
+        self._sims.clear()
+        self.pool.close()
 
-    def _resolve(self, system, comp) -> Path:
-        key = (str(system.base_dir), str(comp.source))
-        p = self._paths.get(key)
-        if p is None:
-            p = self._paths[key] = system.resolve(comp)
-        return p
+    def __enter__(self) -> "FlightRunner":
+        return self
 
-    # ------------------------------------------------------------ one run
+    def __exit__(self, *exc_info) -> None:
+        self.close()
 
-    def run(self, system, overrides: dict | None = None) -> np.ndarray:
-        """Run ``system`` (a :class:`cosim.System`) with ``overrides``
-        ({component: {parameter: value}}); returns the recorded outputs as
-        a structured array (``time`` and ``component.output``), like
-        ``cosim.simulate(system).data``. Raises :class:`FlightError`."""
-        from fmpy.fmi2 import fmi2Real, fmi2ValueReference
 
-        from cosim import stepping_order
-
-        overrides = overrides or {}
-        self.flights += 1
-        comps = list(system.components)
-        units = [self._unit(c.name, self._resolve(system, c)) for c in comps]
-        by_name = {u.name: u for u in units}
-        infos = {u.name: u.info for u in units}
-        order = stepping_order([c.name for c in comps], infos, system.connections, label=system.label,
-                               refuse_loops=True)
-        names, slot = ["time"], {}
-        out = {}
-        for u in units:
-            outs = [o for o in u.info.outputs]
-            for o in outs:
-                if u.info.variables[o].type != "Real":
-                    raise FlightError(f"{u.name}: output {o} is not Real (campaigns handle Real signals only)")
-                slot[(u.name, o)] = len(names)
-                names.append(f"{u.name}.{o}")
-            vrs = [u.info.variables[o].value_reference for o in outs]
-            out[u.name] = (len(vrs), (fmi2ValueReference * len(vrs))(*vrs), slice(slot[(u.name, outs[0])],
-                           slot[(u.name, outs[0])] + len(outs)) if outs else slice(0, 0))
-        buf = np.zeros(len(names))
-        ins: dict[str, list] = {u.name: [] for u in units}
-        for cn in system.connections:
-            var = by_name[cn.end_element].info.variables[cn.end_connector]
-            if var.type != "Real":
-                raise FlightError(f"{cn.end_element}: input {cn.end_connector} is not Real")
-            ins[cn.end_element].append((var.value_reference, slot[(cn.start_element, cn.start_connector)]))
-        hot = {}
-        for u in units:
-            n_out, out_vr, sl = out[u.name]
-            out_vals = (fmi2Real * n_out).from_buffer(buf, sl.start * 8) if n_out else None
-            pairs = ins[u.name]
-            in_vr = (fmi2ValueReference * len(pairs))(*[p[0] for p in pairs])
-            in_vals = (fmi2Real * len(pairs))()
-            in_view = np.ctypeslib.as_array(in_vals) if pairs else None
-            in_idx = np.array([p[1] for p in pairs], dtype=np.intp)
-            hot[u.name] = (u, u.c, u.fn["fmi2DoStep"], len(pairs), in_idx, in_view, u.fn["fmi2SetReal"], in_vr,
-                           in_vals, n_out, u.fn["fmi2GetReal"], out_vr, out_vals)
-
-        t0 = float(system.start_time)
-        h = float(system.step_size)
-        n = max(0, int(math.ceil((float(system.stop_time) - t0) / h - 1e-9)))
-        rows = np.empty((n + 1, len(names)))
-
-        def fail(u: _Unit, call: str, st: int, t: float) -> None:
-            last = next((m for m in reversed(u.log) if m.startswith(("[fmi2Error", "[fmi2Fatal", "[fmi2Discard"))),
-                        u.log[-1] if u.log else "")
-            self._failed(u, st)
-            raise FlightError(f"{u.name}: {call} returned {_STATUS[st] if 0 <= st < 6 else st} at t = {t:.9g} s"
-                              + (f": {last}" if last else ""))
-
-        def read(u, t):
-            (_, c, _, _, _, _, _, _, _, n_out, get_real, out_vr, out_vals) = hot[u.name]
-            if n_out:
-                st = get_real(c, out_vr, n_out, out_vals)
-                if st > 1:
-                    fail(u, "fmi2GetReal", st, t)
-
-        def write(u, t):
-            (_, c, _, n_in, idx, view, set_real, in_vr, in_vals, *_r) = hot[u.name]
-            if n_in:
-                np.take(buf, idx, out=view)
-                st = set_real(c, in_vr, n_in, in_vals)
-                if st > 1:
-                    fail(u, "fmi2SetReal", st, t)
-
-        def propagate(t):
-            prev = None
-            for _ in range(100):
-                for u in units:
-                    read(u, t)
-                if prev is not None and np.array_equal(prev, buf, equal_nan=True):
-                    return
-                prev = buf.copy()
-                for u in units:
-                    write(u, t)
-
-        def check_nan(t, after):
-            if np.isnan(buf).any():
-                for name in order:
-                    u = by_name[name]
-                    sl = out[name][2]
-                    bad = [names[sl.start + i].split(".", 1)[1] for i in np.flatnonzero(np.isnan(buf[sl]))]
-                    if bad:
-                        self._failed(u, 3)
-                        raise FlightError(f"{name}: output {', '.join(bad)} NaN after {after} at t = {t:.9g} s")
-
-        try:
-            for c, u in zip(comps, units):
-                params = dict(c.parameters)
-                params.update(overrides.get(c.name, {}))
-                self._set_parameters(u, params, fail)
-            for u in units:
-                for call, f in (("fmi2SetupExperiment", lambda u: u.fn["fmi2SetupExperiment"](u.c, 0, 0.0, t0, 0, 0.0)),
-                                ("fmi2EnterInitializationMode", lambda u: u.fn["fmi2EnterInitializationMode"](u.c))):
-                    st = f(u)
-                    if st > 1:
-                        fail(u, call, st, t0)
-                u.state = "used"
-            propagate(t0)
-            for u in units:
-                st = u.fn["fmi2ExitInitializationMode"](u.c)
-                if st > 1:
-                    fail(u, "fmi2ExitInitializationMode", st, t0)
-            propagate(t0)
-            check_nan(t0, "fmi2ExitInitializationMode")
-            buf[0] = t0
-            rows[0] = buf
-            seq = [hot[name] for name in order]
-            take = buf.take
-            nan_sum = np.add.reduce
-            for k in range(n):
-                t = t0 + k * h
-                for (u, c, do_step, n_in, idx, view, set_real, in_vr, in_vals,
-                     n_out, get_real, out_vr, out_vals) in seq:
-                    if n_in:
-                        take(idx, out=view)
-                        st = set_real(c, in_vr, n_in, in_vals)
-                        if st > 1:
-                            fail(u, "fmi2SetReal", st, t)
-                    st = do_step(c, t, h, 1)
-                    if st > 1:
-                        fail(u, "fmi2DoStep", st, t)
-                    if n_out:
-                        st = get_real(c, out_vr, n_out, out_vals)
-                        if st > 1:
-                            fail(u, "fmi2GetReal", st, t)
-                s = nan_sum(buf)
-                if s != s:
-                    check_nan(t, "fmi2DoStep")
-                buf[0] = t0 + (k + 1) * h
-                rows[k + 1] = buf
-        except FlightError:
-            raise
-        except Exception as exc:  # a ctypes or fmpy failure: the flight fails, the process goes on
-            for u in units:
-                self._failed(u, 3)
-            raise FlightError(f"{type(exc).__name__}: {exc}") from None
-        dtype = np.dtype([(nm, np.float64) for nm in names])
-        return np.ascontiguousarray(rows).view(dtype).reshape(n + 1)
-
-    def _set_parameters(self, u: _Unit, params: dict, fail) -> None:
-        from fmpy.fmi2 import fmi2Boolean, fmi2Integer, fmi2Real, fmi2String, fmi2ValueReference
-
-        for name, value in params.items():
-            var = u.info.variables.get(name)
-            if var is None:
-                raise FlightError(f"{u.name}: {u.path.name} has no parameter {name!r}")
-            vr = (fmi2ValueReference * 1)(var.value_reference)
-            if var.type == "Real":
-                call, st = "fmi2SetReal", u.fn["fmi2SetReal"](u.c, vr, 1, (fmi2Real * 1)(float(value)))
-            elif var.type in ("Integer", "Enumeration"):
-                call, st = "fmi2SetInteger", u.fn["fmi2SetInteger"](u.c, vr, 1, (fmi2Integer * 1)(int(value)))
-            elif var.type == "Boolean":
-                call, st = "fmi2SetBoolean", u.fn["fmi2SetBoolean"](u.c, vr, 1, (fmi2Boolean * 1)(bool(value)))
-            else:
-                call, st = "fmi2SetString", u.fn["fmi2SetString"](
-                    u.c, vr, 1, (fmi2String * 1)(str(value).encode("utf-8")))
-            if st > 1:
-                fail(u, f"{call} ({name} = {value!r})", st, 0.0)
+def failure_reason(err) -> str:
+    """The ``reason`` of a flight whose run raised ``err`` (a :class:`cosim.FmuCallError`):
+    component, call, time, and the FMU's last error message (else its last message)."""
+    if err.status is not None:
+        text = f"{err.component}: {err.call} {err.reason} at t = {err.time:.9g} s"
+    else:
+        text = f"{err.component}: {err.call} failed at t = {err.time:.9g} s: {err.reason}"
+    own = [m for m in err.log if not m.startswith("[master]")]
+    last = next((m for m in reversed(own) if m.startswith(("[Error", "[Fatal", "[Discard"))),
+                own[-1] if own else "")
+    return text + (f": {last}" if last else "")
 
 
 # ---------------------------------------------------------------- metrics of one flight
@@ -413,17 +171,28 @@ def flight_metrics(data: np.ndarray, pulses: str) -> dict:
     return m
 
 
-def fly(rig: Rig, job: FlightJob, flight: int) -> dict:
+def fly(runner: FlightRunner, job: FlightJob, flight: int) -> dict:
     """One flight of ``job``: its row of flights.csv (never raises for a flight's own failure)."""
+    import cosim
+
     plant = draw(job.seed, flight, job.spread)
     row: dict = dict(flight=int(flight), controller=job.controller, seed=plant.seed, status="ok", reason="")
     row.update(plant.values)
     row.update({k: None for k in METRICS})
     try:
-        data = rig.run(job.system, {"plant": plant.fmu_parameters()})
-    except FlightError as e:
-        row.update(status="failed", reason=str(e).replace("\n", " ").strip())
+        res = runner.run(job.system, {"plant": plant.fmu_parameters()})
+    except cosim.FmuCallError as e:
+        row.update(status="failed", reason=" ".join(failure_reason(e).split()))
         return row
+    except (cosim.AlgebraicLoopError, cosim.SystemValidationError) as e:
+        row.update(status="failed", reason=" ".join(str(e).split()))
+        return row
+    except Exception as e:  # a ctypes or fmpy failure: the flight fails, the process goes on
+        row.update(status="failed", reason=" ".join(f"{type(e).__name__}: {e}".split()))
+        return row
+    data = res.data
+    if res.termination is not None:  # a result, as in the main job: the rows up to there
+        row["reason"] = res.termination.message
     try:
         row.update(flight_metrics(data, job.pulses))
     except (ValueError, KeyError, IndexError) as e:
@@ -435,18 +204,18 @@ def fly(rig: Rig, job: FlightJob, flight: int) -> dict:
     return row
 
 
-#: the process's rig (one per worker process: workers are single-threaded)
-_RIG: Rig | None = None
+#: the process's flights (one per worker process: workers are single-threaded)
+_RUNNER: FlightRunner | None = None
 
 
-def process_rig() -> Rig:
-    global _RIG
-    if _RIG is None:
-        _RIG = Rig()
-    return _RIG
+def process_runner() -> FlightRunner:
+    global _RUNNER
+    if _RUNNER is None:
+        _RUNNER = FlightRunner()
+    return _RUNNER
 
 
 def run_batch(job: FlightJob, flights: list[int]) -> list[dict]:
-    """Fly ``flights`` of ``job`` on this process's rig; the task of one batch."""
-    rig = process_rig()
-    return [fly(rig, job, k) for k in flights]
+    """Fly ``flights`` of ``job`` with this process's runner; the task of one batch."""
+    runner = process_runner()
+    return [fly(runner, job, k) for k in flights]
