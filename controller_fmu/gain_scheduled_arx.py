@@ -304,10 +304,7 @@ class GainScheduledARXController(IncrementalLQRCore):
             raise ValueError(f"threshold must be finite and >= 0, got {threshold!r}")
         self._use_design(design, design.models[0].n)
         self.threshold = float(threshold)
-        self._F = [-m.A for m in design.models]
-        self._G = [m.B for m in design.models]
         self._nk = [m.nk for m in design.models]
-        self._K = [np.asarray(k) for k in design.K]
         # The law runs in plain Python floats (controller_fmu.plainla), in the order of its
         # C twin native/models/GainScheduledARX.c, so both give the same bits: per region
         # the lag matrices F_k, G_k (k = 1..n, zero where the model has none), the gain, and

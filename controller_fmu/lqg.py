@@ -258,7 +258,26 @@ def design_lqg(A, B, C, D, QXU, QWV, QI, Ts: float, *, dof: int = 2,
     D = np.zeros((ny, nu)) if D is None else _as2d(D, "D")
     QXU, QWV, QI = _as2d(QXU, "QXU"), _as2d(QWV, "QWV"), _as2d(QI, "QI")
     idx = list(range(ny)) if tracked is None else [int(i) for i in tracked]
+    _check_design_inputs(A, C, D, QXU, QWV, QI, nx, nu, idx)
+
+    Ad, Bd = c2d_zoh(A, B, Ts) if continuous else (A, B)
+    if continuous_weights:
+        QXU, QI = QXU * Ts, QI * Ts
+        QWV = QWV.copy()
+        QWV[:nx, :nx] *= Ts
+        QWV[nx:, nx:] /= Ts
     nr = len(idx)
+    Cr = np.zeros((nr, ny))
+    Cr[np.arange(nr), idx] = 1.0
+    K = _lqi_gain(Ad, Bd, C, D, Cr, QXU, QI, Ts)
+    L, M, _ = dlqe(Ad, C, QWV[:nx, :nx], QWV[nx:, nx:])
+    return LQGDesign(Ts=Ts, Ad=Ad, Bd=Bd, C=C, D=D, Kx=K[:, :nx], Ki=K[:, nx:], L=L, M=M,
+                     Cr=Cr, dof=dof, estimator=estimator, u_op=u_op, y_op=y_op, reference=reference)
+
+
+def _check_design_inputs(A, C, D, QXU, QWV, QI, nx: int, nu: int, idx: list[int]) -> None:
+    """Every shape problem of :func:`design_lqg`'s arguments in one :class:`LQGDesignError`."""
+    ny, nr = C.shape[0], len(idx)
     problems = []
     if A.shape != (nx, nx):
         problems.append(f"A is {A.shape}, expected {(nx, nx)}")
@@ -279,25 +298,22 @@ def design_lqg(A, B, C, D, QXU, QWV, QI, Ts: float, *, dof: int = 2,
     if np.any(QWV[:nx, nx:] != 0.0):
         raise LQGDesignError("QWV cross-covariance Nn must be zero (not implemented)")
 
-    Ad, Bd = c2d_zoh(A, B, Ts) if continuous else (A, B)
-    if continuous_weights:
-        QXU, QI = QXU * Ts, QI * Ts
-        QWV = QWV.copy()
-        QWV[:nx, :nx] *= Ts
-        QWV[nx:, nx:] /= Ts
-    Cr = np.zeros((nr, ny))
-    Cr[np.arange(nr), idx] = 1.0
 
-    # Augmented plant z = [x; xi], xi[n+1] = xi[n] + Ts (r - Cr (C x + D u)) with r = 0.
+def _lqi_gain(Ad, Bd, C, D, Cr, QXU, QI, Ts: float) -> np.ndarray:
+    """``[Kx, Ki]``: DLQR on the plant augmented with the integrators of the tracked outputs.
+
+    Augmented plant ``z = [x; xi]``, ``xi[n+1] = xi[n] + Ts (r - Cr (C x + D u))`` with
+    ``r = 0``; weights ``blkdiag(Q, QI)`` on ``z``, ``R`` and the cross term ``N`` of ``QXU``.
+    """
+    nx, nu = Bd.shape
+    nr = Cr.shape[0]
     Aa = np.block([[Ad, np.zeros((nx, nr))], [-Ts * Cr @ C, np.eye(nr)]])
     Ba = np.vstack([Bd, -Ts * Cr @ D])
     Qa = np.zeros((nx + nr, nx + nr))
     Qa[:nx, :nx], Qa[nx:, nx:] = QXU[:nx, :nx], QI
     Na = np.vstack([QXU[:nx, nx:], np.zeros((nr, nu))])
     K, _ = dlqr(Aa, Ba, Qa, QXU[nx:, nx:], Na)
-    L, M, _ = dlqe(Ad, C, QWV[:nx, :nx], QWV[nx:, nx:])
-    return LQGDesign(Ts=Ts, Ad=Ad, Bd=Bd, C=C, D=D, Kx=K[:, :nx], Ki=K[:, nx:], L=L, M=M,
-                     Cr=Cr, dof=dof, estimator=estimator, u_op=u_op, y_op=y_op, reference=reference)
+    return K
 
 
 # --------------------------------------------------------------------------- runtime

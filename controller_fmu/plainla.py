@@ -26,14 +26,6 @@ def matvec(A: Matrix, x: Sequence[float]) -> list[float]:
     return out
 
 
-def dot(a: Sequence[float], b: Sequence[float]) -> float:
-    """``sum a_i b_i`` left to right from 0.0 (as ``qf_dot``)."""
-    s = 0.0
-    for u, v in zip(a, b):
-        s += u * v
-    return s
-
-
 def rows(A) -> list[list[float]]:
     """A matrix (numpy array or nested sequence) as a list of lists of Python floats."""
     return [[float(v) for v in row] for row in A]

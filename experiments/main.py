@@ -258,16 +258,7 @@ def _sweep(results, keys) -> Section:
     return ss
 
 
-def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else list(argv)
-    if argv and argv[0] == "campaign":
-        from experiments.campaign.cli import main as campaign_main
-
-        return campaign_main(argv[1:])
-    if argv and argv[0] == "campaign-replay":
-        from experiments.campaign.cli import replay_main
-
-        return replay_main(argv[1:])
+def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description="run every experiment and write the report "
                                  "(or: python -m experiments campaign ... | campaign-replay DIR FLIGHT)")
     ap.add_argument("--out", type=Path, default=ROOT / "report")
@@ -287,7 +278,55 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--interface", action="append", default=[], metavar="COMPONENT=cs|me",
                     help="run a component through Model Exchange (plant=me: the native plants; the campaign "
                          "keeps Co-Simulation)")
-    a = ap.parse_args(argv)
+    return ap
+
+
+def _extra_section(mod: str, out: Path, fmus: Path, interface: dict | None, progress: Progress,
+                   sections: list, all_results: dict) -> None:
+    """Run the extra section module ``mod`` (its ``report_section``), adding its section and results."""
+    t_start = progress.start(f"section {mod}")
+    m = importlib.import_module(mod)
+    if not hasattr(m, "report_section"):
+        progress.end(t_start, " (no report_section)")
+        return
+    import inspect
+
+    # sections that run FMUs take them from --fmus too (any flavour: fmus/native, fmus/fmi3)
+    params = inspect.signature(m.report_section).parameters
+    kw = {"fmu_dir": fmus} if "fmu_dir" in params else {}
+    if interface and "interface" in params:
+        kw["interface"] = interface
+    sec, res = m.report_section(out, **kw)
+    sections.append(sec)
+    all_results[mod.split(".")[-1]] = res
+    progress.end(t_start)
+
+
+def _campaign(a: argparse.Namespace, ctrls: list, progress: Progress, sections: list, all_results: dict):
+    """The robustness campaign section; returns its claims (for the claims section)."""
+    from experiments.campaign import section as campaign_section
+
+    n = a.campaign_flights or campaign_section.FLIGHTS
+    t_start = progress.start(f"robustness campaign ({n} flights x {len(ctrls)} controllers, "
+                             f"{campaign_section.SCENARIO})")
+    sec, summ = campaign_section.run(a.out, a.fmus, ctrls, n, a.workers)
+    sections.append(sec)
+    all_results["campaign"] = summ
+    progress.end(t_start)
+    return summ["claims"]
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv and argv[0] == "campaign":
+        from experiments.campaign.cli import main as campaign_main
+
+        return campaign_main(argv[1:])
+    if argv and argv[0] == "campaign-replay":
+        from experiments.campaign.cli import replay_main
+
+        return replay_main(argv[1:])
+    a = _parser().parse_args(argv)
     a.fmus, a.out = a.fmus.resolve(), a.out.resolve()  # system files resolve relative paths against themselves
     try:
         interface = dict(item.split("=", 1) for item in a.interface) or None
@@ -319,34 +358,10 @@ def main(argv: list[str] | None = None) -> int:
     sections = testbed_sections(results, arrays, a.out, ctrls, failures)
     all_results = {"testbed": results, "failed_runs": failures}
     for mod in extras:
-        t_start = progress.start(f"section {mod}")
-        m = importlib.import_module(mod)
-        if hasattr(m, "report_section"):
-            import inspect
-
-            # sections that run FMUs take them from --fmus too (any flavour: fmus/native, fmus/fmi3)
-            params = inspect.signature(m.report_section).parameters
-            kw = {"fmu_dir": a.fmus} if "fmu_dir" in params else {}
-            if interface and "interface" in params:
-                kw["interface"] = interface
-            sec, res = m.report_section(a.out, **kw)
-            sections.append(sec)
-            all_results[mod.split(".")[-1]] = res
-            progress.end(t_start)
-        else:
-            progress.end(t_start, " (no report_section)")
+        _extra_section(mod, a.out, a.fmus, interface, progress, sections, all_results)
     campaign_claims = None
     if with_campaign:
-        from experiments.campaign import section as campaign_section
-
-        n = a.campaign_flights or campaign_section.FLIGHTS
-        t_start = progress.start(f"robustness campaign ({n} flights x {len(ctrls)} controllers, "
-                                 f"{campaign_section.SCENARIO})")
-        sec, summ = campaign_section.run(a.out, a.fmus, ctrls, n, a.workers)
-        sections.append(sec)
-        all_results["campaign"] = summ
-        campaign_claims = summ["claims"]
-        progress.end(t_start)
+        campaign_claims = _campaign(a, ctrls, progress, sections, all_results)
     cl = claims_mod.evaluate(all_results)
     sections.append(claims_mod.section(cl, campaign_claims))
     all_results["claims"] = cl

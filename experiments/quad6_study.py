@@ -8,7 +8,7 @@ the same with QXU = 1e-5 I).  Each case is the
 system ``trajectory -> controller <-> plant`` of ``Trajectory.fmu``,
 ``Quad6LQR.fmu``/``Quad6LQG.fmu`` and ``Quadrotor6DOF.fmu`` connected by name,
 Gauss-Seidel at 0.01 s (``systems/quad6_*.ssd``).  The same cases run in process
-(:func:`controller_fmu.quad6.simulate`) give the same numbers to rounding
+(:func:`experiments.quad6_inprocess.simulate`) give the same numbers to rounding
 (tests/test_quad6_study.py checks 1e-9).
 
 Usage::
@@ -42,7 +42,9 @@ from typing import Any, Sequence
 import numpy as np
 
 from controller_fmu import quad6 as q6
+from experiments import quad6_inprocess as q6run
 from plant_model import quadrotor6dof as qp
+from signals.trajectory import Trajectory
 
 ROOT = Path(__file__).resolve().parents[1]
 TRAJECTORIES = ("circle", "helix")
@@ -92,13 +94,13 @@ def paper_value(traj: str, case: str, label: str) -> tuple[float, float, float] 
 
 # ----------------------------------------------------------------------------- systems
 def quad6_system(traj: str, case_name: str, label: str, *, fmu_dir: Path | str = ROOT / "fmus",
-                 duration: float = DURATION, seed: int = 0, cases: dict[str, q6.StudyCase] | None = None,
+                 duration: float = DURATION, seed: int = 0, cases: dict[str, q6run.StudyCase] | None = None,
                  relative_to: Path | None = None):
     """The :class:`cosim.System` of one study case (components connected by name).
 
     Components in file order ``trajectory, plant, controller``: the plant-controller
     cycle (no feedthrough either way) is broken at the plant, so the plant steps
-    first, as :func:`controller_fmu.quad6.simulate` assumes.  The disturbance is
+    first, as :func:`experiments.quad6_inprocess.simulate` assumes.  The disturbance is
     set as start values of the plant's unconnected inputs ``dU1..dU4``; the noise
     as the plant's ``noise_pos`` (Islam's noise is on x, y, z only).  The LQG's
     ``dof`` and ``reading`` are parameters of ``Quad6LQG.fmu``.
@@ -109,9 +111,9 @@ def quad6_system(traj: str, case_name: str, label: str, *, fmu_dir: Path | str =
     if label not in kinds:
         raise ValueError(f"unknown controller {label!r}; expected one of {sorted(kinds)}")
     kind, reading = kinds[label]
-    cs = cases if cases is not None else q6.islam_cases()
+    cs = cases if cases is not None else q6run.islam_cases()
     case = cs[case_name]
-    tr = q6.Trajectory(traj)
+    tr = Trajectory(traj)
     r0 = tr.reference(0.0)
     fmu_dir = Path(fmu_dir)
     src = (lambda n: Path(fmu_dir) / f"{n}.fmu")
@@ -163,7 +165,7 @@ def write_systems(dest: Path | str = ROOT / "systems", fmu_dir: Path | str = ROO
 # ----------------------------------------------------------------------------- runs
 def run_fmu(traj: str, case_name: str, label: str, *, fmu_dir: Path | str = ROOT / "fmus",
             duration: float = DURATION, seed: int = 0,
-            cases: dict[str, q6.StudyCase] | None = None, interface: dict | None = None) -> q6.RunResult:
+            cases: dict[str, q6run.StudyCase] | None = None, interface: dict | None = None) -> q6run.RunResult:
     """One case through the FMUs with :func:`cosim.simulate`; a crash ends the run early.
 
     ``interface`` as :func:`cosim.simulate` (``{"plant": "me"}``: the plant as Model Exchange)."""
@@ -188,17 +190,17 @@ def run_fmu(traj: str, case_name: str, label: str, *, fmu_dir: Path | str = ROOT
     X = np.column_stack([res["plant." + n] for n in qp.STATE_NAMES])
     Rf = np.column_stack([res["trajectory." + n] for n in q6.REF_NAMES])
     U = np.column_stack([res[f"controller.U{i}"] for i in range(1, 5)])[:-1]
-    return q6.run_result(T, X, U, Rf, q6.Trajectory(traj), crashed=crashed)
+    return q6run.run_result(T, X, U, Rf, Trajectory(traj), crashed=crashed)
 
 
 def run_inprocess(traj: str, case_name: str, label: str, *, duration: float = DURATION, seed: int = 0,
-                  cases: dict[str, q6.StudyCase] | None = None) -> q6.RunResult:
-    """One case on the pure cores (:func:`controller_fmu.quad6.simulate`)."""
+                  cases: dict[str, q6run.StudyCase] | None = None) -> q6run.RunResult:
+    """One case on the pure cores (:func:`experiments.quad6_inprocess.simulate`)."""
     kinds = {lab: (kind, reading) for lab, kind, reading in CONTROLLERS}
     kind, reading = kinds[label]
-    cs = cases if cases is not None else q6.islam_cases()
-    ctrl = q6.make_controller(kind, reading=reading or q6.MAIN_READING)
-    return q6.simulate(ctrl, q6.Trajectory(traj), cs[case_name], duration, Ts=STEP, seed=seed)
+    cs = cases if cases is not None else q6run.islam_cases()
+    ctrl = q6run.make_controller(kind, reading=reading or q6.MAIN_READING)
+    return q6run.simulate(ctrl, Trajectory(traj), cs[case_name], duration, Ts=STEP, seed=seed)
 
 
 @dataclass
@@ -224,7 +226,7 @@ class Study:
     """The study as data: rows plus the runs (time series) they came from."""
 
     rows: list[StudyRow]
-    runs: dict[tuple[str, str, str], q6.RunResult] = field(default_factory=dict, repr=False)
+    runs: dict[tuple[str, str, str], q6run.RunResult] = field(default_factory=dict, repr=False)
     via: str = "fmu"
     duration: float = DURATION
     wall_time: float = 0.0
@@ -396,7 +398,7 @@ def study_claims(study: Study) -> dict[str, dict[str, Any]]:
       trajectories;
     * ``effort_order``: in every trajectory and condition the 1-DOF LQG has the largest
       and the 2-DOF LQG the smallest control effort of the three (effort: RMS of
-      ``sqrt(du' R du)``, ``R`` Table 2's input weight, :func:`controller_fmu.quad6.effort_weight`).
+      ``sqrt(du' R du)``, ``R`` Table 2's input weight, :func:`experiments.quad6_inprocess.effort_weight`).
     """
     have = {(r.trajectory, r.case, r.controller): r for r in study.rows}
     trajs = [t for t in TRAJECTORIES if any(k[0] == t for k in have)]
@@ -454,9 +456,9 @@ def study_claims(study: Study) -> dict[str, dict[str, Any]]:
     return out
 
 
-def study_results(study: Study, cases: dict[str, q6.StudyCase] | None = None) -> dict[str, Any]:
+def study_results(study: Study, cases: dict[str, q6run.StudyCase] | None = None) -> dict[str, Any]:
     """Every number of ``study`` as a JSON-able dict (no NaN: None), with the claims."""
-    cs = cases if cases is not None else q6.islam_cases()
+    cs = cases if cases is not None else q6run.islam_cases()
     runs: dict[str, Any] = {}
     for r in study.rows:
         runs.setdefault(r.trajectory, {}).setdefault(r.case, {})[r.controller] = {
@@ -472,7 +474,7 @@ def study_results(study: Study, cases: dict[str, q6.StudyCase] | None = None) ->
             "end_time_s": _num(r.end_time),
         }
     trajs = {t: {k: (float(v) if isinstance(v, (int, float)) else v)
-                 for k, v in vars(q6.Trajectory(t)).items()} for t in TRAJECTORIES}
+                 for k, v in vars(Trajectory(t)).items()} for t in TRAJECTORIES}
     return {
         "via": study.via,
         "duration_s": float(study.duration),
@@ -485,7 +487,7 @@ def study_results(study: Study, cases: dict[str, q6.StudyCase] | None = None) ->
         "conditions": {name: {"disturbance": [float(v) for v in c.disturbance],
                               "noise_std": [float(v) for v in c.noise_std]} for name, c in cs.items()},
         "trajectories": trajs,
-        "effort_weight": [float(v) for v in q6.effort_weight()],
+        "effort_weight": [float(v) for v in q6run.effort_weight()],
         "runs": runs,
         "claims": study_claims(study),
     }
@@ -573,10 +575,7 @@ def report_section(out_dir: Path, progress: Any = None, *, fmu_dir: Path | str |
 
 
 def _report_paragraphs(study: Study, res: dict[str, Any]) -> list[str]:
-    cs = q6.islam_cases()
-    d = cs["disturbance"].disturbance
-    tr = q6.Trajectory("helix")
-
+    """The section's text: conditions, weights and readings, results, why ours disagree."""
     def mx(t, c, k):
         try:
             r = study.row(t, c, k)
@@ -584,7 +583,15 @@ def _report_paragraphs(study: Study, res: dict[str, Any]) -> list[str]:
             return float("nan")
         return _max_axis(r)
 
-    p = [
+    return _setup_paragraphs(study) + [_results_paragraph(study, mx), _disagreement_paragraph(study, mx)]
+
+
+def _setup_paragraphs(study: Study) -> list[str]:
+    """Conditions (trajectories, disturbance, noise) and weights / readings of the controllers."""
+    cs = q6run.islam_cases()
+    d = cs["disturbance"].disturbance
+    tr = Trajectory("helix")
+    return [
         (f"Conditions: every case is the system Trajectory.fmu -> Quad6LQR/Quad6LQG.fmu <-> Quadrotor6DOF.fmu "
          f"(systems/quad6_*.ssd), Gauss-Seidel at {STEP} s through the cosim master, {study.duration:g} s "
          f"(two revolutions), controllers sampled at Ts = 0.01 s. Trajectories: circle and helix of radius "
@@ -610,12 +617,16 @@ def _report_paragraphs(study: Study, res: dict[str, Any]) -> list[str]:
          "only e = r - y (its estimator estimates the error state) and is the same under 'state_reference' "
          "and 'matlab'."),
     ]
+
+
+def _results_paragraph(study: Study, mx) -> str:
+    """The headline results; ``mx(traj, case, label)`` the largest axis RMSE of a row."""
     two = [mx(t, "disturbance+noise", "LQG-2DOF") for t in TRAJECTORIES]
     mat = [mx(t, "clean", "LQG-2DOF matlab") for t in TRAJECTORIES]
     one_better = all(mx(t, c, "LQG-1DOF") < mx(t, c, "LQG-2DOF") for t in TRAJECTORIES for c in CASES)
     lqr_better = [c for c in CASES if all(mx(t, c, "LQR") < mx(t, c, "LQG-2DOF") for t in TRAJECTORIES)]
     neg_crash = [r.end_time for r in study.rows if r.controller == "LQG-2DOF matlab_qxu_neg" and r.crashed]
-    p.append(
+    return (
         f"Results: in the main configuration the 2-DOF LQG stays under 5 % on every axis with disturbance "
         f"and noise (largest axis {two[0]:.2f} % circle, {two[1]:.2f} % helix), as Islam claims, but it is "
         f"not the best tracker here"
@@ -628,6 +639,10 @@ def _report_paragraphs(study: Study, res: dict[str, Any]) -> list[str]:
            f"integrators, overturns it within {max(neg_crash):.1f} s" if neg_crash else "")
         + ". This is why the state-reference servo is the main reading: with Islam's weights MATLAB's "
         "structure cannot produce Islam's numbers.")
+
+
+def _disagreement_paragraph(study: Study, mx) -> str:
+    """Why our numbers disagree with the paper's elsewhere (disturbance scale, effort, tables)."""
     lqr_z = mx("circle", "disturbance", "LQR")
     try:
         lqr_zd = study.row("circle", "disturbance", "LQR").rmse_pct[2]
@@ -636,7 +651,7 @@ def _report_paragraphs(study: Study, res: dict[str, Any]) -> list[str]:
         e0 = study.row("circle", "clean", "LQG-1DOF").effort_weighted_rms
     except KeyError:
         lqr_zd = e1 = e2 = e0 = float("nan")
-    p.append(
+    return (
         "Why ours disagree elsewhere: (1) the disturbance is scaled by 0.01 (see above), so the LQR's "
         f"missing integrator costs it only a small steady offset (the paper's 9.8 % z error of the LQR "
         f"under a 4 N thrust disturbance is {lqr_zd:.2f} % here, its largest axis {lqr_z:.2f} %); the LQGs, "
@@ -653,7 +668,6 @@ def _report_paragraphs(study: Study, res: dict[str, Any]) -> list[str]:
         f"{e2:.3f}, circle clean), as the paper says, but both LQGs then overturn under the noise. "
         "(3) The paper's tables are garbled in the extraction; our reading of them is in "
         "experiments/quad6_study.py.")
-    return p
 
 
 def main(argv: list[str] | None = None) -> int:

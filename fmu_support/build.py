@@ -145,21 +145,8 @@ def build_fmu(
     _forget_stale_module(script)
     with tempfile.TemporaryDirectory(prefix="fmu_support_") as tmp:
         tmp = Path(tmp)
-        try:
-            raw = Path(FmuBuilder.build_FMU(script, dest=tmp, project_files=[],
-                                            canGetAndSetFMUstate=True, canSerializeFMUstate=True))
-        except Exception as e:
-            raise FmuBuildError(f"pythonfmu could not build {script}: {type(e).__name__}: {e}") from e
+        raw = _pythonfmu_build(FmuBuilder, script, tmp)
         model_identifier = raw.stem
-        with zipfile.ZipFile(raw) as z:
-            if not any(n.startswith("binaries/") and n.endswith((".so", ".dll", ".dylib")) for n in z.namelist()):
-                import pythonfmu
-
-                raise FmuBuildError(
-                    f"{raw.name}: pythonfmu wrote no binaries: the pythonfmu in use "
-                    f"({Path(pythonfmu.__file__).parent}) is the copy bundled in an FMU's resources, loaded "
-                    "because an FMU ran in this process before pythonfmu was imported; import "
-                    "pythonfmu.builder first or build in a fresh process")
         shim_so = compile_shim(cache_dir) if (shim and _linux_platform()) else None
         out = dest_dir / raw.name
         tmp_out = tmp / ("final_" + raw.name)
@@ -170,6 +157,29 @@ def build_fmu(
             raise FmuBuildError(f"{raw.name} (from {script}) fails fmpy validation:\n  - {listing}")
         shutil.move(str(tmp_out), out)
     return out
+
+
+def _pythonfmu_build(builder, script: Path, tmp: Path) -> Path:
+    """pythonfmu's FMU of ``script`` in ``tmp`` (before :func:`_rewrite`); refused without binaries.
+
+    ``builder`` is ``pythonfmu.builder.FmuBuilder``, imported by the caller before anything
+    else (see the message below).
+    """
+    try:
+        raw = Path(builder.build_FMU(script, dest=tmp, project_files=[],
+                                     canGetAndSetFMUstate=True, canSerializeFMUstate=True))
+    except Exception as e:
+        raise FmuBuildError(f"pythonfmu could not build {script}: {type(e).__name__}: {e}") from e
+    with zipfile.ZipFile(raw) as z:
+        if not any(n.startswith("binaries/") and n.endswith((".so", ".dll", ".dylib")) for n in z.namelist()):
+            import pythonfmu
+
+            raise FmuBuildError(
+                f"{raw.name}: pythonfmu wrote no binaries: the pythonfmu in use "
+                f"({Path(pythonfmu.__file__).parent}) is the copy bundled in an FMU's resources, loaded "
+                "because an FMU ran in this process before pythonfmu was imported; import "
+                "pythonfmu.builder first or build in a fresh process")
+    return raw
 
 
 def _roots(script: Path, source_roots: Iterable[Path]) -> list[Path]:

@@ -355,21 +355,8 @@ def rhs(x: Sequence[float], wcmd: Sequence[float], p: TestbedParams, d: _Derived
     return body_rhs_modes(x[:6], w, mode, p, d)[0] + dw
 
 
-def substep_grid(h: float, n: int, grading: float) -> list[float]:
-    """Substep lengths: ``t_i = h (i/n)^grading`` (grading 1 = uniform).
-
-    A grading above 1 puts short substeps at the start of the communication
-    step, where the rotors respond to the new command (time constant
-    ``tau/2`` in the thrust) and long ones where the response has settled.
-    """
-    ts = [h * (i / n) ** grading for i in range(n + 1)]
-    ts[-1] = h
-    return [b - a for a, b in zip(ts[:-1], ts[1:])]
-
-
-def rk4(x: list[float], wcmd: Sequence[float], h: float, n: int, p: TestbedParams, d: _Derived,
-        grading: float = 1.0) -> list[float]:
-    """Advance ``x`` by ``h`` with ``n`` RK4 substeps, inputs held.
+def rk4(x: list[float], wcmd: Sequence[float], h: float, n: int, p: TestbedParams, d: _Derived) -> list[float]:
+    """Advance ``x`` by ``h`` with ``n`` equal RK4 substeps, inputs held.
 
     The rotor lag is linear with a constant command inside the step, so the
     rotor speeds are taken from its exact solution
@@ -383,7 +370,8 @@ def rk4(x: list[float], wcmd: Sequence[float], h: float, n: int, p: TestbedParam
     else:
         dev = [0.0, 0.0, 0.0, 0.0]
     w0 = [c + dv for c, dv in zip(wcmd, dev)]
-    for dt in (substep_grid(h, n, grading) if grading != 1.0 else [h / n] * n):
+    dt = h / n
+    for _ in range(n):
         half = 0.5 * dt
         if it > 0.0:
             e_half = math.exp(-half * it)

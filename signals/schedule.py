@@ -96,9 +96,6 @@ class SetpointSchedule:
                 break
         return (cur[1], cur[2], cur[3])
 
-    def switch_times(self) -> list[float]:
-        return [r[0] for r in self.rows]
-
 
 @dataclass(frozen=True)
 class PulseSchedule:
@@ -193,7 +190,11 @@ class SineWave:
     def value(self, t: float) -> tuple[float, float, float]:
         out = []
         for a, p, ph in zip(self.amplitude, self.period, self.phase):
-            out.append(a * math.sin(2.0 * math.pi * t / p + ph) if (a != 0.0 and p > 0.0) else 0.0)
+            if a == 0.0 or not p > 0.0:
+                out.append(0.0)
+                continue
+            x = 2.0 * math.pi * t / p + ph  # inf for a period of 1e-320: then nan, as C's sin (math.sin raises)
+            out.append(a * math.sin(x) if math.isfinite(x) else math.nan)
         return (out[0], out[1], out[2])
 
 

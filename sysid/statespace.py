@@ -68,10 +68,6 @@ class StateSpace:
     def n_states(self) -> int:
         return self.A.shape[0]
 
-    def index_x1(self, l: int) -> int:
-        """State index of ``x^l_1`` (output l = 0, 1, 2)."""
-        return l * (self.n + 1)
-
     def index_integral(self, l: int) -> int:
         """State index of the integral state of output l."""
         return l * (self.n + 1) + self.n

@@ -1,4 +1,5 @@
-"""Tests of Islam's 6-DOF LQR / LQG designs and the in-process closed-loop study."""
+"""Tests of Islam's 6-DOF LQR / LQG designs (controller_fmu/quad6.py) and the in-process
+closed-loop study (experiments/quad6_inprocess.py)."""
 
 import json
 
@@ -7,7 +8,9 @@ import pytest
 
 from controller_fmu import lqg
 from controller_fmu import quad6 as q6
+from experiments import quad6_inprocess as q6run
 from plant_model import quadrotor6dof as qp
+from signals.trajectory import Trajectory
 
 P = qp.QuadrotorParams()
 
@@ -63,11 +66,11 @@ def test_lqg_linear_closed_loop_is_stable(dof):
 def test_integral_action_on_nonlinear_plant():
     """Constant input disturbance at hover for 20 s: both LQGs remove the x, y, z, psi error
     (< 1e-6), the LQR (no integrator) keeps a steady offset (> 3 mm in x)."""
-    case = q6.islam_cases(P)["disturbance"]
-    hover = q6.Trajectory("circle", radius=0.0, z0=1.0)
+    case = q6run.islam_cases(P)["disturbance"]
+    hover = Trajectory("circle", radius=0.0, z0=1.0)
     final = {}
-    for kind in q6.CONTROLLERS:
-        run = q6.simulate(q6.make_controller(kind, P), hover, case, 20.0)
+    for kind in q6run.CONTROLLERS:
+        run = q6run.simulate(q6run.make_controller(kind, P), hover, case, 20.0)
         assert run.crashed is None
         final[kind] = np.abs(run.x[-1, list(q6.TRACKED)] - run.ref[-1])
     assert np.all(final["LQG-1DOF"] < 1e-6) and np.all(final["LQG-2DOF"] < 1e-6)
@@ -77,9 +80,9 @@ def test_integral_action_on_nonlinear_plant():
 def test_controller_state_restore_reproduces_run():
     """Saving the controller state mid-run (JSON) and restoring it into a fresh controller
     reproduces the commands exactly (what get/set FMU state needs)."""
-    for kind in q6.CONTROLLERS:
-        c1, c2 = q6.make_controller(kind, P), q6.make_controller(kind, P)
-        tr = q6.Trajectory("helix")
+    for kind in q6run.CONTROLLERS:
+        c1, c2 = q6run.make_controller(kind, P), q6run.make_controller(kind, P)
+        tr = Trajectory("helix")
         rng = np.random.default_rng(5)
         ys = qp.hover_state(1.0, 0.0, 1.0) + 0.01 * rng.normal(size=(30, 12))
         for k in range(15):
@@ -102,8 +105,8 @@ def test_short_study_key_properties():
       filters the step through the estimator);
     * measurement noise raises the LQR's thrust effort far more than the LQG's (Kalman filter).
     """
-    res = q6.run_study(duration=4.0)
-    mat = q6.run_study(duration=4.0, controllers=("LQG-1DOF", "LQG-2DOF"), reading="matlab")
+    res = q6run.run_study(duration=4.0)
+    mat = q6run.run_study(duration=4.0, controllers=("LQG-1DOF", "LQG-2DOF"), reading="matlab")
     assert len(res.runs) == 18 and len(mat.runs) == 12
     assert len(res.table().splitlines()) == 19
     for key, run in list(res.runs.items()) + list(mat.runs.items()):
@@ -168,4 +171,4 @@ def test_state_reference_law_on_the_core():
 
 def test_unknown_controller_kind():
     with pytest.raises(ValueError, match="unknown controller kind 'PID'"):
-        q6.make_controller("PID")
+        q6run.make_controller("PID")

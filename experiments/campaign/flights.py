@@ -219,149 +219,31 @@ class Rig:
         ({component: {parameter: value}}); returns the recorded outputs as
         a structured array (``time`` and ``component.output``), like
         ``cosim.simulate(system).data``. Raises :class:`FlightError`."""
-        from fmpy.fmi2 import fmi2Real, fmi2ValueReference
-
-        from cosim import stepping_order
-
         overrides = overrides or {}
         self.flights += 1
         comps = list(system.components)
         units = [self._unit(c.name, self._resolve(system, c)) for c in comps]
-        by_name = {u.name: u for u in units}
-        infos = {u.name: u.info for u in units}
-        order = stepping_order([c.name for c in comps], infos, system.connections, label=system.label,
-                               refuse_loops=True)
-        names, slot = ["time"], {}
-        out = {}
-        for u in units:
-            outs = [o for o in u.info.outputs]
-            for o in outs:
-                if u.info.variables[o].type != "Real":
-                    raise FlightError(f"{u.name}: output {o} is not Real (campaigns handle Real signals only)")
-                slot[(u.name, o)] = len(names)
-                names.append(f"{u.name}.{o}")
-            vrs = [u.info.variables[o].value_reference for o in outs]
-            out[u.name] = (len(vrs), (fmi2ValueReference * len(vrs))(*vrs), slice(slot[(u.name, outs[0])],
-                           slot[(u.name, outs[0])] + len(outs)) if outs else slice(0, 0))
-        buf = np.zeros(len(names))
-        ins: dict[str, list] = {u.name: [] for u in units}
-        for cn in system.connections:
-            var = by_name[cn.end_element].info.variables[cn.end_connector]
-            if var.type != "Real":
-                raise FlightError(f"{cn.end_element}: input {cn.end_connector} is not Real")
-            ins[cn.end_element].append((var.value_reference, slot[(cn.start_element, cn.start_connector)]))
-        hot = {}
-        for u in units:
-            n_out, out_vr, sl = out[u.name]
-            out_vals = (fmi2Real * n_out).from_buffer(buf, sl.start * 8) if n_out else None
-            pairs = ins[u.name]
-            in_vr = (fmi2ValueReference * len(pairs))(*[p[0] for p in pairs])
-            in_vals = (fmi2Real * len(pairs))()
-            in_view = np.ctypeslib.as_array(in_vals) if pairs else None
-            in_idx = np.array([p[1] for p in pairs], dtype=np.intp)
-            hot[u.name] = (u, u.c, u.fn["fmi2DoStep"], len(pairs), in_idx, in_view, u.fn["fmi2SetReal"], in_vr,
-                           in_vals, n_out, u.fn["fmi2GetReal"], out_vr, out_vals)
-
+        flight = _Flight(self, system, units)
         t0 = float(system.start_time)
         h = float(system.step_size)
         n = max(0, int(math.ceil((float(system.stop_time) - t0) / h - 1e-9)))
-        rows = np.empty((n + 1, len(names)))
-
-        def fail(u: _Unit, call: str, st: int, t: float) -> None:
-            last = next((m for m in reversed(u.log) if m.startswith(("[fmi2Error", "[fmi2Fatal", "[fmi2Discard"))),
-                        u.log[-1] if u.log else "")
-            self._failed(u, st)
-            raise FlightError(f"{u.name}: {call} returned {_STATUS[st] if 0 <= st < 6 else st} at t = {t:.9g} s"
-                              + (f": {last}" if last else ""))
-
-        def read(u, t):
-            (_, c, _, _, _, _, _, _, _, n_out, get_real, out_vr, out_vals) = hot[u.name]
-            if n_out:
-                st = get_real(c, out_vr, n_out, out_vals)
-                if st > 1:
-                    fail(u, "fmi2GetReal", st, t)
-
-        def write(u, t):
-            (_, c, _, n_in, idx, view, set_real, in_vr, in_vals, *_r) = hot[u.name]
-            if n_in:
-                np.take(buf, idx, out=view)
-                st = set_real(c, in_vr, n_in, in_vals)
-                if st > 1:
-                    fail(u, "fmi2SetReal", st, t)
-
-        def propagate(t):
-            prev = None
-            for _ in range(100):
-                for u in units:
-                    read(u, t)
-                if prev is not None and np.array_equal(prev, buf, equal_nan=True):
-                    return
-                prev = buf.copy()
-                for u in units:
-                    write(u, t)
-
-        def check_nan(t, after):
-            if np.isnan(buf).any():
-                for name in order:
-                    u = by_name[name]
-                    sl = out[name][2]
-                    bad = [names[sl.start + i].split(".", 1)[1] for i in np.flatnonzero(np.isnan(buf[sl]))]
-                    if bad:
-                        self._failed(u, 3)
-                        raise FlightError(f"{name}: output {', '.join(bad)} NaN after {after} at t = {t:.9g} s")
-
+        rows = np.empty((n + 1, len(flight.names)))
         try:
             for c, u in zip(comps, units):
                 params = dict(c.parameters)
                 params.update(overrides.get(c.name, {}))
-                self._set_parameters(u, params, fail)
-            for u in units:
-                for call, f in (("fmi2SetupExperiment", lambda u: u.fn["fmi2SetupExperiment"](u.c, 0, 0.0, t0, 0, 0.0)),
-                                ("fmi2EnterInitializationMode", lambda u: u.fn["fmi2EnterInitializationMode"](u.c))):
-                    st = f(u)
-                    if st > 1:
-                        fail(u, call, st, t0)
-                u.state = "used"
-            propagate(t0)
-            for u in units:
-                st = u.fn["fmi2ExitInitializationMode"](u.c)
-                if st > 1:
-                    fail(u, "fmi2ExitInitializationMode", st, t0)
-            propagate(t0)
-            check_nan(t0, "fmi2ExitInitializationMode")
-            buf[0] = t0
-            rows[0] = buf
-            seq = [hot[name] for name in order]
-            take = buf.take
-            nan_sum = np.add.reduce
-            for k in range(n):
-                t = t0 + k * h
-                for (u, c, do_step, n_in, idx, view, set_real, in_vr, in_vals,
-                     n_out, get_real, out_vr, out_vals) in seq:
-                    if n_in:
-                        take(idx, out=view)
-                        st = set_real(c, in_vr, n_in, in_vals)
-                        if st > 1:
-                            fail(u, "fmi2SetReal", st, t)
-                    st = do_step(c, t, h, 1)
-                    if st > 1:
-                        fail(u, "fmi2DoStep", st, t)
-                    if n_out:
-                        st = get_real(c, out_vr, n_out, out_vals)
-                        if st > 1:
-                            fail(u, "fmi2GetReal", st, t)
-                s = nan_sum(buf)
-                if s != s:
-                    check_nan(t, "fmi2DoStep")
-                buf[0] = t0 + (k + 1) * h
-                rows[k + 1] = buf
+                self._set_parameters(u, params, flight.fail)
+            flight.initialize(t0)
+            flight.buf[0] = t0
+            rows[0] = flight.buf
+            flight.step_all(rows, t0, h, n)
         except FlightError:
             raise
         except Exception as exc:  # a ctypes or fmpy failure: the flight fails, the process goes on
             for u in units:
                 self._failed(u, 3)
             raise FlightError(f"{type(exc).__name__}: {exc}") from None
-        dtype = np.dtype([(nm, np.float64) for nm in names])
+        dtype = np.dtype([(nm, np.float64) for nm in flight.names])
         return np.ascontiguousarray(rows).view(dtype).reshape(n + 1)
 
     def _set_parameters(self, u: _Unit, params: dict, fail) -> None:
@@ -383,6 +265,160 @@ class Rig:
                     u.c, vr, 1, (fmi2String * 1)(str(value).encode("utf-8")))
             if st > 1:
                 fail(u, f"{call} ({name} = {value!r})", st, 0.0)
+
+
+class _Flight:
+    """The wiring of one :meth:`Rig.run`: one buffer of every output (``buf``, in
+    ``names`` order), per unit its value references and C functions (``hot``), and the
+    calls of the master's Gauss-Seidel semantics on them."""
+
+    def __init__(self, rig: Rig, system, units: list[_Unit]) -> None:
+        from cosim import stepping_order
+
+        self.rig = rig
+        self.units = units
+        self.by_name = {u.name: u for u in units}
+        infos = {u.name: u.info for u in units}
+        self.order = stepping_order([u.name for u in units], infos, system.connections, label=system.label,
+                                    refuse_loops=True)
+        slot = self._wire_outputs()
+        self.buf = np.zeros(len(self.names))
+        self._wire_inputs(system.connections, slot)
+
+    def _wire_outputs(self) -> dict[tuple[str, str], int]:
+        """``names``, and per unit ``out[name] = (count, value references, slice of buf)``;
+        returns the buffer slot of every ``(component, output)``."""
+        from fmpy.fmi2 import fmi2ValueReference
+
+        self.names, slot = ["time"], {}
+        self.out = {}
+        for u in self.units:
+            outs = [o for o in u.info.outputs]
+            for o in outs:
+                if u.info.variables[o].type != "Real":
+                    raise FlightError(f"{u.name}: output {o} is not Real (campaigns handle Real signals only)")
+                slot[(u.name, o)] = len(self.names)
+                self.names.append(f"{u.name}.{o}")
+            vrs = [u.info.variables[o].value_reference for o in outs]
+            self.out[u.name] = (len(vrs), (fmi2ValueReference * len(vrs))(*vrs),
+                                slice(slot[(u.name, outs[0])], slot[(u.name, outs[0])] + len(outs))
+                                if outs else slice(0, 0))
+        return slot
+
+    def _wire_inputs(self, connections, slot: dict[tuple[str, str], int]) -> None:
+        """``hot[name]``: the unit, its C functions, its inputs' buffer slots and ctypes
+        arrays, and its outputs' ctypes view into ``buf``."""
+        from fmpy.fmi2 import fmi2Real, fmi2ValueReference
+
+        ins: dict[str, list] = {u.name: [] for u in self.units}
+        for cn in connections:
+            var = self.by_name[cn.end_element].info.variables[cn.end_connector]
+            if var.type != "Real":
+                raise FlightError(f"{cn.end_element}: input {cn.end_connector} is not Real")
+            ins[cn.end_element].append((var.value_reference, slot[(cn.start_element, cn.start_connector)]))
+        self.hot = {}
+        for u in self.units:
+            n_out, out_vr, sl = self.out[u.name]
+            out_vals = (fmi2Real * n_out).from_buffer(self.buf, sl.start * 8) if n_out else None
+            pairs = ins[u.name]
+            in_vr = (fmi2ValueReference * len(pairs))(*[p[0] for p in pairs])
+            in_vals = (fmi2Real * len(pairs))()
+            in_view = np.ctypeslib.as_array(in_vals) if pairs else None
+            in_idx = np.array([p[1] for p in pairs], dtype=np.intp)
+            self.hot[u.name] = (u, u.c, u.fn["fmi2DoStep"], len(pairs), in_idx, in_view, u.fn["fmi2SetReal"],
+                                in_vr, in_vals, n_out, u.fn["fmi2GetReal"], out_vr, out_vals)
+
+    def fail(self, u: _Unit, call: str, st: int, t: float) -> None:
+        last = next((m for m in reversed(u.log) if m.startswith(("[fmi2Error", "[fmi2Fatal", "[fmi2Discard"))),
+                    u.log[-1] if u.log else "")
+        self.rig._failed(u, st)
+        raise FlightError(f"{u.name}: {call} returned {_STATUS[st] if 0 <= st < 6 else st} at t = {t:.9g} s"
+                          + (f": {last}" if last else ""))
+
+    def _read(self, u: _Unit, t: float) -> None:
+        (_, c, _, _, _, _, _, _, _, n_out, get_real, out_vr, out_vals) = self.hot[u.name]
+        if n_out:
+            st = get_real(c, out_vr, n_out, out_vals)
+            if st > 1:
+                self.fail(u, "fmi2GetReal", st, t)
+
+    def _write(self, u: _Unit, t: float) -> None:
+        (_, c, _, n_in, idx, view, set_real, in_vr, in_vals, *_r) = self.hot[u.name]
+        if n_in:
+            np.take(self.buf, idx, out=view)
+            st = set_real(c, in_vr, n_in, in_vals)
+            if st > 1:
+                self.fail(u, "fmi2SetReal", st, t)
+
+    def _propagate(self, t: float) -> None:
+        """Outputs to inputs until the buffer stops changing (at most 100 rounds)."""
+        prev = None
+        for _ in range(100):
+            for u in self.units:
+                self._read(u, t)
+            if prev is not None and np.array_equal(prev, self.buf, equal_nan=True):
+                return
+            prev = self.buf.copy()
+            for u in self.units:
+                self._write(u, t)
+
+    def _check_nan(self, t: float, after: str) -> None:
+        buf, names = self.buf, self.names
+        if np.isnan(buf).any():
+            for name in self.order:
+                u = self.by_name[name]
+                sl = self.out[name][2]
+                bad = [names[sl.start + i].split(".", 1)[1] for i in np.flatnonzero(np.isnan(buf[sl]))]
+                if bad:
+                    self.rig._failed(u, 3)
+                    raise FlightError(f"{name}: output {', '.join(bad)} NaN after {after} at t = {t:.9g} s")
+
+    def initialize(self, t0: float) -> None:
+        """Setup, initialization mode with the initial values propagated before and after."""
+        for u in self.units:
+            for call, f in (("fmi2SetupExperiment", lambda u: u.fn["fmi2SetupExperiment"](u.c, 0, 0.0, t0, 0, 0.0)),
+                            ("fmi2EnterInitializationMode", lambda u: u.fn["fmi2EnterInitializationMode"](u.c))):
+                st = f(u)
+                if st > 1:
+                    self.fail(u, call, st, t0)
+            u.state = "used"
+        self._propagate(t0)
+        for u in self.units:
+            st = u.fn["fmi2ExitInitializationMode"](u.c)
+            if st > 1:
+                self.fail(u, "fmi2ExitInitializationMode", st, t0)
+        self._propagate(t0)
+        self._check_nan(t0, "fmi2ExitInitializationMode")
+
+    def step_all(self, rows: np.ndarray, t0: float, h: float, n: int) -> None:
+        """``n`` Gauss-Seidel steps in stepping order; ``rows[k + 1]`` the buffer after step k.
+
+        The hot loop of a campaign: every name it needs is a local."""
+        buf, fail = self.buf, self.fail
+        seq = [self.hot[name] for name in self.order]
+        take = buf.take
+        nan_sum = np.add.reduce
+        for k in range(n):
+            t = t0 + k * h
+            for (u, c, do_step, n_in, idx, view, set_real, in_vr, in_vals,
+                 n_out, get_real, out_vr, out_vals) in seq:
+                if n_in:
+                    take(idx, out=view)
+                    st = set_real(c, in_vr, n_in, in_vals)
+                    if st > 1:
+                        fail(u, "fmi2SetReal", st, t)
+                st = do_step(c, t, h, 1)
+                if st > 1:
+                    fail(u, "fmi2DoStep", st, t)
+                if n_out:
+                    st = get_real(c, out_vr, n_out, out_vals)
+                    if st > 1:
+                        fail(u, "fmi2GetReal", st, t)
+            s = nan_sum(buf)
+            if s != s:
+                self._check_nan(t, "fmi2DoStep")
+            buf[0] = t0 + (k + 1) * h
+            rows[k + 1] = buf
 
 
 # ---------------------------------------------------------------- metrics of one flight
