@@ -163,57 +163,11 @@ class TestbedParams:
     max_substep: float = 0.0125  # RK4 substep bound [s] (8 per 0.1 s)
 
     def __post_init__(self) -> None:
-        problems = []
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if isinstance(v, float) and not math.isfinite(v):
-                problems.append(f"{f.name} = {v!r} is not finite")
-        for name in ("Jp", "Jr", "Jy", "mass", "max_substep"):
-            if getattr(self, name) <= 0:
-                problems.append(f"{name} must be positive, got {getattr(self, name)!r}")
-        for name in ("tau_motor", "turbulence_rms", "noise_std_deg", "quantization_deg",
-                     "v_deadzone", "v_deadzone_yaw", "coulomb_width", "turbulence_tau"):
-            if getattr(self, name) < 0:
-                problems.append(f"{name} must not be negative, got {getattr(self, name)!r}")
-        if self.thrust_law not in ("quadratic", "linear"):
-            problems.append(f"thrust_law must be 'quadratic' or 'linear', got {ascii(self.thrust_law)}")
-        for name in ("kf_bias", "kf_yaw"):  # thrust slopes: zero makes the rotor useless
-            if getattr(self, name) <= 0:
-                problems.append(f"{name} must be positive, got {getattr(self, name)!r}")
-        if self.reverse_ratio < 0:
-            problems.append(f"reverse_ratio must not be negative, got {self.reverse_ratio!r}")
-        if self.thrust_law == "quadratic":
-            # kf_bias / kf_yaw are the slopes at V_bias / yaw_ref_voltage; a quadratic law has
-            # zero slope at 0 V (docs/design.md section 2), so these must lie outside 0
-            for name in ("V_bias", "yaw_ref_voltage"):
-                if getattr(self, name) <= 0:
-                    problems.append(f"{name} must be positive with thrust_law='quadratic' (the thrust "
-                                    f"slope is zero at 0 V), got {getattr(self, name)!r}")
-        for name in ("pitch_stops_deg", "roll_stops_deg", "yaw_stops_deg"):
-            lo, hi = getattr(self, name)
-            if not lo < hi:
-                problems.append(f"{name} must be (low, high) with low < high, got {(lo, hi)!r}")
-        if self.Vmax <= 0:
-            problems.append(f"Vmax must be positive, got {self.Vmax!r}")
-        # values that would divide by zero later (derive): a soft dead zone that swallows the
-        # bias (2 g(V) g'(V) = 0), and an inertia matrix that is not positive definite
-        if self.thrust_law == "quadratic":
-            for v_name, w_name, k_name in (("V_bias", "v_deadzone", "kf_bias"),
-                                           ("yaw_ref_voltage", "v_deadzone_yaw", "kf_yaw")):
-                v, w, k = getattr(self, v_name), getattr(self, w_name), getattr(self, k_name)
-                if v > 0 and w >= 0 and k > 0 and math.isfinite(v) and math.isfinite(w) and math.isfinite(k):
-                    den = thrust_slope_denominator(v, w)
-                    if not (den > 0.0 and math.isfinite(k / den)):
-                        problems.append(f"{v_name} = {v!r} with {w_name} = {w!r}: the soft dead zone leaves "
-                                        f"no thrust slope at {v_name} (2 g g' = {den!r})")
-        inertia = (self.Jr, self.Jp, self.Jy, self.Jxy, self.Jxz, self.Jyz)
-        if all(isinstance(v, (int, float)) and math.isfinite(v) for v in inertia) and min(inertia[:3]) > 0:
-            m2, det = inertia_minors(*inertia)
-            if not (m2 > 0.0 and det > 0.0):
-                problems.append(f"the inertia matrix is not positive definite: products Jxy = {self.Jxy!r}, "
-                                f"Jxz = {self.Jxz!r}, Jyz = {self.Jyz!r} are too large for Jr, Jp, Jy")
+        # every check is a Rule of RULES (below), in the order of the messages; the native
+        # QuadrotorTestbed.c runs C generated from the same RULES (fmu_support/native_codegen.py)
+        problems = [msg for rule in RULES for msg in rule.problems(self)]
         if problems:
-            raise ValueError("invalid TestbedParams: " + "; ".join(problems))
+            raise ValueError(f"invalid {CLASS_NAME}: " + "; ".join(problems))
 
     @classmethod
     def ideal(cls, nominal: NominalParams | None = None) -> "TestbedParams":
@@ -258,40 +212,211 @@ class TestbedParams:
 
         Unknown fields are refused first (all named, sorted); then each field's type
         (numbers as floats, an int taken as the float it converts to, a too large int as
-        +-inf; ``thrust_law`` a string, ``body_gyro`` a boolean, stops 2 numbers); then
-        the values (``__post_init__``). The native QuadrotorTestbed.c gives the same
-        messages in the same order.
+        +-inf; ``thrust_law`` a string, ``body_gyro`` a boolean, stops 2 numbers: the JSON
+        type of each field type is `JSON_TYPES`); then the values (``__post_init__``). The
+        native QuadrotorTestbed.c reads ``params_json`` with the same field table and checks
+        (generated from this class and `RULES`), so it gives the same messages in the same order.
         """
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(d) - known)
         if unknown:
-            raise ValueError(f"unknown TestbedParams fields: {', '.join(unknown)}")
+            raise ValueError(f"unknown {CLASS_NAME} fields: {', '.join(unknown)}")
         kw: dict[str, Any] = {}
         problems = []
         for f in fields(cls):
             if f.name not in d:
                 continue
             v = d[f.name]
-            if f.name == "thrust_law":
-                if not isinstance(v, str):
-                    problems.append(f"thrust_law must be a string, got {_json_kind(v)}")
-            elif f.name == "body_gyro":
-                if not isinstance(v, bool):
-                    problems.append(f"body_gyro must be true or false, got {_json_kind(v)}")
-            elif f.name.endswith("_stops_deg"):
-                if (isinstance(v, (list, tuple)) and len(v) == 2
-                        and all(_json_kind(x) == "a number" for x in v)):
-                    v = (_to_float(v[0]), _to_float(v[1]))
-                else:
-                    problems.append(f"{f.name} must be an array of 2 numbers [low, high], got {_json_kind(v)}")
-            elif _json_kind(v) == "a number":
-                v = _to_float(v)
-            else:
-                problems.append(f"{f.name} must be a number, got {_json_kind(v)}")
+            ok, v = _JSON_READERS[f.type](v)
+            if not ok:
+                problems.append(JSON_TYPES[f.type].format(name=f.name, kind=_json_kind(v)))
             kw[f.name] = v
         if problems:
-            raise ValueError("invalid TestbedParams: " + "; ".join(problems))
+            raise ValueError(f"invalid {CLASS_NAME}: " + "; ".join(problems))
         return cls(**kw)
+
+
+CLASS_NAME = TestbedParams.__name__  # in the messages of both flavours
+
+#: The JSON value each field type of TestbedParams takes in `TestbedParams.from_dict` (and in the
+#: native plant's ``params_json``), and the message when a value is not one.
+JSON_TYPES = {
+    "float": "{name} must be a number, got {kind}",
+    "str": "{name} must be a string, got {kind}",
+    "bool": "{name} must be true or false, got {kind}",
+    "tuple[float, float]": "{name} must be an array of 2 numbers [low, high], got {kind}",
+}
+
+
+def _read_pair(v: Any) -> tuple[bool, Any]:
+    if isinstance(v, (list, tuple)) and len(v) == 2 and all(_json_kind(x) == "a number" for x in v):
+        return True, (_to_float(v[0]), _to_float(v[1]))
+    return False, v
+
+
+#: ``(ok, value)`` of a JSON value for each key of JSON_TYPES (numbers become floats)
+_JSON_READERS = {
+    "float": lambda v: (True, _to_float(v)) if _json_kind(v) == "a number" else (False, v),
+    "str": lambda v: (isinstance(v, str), v),
+    "bool": lambda v: (isinstance(v, bool), v),
+    "tuple[float, float]": _read_pair,
+}
+
+
+@dataclass(frozen=True)
+class Rule:
+    """One check of `TestbedParams.__post_init__`, as data.
+
+    The same declaration gives the Python check (`problems`) and the C check of the native
+    plant (``fmu_support/native_codegen.py`` writes it into the FMU's generated
+    ``QuadrotorTestbed_params.h``), so both flavours refuse the same values with the same
+    messages in the same order.
+
+    Attributes
+    ----------
+    kind : str
+        A key of `RULE_MESSAGES`:
+
+        - ``"finite"``: each field that holds a float is finite;
+        - ``"positive"``: each field is > 0 (NaN passes: ``finite`` names it);
+        - ``"non_negative"``: each field is >= 0;
+        - ``"choice"``: the (string) field is one of ``choices``;
+        - ``"ordered"``: the pair ``(low, high)`` has low < high;
+        - ``"thrust_slope"``: fields ``(v, w, k)``: the soft dead zone of width ``w`` leaves a
+          thrust slope at ``v`` (`thrust_slope_denominator`; checked when ``v, k > 0``,
+          ``w >= 0``, all finite);
+        - ``"positive_definite"``: fields ``(Jr, Jp, Jy, Jxy, Jxz, Jyz)``: the inertia matrix is
+          positive definite (`inertia_minors`; checked when all are finite and the diagonal > 0).
+    fields : tuple of str
+        The fields checked, in message order (each one on its own for the one-field kinds).
+    when : (str, str) or None
+        ``(field, value)``: the rule applies only while that (choice) field has that value.
+    note : str
+        Said after "positive" (kind ``"positive"``): why the rule applies.
+    choices : tuple of str
+        The allowed values (kind ``"choice"``).
+    """
+
+    kind: str
+    fields: tuple[str, ...]
+    when: tuple[str, str] | None = None
+    note: str = ""
+    choices: tuple[str, ...] = ()
+
+    def applies(self, p: "TestbedParams") -> bool:
+        return self.when is None or getattr(p, self.when[0]) == self.when[1]
+
+    def constants(self) -> dict[str, str]:
+        """The parts of the message known without the values: ``{note}``, ``{choices}``."""
+        return {"note": self.note, "choices": " or ".join(repr(c) for c in self.choices)}
+
+    def problems(self, p: "TestbedParams") -> list[str]:
+        """The messages of this rule for ``p`` (none when it holds or does not apply)."""
+        if not self.applies(p):
+            return []
+        template = RULE_MESSAGES[self.kind]
+        return [template.format(**self.constants(), **values) for values in _RULE_CHECKS[self.kind](self, p)]
+
+
+#: The message of each rule kind; ``{name}`` / ``{value}`` are the field and its value (repr;
+#: ascii for a choice), ``{name0}``, ``{value0}``, ... those of a several-field rule.
+RULE_MESSAGES = {
+    "finite": "{name} = {value} is not finite",
+    "positive": "{name} must be positive{note}, got {value}",
+    "non_negative": "{name} must not be negative, got {value}",
+    "choice": "{name} must be {choices}, got {value}",
+    "ordered": "{name} must be (low, high) with low < high, got ({low}, {high})",
+    "thrust_slope": ("{name0} = {value0} with {name1} = {value1}: the soft dead zone leaves no thrust slope "
+                     "at {name0} (2 g g' = {den})"),
+    "positive_definite": ("the inertia matrix is not positive definite: products {name3} = {value3}, "
+                          "{name4} = {value4}, {name5} = {value5} are too large for {name0}, {name1}, {name2}"),
+}
+
+
+def _check_finite(rule: Rule, p: TestbedParams):
+    for name in rule.fields:
+        v = getattr(p, name)
+        if isinstance(v, float) and not math.isfinite(v):
+            yield {"name": name, "value": repr(v)}
+
+
+def _check_positive(rule: Rule, p: TestbedParams):
+    for name in rule.fields:
+        if getattr(p, name) <= 0:
+            yield {"name": name, "value": repr(getattr(p, name))}
+
+
+def _check_non_negative(rule: Rule, p: TestbedParams):
+    for name in rule.fields:
+        if getattr(p, name) < 0:
+            yield {"name": name, "value": repr(getattr(p, name))}
+
+
+def _check_choice(rule: Rule, p: TestbedParams):
+    for name in rule.fields:
+        if getattr(p, name) not in rule.choices:
+            yield {"name": name, "value": ascii(getattr(p, name))}
+
+
+def _check_ordered(rule: Rule, p: TestbedParams):
+    for name in rule.fields:
+        lo, hi = getattr(p, name)
+        if not lo < hi:
+            yield {"name": name, "low": repr(lo), "high": repr(hi)}
+
+
+def _several(rule: Rule, p: TestbedParams) -> dict[str, str]:
+    """``name<i>`` and ``value<i>`` (repr) of a several-field rule."""
+    out = {}
+    for i, name in enumerate(rule.fields):
+        out[f"name{i}"], out[f"value{i}"] = name, repr(getattr(p, name))
+    return out
+
+
+def _check_thrust_slope(rule: Rule, p: TestbedParams):
+    # a soft dead zone that swallows the bias (2 g(V) g'(V) = 0) would divide by zero in derive()
+    v, w, k = (getattr(p, name) for name in rule.fields)
+    if v > 0 and w >= 0 and k > 0 and math.isfinite(v) and math.isfinite(w) and math.isfinite(k):
+        den = thrust_slope_denominator(v, w)
+        if not (den > 0.0 and math.isfinite(k / den)):
+            yield {**_several(rule, p), "den": repr(den)}
+
+
+def _check_positive_definite(rule: Rule, p: TestbedParams):
+    inertia = tuple(getattr(p, name) for name in rule.fields)  # Jr, Jp, Jy, Jxy, Jxz, Jyz
+    if all(isinstance(v, (int, float)) and math.isfinite(v) for v in inertia) and min(inertia[:3]) > 0:
+        m2, det = inertia_minors(*inertia)
+        if not (m2 > 0.0 and det > 0.0):
+            yield _several(rule, p)
+
+
+_RULE_CHECKS = {"finite": _check_finite, "positive": _check_positive, "non_negative": _check_non_negative,
+                "choice": _check_choice, "ordered": _check_ordered, "thrust_slope": _check_thrust_slope,
+                "positive_definite": _check_positive_definite}
+
+_QUADRATIC = ("thrust_law", "quadratic")
+
+#: The checks of TestbedParams, in the order of their messages (docs/design.md section 2).
+RULES = (
+    Rule("finite", tuple(f.name for f in fields(TestbedParams))),
+    Rule("positive", ("Jp", "Jr", "Jy", "mass", "max_substep")),
+    Rule("non_negative", ("tau_motor", "turbulence_rms", "noise_std_deg", "quantization_deg",
+                          "v_deadzone", "v_deadzone_yaw", "coulomb_width", "turbulence_tau")),
+    Rule("choice", ("thrust_law",), choices=("quadratic", "linear")),
+    Rule("positive", ("kf_bias", "kf_yaw")),  # thrust slopes: zero makes the rotor useless
+    Rule("non_negative", ("reverse_ratio",)),
+    # kf_bias / kf_yaw are the slopes at V_bias / yaw_ref_voltage; a quadratic law has zero slope
+    # at 0 V (docs/design.md section 2), so these must lie outside 0
+    Rule("positive", ("V_bias", "yaw_ref_voltage"), when=_QUADRATIC,
+         note=" with thrust_law='quadratic' (the thrust slope is zero at 0 V)"),
+    Rule("ordered", ("pitch_stops_deg", "roll_stops_deg", "yaw_stops_deg")),
+    Rule("positive", ("Vmax",)),
+    # values that would divide by zero later (derive): a soft dead zone that swallows the bias,
+    # and an inertia matrix that is not positive definite
+    Rule("thrust_slope", ("V_bias", "v_deadzone", "kf_bias"), when=_QUADRATIC),
+    Rule("thrust_slope", ("yaw_ref_voltage", "v_deadzone_yaw", "kf_yaw"), when=_QUADRATIC),
+    Rule("positive_definite", ("Jr", "Jp", "Jy", "Jxy", "Jxz", "Jyz")),
+)
 
 
 def _json_kind(v: Any) -> str:

@@ -6,6 +6,7 @@
  * function names its Python original. Noise: qf_prng streams (seed, purpose 1) for the
  * sensors, (seed, purpose 2) for the turbulence, drawn in the same order as Python. */
 #include <math.h>
+#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -28,60 +29,14 @@ static const char *const ANGLE_NAMES[3] = {"pitch", "roll", "yaw"};
 
 const size_t QF_DATA_SIZE = sizeof(ModelData);
 
-/* ------------------------------------------------------------------ parameters (params.py) */
-void tb_params_default(tb_params *p) {
-    memset(p, 0, sizeof *p);
-    p->Jp = 0.068; p->Jr = 0.072; p->Jy = 0.135; p->Jxy = 0.002; p->Jxz = 0.001; p->Jyz = 0.0015;
-    p->Lf = 0.203; p->Lc = 0.0925; p->La = 0.1706; p->Lb = 0.191;
-    p->quadratic = 1;
-    p->V_bias = 12.0; p->kf_bias = 0.130; p->v_deadzone = 1.0; p->reverse_ratio = 0.6;
-    p->kf_yaw = 0.105; p->yaw_ref_voltage = 4.0; p->v_deadzone_yaw = 0.5; p->Vmax = 24.0;
-    p->tau_motor = 0.04;
-    p->mass = 2.6; p->cg_x = 0.002; p->cg_y = -0.0015; p->cg_z = -0.011; p->g = 9.81;
-    p->b_pitch = 0.010; p->b_roll = 0.010; p->b_yaw = 0.015;
-    p->tc_pitch = 0.006; p->tc_roll = 0.006; p->tc_yaw = 0.008; p->coulomb_width = 0.02;
-    p->kappa = 0.05; p->kappa_yaw = 0.05;
-    p->spin_f = 1.0; p->spin_r = -1.0; p->spin_l = 1.0; p->spin_b = 1.0; p->h_rotor = 1.5e-3;
-    p->body_gyro = 1;
-    p->quantization_deg = 360.0 / 4096.0; p->noise_std_deg = 0.02;
-    p->pitch_stops_deg[0] = 0.0; p->pitch_stops_deg[1] = 44.0;
-    p->roll_stops_deg[0] = 3.0; p->roll_stops_deg[1] = 37.0;
-    p->yaw_stops_deg[0] = -90.0; p->yaw_stops_deg[1] = 90.0;
-    p->turbulence_rms = 0.3; p->turbulence_tau = 0.5;
-    p->max_substep = 0.0125;
-}
+/* ------------------------------------------------------------------ parameters (params.py)
+ * TestbedParams' fields, defaults, JSON types and checks (params.RULES) are generated from
+ * plant_model/params.py into QuadrotorTestbed_params.h (fmu_support/native_codegen.py), so they
+ * are not written here a second time. Here: what that generated code calls (the message helpers
+ * and the named checks that params.py has too) and the reading of params_json (from_dict). */
 
-enum { F_NUM, F_LAW, F_BOOL, F_STOPS };
-typedef struct { const char *name; int kind; size_t off; } field;
-#define NUM(n) {#n, F_NUM, offsetof(tb_params, n)}
-/* the fields of TestbedParams in declaration order (the order of Python's messages) */
-static const field FIELDS[] = {
-    NUM(Jp), NUM(Jr), NUM(Jy), NUM(Jxy), NUM(Jxz), NUM(Jyz), NUM(Lf), NUM(Lc), NUM(La), NUM(Lb),
-    {"thrust_law", F_LAW, offsetof(tb_params, quadratic)},
-    NUM(V_bias), NUM(kf_bias), NUM(v_deadzone), NUM(reverse_ratio), NUM(kf_yaw), NUM(yaw_ref_voltage),
-    NUM(v_deadzone_yaw), NUM(Vmax), NUM(tau_motor), NUM(mass), NUM(cg_x), NUM(cg_y), NUM(cg_z), NUM(g),
-    NUM(b_pitch), NUM(b_roll), NUM(b_yaw), NUM(tc_pitch), NUM(tc_roll), NUM(tc_yaw), NUM(coulomb_width),
-    NUM(kappa), NUM(kappa_yaw), NUM(spin_f), NUM(spin_r), NUM(spin_l), NUM(spin_b), NUM(h_rotor),
-    {"body_gyro", F_BOOL, offsetof(tb_params, body_gyro)},
-    NUM(quantization_deg), NUM(noise_std_deg),
-    {"pitch_stops_deg", F_STOPS, offsetof(tb_params, pitch_stops_deg)},
-    {"roll_stops_deg", F_STOPS, offsetof(tb_params, roll_stops_deg)},
-    {"yaw_stops_deg", F_STOPS, offsetof(tb_params, yaw_stops_deg)},
-    NUM(turbulence_rms), NUM(turbulence_tau), NUM(max_substep),
-};
-#define NFIELDS (sizeof FIELDS / sizeof FIELDS[0])
-#define FD(p, f) (*(double *)((char *)(p) + (f)->off))
-
-static const field *find_field(const char *name) {
-    for (size_t i = 0; i < NFIELDS; i++) if (strcmp(FIELDS[i].name, name) == 0) return &FIELDS[i];
-    return NULL;
-}
-
-static double pget(const tb_params *p, const char *name) {
-    return *(const double *)((const char *)p + find_field(name)->off);
-}
-
-static const char *json_kind(const qj_value *v) {  /* params._json_kind */
+/* params._json_kind: what a JSON value is, for messages */
+static const char *json_kind(const qj_value *v) {
     switch (v->kind) {
     case QJ_BOOL: return "a boolean";
     case QJ_NUMBER: return "a number";
@@ -92,12 +47,24 @@ static const char *json_kind(const qj_value *v) {  /* params._json_kind */
     }
 }
 
-/* "; " between problems, as "; ".join(problems) */
-static void problem(char *buf, size_t len, const char *fmt, const char *name, double v) {
-    char r[40];
-    qf_repr_double(v, r, sizeof r);
-    if (buf[0]) qf_appendf(buf, len, "; ");
-    qf_appendf(buf, len, fmt, name, r);
+/* append a problem ("; " between problems, as "; ".join(problems)): fmt with the repr() of n <= 3
+ * doubles */
+static void tb_problem(char *out, size_t len, const char *fmt, int n, ...) {
+    char r[3][40] = {"", "", ""};
+    va_list ap;
+    va_start(ap, n);
+    for (int i = 0; i < n && i < 3; i++) qf_repr_double(va_arg(ap, double), r[i], sizeof r[i]);
+    va_end(ap);
+    if (out[0]) qf_appendf(out, len, "; ");
+    qf_appendf(out, len, fmt, r[0], r[1], r[2]);
+}
+
+/* append a problem: fmt with ascii() of a text */
+static void tb_problem_text(char *out, size_t len, const char *fmt, const char *text) {
+    char a[QF_ROW_REPR_MAX];
+    qf_ascii_repr(text, strlen(text), a, sizeof a);
+    if (out[0]) qf_appendf(out, len, "; ");
+    qf_appendf(out, len, fmt, a);
 }
 
 /* params.thrust_slope_denominator: 2 g(v) g'(v) of the soft dead zone */
@@ -108,9 +75,9 @@ static double thrust_slope_denominator(double v, double w) {
 }
 
 /* params.inertia_cofactors: c00, c01, c02, c11, c12, c22, det */
-static void inertia_cofactors(const tb_params *p, double c[7]) {
-    double a = p->Jr, b = -p->Jxy, cc = -p->Jxz;
-    double d = p->Jp, e = -p->Jyz, f = p->Jy;
+static void inertia_cofactors(double Jr, double Jp, double Jy, double Jxy, double Jxz, double Jyz, double c[7]) {
+    double a = Jr, b = -Jxy, cc = -Jxz;
+    double d = Jp, e = -Jyz, f = Jy;
     c[0] = d * f - e * e;
     c[1] = cc * e - b * f;
     c[2] = b * e - cc * d;
@@ -120,191 +87,136 @@ static void inertia_cofactors(const tb_params *p, double c[7]) {
     c[6] = a * c[0] + b * c[1] + cc * c[2];
 }
 
-/* TestbedParams.__post_init__: all problems, in Python's order; law_text is the thrust_law given */
-static void validate(const tb_params *p, int law_ok, const char *law_text, char *out, size_t len) {
-    static const char *positive[] = {"Jp", "Jr", "Jy", "mass", "max_substep"};
-    static const char *nonneg[] = {"tau_motor", "turbulence_rms", "noise_std_deg", "quantization_deg",
-                                   "v_deadzone", "v_deadzone_yaw", "coulomb_width", "turbulence_tau"};
-    char r1[40], r2[40], r3[40];
-    out[0] = '\0';
-    for (size_t i = 0; i < NFIELDS; i++)
-        if (FIELDS[i].kind == F_NUM && !isfinite(FD(p, &FIELDS[i])))
-            problem(out, len, "%s = %s is not finite", FIELDS[i].name, FD(p, &FIELDS[i]));
-    for (size_t i = 0; i < 5; i++)
-        if (pget(p, positive[i]) <= 0) problem(out, len, "%s must be positive, got %s", positive[i], pget(p, positive[i]));
-    for (size_t i = 0; i < 8; i++)
-        if (pget(p, nonneg[i]) < 0) problem(out, len, "%s must not be negative, got %s", nonneg[i], pget(p, nonneg[i]));
-    if (!law_ok) {
-        char a[QF_ROW_REPR_MAX];
-        qf_ascii_repr(law_text, strlen(law_text), a, sizeof a);
-        if (out[0]) qf_appendf(out, len, "; ");
-        qf_appendf(out, len, "thrust_law must be 'quadratic' or 'linear', got %s", a);
+/* params.inertia_minors: second leading minor and determinant of the inertia matrix */
+static void inertia_minors(double Jr, double Jp, double Jy, double Jxy, double Jxz, double Jyz, double *m2,
+                           double *det) {
+    double c[7];
+    inertia_cofactors(Jr, Jp, Jy, Jxy, Jxz, Jyz, c);
+    *m2 = Jr * Jp - Jxy * Jxy;
+    *det = c[6];
+}
+
+/* the generated part: tb_params_default, TB_FIELDS, tb_params_check (the checks of __post_init__) */
+#define TB_PARAMS_IMPLEMENTATION
+#include "QuadrotorTestbed_params.h"
+
+/* one field of from_dict: 1 if v has the field's JSON type (then stored in p, a choice's text in t) */
+static int read_field(const tb_field *f, const qj_value *v, tb_params *p, tb_texts *t) {
+    char *at = (char *)p + f->offset;
+    switch (f->type) {
+    case TB_CHOICE:
+        if (v->kind != QJ_STRING) return 0;
+        snprintf((char *)t + f->text_offset, QF_STRING_MAX, "%s", v->string);
+        *(int *)at = -1;  /* the index of the value, -1 for any other */
+        for (int i = 0; f->choices[i]; i++)
+            if (strcmp(v->string, f->choices[i]) == 0) *(int *)at = i;
+        return 1;
+    case TB_BOOL:
+        if (v->kind != QJ_BOOL) return 0;
+        *(int *)at = v->number != 0;
+        return 1;
+    case TB_PAIR:
+        if (!(v->kind == QJ_ARRAY && v->n == 2 && v->items[0].kind == QJ_NUMBER && v->items[1].kind == QJ_NUMBER))
+            return 0;
+        ((double *)at)[0] = v->items[0].number;
+        ((double *)at)[1] = v->items[1].number;
+        return 1;
+    default:
+        if (v->kind != QJ_NUMBER) return 0;
+        *(double *)at = v->number;
+        return 1;
     }
-    if (p->kf_bias <= 0) problem(out, len, "%s must be positive, got %s", "kf_bias", p->kf_bias);
-    if (p->kf_yaw <= 0) problem(out, len, "%s must be positive, got %s", "kf_yaw", p->kf_yaw);
-    if (p->reverse_ratio < 0) problem(out, len, "%s must not be negative, got %s", "reverse_ratio", p->reverse_ratio);
-    int quadratic = law_ok && p->quadratic;
-    if (quadratic) {
-        if (p->V_bias <= 0)
-            problem(out, len, "%s must be positive with thrust_law='quadratic' (the thrust slope is zero at 0 V), "
-                    "got %s", "V_bias", p->V_bias);
-        if (p->yaw_ref_voltage <= 0)
-            problem(out, len, "%s must be positive with thrust_law='quadratic' (the thrust slope is zero at 0 V), "
-                    "got %s", "yaw_ref_voltage", p->yaw_ref_voltage);
-    }
-    const char *stop_names[3] = {"pitch_stops_deg", "roll_stops_deg", "yaw_stops_deg"};
-    const double *stops[3] = {p->pitch_stops_deg, p->roll_stops_deg, p->yaw_stops_deg};
-    for (int i = 0; i < 3; i++) {
-        if (!(stops[i][0] < stops[i][1])) {
-            qf_repr_double(stops[i][0], r1, sizeof r1);
-            qf_repr_double(stops[i][1], r2, sizeof r2);
-            if (out[0]) qf_appendf(out, len, "; ");
-            qf_appendf(out, len, "%s must be (low, high) with low < high, got (%s, %s)", stop_names[i], r1, r2);
-        }
-    }
-    if (p->Vmax <= 0) problem(out, len, "%s must be positive, got %s", "Vmax", p->Vmax);
-    if (quadratic) {
-        const char *vn[2] = {"V_bias", "yaw_ref_voltage"}, *wn[2] = {"v_deadzone", "v_deadzone_yaw"};
-        double vs[2] = {p->V_bias, p->yaw_ref_voltage}, ws[2] = {p->v_deadzone, p->v_deadzone_yaw};
-        double ks[2] = {p->kf_bias, p->kf_yaw};
-        for (int i = 0; i < 2; i++) {
-            double v = vs[i], w = ws[i], k = ks[i];
-            if (v > 0 && w >= 0 && k > 0 && isfinite(v) && isfinite(w) && isfinite(k)) {
-                double den = thrust_slope_denominator(v, w);
-                if (!(den > 0.0 && isfinite(k / den))) {
-                    qf_repr_double(v, r1, sizeof r1);
-                    qf_repr_double(w, r2, sizeof r2);
-                    qf_repr_double(den, r3, sizeof r3);
-                    if (out[0]) qf_appendf(out, len, "; ");
-                    qf_appendf(out, len, "%s = %s with %s = %s: the soft dead zone leaves no thrust slope at %s "
-                               "(2 g g' = %s)", vn[i], r1, wn[i], r2, vn[i], r3);
-                }
-            }
-        }
-    }
-    double in[6] = {p->Jr, p->Jp, p->Jy, p->Jxy, p->Jxz, p->Jyz};
-    int fin = 1;
-    for (int i = 0; i < 6; i++) fin = fin && isfinite(in[i]);
-    double mn = in[0] < in[1] ? in[0] : in[1];  /* min(Jr, Jp, Jy) */
-    mn = mn < in[2] ? mn : in[2];
-    if (fin && mn > 0) {
-        double c[7];
-        inertia_cofactors(p, c);
-        double m2 = p->Jr * p->Jp - p->Jxy * p->Jxy;
-        if (!(m2 > 0.0 && c[6] > 0.0)) {
-            qf_repr_double(p->Jxy, r1, sizeof r1);
-            qf_repr_double(p->Jxz, r2, sizeof r2);
-            qf_repr_double(p->Jyz, r3, sizeof r3);
-            if (out[0]) qf_appendf(out, len, "; ");
-            qf_appendf(out, len, "the inertia matrix is not positive definite: products Jxy = %s, Jxz = %s, "
-                       "Jyz = %s are too large for Jr, Jp, Jy", r1, r2, r3);
-        }
-    }
+}
+
+static const tb_field *find_field(const char *name) {
+    for (size_t i = 0; i < TB_NFIELDS; i++) if (strcmp(TB_FIELDS[i].name, name) == 0) return &TB_FIELDS[i];
+    return NULL;
 }
 
 static int cmp_str(const void *a, const void *b) { return strcmp(*(char *const *)a, *(char *const *)b); }
 
 #define PREFIX "parameters (params_json, noise_std, quantization, turbulence_rms, Vmax): "
 
-/* fmu_sources/QuadrotorTestbed.py initialize() up to TestbedParams.from_dict */
-int tb_params_build(const ModelData *m, tb_params *p, char *err, size_t errlen) {
-    tb_params_default(p);
-    p->noise_std_deg = m->noise_std;
-    p->quantization_deg = m->quantization;
-    p->turbulence_rms = m->turbulence_rms;
-    p->Vmax = m->Vmax;
-    int law_ok = 1;
-    char law_text[QF_STRING_MAX] = "quadratic";
-    /* strip(" \t\n\r") */
-    const char *s = m->params_json;
-    const char *nul = memchr(s, '\0', QF_STRING_MAX);
-    size_t n = nul ? (size_t)(nul - s) : QF_STRING_MAX - 1;
-    while (n && (*s == ' ' || *s == '\t' || *s == '\n' || *s == '\r')) { s++; n--; }
-    while (n && (s[n - 1] == ' ' || s[n - 1] == '\t' || s[n - 1] == '\n' || s[n - 1] == '\r')) n--;
-    if (n == 0) goto values;
-    char *text = malloc(n + 1);
-    if (!text) { snprintf(err, errlen, "out of memory"); return -1; }
-    memcpy(text, s, n);
-    text[n] = '\0';
-    qj_value root;
-    char jerr[256];
-    if (qj_parse(text, &root, jerr, sizeof jerr) != 0) {
-        free(text);
-        snprintf(err, errlen, "parameter params_json is not valid JSON: %s", jerr);
-        return -1;
-    }
-    free(text);
-    if (root.kind != QJ_OBJECT) {
-        qj_free(&root);
-        snprintf(err, errlen, "parameter params_json must be a JSON object");
-        return -1;
-    }
-    /* unknown fields: sorted, each once */
-    char **unknown = malloc((root.n + 1) * sizeof *unknown);
+/* from_dict's first check: the unknown fields, sorted, each once; -1 with the message in err */
+static int unknown_fields(const qj_value *root, char *err, size_t errlen) {
+    char **unknown = malloc((root->n + 1) * sizeof *unknown);
     size_t nu = 0;
-    if (!unknown) { qj_free(&root); snprintf(err, errlen, "out of memory"); return -1; }
-    for (size_t i = 0; i < root.n; i++) if (!find_field(root.keys[i])) unknown[nu++] = root.keys[i];
+    if (!unknown) { snprintf(err, errlen, "out of memory"); return -1; }
+    for (size_t i = 0; i < root->n; i++) if (!find_field(root->keys[i])) unknown[nu++] = root->keys[i];
     if (nu) {
         qsort(unknown, nu, sizeof *unknown, cmp_str);
-        snprintf(err, errlen, PREFIX "unknown TestbedParams fields: ");
+        snprintf(err, errlen, PREFIX "unknown " TB_PARAMS_CLASS " fields: ");
         for (size_t i = 0; i < nu; i++) {
             if (i && strcmp(unknown[i], unknown[i - 1]) == 0) continue;
             qf_appendf(err, errlen, "%s%s", i ? ", " : "", unknown[i]);
         }
-        free(unknown);
-        qj_free(&root);
-        return -1;
     }
     free(unknown);
-    /* types, in field order; the last of duplicate keys wins (as in a Python dict) */
-    char types[ERRMAX] = "";
-    for (size_t f = 0; f < NFIELDS; f++) {
+    return nu ? -1 : 0;
+}
+
+/* the rest of from_dict: each given field's JSON type, in field order (the last of duplicate keys
+ * wins, as in a Python dict); the problems into types */
+static void read_fields(const qj_value *root, tb_params *p, tb_texts *t, char *types, size_t len) {
+    for (size_t f = 0; f < TB_NFIELDS; f++) {
         const qj_value *v = NULL;
-        for (size_t i = 0; i < root.n; i++) if (strcmp(root.keys[i], FIELDS[f].name) == 0) v = &root.items[i];
-        if (!v) continue;
-        const char *name = FIELDS[f].name;
-        int bad = 0;
-        switch (FIELDS[f].kind) {
-        case F_LAW:
-            if (v->kind != QJ_STRING) { bad = 1; break; }
-            snprintf(law_text, sizeof law_text, "%s", v->string);
-            if (strcmp(v->string, "quadratic") == 0) p->quadratic = 1;
-            else if (strcmp(v->string, "linear") == 0) p->quadratic = 0;
-            else law_ok = 0;
-            break;
-        case F_BOOL:
-            if (v->kind != QJ_BOOL) { bad = 1; break; }
-            p->body_gyro = v->number != 0;
-            break;
-        case F_STOPS:
-            if (v->kind == QJ_ARRAY && v->n == 2 && v->items[0].kind == QJ_NUMBER && v->items[1].kind == QJ_NUMBER) {
-                double *st = (double *)((char *)p + FIELDS[f].off);
-                st[0] = v->items[0].number;
-                st[1] = v->items[1].number;
-            } else bad = 1;
-            break;
-        default:
-            if (v->kind != QJ_NUMBER) { bad = 1; break; }
-            FD(p, &FIELDS[f]) = v->number;
-        }
-        if (bad) {
-            if (types[0]) qf_appendf(types, sizeof types, "; ");
-            if (FIELDS[f].kind == F_LAW) qf_appendf(types, sizeof types, "thrust_law must be a string, got %s", json_kind(v));
-            else if (FIELDS[f].kind == F_BOOL) qf_appendf(types, sizeof types, "body_gyro must be true or false, got %s", json_kind(v));
-            else if (FIELDS[f].kind == F_STOPS)
-                qf_appendf(types, sizeof types, "%s must be an array of 2 numbers [low, high], got %s", name, json_kind(v));
-            else qf_appendf(types, sizeof types, "%s must be a number, got %s", name, json_kind(v));
+        for (size_t i = 0; i < root->n; i++) if (strcmp(root->keys[i], TB_FIELDS[f].name) == 0) v = &root->items[i];
+        if (v && !read_field(&TB_FIELDS[f], v, p, t)) {
+            if (types[0]) qf_appendf(types, len, "; ");
+            qf_appendf(types, len, TB_FIELDS[f].type_message, json_kind(v));
         }
     }
-    qj_free(&root);
-    if (types[0]) { snprintf(err, errlen, PREFIX "invalid TestbedParams: %s", types); return -1; }
-values:;
+}
+
+/* params_json parsed (strip(" \t\n\r"), then JSON): 1 with *root, 0 for blank, -1 with the message */
+static int parse_params_json(const char *s, qj_value *root, char *err, size_t errlen) {
+    const char *nul = memchr(s, '\0', QF_STRING_MAX);
+    size_t n = nul ? (size_t)(nul - s) : QF_STRING_MAX - 1;
+    while (n && (*s == ' ' || *s == '\t' || *s == '\n' || *s == '\r')) { s++; n--; }
+    while (n && (s[n - 1] == ' ' || s[n - 1] == '\t' || s[n - 1] == '\n' || s[n - 1] == '\r')) n--;
+    if (n == 0) return 0;
+    char *text = malloc(n + 1), jerr[256];
+    if (!text) { snprintf(err, errlen, "out of memory"); return -1; }
+    memcpy(text, s, n);
+    text[n] = '\0';
+    int rc = qj_parse(text, root, jerr, sizeof jerr);
+    free(text);
+    if (rc != 0) { snprintf(err, errlen, "parameter params_json is not valid JSON: %s", jerr); return -1; }
+    if (root->kind != QJ_OBJECT) {
+        qj_free(root);
+        snprintf(err, errlen, "parameter params_json must be a JSON object");
+        return -1;
+    }
+    return 1;
+}
+
+/* fmu_sources/QuadrotorTestbed.py initialize() up to TestbedParams.from_dict */
+int tb_params_build(const ModelData *m, tb_params *p, char *err, size_t errlen) {
+    tb_texts texts;
+    qj_value root;
+    tb_params_default(p);
+    tb_texts_default(&texts);
+    p->noise_std_deg = m->noise_std;
+    p->quantization_deg = m->quantization;
+    p->turbulence_rms = m->turbulence_rms;
+    p->Vmax = m->Vmax;
+    int parsed = parse_params_json(m->params_json, &root, err, errlen);
+    if (parsed < 0) return -1;
+    if (parsed) {
+        char types[ERRMAX] = "";
+        int unknown = unknown_fields(&root, err, errlen);
+        if (!unknown) read_fields(&root, p, &texts, types, sizeof types);
+        qj_free(&root);
+        if (unknown) return -1;
+        if (types[0]) { snprintf(err, errlen, PREFIX "invalid " TB_PARAMS_CLASS ": %s", types); return -1; }
+    }
     char *probs = malloc(ERRMAX + QF_ROW_REPR_MAX);
     if (!probs) { snprintf(err, errlen, "out of memory"); return -1; }
-    validate(p, law_ok, law_text, probs, ERRMAX + QF_ROW_REPR_MAX);
-    if (probs[0]) { snprintf(err, errlen, PREFIX "invalid TestbedParams: %s", probs); free(probs); return -1; }
+    tb_params_check(p, &texts, probs, ERRMAX + QF_ROW_REPR_MAX);
+    int bad = probs[0] != '\0';
+    if (bad) snprintf(err, errlen, PREFIX "invalid " TB_PARAMS_CLASS ": %s", probs);
     free(probs);
-    return 0;
+    return bad ? -1 : 0;
 }
 
 /* ------------------------------------------------------------------ physics (testbed.py) */
@@ -317,7 +229,7 @@ static double softdz(double v, double w) {
 /* derive() */
 static void derive(const tb_params *p, tb_derived *d) {
     memset(d, 0, sizeof *d);
-    if (p->quadratic) {
+    if (p->thrust_law == TB_THRUST_LAW_QUADRATIC) {
         d->ct = p->kf_bias / thrust_slope_denominator(p->V_bias, p->v_deadzone);
         d->ctb = p->kf_yaw / thrust_slope_denominator(p->yaw_ref_voltage, p->v_deadzone_yaw);
     } else {
@@ -329,11 +241,11 @@ static void derive(const tb_params *p, tb_derived *d) {
         d->i11 = 1.0 / p->Jp; d->i12 = 0.0; d->i22 = 1.0 / p->Jy;
     } else {  /* adjugate / determinant */
         double c[7];
-        inertia_cofactors(p, c);
+        inertia_cofactors(p->Jr, p->Jp, p->Jy, p->Jxy, p->Jxz, p->Jyz, c);
         d->i00 = c[0] / c[6]; d->i01 = c[1] / c[6]; d->i02 = c[2] / c[6];
         d->i11 = c[3] / c[6]; d->i12 = c[4] / c[6]; d->i22 = c[5] / c[6];
     }
-    d->quadratic = p->quadratic;
+    d->quadratic = p->thrust_law == TB_THRUST_LAW_QUADRATIC;
     d->rev = p->reverse_ratio;
     d->Jxx = p->Jr; d->Jyy = p->Jp; d->Jzz = p->Jy;
     d->Jxy = -p->Jxy; d->Jxz = -p->Jxz; d->Jyz = -p->Jyz;
@@ -871,11 +783,6 @@ qf_status qf_do_step(void *data, double t, double h, const qf_env *env) {
         return QF_ERROR;
     }
     publish(m);
-    return QF_OK;
-}
-
-qf_status qf_after_set(void *data, const qf_var *var, const qf_env *env) {
-    (void)data; (void)var; (void)env;
     return QF_OK;
 }
 

@@ -5,23 +5,10 @@
 #include "qfmu.h"
 #include "prng.h"
 
-/* plant_model.params.TestbedParams (same names, same units) */
-typedef struct {
-    double Jp, Jr, Jy, Jxy, Jxz, Jyz;
-    double Lf, Lc, La, Lb;
-    int quadratic;              /* thrust_law: 1 "quadratic", 0 "linear" */
-    double V_bias, kf_bias, v_deadzone, reverse_ratio;
-    double kf_yaw, yaw_ref_voltage, v_deadzone_yaw, Vmax;
-    double tau_motor;
-    double mass, cg_x, cg_y, cg_z, g;
-    double b_pitch, b_roll, b_yaw, tc_pitch, tc_roll, tc_yaw, coulomb_width;
-    double kappa, kappa_yaw, spin_f, spin_r, spin_l, spin_b, h_rotor;
-    int body_gyro;
-    double quantization_deg, noise_std_deg;
-    double pitch_stops_deg[2], roll_stops_deg[2], yaw_stops_deg[2];  /* rigid, inelastic stops */
-    double turbulence_rms, turbulence_tau;
-    double max_substep;
-} tb_params;
+/* tb_params: plant_model.params.TestbedParams field by field (same names, same units; thrust_law the
+ * index of its value, TB_THRUST_LAW_QUADRATIC or _LINEAR), with its defaults and checks: generated
+ * from params.py by the native build (fmu_support/native_codegen.py) into sources/ */
+#include "QuadrotorTestbed_params.h"
 
 /* plant_model.testbed._Derived */
 typedef struct {
@@ -69,9 +56,8 @@ typedef struct {
     long long grid_k;           /* index of the last grid point whose noise was drawn */
 } ModelData;
 
-/* For tests and tools: the default TestbedParams, and params from a params_json text and the
- * FMU parameters (0, or -1 with the Python flavour's message in err). */
-void tb_params_default(tb_params *p);
+/* For tests and tools: params from a params_json text and the FMU parameters (0, or -1 with the
+ * Python flavour's message in err); tb_params_default (QuadrotorTestbed_params.h): the defaults. */
 int tb_params_build(const ModelData *m, tb_params *p, char *err, size_t errlen);
 
 #endif
