@@ -17,7 +17,7 @@ FIX = Path(__file__).resolve().parent / "native_fixtures"
 sys.path.insert(0, str(FIX))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from native_host import DISCARD, ERROR, OK, WARNING, Host  # noqa: E402
+from helpers.native_host import DISCARD, ERROR, OK, WARNING, Host  # noqa: E402
 
 from fmu_support import native_build as nb  # noqa: E402
 
@@ -266,6 +266,17 @@ def test_after_set_hook_refusal_keeps_value(host):
     assert "k = 13 is unlucky" in host.errors()[-1]
     assert host.get("k") == 2.0
 
+def test_set_hook_is_registered_by_the_model_and_runs_once_initialized(host):
+    """The optional set hook (qfmu.h qf_on_set, registered in qf_set_start_values): not called
+    before initialization, called after every set once initialized, registered again by a reset."""
+    assert host.set("k", 13.0) == OK  # instantiated: the hook does not run
+    assert host.set("k", 2.0) == OK
+    started(host, u=1.0)
+    assert host.set("u", 3.0) == OK and host.get("y") == 6.0  # the hook: feedthrough y = k u at once
+    assert host.reset() == OK
+    started(host)
+    assert host.set("k", 13.0) == ERROR and "k = 13 is unlucky" in host.errors()[-1]
+
 
 def test_model_error_discard_terminate_nan(fmus, tmp_path):
     for v in (2, 3):
@@ -422,6 +433,46 @@ def test_state_of_another_model_build_refused(fmus, tmp_path):
     assert "another model or build" in b.errors()[-1]
     a.free(), b.free()
 
+def test_fmu_state_calls_refuse_bad_handles_naming_the_call(host):
+    """Both layers run the one FMU-state code of qf_layer.c: every refusal names the call and the
+    FMI version's handle (fmi2 'FMUstate', fmi3 'FMUState'), and leaves the instance usable."""
+    import ctypes as C
+
+    started(host)
+    p, h = host.p, ("FMUstate" if host.version == 2 else "FMUState")
+    get = host.fn(host._st("GetFMUstate"), argtypes=[C.c_void_p, C.c_void_p])
+    free = host.fn(host._st("FreeFMUstate"), argtypes=[C.c_void_p, C.c_void_p])
+    size = host.fn(host._st("SerializedFMUstateSize"), argtypes=[C.c_void_p, C.c_void_p, C.c_void_p])
+    ser = host.fn(host._st("SerializeFMUstate"), argtypes=[C.c_void_p, C.c_void_p, C.c_void_p, C.c_size_t])
+    des = host.fn(host._st("DeSerializeFMUstate"), argtypes=[C.c_void_p, C.c_void_p, C.c_size_t, C.c_void_p])
+    _, s = host.get_state()
+    _, blob = host.serialize(s)
+    null_handle = C.c_void_p()
+    cases = [
+        (lambda: get(host.c, None), f"{host._st(p + 'GetFMUstate')}: NULL {h} pointer"),
+        (lambda: host.set_state(None),
+         f"{host._st(p + 'SetFMUstate')}: NULL is not an FMU state of this FMU (NULL, freed or foreign)"),
+        (lambda: free(host.c, None), f"{host._st(p + 'FreeFMUstate')}: NULL {h} pointer"),
+        (lambda: size(host.c, s, None), f"{host._st(p + 'SerializedFMUstateSize')}: NULL size pointer"),
+        (lambda: size(host.c, None, C.byref(C.c_size_t())), f"{host._st(p + 'SerializedFMUstateSize')}: not an "
+                                                           "FMU state of this FMU (NULL, freed or foreign)"),
+        (lambda: ser(host.c, s, C.create_string_buffer(10), 10),
+         f"{host._st(p + 'SerializeFMUstate')}: buffer of 10 bytes, {len(blob)} needed"),
+        (lambda: ser(host.c, s, None, len(blob)),
+         f"{host._st(p + 'SerializeFMUstate')}: buffer of {len(blob)} bytes (NULL), {len(blob)} needed"),
+        (lambda: des(host.c, C.create_string_buffer(blob, len(blob)), len(blob), None),
+         f"{host._st(p + 'DeSerializeFMUstate')}: NULL {h} pointer"),
+        (lambda: des(host.c, None, 0, C.byref(C.c_void_p())),
+         f"{host._st(p + 'DeSerializeFMUstate')}: the serialized state is a NULL pointer"),
+    ]
+    for call, text in cases:
+        host.clear()
+        assert call() == ERROR, text
+        assert host.errors()[-1].endswith(text), (text, host.errors())
+    assert free(host.c, C.byref(null_handle)) == OK  # freeing a NULL state is a no-op
+    assert host.free_state(s) == OK and not s.value
+    assert host.do_step(0.0, 0.1) == OK
+
 
 def test_directional_derivatives_not_supported(fmus, tmp_path):
     import ctypes as C
@@ -433,6 +484,49 @@ def test_directional_derivatives_not_supported(fmus, tmp_path):
     f.restype = C.c_int
     assert f(C.c_void_p(h.c), None, C.c_size_t(0), None, C.c_size_t(0), None, None) == ERROR
     assert "not supported" in h.errors()[-1]
+    h.free()
+
+def _fmi3_functions() -> list[str]:
+    """Every function of the FMI 3.0 standard, from fmpy's fmi3Functions.h (#define fmi3X fmi3FullName(fmi3X))."""
+    import re
+
+    text = (nb.fmi_headers_dir() / "fmi3Functions.h").read_text()
+    return re.findall(r"#define\s+(fmi3\w+)\s+fmi3FullName\(\1\)", text)
+
+
+#: what the FMI 3.0 layer offers a Co-Simulation-only FMU (QfGain); every other function is a stub
+FMI3_CS_OFFERED = {
+    "fmi3GetVersion", "fmi3SetDebugLogging", "fmi3InstantiateModelExchange", "fmi3InstantiateCoSimulation",
+    "fmi3InstantiateScheduledExecution", "fmi3FreeInstance", "fmi3EnterInitializationMode",
+    "fmi3ExitInitializationMode", "fmi3EnterStepMode", "fmi3Terminate", "fmi3Reset", "fmi3DoStep",
+    *(f"fmi3{k}{t}" for k in ("Get", "Set") for t in ("Float64", "Int32", "Boolean", "String")),
+    *(f"fmi3{k}FMUState" for k in ("Get", "Set", "Free", "Serialize", "Deserialize")),
+    "fmi3SerializedFMUStateSize",
+}
+
+
+def test_fmi3_every_function_exported_and_the_rest_refused_by_name(fmus, tmp_path):
+    """The FMI 3.0 layer's one table of unsupported functions covers the whole standard: each
+    returns fmi3Error with a message naming itself (arguments are ignored, so zeros do)."""
+    import ctypes as C
+
+    names = _fmi3_functions()
+    assert len(names) > 60 and FMI3_CS_OFFERED <= set(names)
+    h = Host(fmus[3], instance="g3", unzipdir=tmp_path)
+    assert h.instantiate()
+    started(h)
+    for name in names:
+        assert hasattr(h.dll, name), f"{name} is not exported"
+    unsupported = [n for n in names if n not in FMI3_CS_OFFERED]
+    assert "fmi3GetFloat32" in unsupported and "fmi3UpdateDiscreteStates" in unsupported
+    for name in unsupported:
+        f = getattr(h.dll, name)
+        f.restype = C.c_int
+        h.clear()
+        assert f(C.c_void_p(h.c), *([C.c_void_p(0)] * 9)) == ERROR, name
+        assert f"] {name} is not supported by this FMU (Co-Simulation, scalar Float64/Int32/Boolean/String " \
+               "variables, no event mode)" in h.errors()[-1], (name, h.errors())
+    assert h.do_step(0.0, 0.1) == OK  # the instance is unharmed
     h.free()
 
 

@@ -56,43 +56,15 @@ static void emit2(qf_inst *inst, qf_status status, const char *category, const c
 
 /* ------------------------------------------------------------------ call checks */
 
-#define ANY_MODE (QFM_INSTANTIATED | QFM_INIT | QFM_STEP | QFM_TERMINATED | QFM_ERROR | QFM_EVENT | QFM_CONT)
-#define GET_MODES (QFM_INIT | QFM_STEP | QFM_TERMINATED | QFM_ERROR | QFM_EVENT | QFM_CONT)
-#define SET_MODES (QFM_INSTANTIATED | QFM_INIT | QFM_STEP | QFM_EVENT | QFM_CONT)
-
-static qf_inst *begin(fmi2Component c, const char *fn, int modes) {
-    qf_inst *inst = (qf_inst *)c;
-    if (!inst) return NULL;
-    inst->error_logged = 0;
-    if (!(inst->mode & modes)) {
-        qf_log(inst, QF_ERROR, "%s called in the wrong state: the instance is %s", fn, qf_mode_name(inst->mode));
-        return NULL;
-    }
-    return inst;
-}
-
-#define BEGIN(fn, modes)                         \
-    qf_inst *inst = begin(c, fn, modes);         \
+/* the call checks of qf_begin (qf_layer.c): any interface / Co-Simulation only / Model Exchange only */
+#define BEGIN(fn, modes)                                  \
+    qf_inst *inst = qf_begin(c, fn, modes, QF_IFACE_ANY); \
     if (!inst) return fmi2Error
-
-/* a call of one interface on an instance of the other: error with a message */
-static qf_inst *begin_iface(fmi2Component c, const char *fn, int modes, int me) {
-    qf_inst *inst = (qf_inst *)c;
-    if (!inst) return NULL;
-    inst->error_logged = 0;
-    if (inst->me != me) {
-        qf_log(inst, QF_ERROR, "%s is a %s call; this instance was instantiated for %s", fn,
-               me ? "Model Exchange" : "Co-Simulation", inst->me ? "Model Exchange" : "Co-Simulation");
-        return NULL;
-    }
-    return begin(c, fn, modes);
-}
-
-#define BEGIN_CS(fn, modes)                           \
-    qf_inst *inst = begin_iface(c, fn, modes, 0);     \
+#define BEGIN_CS(fn, modes)                    \
+    qf_inst *inst = qf_begin(c, fn, modes, 0); \
     if (!inst) return fmi2Error
-#define BEGIN_ME(fn, modes)                           \
-    qf_inst *inst = begin_iface(c, fn, modes, 1);     \
+#define BEGIN_ME(fn, modes)                    \
+    qf_inst *inst = qf_begin(c, fn, modes, 1); \
     if (!inst) return fmi2Error
 
 static int null_args(qf_inst *inst, const char *fn, const void *vr, size_t nvr, const void *value) {
@@ -108,28 +80,10 @@ static int null_args(qf_inst *inst, const char *fn, const void *vr, size_t nvr, 
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
 
-static const char *const CATEGORIES[] = {"logStatusWarning", "logStatusDiscard", "logStatusError",
-                                         "logStatusFatal", "logAll"};
-
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
                                const fmi2String categories[]) {
-    BEGIN("fmi2SetDebugLogging", ANY_MODE);
-    if (nCategories > 0 && !categories) {
-        qf_log(inst, QF_ERROR, "fmi2SetDebugLogging: NULL categories pointer with %zu categories", nCategories);
-        return fmi2Error;
-    }
-    for (size_t i = 0; i < nCategories; i++) {
-        int known = 0;
-        for (size_t k = 0; k < sizeof CATEGORIES / sizeof *CATEGORIES; k++)
-            if (categories[i] && strcmp(categories[i], CATEGORIES[k]) == 0) known = 1;
-        if (!known) {
-            qf_log(inst, QF_ERROR, "fmi2SetDebugLogging: unknown log category '%s'",
-                   categories[i] ? categories[i] : "(NULL)");
-            return fmi2Error;
-        }
-    }
-    inst->logging_on = loggingOn ? 1 : 0;
-    return fmi2OK;
+    BEGIN("fmi2SetDebugLogging", QFM_ANY);
+    return to_fmi2(qf_set_debug_logging(inst, "fmi2SetDebugLogging", loggingOn, nCategories, categories));
 }
 
 /* ------------------------------------------------------------------ life cycle */
@@ -240,7 +194,7 @@ fmi2Status fmi2Terminate(fmi2Component c) {
 }
 
 fmi2Status fmi2Reset(fmi2Component c) {
-    BEGIN("fmi2Reset", ANY_MODE);
+    BEGIN("fmi2Reset", QFM_ANY);
     qf_inst_reset(inst);
     return fmi2OK;
 }
@@ -248,7 +202,7 @@ fmi2Status fmi2Reset(fmi2Component c) {
 /* ------------------------------------------------------------------ get / set */
 
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
-    BEGIN("fmi2GetReal", GET_MODES);
+    BEGIN("fmi2GetReal", QFM_GET);
     if (null_args(inst, "fmi2GetReal", vr, nvr, value)) return fmi2Error;
     if (qf_layer_refresh(inst) != QF_OK) return fmi2Error;
     qf_status st = QF_OK;
@@ -258,7 +212,7 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
 }
 
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[]) {
-    BEGIN("fmi2GetInteger", GET_MODES);
+    BEGIN("fmi2GetInteger", QFM_GET);
     if (null_args(inst, "fmi2GetInteger", vr, nvr, value)) return fmi2Error;
     if (qf_layer_refresh(inst) != QF_OK) return fmi2Error;
     qf_status st = QF_OK;
@@ -268,7 +222,7 @@ fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
 }
 
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[]) {
-    BEGIN("fmi2GetBoolean", GET_MODES);
+    BEGIN("fmi2GetBoolean", QFM_GET);
     if (null_args(inst, "fmi2GetBoolean", vr, nvr, value)) return fmi2Error;
     if (qf_layer_refresh(inst) != QF_OK) return fmi2Error;
     qf_status st = QF_OK;
@@ -281,7 +235,7 @@ fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
 }
 
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[]) {
-    BEGIN("fmi2GetString", GET_MODES);
+    BEGIN("fmi2GetString", QFM_GET);
     if (null_args(inst, "fmi2GetString", vr, nvr, value)) return fmi2Error;
     if (qf_layer_refresh(inst) != QF_OK) return fmi2Error;
     qf_status st = QF_OK;
@@ -291,7 +245,7 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 }
 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
-    BEGIN("fmi2SetReal", SET_MODES);
+    BEGIN("fmi2SetReal", QFM_SET);
     if (null_args(inst, "fmi2SetReal", vr, nvr, value)) return fmi2Error;
     qf_status st = QF_OK;
     for (size_t i = 0; i < nvr; i++)
@@ -300,7 +254,7 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
 }
 
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[]) {
-    BEGIN("fmi2SetInteger", SET_MODES);
+    BEGIN("fmi2SetInteger", QFM_SET);
     if (null_args(inst, "fmi2SetInteger", vr, nvr, value)) return fmi2Error;
     qf_status st = QF_OK;
     for (size_t i = 0; i < nvr; i++)
@@ -309,7 +263,7 @@ fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
 }
 
 fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[]) {
-    BEGIN("fmi2SetBoolean", SET_MODES);
+    BEGIN("fmi2SetBoolean", QFM_SET);
     if (null_args(inst, "fmi2SetBoolean", vr, nvr, value)) return fmi2Error;
     qf_status st = QF_OK;
     for (size_t i = 0; i < nvr; i++)
@@ -318,7 +272,7 @@ fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
 }
 
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[]) {
-    BEGIN("fmi2SetString", SET_MODES);
+    BEGIN("fmi2SetString", QFM_SET);
     if (null_args(inst, "fmi2SetString", vr, nvr, value)) return fmi2Error;
     qf_status st = QF_OK;
     for (size_t i = 0; i < nvr; i++)
@@ -326,90 +280,37 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
     return to_fmi2(st);
 }
 
-/* ------------------------------------------------------------------ FMU state */
+/* ------------------------------------------------------------------ FMU state (qf_layer.c) */
 
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
-    BEGIN("fmi2GetFMUstate", ANY_MODE);
-    if (!FMUstate) {
-        qf_log(inst, QF_ERROR, "fmi2GetFMUstate: NULL FMUstate pointer");
-        return fmi2Error;
-    }
-    qf_state *reuse = qf_state_valid((qf_state *)*FMUstate) ? (qf_state *)*FMUstate : NULL;
-    qf_state *s = qf_state_get(inst, reuse);
-    if (!s) {
-        qf_log(inst, QF_ERROR, "fmi2GetFMUstate: out of memory");
-        return fmi2Error;
-    }
-    *FMUstate = s;
-    return fmi2OK;
+    BEGIN("fmi2GetFMUstate", QFM_ANY);
+    return to_fmi2(qf_state_get(inst, "fmi2GetFMUstate", FMUstate));
 }
 
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
-    BEGIN("fmi2SetFMUstate", ANY_MODE);
-    if (!qf_state_valid((qf_state *)FMUstate)) {
-        qf_log(inst, QF_ERROR, "fmi2SetFMUstate: %s is not an FMU state of this FMU (NULL, freed or foreign)",
-               FMUstate ? "the pointer" : "NULL");
-        return fmi2Error;
-    }
-    if (!qf_state_fits(inst, (const qf_state *)FMUstate, "fmi2SetFMUstate")) return fmi2Error;
-    qf_state_set(inst, (const qf_state *)FMUstate);
-    return fmi2OK;
+    BEGIN("fmi2SetFMUstate", QFM_ANY);
+    return to_fmi2(qf_state_set(inst, "fmi2SetFMUstate", FMUstate));
 }
 
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
-    BEGIN("fmi2FreeFMUstate", ANY_MODE);
-    if (!FMUstate) {
-        qf_log(inst, QF_ERROR, "fmi2FreeFMUstate: NULL FMUstate pointer");
-        return fmi2Error;
-    }
-    if (!*FMUstate) return fmi2OK;
-    if (!qf_state_valid((qf_state *)*FMUstate)) {
-        qf_log(inst, QF_ERROR, "fmi2FreeFMUstate: not an FMU state of this FMU (freed twice or foreign)");
-        return fmi2Error;
-    }
-    qf_state_free((qf_state *)*FMUstate);
-    *FMUstate = NULL;
-    return fmi2OK;
+    BEGIN("fmi2FreeFMUstate", QFM_ANY);
+    return to_fmi2(qf_state_free(inst, "fmi2FreeFMUstate", FMUstate));
 }
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size) {
-    BEGIN("fmi2SerializedFMUstateSize", ANY_MODE);
-    if (!size || !qf_state_valid((qf_state *)FMUstate)) {
-        qf_log(inst, QF_ERROR, "fmi2SerializedFMUstateSize: %s", !size ? "NULL size pointer"
-               : "not an FMU state of this FMU (NULL, freed or foreign)");
-        return fmi2Error;
-    }
-    *size = qf_serialized_size();
-    return fmi2OK;
+    BEGIN("fmi2SerializedFMUstateSize", QFM_ANY);
+    return to_fmi2(qf_state_size(inst, "fmi2SerializedFMUstateSize", FMUstate, size));
 }
 
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[], size_t size) {
-    BEGIN("fmi2SerializeFMUstate", ANY_MODE);
-    if (!qf_state_valid((qf_state *)FMUstate)) {
-        qf_log(inst, QF_ERROR, "fmi2SerializeFMUstate: not an FMU state of this FMU (NULL, freed or foreign)");
-        return fmi2Error;
-    }
-    if (!serializedState || size < qf_serialized_size()) {
-        qf_log(inst, QF_ERROR, "fmi2SerializeFMUstate: buffer of %zu bytes%s, %zu needed", size,
-               serializedState ? "" : " (NULL)", qf_serialized_size());
-        return fmi2Error;
-    }
-    qf_serialize((const qf_state *)FMUstate, (unsigned char *)serializedState);
-    return fmi2OK;
+    BEGIN("fmi2SerializeFMUstate", QFM_ANY);
+    return to_fmi2(qf_state_serialize(inst, "fmi2SerializeFMUstate", FMUstate, serializedState, size));
 }
 
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
                                    fmi2FMUstate *FMUstate) {
-    BEGIN("fmi2DeSerializeFMUstate", ANY_MODE);
-    if (!FMUstate) {
-        qf_log(inst, QF_ERROR, "fmi2DeSerializeFMUstate: NULL FMUstate pointer");
-        return fmi2Error;
-    }
-    qf_state *reuse = qf_state_valid((qf_state *)*FMUstate) ? (qf_state *)*FMUstate : NULL;
-    qf_state *s = qf_deserialize(inst, (const unsigned char *)serializedState, size, reuse);
-    if (!s) return fmi2Error;
-    *FMUstate = s;
-    return fmi2OK;
+    BEGIN("fmi2DeSerializeFMUstate", QFM_ANY);
+    return to_fmi2(qf_state_deserialize(inst, "fmi2DeSerializeFMUstate", serializedState, size, FMUstate));
 }
 
 /* ------------------------------------------------------------------ not supported */
@@ -418,7 +319,7 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
                                         const fmi2ValueReference vKnown_ref[], size_t nKnown,
                                         const fmi2Real dvKnown[], fmi2Real dvUnknown[]) {
     (void)vUnknown_ref; (void)nUnknown; (void)vKnown_ref; (void)nKnown; (void)dvKnown; (void)dvUnknown;
-    BEGIN("fmi2GetDirectionalDerivative", ANY_MODE);
+    BEGIN("fmi2GetDirectionalDerivative", QFM_ANY);
     qf_log(inst, QF_ERROR, "fmi2GetDirectionalDerivative is not supported (providesDirectionalDerivative=false)");
     return fmi2Error;
 }
@@ -426,7 +327,7 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
 fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                        const fmi2Integer order[], const fmi2Real value[]) {
     (void)vr; (void)nvr; (void)order; (void)value;
-    BEGIN("fmi2SetRealInputDerivatives", ANY_MODE);
+    BEGIN("fmi2SetRealInputDerivatives", QFM_ANY);
     qf_log(inst, QF_ERROR, "fmi2SetRealInputDerivatives is not supported (canInterpolateInputs=false)");
     return fmi2Error;
 }
@@ -434,13 +335,13 @@ fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                         const fmi2Integer order[], fmi2Real value[]) {
     (void)vr; (void)nvr; (void)order; (void)value;
-    BEGIN("fmi2GetRealOutputDerivatives", ANY_MODE);
+    BEGIN("fmi2GetRealOutputDerivatives", QFM_ANY);
     qf_log(inst, QF_ERROR, "fmi2GetRealOutputDerivatives is not supported (maxOutputDerivativeOrder=0)");
     return fmi2Error;
 }
 
 fmi2Status fmi2CancelStep(fmi2Component c) {
-    BEGIN("fmi2CancelStep", ANY_MODE);
+    BEGIN("fmi2CancelStep", QFM_ANY);
     qf_log(inst, QF_ERROR, "fmi2CancelStep is not supported (canRunAsynchronuously=false)");
     return fmi2Error;
 }
@@ -486,7 +387,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
 }
 
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
-    BEGIN("fmi2GetStatus", ANY_MODE);
+    BEGIN("fmi2GetStatus", QFM_ANY);
     (void)s;
     (void)value;
     qf_log(inst, QF_OK, "fmi2GetStatus: no asynchronous step; nothing to report");
@@ -494,7 +395,7 @@ fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *va
 }
 
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
-    BEGIN("fmi2GetRealStatus", ANY_MODE);
+    BEGIN("fmi2GetRealStatus", QFM_ANY);
     if (!value) {
         qf_log(inst, QF_ERROR, "fmi2GetRealStatus: NULL value pointer");
         return fmi2Error;
@@ -507,14 +408,14 @@ fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *
 }
 
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
-    BEGIN("fmi2GetIntegerStatus", ANY_MODE);
+    BEGIN("fmi2GetIntegerStatus", QFM_ANY);
     (void)s;
     (void)value;
     return fmi2Discard;
 }
 
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
-    BEGIN("fmi2GetBooleanStatus", ANY_MODE);
+    BEGIN("fmi2GetBooleanStatus", QFM_ANY);
     if (!value) {
         qf_log(inst, QF_ERROR, "fmi2GetBooleanStatus: NULL value pointer");
         return fmi2Error;
@@ -527,7 +428,7 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boo
 }
 
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
-    BEGIN("fmi2GetStringStatus", ANY_MODE);
+    BEGIN("fmi2GetStringStatus", QFM_ANY);
     (void)s;
     if (value) *value = "";
     return fmi2Discard;
@@ -647,7 +548,7 @@ fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
 }
 
 fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx) {
-    BEGIN_ME("fmi2GetNominalsOfContinuousStates", ANY_MODE);
+    BEGIN_ME("fmi2GetNominalsOfContinuousStates", QFM_ANY);
     return qf_layer_get_nominals(inst, "fmi2GetNominalsOfContinuousStates", x_nominal, nx) == QF_OK ? fmi2OK
                                                                                                    : fmi2Error;
 }

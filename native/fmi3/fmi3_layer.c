@@ -43,43 +43,15 @@ static void emit3(qf_inst *inst, qf_status status, const char *category, const c
     h->logger(h->env, to_fmi3(status == QF_TERMINATE ? QF_WARNING : status), category, message);
 }
 
-#define ANY_MODE (QFM_INSTANTIATED | QFM_INIT | QFM_STEP | QFM_TERMINATED | QFM_ERROR | QFM_EVENT | QFM_CONT)
-#define GET_MODES (QFM_INIT | QFM_STEP | QFM_TERMINATED | QFM_ERROR | QFM_EVENT | QFM_CONT)
-#define SET_MODES (QFM_INSTANTIATED | QFM_INIT | QFM_STEP | QFM_EVENT | QFM_CONT)
-
-static qf_inst *begin(fmi3Instance c, const char *fn, int modes) {
-    qf_inst *inst = (qf_inst *)c;
-    if (!inst) return NULL;
-    inst->error_logged = 0;
-    if (!(inst->mode & modes)) {
-        qf_log(inst, QF_ERROR, "%s called in the wrong state: the instance is %s", fn, qf_mode_name(inst->mode));
-        return NULL;
-    }
-    return inst;
-}
-
-#define BEGIN(fn, modes)                         \
-    qf_inst *inst = begin(instance, fn, modes);  \
+/* the call checks of qf_begin (qf_layer.c): any interface / Co-Simulation only / Model Exchange only */
+#define BEGIN(fn, modes)                                         \
+    qf_inst *inst = qf_begin(instance, fn, modes, QF_IFACE_ANY); \
     if (!inst) return fmi3Error
-
-/* a call of one interface on an instance of the other: error with a message */
-static qf_inst *begin_iface(fmi3Instance c, const char *fn, int modes, int me) {
-    qf_inst *inst = (qf_inst *)c;
-    if (!inst) return NULL;
-    inst->error_logged = 0;
-    if (inst->me != me) {
-        qf_log(inst, QF_ERROR, "%s is a %s call; this instance was instantiated for %s", fn,
-               me ? "Model Exchange" : "Co-Simulation", inst->me ? "Model Exchange" : "Co-Simulation");
-        return NULL;
-    }
-    return begin(c, fn, modes);
-}
-
-#define BEGIN_CS(fn, modes)                              \
-    qf_inst *inst = begin_iface(instance, fn, modes, 0); \
+#define BEGIN_CS(fn, modes)                           \
+    qf_inst *inst = qf_begin(instance, fn, modes, 0); \
     if (!inst) return fmi3Error
-#define BEGIN_ME(fn, modes)                              \
-    qf_inst *inst = begin_iface(instance, fn, modes, 1); \
+#define BEGIN_ME(fn, modes)                           \
+    qf_inst *inst = qf_begin(instance, fn, modes, 1); \
     if (!inst) return fmi3Error
 
 static int bad_args(qf_inst *inst, const char *fn, const void *vr, size_t nvr, const void *values, size_t nValues) {
@@ -111,28 +83,10 @@ static fmi3Status unsupported(fmi3Instance instance, const char *fn) {
 
 const char *fmi3GetVersion(void) { return fmi3Version; }
 
-static const char *const CATEGORIES[] = {"logStatusWarning", "logStatusDiscard", "logStatusError",
-                                         "logStatusFatal", "logAll"};
-
 fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, size_t nCategories,
                                const fmi3String categories[]) {
-    BEGIN("fmi3SetDebugLogging", ANY_MODE);
-    if (nCategories > 0 && !categories) {
-        qf_log(inst, QF_ERROR, "fmi3SetDebugLogging: NULL categories pointer with %zu categories", nCategories);
-        return fmi3Error;
-    }
-    for (size_t i = 0; i < nCategories; i++) {
-        int known = 0;
-        for (size_t k = 0; k < sizeof CATEGORIES / sizeof *CATEGORIES; k++)
-            if (categories[i] && strcmp(categories[i], CATEGORIES[k]) == 0) known = 1;
-        if (!known) {
-            qf_log(inst, QF_ERROR, "fmi3SetDebugLogging: unknown log category '%s'",
-                   categories[i] ? categories[i] : "(NULL)");
-            return fmi3Error;
-        }
-    }
-    inst->logging_on = loggingOn ? 1 : 0;
-    return fmi3OK;
+    BEGIN("fmi3SetDebugLogging", QFM_ANY);
+    return to_fmi3(qf_set_debug_logging(inst, "fmi3SetDebugLogging", loggingOn, nCategories, categories));
 }
 
 /* ------------------------------------------------------------------ life cycle */
@@ -290,7 +244,7 @@ fmi3Status fmi3Terminate(fmi3Instance instance) {
 }
 
 fmi3Status fmi3Reset(fmi3Instance instance) {
-    BEGIN("fmi3Reset", ANY_MODE);
+    BEGIN("fmi3Reset", QFM_ANY);
     qf_inst_reset(inst);
     return fmi3OK;
 }
@@ -299,7 +253,7 @@ fmi3Status fmi3Reset(fmi3Instance instance) {
 
 fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Float64 values[],
                           size_t nValues) {
-    BEGIN("fmi3GetFloat64", GET_MODES);
+    BEGIN("fmi3GetFloat64", QFM_GET);
     if (bad_args(inst, "fmi3GetFloat64", vr, nvr, values, nValues)) return fmi3Error;
     if (qf_layer_refresh(inst) != QF_OK) return fmi3Error;
     qf_status st = QF_OK;
@@ -310,7 +264,7 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], 
 
 fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Int32 values[],
                         size_t nValues) {
-    BEGIN("fmi3GetInt32", GET_MODES);
+    BEGIN("fmi3GetInt32", QFM_GET);
     if (bad_args(inst, "fmi3GetInt32", vr, nvr, values, nValues)) return fmi3Error;
     if (qf_layer_refresh(inst) != QF_OK) return fmi3Error;
     qf_status st = QF_OK;
@@ -324,7 +278,7 @@ fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference vr[], si
 
 fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Boolean values[],
                           size_t nValues) {
-    BEGIN("fmi3GetBoolean", GET_MODES);
+    BEGIN("fmi3GetBoolean", QFM_GET);
     if (bad_args(inst, "fmi3GetBoolean", vr, nvr, values, nValues)) return fmi3Error;
     if (qf_layer_refresh(inst) != QF_OK) return fmi3Error;
     qf_status st = QF_OK;
@@ -338,7 +292,7 @@ fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], 
 
 fmi3Status fmi3GetString(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3String values[],
                          size_t nValues) {
-    BEGIN("fmi3GetString", GET_MODES);
+    BEGIN("fmi3GetString", QFM_GET);
     if (bad_args(inst, "fmi3GetString", vr, nvr, values, nValues)) return fmi3Error;
     if (qf_layer_refresh(inst) != QF_OK) return fmi3Error;
     qf_status st = QF_OK;
@@ -349,7 +303,7 @@ fmi3Status fmi3GetString(fmi3Instance instance, const fmi3ValueReference vr[], s
 
 fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                           const fmi3Float64 values[], size_t nValues) {
-    BEGIN("fmi3SetFloat64", SET_MODES);
+    BEGIN("fmi3SetFloat64", QFM_SET);
     if (bad_args(inst, "fmi3SetFloat64", vr, nvr, values, nValues)) return fmi3Error;
     qf_status st = QF_OK;
     for (size_t i = 0; i < nvr; i++)
@@ -359,7 +313,7 @@ fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], 
 
 fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, const fmi3Int32 values[],
                         size_t nValues) {
-    BEGIN("fmi3SetInt32", SET_MODES);
+    BEGIN("fmi3SetInt32", QFM_SET);
     if (bad_args(inst, "fmi3SetInt32", vr, nvr, values, nValues)) return fmi3Error;
     qf_status st = QF_OK;
     for (size_t i = 0; i < nvr; i++)
@@ -369,7 +323,7 @@ fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference vr[], si
 
 fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                           const fmi3Boolean values[], size_t nValues) {
-    BEGIN("fmi3SetBoolean", SET_MODES);
+    BEGIN("fmi3SetBoolean", QFM_SET);
     if (bad_args(inst, "fmi3SetBoolean", vr, nvr, values, nValues)) return fmi3Error;
     qf_status st = QF_OK;
     for (size_t i = 0; i < nvr; i++)
@@ -379,7 +333,7 @@ fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], 
 
 fmi3Status fmi3SetString(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                          const fmi3String values[], size_t nValues) {
-    BEGIN("fmi3SetString", SET_MODES);
+    BEGIN("fmi3SetString", QFM_SET);
     if (bad_args(inst, "fmi3SetString", vr, nvr, values, nValues)) return fmi3Error;
     qf_status st = QF_OK;
     for (size_t i = 0; i < nvr; i++)
@@ -387,91 +341,38 @@ fmi3Status fmi3SetString(fmi3Instance instance, const fmi3ValueReference vr[], s
     return to_fmi3(st);
 }
 
-/* ------------------------------------------------------------------ FMU state */
+/* ------------------------------------------------------------------ FMU state (qf_layer.c) */
 
 fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
-    BEGIN("fmi3GetFMUState", ANY_MODE);
-    if (!FMUState) {
-        qf_log(inst, QF_ERROR, "fmi3GetFMUState: NULL FMUState pointer");
-        return fmi3Error;
-    }
-    qf_state *reuse = qf_state_valid((qf_state *)*FMUState) ? (qf_state *)*FMUState : NULL;
-    qf_state *s = qf_state_get(inst, reuse);
-    if (!s) {
-        qf_log(inst, QF_ERROR, "fmi3GetFMUState: out of memory");
-        return fmi3Error;
-    }
-    *FMUState = s;
-    return fmi3OK;
+    BEGIN("fmi3GetFMUState", QFM_ANY);
+    return to_fmi3(qf_state_get(inst, "fmi3GetFMUState", FMUState));
 }
 
 fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
-    BEGIN("fmi3SetFMUState", ANY_MODE);
-    if (!qf_state_valid((qf_state *)FMUState)) {
-        qf_log(inst, QF_ERROR, "fmi3SetFMUState: %s is not an FMU state of this FMU (NULL, freed or foreign)",
-               FMUState ? "the pointer" : "NULL");
-        return fmi3Error;
-    }
-    if (!qf_state_fits(inst, (const qf_state *)FMUState, "fmi3SetFMUState")) return fmi3Error;
-    qf_state_set(inst, (const qf_state *)FMUState);
-    return fmi3OK;
+    BEGIN("fmi3SetFMUState", QFM_ANY);
+    return to_fmi3(qf_state_set(inst, "fmi3SetFMUState", FMUState));
 }
 
 fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
-    BEGIN("fmi3FreeFMUState", ANY_MODE);
-    if (!FMUState) {
-        qf_log(inst, QF_ERROR, "fmi3FreeFMUState: NULL FMUState pointer");
-        return fmi3Error;
-    }
-    if (!*FMUState) return fmi3OK;
-    if (!qf_state_valid((qf_state *)*FMUState)) {
-        qf_log(inst, QF_ERROR, "fmi3FreeFMUState: not an FMU state of this FMU (freed twice or foreign)");
-        return fmi3Error;
-    }
-    qf_state_free((qf_state *)*FMUState);
-    *FMUState = NULL;
-    return fmi3OK;
+    BEGIN("fmi3FreeFMUState", QFM_ANY);
+    return to_fmi3(qf_state_free(inst, "fmi3FreeFMUState", FMUState));
 }
 
 fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUState, size_t *size) {
-    BEGIN("fmi3SerializedFMUStateSize", ANY_MODE);
-    if (!size || !qf_state_valid((qf_state *)FMUState)) {
-        qf_log(inst, QF_ERROR, "fmi3SerializedFMUStateSize: %s", !size ? "NULL size pointer"
-               : "not an FMU state of this FMU (NULL, freed or foreign)");
-        return fmi3Error;
-    }
-    *size = qf_serialized_size();
-    return fmi3OK;
+    BEGIN("fmi3SerializedFMUStateSize", QFM_ANY);
+    return to_fmi3(qf_state_size(inst, "fmi3SerializedFMUStateSize", FMUState, size));
 }
 
 fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState, fmi3Byte serializedState[],
                                  size_t size) {
-    BEGIN("fmi3SerializeFMUState", ANY_MODE);
-    if (!qf_state_valid((qf_state *)FMUState)) {
-        qf_log(inst, QF_ERROR, "fmi3SerializeFMUState: not an FMU state of this FMU (NULL, freed or foreign)");
-        return fmi3Error;
-    }
-    if (!serializedState || size < qf_serialized_size()) {
-        qf_log(inst, QF_ERROR, "fmi3SerializeFMUState: buffer of %zu bytes%s, %zu needed", size,
-               serializedState ? "" : " (NULL)", qf_serialized_size());
-        return fmi3Error;
-    }
-    qf_serialize((const qf_state *)FMUState, (unsigned char *)serializedState);
-    return fmi3OK;
+    BEGIN("fmi3SerializeFMUState", QFM_ANY);
+    return to_fmi3(qf_state_serialize(inst, "fmi3SerializeFMUState", FMUState, serializedState, size));
 }
 
 fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[], size_t size,
                                    fmi3FMUState *FMUState) {
-    BEGIN("fmi3DeserializeFMUState", ANY_MODE);
-    if (!FMUState) {
-        qf_log(inst, QF_ERROR, "fmi3DeserializeFMUState: NULL FMUState pointer");
-        return fmi3Error;
-    }
-    qf_state *reuse = qf_state_valid((qf_state *)*FMUState) ? (qf_state *)*FMUState : NULL;
-    qf_state *s = qf_deserialize(inst, (const unsigned char *)serializedState, size, reuse);
-    if (!s) return fmi3Error;
-    *FMUState = s;
-    return fmi3OK;
+    BEGIN("fmi3DeserializeFMUState", QFM_ANY);
+    return to_fmi3(qf_state_deserialize(inst, "fmi3DeserializeFMUState", serializedState, size, FMUState));
 }
 
 /* ------------------------------------------------------------------ stepping */
@@ -529,439 +430,120 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
     }
 }
 
-/* ------------------------------------------------------------------ not supported */
+/* ------------------------------------------------------------------ not supported
+ *
+ * The FMI 3.0 functions this FMU does not offer, one row each: the name and the standard's parameter
+ * list (unused by design). Every one logs unsupported()'s message naming itself and returns fmi3Error. */
 
-#if !QF_MODEL_EXCHANGE
-fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
-    
-    return unsupported(instance, "fmi3EnterEventMode");
-}
+#if defined(__GNUC__)
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wunused-parameter"
 #endif
 
-fmi3Status fmi3GetFloat32(fmi3Instance instance,
-        const fmi3ValueReference valueReferences[],
-        size_t nValueReferences,
-        fmi3Float32 values[],
-        size_t nValues) {
-    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-    return unsupported(instance, "fmi3GetFloat32");
-}
+#define UNSUPPORTED(name, params) \
+    fmi3Status name params { return unsupported(instance, #name); }
 
-fmi3Status fmi3GetInt8(fmi3Instance instance,
-        const fmi3ValueReference valueReferences[],
-        size_t nValueReferences,
-        fmi3Int8 values[],
-        size_t nValues) {
-    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-    return unsupported(instance, "fmi3GetInt8");
-}
+/* the getter and the setter of a type this FMU has no variables of */
+#define UNSUPPORTED_TYPE(T)                                                                                   \
+    UNSUPPORTED(fmi3Get##T, (fmi3Instance instance, const fmi3ValueReference valueReferences[],               \
+                             size_t nValueReferences, fmi3##T values[], size_t nValues))                      \
+    UNSUPPORTED(fmi3Set##T, (fmi3Instance instance, const fmi3ValueReference valueReferences[],               \
+                             size_t nValueReferences, const fmi3##T values[], size_t nValues))
 
-fmi3Status fmi3GetUInt8(fmi3Instance instance,
-        const fmi3ValueReference valueReferences[],
-        size_t nValueReferences,
-        fmi3UInt8 values[],
-        size_t nValues) {
-    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-    return unsupported(instance, "fmi3GetUInt8");
-}
+UNSUPPORTED_TYPE(Float32)
+UNSUPPORTED_TYPE(Int8)
+UNSUPPORTED_TYPE(UInt8)
+UNSUPPORTED_TYPE(Int16)
+UNSUPPORTED_TYPE(UInt16)
+UNSUPPORTED_TYPE(UInt32)
+UNSUPPORTED_TYPE(Int64)
+UNSUPPORTED_TYPE(UInt64)
+UNSUPPORTED(fmi3GetBinary, (fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                            size_t nValueReferences, size_t valueSizes[], fmi3Binary values[], size_t nValues))
+UNSUPPORTED(fmi3SetBinary, (fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                            size_t nValueReferences, const size_t valueSizes[], const fmi3Binary values[],
+                            size_t nValues))
+UNSUPPORTED(fmi3GetClock, (fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                           size_t nValueReferences, fmi3Clock values[]))
+UNSUPPORTED(fmi3SetClock, (fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                           size_t nValueReferences, const fmi3Clock values[]))
 
-fmi3Status fmi3GetInt16(fmi3Instance instance,
-        const fmi3ValueReference valueReferences[],
-        size_t nValueReferences,
-        fmi3Int16 values[],
-        size_t nValues) {
-    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-    return unsupported(instance, "fmi3GetInt16");
-}
+/* dependencies, derivatives, configuration mode */
+UNSUPPORTED(fmi3GetNumberOfVariableDependencies, (fmi3Instance instance, fmi3ValueReference valueReference,
+                                                  size_t *nDependencies))
+UNSUPPORTED(fmi3GetVariableDependencies, (fmi3Instance instance, fmi3ValueReference dependent,
+                                          size_t elementIndicesOfDependent[], fmi3ValueReference independents[],
+                                          size_t elementIndicesOfIndependents[],
+                                          fmi3DependencyKind dependencyKinds[], size_t nDependencies))
+UNSUPPORTED(fmi3GetDirectionalDerivative, (fmi3Instance instance, const fmi3ValueReference unknowns[],
+                                           size_t nUnknowns, const fmi3ValueReference knowns[], size_t nKnowns,
+                                           const fmi3Float64 seed[], size_t nSeed, fmi3Float64 sensitivity[],
+                                           size_t nSensitivity))
+UNSUPPORTED(fmi3GetAdjointDerivative, (fmi3Instance instance, const fmi3ValueReference unknowns[],
+                                       size_t nUnknowns, const fmi3ValueReference knowns[], size_t nKnowns,
+                                       const fmi3Float64 seed[], size_t nSeed, fmi3Float64 sensitivity[],
+                                       size_t nSensitivity))
+UNSUPPORTED(fmi3GetOutputDerivatives, (fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                                       size_t nValueReferences, const fmi3Int32 orders[], fmi3Float64 values[],
+                                       size_t nValues))
+UNSUPPORTED(fmi3EnterConfigurationMode, (fmi3Instance instance))
+UNSUPPORTED(fmi3ExitConfigurationMode, (fmi3Instance instance))
 
-fmi3Status fmi3GetUInt16(fmi3Instance instance,
-        const fmi3ValueReference valueReferences[],
-        size_t nValueReferences,
-        fmi3UInt16 values[],
-        size_t nValues) {
-    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-    return unsupported(instance, "fmi3GetUInt16");
-}
-
-fmi3Status fmi3GetUInt32(fmi3Instance instance,
-        const fmi3ValueReference valueReferences[],
-        size_t nValueReferences,
-        fmi3UInt32 values[],
-        size_t nValues) {
-    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-    return unsupported(instance, "fmi3GetUInt32");
-}
-
-fmi3Status fmi3GetInt64(fmi3Instance instance,
-        const fmi3ValueReference valueReferences[],
-        size_t nValueReferences,
-        fmi3Int64 values[],
-        size_t nValues) {
-    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-    return unsupported(instance, "fmi3GetInt64");
-}
-
-fmi3Status fmi3GetUInt64(fmi3Instance instance,
-        const fmi3ValueReference valueReferences[],
-        size_t nValueReferences,
-        fmi3UInt64 values[],
-        size_t nValues) {
-    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-    return unsupported(instance, "fmi3GetUInt64");
-}
-
-fmi3Status fmi3GetBinary(fmi3Instance instance,
-        const fmi3ValueReference valueReferences[],
-        size_t nValueReferences,
-        size_t valueSizes[],
-        fmi3Binary values[],
-        size_t nValues) {
-    (void)valueReferences; (void)nValueReferences; (void)valueSizes; (void)values; (void)nValues;
-    return unsupported(instance, "fmi3GetBinary");
-}
-
-fmi3Status fmi3GetClock(fmi3Instance instance,
-        const fmi3ValueReference valueReferences[],
-        size_t nValueReferences,
-        fmi3Clock values[]) {
-    (void)valueReferences; (void)nValueReferences; (void)values;
-    return unsupported(instance, "fmi3GetClock");
-}
-
-fmi3Status fmi3SetFloat32(fmi3Instance instance,
-        const fmi3ValueReference valueReferences[],
-        size_t nValueReferences,
-        const fmi3Float32 values[],
-        size_t nValues) {
-    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-    return unsupported(instance, "fmi3SetFloat32");
-}
-
-fmi3Status fmi3SetInt8(fmi3Instance instance,
-        const fmi3ValueReference valueReferences[],
-        size_t nValueReferences,
-        const fmi3Int8 values[],
-        size_t nValues) {
-    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-    return unsupported(instance, "fmi3SetInt8");
-}
-
-fmi3Status fmi3SetUInt8(fmi3Instance instance,
-        const fmi3ValueReference valueReferences[],
-        size_t nValueReferences,
-        const fmi3UInt8 values[],
-        size_t nValues) {
-    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-    return unsupported(instance, "fmi3SetUInt8");
-}
-
-fmi3Status fmi3SetInt16(fmi3Instance instance,
-        const fmi3ValueReference valueReferences[],
-        size_t nValueReferences,
-        const fmi3Int16 values[],
-        size_t nValues) {
-    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-    return unsupported(instance, "fmi3SetInt16");
-}
-
-fmi3Status fmi3SetUInt16(fmi3Instance instance,
-        const fmi3ValueReference valueReferences[],
-        size_t nValueReferences,
-        const fmi3UInt16 values[],
-        size_t nValues) {
-    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-    return unsupported(instance, "fmi3SetUInt16");
-}
-
-fmi3Status fmi3SetUInt32(fmi3Instance instance,
-        const fmi3ValueReference valueReferences[],
-        size_t nValueReferences,
-        const fmi3UInt32 values[],
-        size_t nValues) {
-    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-    return unsupported(instance, "fmi3SetUInt32");
-}
-
-fmi3Status fmi3SetInt64(fmi3Instance instance,
-        const fmi3ValueReference valueReferences[],
-        size_t nValueReferences,
-        const fmi3Int64 values[],
-        size_t nValues) {
-    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-    return unsupported(instance, "fmi3SetInt64");
-}
-
-fmi3Status fmi3SetUInt64(fmi3Instance instance,
-        const fmi3ValueReference valueReferences[],
-        size_t nValueReferences,
-        const fmi3UInt64 values[],
-        size_t nValues) {
-    (void)valueReferences; (void)nValueReferences; (void)values; (void)nValues;
-    return unsupported(instance, "fmi3SetUInt64");
-}
-
-fmi3Status fmi3SetBinary(fmi3Instance instance,
-        const fmi3ValueReference valueReferences[],
-        size_t nValueReferences,
-        const size_t valueSizes[],
-        const fmi3Binary values[],
-        size_t nValues) {
-    (void)valueReferences; (void)nValueReferences; (void)valueSizes; (void)values; (void)nValues;
-    return unsupported(instance, "fmi3SetBinary");
-}
-
-fmi3Status fmi3SetClock(fmi3Instance instance,
-        const fmi3ValueReference valueReferences[],
-        size_t nValueReferences,
-        const fmi3Clock values[]) {
-    (void)valueReferences; (void)nValueReferences; (void)values;
-    return unsupported(instance, "fmi3SetClock");
-}
-
-fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance instance,
-        fmi3ValueReference valueReference,
-        size_t* nDependencies) {
-    (void)valueReference; (void)nDependencies;
-    return unsupported(instance, "fmi3GetNumberOfVariableDependencies");
-}
-
-fmi3Status fmi3GetVariableDependencies(fmi3Instance instance,
-        fmi3ValueReference dependent,
-        size_t elementIndicesOfDependent[],
-        fmi3ValueReference independents[],
-        size_t elementIndicesOfIndependents[],
-        fmi3DependencyKind dependencyKinds[],
-        size_t nDependencies) {
-    (void)dependent; (void)elementIndicesOfDependent; (void)independents; (void)elementIndicesOfIndependents; (void)dependencyKinds; (void)nDependencies;
-    return unsupported(instance, "fmi3GetVariableDependencies");
-}
-
-fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance,
-        const fmi3ValueReference unknowns[],
-        size_t nUnknowns,
-        const fmi3ValueReference knowns[],
-        size_t nKnowns,
-        const fmi3Float64 seed[],
-        size_t nSeed,
-        fmi3Float64 sensitivity[],
-        size_t nSensitivity) {
-    (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed; (void)sensitivity; (void)nSensitivity;
-    return unsupported(instance, "fmi3GetDirectionalDerivative");
-}
-
-fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance,
-        const fmi3ValueReference unknowns[],
-        size_t nUnknowns,
-        const fmi3ValueReference knowns[],
-        size_t nKnowns,
-        const fmi3Float64 seed[],
-        size_t nSeed,
-        fmi3Float64 sensitivity[],
-        size_t nSensitivity) {
-    (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed; (void)sensitivity; (void)nSensitivity;
-    return unsupported(instance, "fmi3GetAdjointDerivative");
-}
-
-fmi3Status fmi3EnterConfigurationMode(fmi3Instance instance) {
-    
-    return unsupported(instance, "fmi3EnterConfigurationMode");
-}
-
-fmi3Status fmi3ExitConfigurationMode(fmi3Instance instance) {
-    
-    return unsupported(instance, "fmi3ExitConfigurationMode");
-}
-
-fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance,
-        const fmi3ValueReference valueReferences[],
-        size_t nValueReferences,
-        fmi3Float64 intervals[],
-        fmi3IntervalQualifier qualifiers[]) {
-    (void)valueReferences; (void)nValueReferences; (void)intervals; (void)qualifiers;
-    return unsupported(instance, "fmi3GetIntervalDecimal");
-}
-
-fmi3Status fmi3GetIntervalFraction(fmi3Instance instance,
-        const fmi3ValueReference valueReferences[],
-        size_t nValueReferences,
-        fmi3UInt64 counters[],
-        fmi3UInt64 resolutions[],
-        fmi3IntervalQualifier qualifiers[]) {
-    (void)valueReferences; (void)nValueReferences; (void)counters; (void)resolutions; (void)qualifiers;
-    return unsupported(instance, "fmi3GetIntervalFraction");
-}
-
-fmi3Status fmi3GetShiftDecimal(fmi3Instance instance,
-        const fmi3ValueReference valueReferences[],
-        size_t nValueReferences,
-        fmi3Float64 shifts[]) {
-    (void)valueReferences; (void)nValueReferences; (void)shifts;
-    return unsupported(instance, "fmi3GetShiftDecimal");
-}
-
-fmi3Status fmi3GetShiftFraction(fmi3Instance instance,
-        const fmi3ValueReference valueReferences[],
-        size_t nValueReferences,
-        fmi3UInt64 counters[],
-        fmi3UInt64 resolutions[]) {
-    (void)valueReferences; (void)nValueReferences; (void)counters; (void)resolutions;
-    return unsupported(instance, "fmi3GetShiftFraction");
-}
-
-fmi3Status fmi3SetIntervalDecimal(fmi3Instance instance,
-        const fmi3ValueReference valueReferences[],
-        size_t nValueReferences,
-        const fmi3Float64 intervals[]) {
-    (void)valueReferences; (void)nValueReferences; (void)intervals;
-    return unsupported(instance, "fmi3SetIntervalDecimal");
-}
-
-fmi3Status fmi3SetIntervalFraction(fmi3Instance instance,
-        const fmi3ValueReference valueReferences[],
-        size_t nValueReferences,
-        const fmi3UInt64 counters[],
-        const fmi3UInt64 resolutions[]) {
-    (void)valueReferences; (void)nValueReferences; (void)counters; (void)resolutions;
-    return unsupported(instance, "fmi3SetIntervalFraction");
-}
-
-fmi3Status fmi3SetShiftDecimal(fmi3Instance instance,
-        const fmi3ValueReference valueReferences[],
-        size_t nValueReferences,
-        const fmi3Float64 shifts[]) {
-    (void)valueReferences; (void)nValueReferences; (void)shifts;
-    return unsupported(instance, "fmi3SetShiftDecimal");
-}
-
-fmi3Status fmi3SetShiftFraction(fmi3Instance instance,
-        const fmi3ValueReference valueReferences[],
-        size_t nValueReferences,
-        const fmi3UInt64 counters[],
-        const fmi3UInt64 resolutions[]) {
-    (void)valueReferences; (void)nValueReferences; (void)counters; (void)resolutions;
-    return unsupported(instance, "fmi3SetShiftFraction");
-}
-
-fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance instance) {
-    
-    return unsupported(instance, "fmi3EvaluateDiscreteStates");
-}
+/* clocks and scheduled execution */
+UNSUPPORTED(fmi3GetIntervalDecimal, (fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                                     size_t nValueReferences, fmi3Float64 intervals[],
+                                     fmi3IntervalQualifier qualifiers[]))
+UNSUPPORTED(fmi3GetIntervalFraction, (fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                                      size_t nValueReferences, fmi3UInt64 counters[], fmi3UInt64 resolutions[],
+                                      fmi3IntervalQualifier qualifiers[]))
+UNSUPPORTED(fmi3GetShiftDecimal, (fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                                  size_t nValueReferences, fmi3Float64 shifts[]))
+UNSUPPORTED(fmi3GetShiftFraction, (fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                                   size_t nValueReferences, fmi3UInt64 counters[], fmi3UInt64 resolutions[]))
+UNSUPPORTED(fmi3SetIntervalDecimal, (fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                                     size_t nValueReferences, const fmi3Float64 intervals[]))
+UNSUPPORTED(fmi3SetIntervalFraction, (fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                                      size_t nValueReferences, const fmi3UInt64 counters[],
+                                      const fmi3UInt64 resolutions[]))
+UNSUPPORTED(fmi3SetShiftDecimal, (fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                                  size_t nValueReferences, const fmi3Float64 shifts[]))
+UNSUPPORTED(fmi3SetShiftFraction, (fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                                   size_t nValueReferences, const fmi3UInt64 counters[],
+                                   const fmi3UInt64 resolutions[]))
+UNSUPPORTED(fmi3ActivateModelPartition, (fmi3Instance instance, fmi3ValueReference clockReference,
+                                         fmi3Float64 activationTime))
+UNSUPPORTED(fmi3EvaluateDiscreteStates, (fmi3Instance instance))
 
 #if !QF_MODEL_EXCHANGE
-fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance,
-        fmi3Boolean* discreteStatesNeedUpdate,
-        fmi3Boolean* terminateSimulation,
-        fmi3Boolean* nominalsOfContinuousStatesChanged,
-        fmi3Boolean* valuesOfContinuousStatesChanged,
-        fmi3Boolean* nextEventTimeDefined,
-        fmi3Float64* nextEventTime) {
-    (void)discreteStatesNeedUpdate; (void)terminateSimulation; (void)nominalsOfContinuousStatesChanged; (void)valuesOfContinuousStatesChanged; (void)nextEventTimeDefined; (void)nextEventTime;
-    return unsupported(instance, "fmi3UpdateDiscreteStates");
-}
+/* Model Exchange: offered only by a model built with model_exchange=True (the section below) */
+UNSUPPORTED(fmi3EnterEventMode, (fmi3Instance instance))
+UNSUPPORTED(fmi3UpdateDiscreteStates, (fmi3Instance instance, fmi3Boolean *discreteStatesNeedUpdate,
+                                       fmi3Boolean *terminateSimulation,
+                                       fmi3Boolean *nominalsOfContinuousStatesChanged,
+                                       fmi3Boolean *valuesOfContinuousStatesChanged,
+                                       fmi3Boolean *nextEventTimeDefined, fmi3Float64 *nextEventTime))
+UNSUPPORTED(fmi3EnterContinuousTimeMode, (fmi3Instance instance))
+UNSUPPORTED(fmi3CompletedIntegratorStep, (fmi3Instance instance, fmi3Boolean noSetFMUStatePriorToCurrentPoint,
+                                          fmi3Boolean *enterEventMode, fmi3Boolean *terminateSimulation))
+UNSUPPORTED(fmi3SetTime, (fmi3Instance instance, fmi3Float64 time))
+UNSUPPORTED(fmi3SetContinuousStates, (fmi3Instance instance, const fmi3Float64 continuousStates[],
+                                      size_t nContinuousStates))
+UNSUPPORTED(fmi3GetContinuousStateDerivatives, (fmi3Instance instance, fmi3Float64 derivatives[],
+                                                size_t nContinuousStates))
+UNSUPPORTED(fmi3GetEventIndicators, (fmi3Instance instance, fmi3Float64 eventIndicators[], size_t nEventIndicators))
+UNSUPPORTED(fmi3GetContinuousStates, (fmi3Instance instance, fmi3Float64 continuousStates[],
+                                      size_t nContinuousStates))
+UNSUPPORTED(fmi3GetNominalsOfContinuousStates, (fmi3Instance instance, fmi3Float64 nominals[],
+                                                size_t nContinuousStates))
+UNSUPPORTED(fmi3GetNumberOfEventIndicators, (fmi3Instance instance, size_t *nEventIndicators))
+UNSUPPORTED(fmi3GetNumberOfContinuousStates, (fmi3Instance instance, size_t *nContinuousStates))
 #endif
 
-#if !QF_MODEL_EXCHANGE
-fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance) {
-    
-    return unsupported(instance, "fmi3EnterContinuousTimeMode");
-}
+#undef UNSUPPORTED_TYPE
+#undef UNSUPPORTED
+#if defined(__GNUC__)
+#pragma GCC diagnostic pop
 #endif
-
-#if !QF_MODEL_EXCHANGE
-fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
-        fmi3Boolean noSetFMUStatePriorToCurrentPoint,
-        fmi3Boolean* enterEventMode,
-        fmi3Boolean* terminateSimulation) {
-    (void)noSetFMUStatePriorToCurrentPoint; (void)enterEventMode; (void)terminateSimulation;
-    return unsupported(instance, "fmi3CompletedIntegratorStep");
-}
-#endif
-
-#if !QF_MODEL_EXCHANGE
-fmi3Status fmi3SetTime(fmi3Instance instance,
-        fmi3Float64 time) {
-    (void)time;
-    return unsupported(instance, "fmi3SetTime");
-}
-#endif
-
-#if !QF_MODEL_EXCHANGE
-fmi3Status fmi3SetContinuousStates(fmi3Instance instance,
-        const fmi3Float64 continuousStates[],
-        size_t nContinuousStates) {
-    (void)continuousStates; (void)nContinuousStates;
-    return unsupported(instance, "fmi3SetContinuousStates");
-}
-#endif
-
-#if !QF_MODEL_EXCHANGE
-fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance,
-        fmi3Float64 derivatives[],
-        size_t nContinuousStates) {
-    (void)derivatives; (void)nContinuousStates;
-    return unsupported(instance, "fmi3GetContinuousStateDerivatives");
-}
-#endif
-
-#if !QF_MODEL_EXCHANGE
-fmi3Status fmi3GetEventIndicators(fmi3Instance instance,
-        fmi3Float64 eventIndicators[],
-        size_t nEventIndicators) {
-    (void)eventIndicators; (void)nEventIndicators;
-    return unsupported(instance, "fmi3GetEventIndicators");
-}
-#endif
-
-#if !QF_MODEL_EXCHANGE
-fmi3Status fmi3GetContinuousStates(fmi3Instance instance,
-        fmi3Float64 continuousStates[],
-        size_t nContinuousStates) {
-    (void)continuousStates; (void)nContinuousStates;
-    return unsupported(instance, "fmi3GetContinuousStates");
-}
-#endif
-
-#if !QF_MODEL_EXCHANGE
-fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance,
-        fmi3Float64 nominals[],
-        size_t nContinuousStates) {
-    (void)nominals; (void)nContinuousStates;
-    return unsupported(instance, "fmi3GetNominalsOfContinuousStates");
-}
-#endif
-
-#if !QF_MODEL_EXCHANGE
-fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance,
-        size_t* nEventIndicators) {
-    (void)nEventIndicators;
-    return unsupported(instance, "fmi3GetNumberOfEventIndicators");
-}
-#endif
-
-#if !QF_MODEL_EXCHANGE
-fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance,
-        size_t* nContinuousStates) {
-    (void)nContinuousStates;
-    return unsupported(instance, "fmi3GetNumberOfContinuousStates");
-}
-#endif
-
-fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance,
-        const fmi3ValueReference valueReferences[],
-        size_t nValueReferences,
-        const fmi3Int32 orders[],
-        fmi3Float64 values[],
-        size_t nValues) {
-    (void)valueReferences; (void)nValueReferences; (void)orders; (void)values; (void)nValues;
-    return unsupported(instance, "fmi3GetOutputDerivatives");
-}
-
-fmi3Status fmi3ActivateModelPartition(fmi3Instance instance,
-        fmi3ValueReference clockReference,
-        fmi3Float64 activationTime) {
-    (void)clockReference; (void)activationTime;
-    return unsupported(instance, "fmi3ActivateModelPartition");
-}
 
 
 /* ------------------------------------------------------------------ Model Exchange */
@@ -1083,13 +665,13 @@ fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuous
 
 fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[],
                                              size_t nContinuousStates) {
-    BEGIN_ME("fmi3GetNominalsOfContinuousStates", ANY_MODE);
+    BEGIN_ME("fmi3GetNominalsOfContinuousStates", QFM_ANY);
     return qf_layer_get_nominals(inst, "fmi3GetNominalsOfContinuousStates", nominals, nContinuousStates) == QF_OK
                ? fmi3OK : fmi3Error;
 }
 
 fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators) {
-    BEGIN_ME("fmi3GetNumberOfEventIndicators", ANY_MODE);
+    BEGIN_ME("fmi3GetNumberOfEventIndicators", QFM_ANY);
     if (!nEventIndicators) {
         qf_log(inst, QF_ERROR, "fmi3GetNumberOfEventIndicators: NULL nEventIndicators pointer");
         return fmi3Error;
@@ -1099,7 +681,7 @@ fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventI
 }
 
 fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nContinuousStates) {
-    BEGIN_ME("fmi3GetNumberOfContinuousStates", ANY_MODE);
+    BEGIN_ME("fmi3GetNumberOfContinuousStates", QFM_ANY);
     if (!nContinuousStates) {
         qf_log(inst, QF_ERROR, "fmi3GetNumberOfContinuousStates: NULL nContinuousStates pointer");
         return fmi3Error;

@@ -26,7 +26,7 @@
  * causality, fixed after initialization, String length), checks every Real output is
  * finite after qf_initialize / an OK qf_do_step, and prefixes model error messages with
  * "initialization failed: " / "step from t=... with h=... failed: " as the Python shell does.
- * qf_after_set is called only once initialized (step mode); a refusal restores the value.
+ * A model that must react to a set between steps registers an optional hook (qf_on_set below).
  */
 #ifndef QFMU_H
 #define QFMU_H
@@ -81,8 +81,19 @@ void qf_set_start_values(void *data);
 qf_status qf_initialize(void *data, double start_time, const qf_env *env);
 /* One communication step from t to t + h with the inputs set in data; sets the outputs. */
 qf_status qf_do_step(void *data, double t, double h, const qf_env *env);
-/* Optional hook after a tunable parameter or input was set (may be a no-op). */
-qf_status qf_after_set(void *data, const qf_var *var, const qf_env *env);
+
+/* ---- Optional: react to a set between steps (none of native/models needs it; the feedthrough
+ * models of masterbench/cases and the layer's test model tests/native_fixtures/QfGain.c do).
+ *
+ * A model whose outputs follow an input or a tunable parameter without a step (direct
+ * feedthrough), or that refuses values the variable table's ranges cannot express, registers a
+ * hook from its qf_set_start_values: qf_on_set(data, hook) (a service of the layer: data must be
+ * the ModelData the layer passed). The layer calls the hook after a successful set once initialized
+ * (step mode; Model Exchange: event or continuous-time mode), never before; QF_ERROR (with a
+ * message) refuses the value and the layer restores the old one. Without a hook a set only stores
+ * the value (the next step reads it). */
+typedef qf_status (*qf_set_hook)(void *data, const qf_var *var, const qf_env *env);
+void qf_on_set(void *data, qf_set_hook hook);
 
 /* ---- Model Exchange (optional; DESIGN section 11).
  *

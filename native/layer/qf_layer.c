@@ -7,6 +7,7 @@
 
 #include <math.h>
 #include <stdarg.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -64,6 +65,48 @@ const char *qf_mode_name(int mode) {
     }
     return "unknown";
 }
+
+/* ------------------------------------------------------------------ call checks */
+
+qf_inst *qf_begin(void *c, const char *fn, int modes, int iface) {
+    qf_inst *inst = (qf_inst *)c;
+    if (!inst) return NULL;
+    inst->error_logged = 0;
+    if (iface != QF_IFACE_ANY && inst->me != iface) {  /* a call of one interface on an instance of the other */
+        qf_log(inst, QF_ERROR, "%s is a %s call; this instance was instantiated for %s", fn,
+               iface ? "Model Exchange" : "Co-Simulation", inst->me ? "Model Exchange" : "Co-Simulation");
+        return NULL;
+    }
+    if (!(inst->mode & modes)) {
+        qf_log(inst, QF_ERROR, "%s called in the wrong state: the instance is %s", fn, qf_mode_name(inst->mode));
+        return NULL;
+    }
+    return inst;
+}
+
+static const char *const CATEGORIES[] = {"logStatusWarning", "logStatusDiscard", "logStatusError",
+                                         "logStatusFatal", "logAll"};
+
+qf_status qf_set_debug_logging(qf_inst *inst, const char *fn, int logging_on, size_t n,
+                               const char *const categories[]) {
+    if (n > 0 && !categories) {
+        qf_log(inst, QF_ERROR, "%s: NULL categories pointer with %zu categories", fn, n);
+        return QF_ERROR;
+    }
+    for (size_t i = 0; i < n; i++) {
+        int known = 0;
+        for (size_t k = 0; k < sizeof CATEGORIES / sizeof *CATEGORIES; k++)
+            if (categories[i] && strcmp(categories[i], CATEGORIES[k]) == 0) known = 1;
+        if (!known) {
+            qf_log(inst, QF_ERROR, "%s: unknown log category '%s'", fn, categories[i] ? categories[i] : "(NULL)");
+            return QF_ERROR;
+        }
+    }
+    inst->logging_on = logging_on ? 1 : 0;
+    return QF_OK;
+}
+
+/* ------------------------------------------------------------------ number and string texts */
 
 const char *qf_repr(double x, char *buf) { return qf_repr_double(x, buf, 32); }
 
@@ -217,11 +260,29 @@ static char *uri_to_path(const char *uri) {
     return out;
 }
 
+/* ModelData lives right after a header that names its instance, so the model's qf_on_set(data, hook)
+ * (from qf_set_start_values) finds the instance; the union keeps ModelData max-aligned as calloc's. */
+typedef union {
+    qf_inst *inst;
+    long double ld;
+    long long ll;
+    void *p;
+} data_header;
+
+void qf_on_set(void *data, qf_set_hook hook) {
+    if (data) ((data_header *)data - 1)->inst->on_set = hook;
+}
+
 qf_inst *qf_inst_new(const char *instance_name, const char *resource_uri, qf_emit_fn emit, void *host,
                      int logging_on) {
     qf_inst *inst = (qf_inst *)calloc(1, sizeof(qf_inst));
     if (!inst) return NULL;
-    inst->data = (unsigned char *)calloc(1, QF_DATA_SIZE ? QF_DATA_SIZE : 1);
+    data_header *block = (data_header *)calloc(1, sizeof(data_header) + QF_DATA_SIZE);
+    if (block) {
+        block->inst = inst;
+        inst->data_block = block;
+        inst->data = (unsigned char *)(block + 1);
+    }
     inst->instance_name = dup_str(instance_name ? instance_name : "");
     if (!inst->data || !inst->instance_name) {
         qf_inst_free(inst);
@@ -250,7 +311,7 @@ qf_inst *qf_inst_new(const char *instance_name, const char *resource_uri, qf_emi
 
 void qf_inst_free(qf_inst *inst) {
     if (!inst) return;
-    free(inst->data);
+    free(inst->data_block);
     free(inst->instance_name);
     free(inst->resource_dir);
     free(inst->string_buf);
@@ -262,6 +323,7 @@ void qf_inst_free(qf_inst *inst) {
 
 void qf_inst_reset(qf_inst *inst) {
     memset(inst->data, 0, QF_DATA_SIZE);
+    inst->on_set = NULL;      /* qf_set_start_values registers it again (qf_on_set) */
     qf_set_start_values(inst->data);
     inst->mode = QFM_INSTANTIATED;
     inst->terminated = 0;
@@ -321,18 +383,17 @@ const qf_var *qf_check_settable(qf_inst *inst, unsigned int vr, qf_type expected
     return v;
 }
 
-/* after a successful set once initialized (step mode; ME: event or continuous-time mode), let
- * the model react; refused -> old value back. Applied -> the ME evaluation is stale. */
+/* after a successful set: once initialized (step mode; ME: event or continuous-time mode) the
+ * model's optional hook may react (qf_on_set); refused -> old value back. Applied -> the ME
+ * evaluation is stale. */
 static qf_status after_set(qf_inst *inst, const qf_var *v, const void *old, size_t size) {
-    if (!(inst->mode & (QFM_STEP | QFM_EVENT | QFM_CONT))) {
-        inst->dirty = 1;
-        return QF_OK;
-    }
-    inst->env.time = inst->time;
-    qf_status st = qf_after_set(inst->data, v, &inst->env);
-    if (st == QF_ERROR || st == QF_DISCARD || st == QF_TERMINATE) {
-        memcpy(inst->data + v->offset, old, size);
-        return QF_ERROR;
+    if (inst->on_set && (inst->mode & (QFM_STEP | QFM_EVENT | QFM_CONT))) {
+        inst->env.time = inst->time;
+        qf_status st = inst->on_set(inst->data, v, &inst->env);
+        if (st == QF_ERROR || st == QF_DISCARD || st == QF_TERMINATE) {
+            memcpy(inst->data + v->offset, old, size);
+            return QF_ERROR;
+        }
     }
     inst->dirty = 1;
     return QF_OK;
@@ -498,13 +559,31 @@ qf_status qf_call_do_step(qf_inst *inst, double t, double h) {
     return st;
 }
 
-/* ------------------------------------------------------------------ FMU state */
+/* ------------------------------------------------------------------ FMU state
+ *
+ * One snapshot type and one serialized form for both FMI versions; the qf_state_* functions at
+ * the end of this section are the whole bodies of the FMI calls (fmi2GetFMUstate /
+ * fmi3GetFMUState ...), so the two layers differ only in the name of the call. */
 
-qf_state *qf_state_get(qf_inst *inst, qf_state *reuse) {
-    qf_state *s = reuse;
-    if (!s) s = (qf_state *)malloc(sizeof(qf_state) + QF_DATA_SIZE);
+/* Snapshot of an instance (FMU state): layer fields + a copy of ModelData. */
+typedef struct {
+    uint64_t magic;              /* STATE_MAGIC while valid */
+    int mode, terminated, stop_defined;
+    int event_pending;           /* Model Exchange (0 otherwise) */
+    double time, start_time, stop_time, last_successful_time;
+    unsigned char data[];        /* QF_DATA_SIZE bytes */
+} snapshot;
+
+#define STATE_MAGIC 0x5146535441544531ULL  /* "QFSTATE1" */
+
+/* the FMI name of the state handle in messages: FMI 2.0 "FMUstate", FMI 3.0 "FMUState" */
+#define HANDLE_NAME (QF_FMI_VERSION == 3 ? "FMUState" : "FMUstate")
+
+static snapshot *snapshot_take(qf_inst *inst, snapshot *reuse) {
+    snapshot *s = reuse;
+    if (!s) s = (snapshot *)malloc(sizeof(snapshot) + QF_DATA_SIZE);
     if (!s) return NULL;
-    s->magic = QF_STATE_MAGIC;
+    s->magic = STATE_MAGIC;
     s->mode = inst->mode;
     s->terminated = inst->terminated;
     s->stop_defined = inst->stop_defined;
@@ -517,9 +596,11 @@ qf_state *qf_state_get(qf_inst *inst, qf_state *reuse) {
     return s;
 }
 
-int qf_state_valid(const qf_state *s) { return s && s->magic == QF_STATE_MAGIC; }
+static int snapshot_valid(const void *s) { return s && ((const snapshot *)s)->magic == STATE_MAGIC; }
 
-int qf_state_fits(qf_inst *inst, const qf_state *s, const char *fn) {
+/* A valid state taken from an instance of the other interface (Model Exchange vs Co-Simulation:
+ * its mode is one the instance cannot be in): logs why and returns 0. */
+static int snapshot_fits(qf_inst *inst, const snapshot *s, const char *fn) {
     if ((s->mode & (QFM_EVENT | QFM_CONT)) && !inst->me) {
         qf_log(inst, QF_ERROR, "%s: the FMU state was taken from a Model Exchange instance (%s); this instance "
                "is Co-Simulation", fn, qf_mode_name(s->mode));
@@ -533,7 +614,8 @@ int qf_state_fits(qf_inst *inst, const qf_state *s, const char *fn) {
     return 1;
 }
 
-void qf_state_set(qf_inst *inst, const qf_state *s) {
+/* restore (also marks the ME evaluation stale) */
+static void snapshot_restore(qf_inst *inst, const snapshot *s) {
     inst->mode = s->mode;
     inst->terminated = s->terminated;
     inst->stop_defined = s->stop_defined;
@@ -545,12 +627,6 @@ void qf_state_set(qf_inst *inst, const qf_state *s) {
     inst->last_successful_time = s->last_successful_time;
     inst->env.time = s->time;
     memcpy(inst->data, s->data, QF_DATA_SIZE);
-}
-
-void qf_state_free(qf_state *s) {
-    if (!s) return;
-    s->magic = 0;
-    free(s);
 }
 
 /* Serialized form (host byte order; a state is read back on the platform that wrote it):
@@ -584,10 +660,10 @@ static uint64_t model_hash(void) {
     return fnv1a(h, QF_TOKEN, strlen(QF_TOKEN));
 }
 
-size_t qf_serialized_size(void) { return SER_HEADER + SER_LAYER + QF_DATA_SIZE + 8; }
+static size_t serialized_size(void) { return SER_HEADER + SER_LAYER + QF_DATA_SIZE + 8; }
 
-void qf_serialize(const qf_state *s, unsigned char *out) {
-    memset(out, 0, qf_serialized_size());
+static void serialize(const snapshot *s, unsigned char *out) {
+    memset(out, 0, serialized_size());
     memcpy(out, SER_MAGIC, 8);
     uint32_t u32 = SER_VERSION;
     memcpy(out + 8, &u32, 4);
@@ -607,17 +683,16 @@ void qf_serialize(const qf_state *s, unsigned char *out) {
     memcpy(out + SER_HEADER + SER_LAYER + QF_DATA_SIZE, &u64, 8);
 }
 
-qf_state *qf_deserialize(qf_inst *inst, const unsigned char *bytes, size_t size, qf_state *dest) {
-    const char *fn = QF_FMI_VERSION == 3 ? "fmi3DeserializeFMUState" : "fmi2DeSerializeFMUstate";
-    size_t want = qf_serialized_size();
+/* every part of the header, the length and the checksum of serialized bytes; 0 or -1 (logged) */
+static int check_serialized(qf_inst *inst, const char *fn, const unsigned char *bytes, size_t size) {
     if (!bytes) {
         qf_log(inst, QF_ERROR, "%s: the serialized state is a NULL pointer", fn);
-        return NULL;
+        return -1;
     }
     if (size < SER_HEADER || memcmp(bytes, SER_MAGIC, 8) != 0) {
         qf_log(inst, QF_ERROR, "%s: %zu bytes that are not a serialized FMU state of this project "
                "(no header)", fn, size);
-        return NULL;
+        return -1;
     }
     uint32_t version, data_size;
     uint64_t payload, hash, sum;
@@ -628,28 +703,35 @@ qf_state *qf_deserialize(qf_inst *inst, const unsigned char *bytes, size_t size,
     if (version != SER_VERSION) {
         qf_log(inst, QF_ERROR, "%s: serialized state format version %u; this FMU reads version %u", fn,
                version, SER_VERSION);
-        return NULL;
+        return -1;
     }
     if (hash != model_hash()) {
         qf_log(inst, QF_ERROR, "%s: the serialized state belongs to another model or build "
                "(model hash differs from %s's)", fn, QF_MODEL_IDENTIFIER);
-        return NULL;
+        return -1;
     }
     if (data_size != QF_DATA_SIZE || payload != SER_LAYER + QF_DATA_SIZE) {
         qf_log(inst, QF_ERROR, "%s: serialized state has a payload of %llu bytes, expected %llu", fn,
                (unsigned long long)payload, (unsigned long long)(SER_LAYER + QF_DATA_SIZE));
-        return NULL;
+        return -1;
     }
-    if (size != want) {
+    if (size != serialized_size()) {
         qf_log(inst, QF_ERROR, "%s: serialized state is %zu bytes, expected %zu (truncated or padded)", fn,
-               size, want);
-        return NULL;
+               size, serialized_size());
+        return -1;
     }
     memcpy(&sum, bytes + SER_HEADER + payload, 8);
     if (sum != fnv1a(FNV_OFFSET, bytes, SER_HEADER + (size_t)payload)) {
         qf_log(inst, QF_ERROR, "%s: serialized state checksum mismatch (corrupted bytes)", fn);
-        return NULL;
+        return -1;
     }
+    return 0;
+}
+
+/* Checked bytes into *dest (allocated when NULL); NULL (logged) when they are refused. */
+static snapshot *deserialize(qf_inst *inst, const char *fn, const unsigned char *bytes, size_t size,
+                             snapshot *dest) {
+    if (check_serialized(inst, fn, bytes, size) != 0) return NULL;
     int32_t ints[4];
     double d[4];
     memcpy(ints, bytes + SER_HEADER, 16);
@@ -660,12 +742,12 @@ qf_state *qf_deserialize(qf_inst *inst, const unsigned char *bytes, size_t size,
         qf_log(inst, QF_ERROR, "%s: serialized state has an invalid mode %d", fn, m);
         return NULL;
     }
-    qf_state *s = dest ? dest : (qf_state *)malloc(sizeof(qf_state) + QF_DATA_SIZE);
+    snapshot *s = dest ? dest : (snapshot *)malloc(sizeof(snapshot) + QF_DATA_SIZE);
     if (!s) {
         qf_log(inst, QF_ERROR, "%s: out of memory", fn);
         return NULL;
     }
-    s->magic = QF_STATE_MAGIC;
+    s->magic = STATE_MAGIC;
     s->mode = m;
     s->terminated = ints[1] != 0;
     s->stop_defined = ints[2] != 0;
@@ -678,6 +760,85 @@ qf_state *qf_deserialize(qf_inst *inst, const unsigned char *bytes, size_t size,
     for (size_t i = 0; i < QF_NVARS; i++)  /* Strings stay NUL-terminated whatever the bytes */
         if (QF_VARS[i].type == QF_STRING) s->data[QF_VARS[i].offset + QF_STRING_MAX - 1] = '\0';
     return s;
+}
+
+/* ---- the FMI calls (fn: the call's name, for messages) */
+
+qf_status qf_state_get(qf_inst *inst, const char *fn, void **state) {
+    if (!state) {
+        qf_log(inst, QF_ERROR, "%s: NULL %s pointer", fn, HANDLE_NAME);
+        return QF_ERROR;
+    }
+    snapshot *s = snapshot_take(inst, snapshot_valid(*state) ? (snapshot *)*state : NULL);
+    if (!s) {
+        qf_log(inst, QF_ERROR, "%s: out of memory", fn);
+        return QF_ERROR;
+    }
+    *state = s;
+    return QF_OK;
+}
+
+qf_status qf_state_set(qf_inst *inst, const char *fn, void *state) {
+    if (!snapshot_valid(state)) {
+        qf_log(inst, QF_ERROR, "%s: %s is not an FMU state of this FMU (NULL, freed or foreign)", fn,
+               state ? "the pointer" : "NULL");
+        return QF_ERROR;
+    }
+    if (!snapshot_fits(inst, (const snapshot *)state, fn)) return QF_ERROR;
+    snapshot_restore(inst, (const snapshot *)state);
+    return QF_OK;
+}
+
+qf_status qf_state_free(qf_inst *inst, const char *fn, void **state) {
+    if (!state) {
+        qf_log(inst, QF_ERROR, "%s: NULL %s pointer", fn, HANDLE_NAME);
+        return QF_ERROR;
+    }
+    if (!*state) return QF_OK;
+    if (!snapshot_valid(*state)) {
+        qf_log(inst, QF_ERROR, "%s: not an FMU state of this FMU (freed twice or foreign)", fn);
+        return QF_ERROR;
+    }
+    ((snapshot *)*state)->magic = 0;
+    free(*state);
+    *state = NULL;
+    return QF_OK;
+}
+
+qf_status qf_state_size(qf_inst *inst, const char *fn, void *state, size_t *size) {
+    if (!size || !snapshot_valid(state)) {
+        qf_log(inst, QF_ERROR, "%s: %s", fn, !size ? "NULL size pointer"
+               : "not an FMU state of this FMU (NULL, freed or foreign)");
+        return QF_ERROR;
+    }
+    *size = serialized_size();
+    return QF_OK;
+}
+
+qf_status qf_state_serialize(qf_inst *inst, const char *fn, void *state, void *out, size_t size) {
+    if (!snapshot_valid(state)) {
+        qf_log(inst, QF_ERROR, "%s: not an FMU state of this FMU (NULL, freed or foreign)", fn);
+        return QF_ERROR;
+    }
+    if (!out || size < serialized_size()) {
+        qf_log(inst, QF_ERROR, "%s: buffer of %zu bytes%s, %zu needed", fn, size, out ? "" : " (NULL)",
+               serialized_size());
+        return QF_ERROR;
+    }
+    serialize((const snapshot *)state, (unsigned char *)out);
+    return QF_OK;
+}
+
+qf_status qf_state_deserialize(qf_inst *inst, const char *fn, const void *bytes, size_t size, void **state) {
+    if (!state) {
+        qf_log(inst, QF_ERROR, "%s: NULL %s pointer", fn, HANDLE_NAME);
+        return QF_ERROR;
+    }
+    snapshot *reuse = snapshot_valid(*state) ? (snapshot *)*state : NULL;
+    snapshot *s = deserialize(inst, fn, (const unsigned char *)bytes, size, reuse);
+    if (!s) return QF_ERROR;
+    *state = s;
+    return QF_OK;
 }
 
 /* ------------------------------------------------------------------ Model Exchange */

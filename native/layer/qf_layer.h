@@ -10,7 +10,6 @@
 #define QF_LAYER_H
 
 #include <stddef.h>
-#include <stdint.h>
 
 #include "qf_config.h"  /* generated per FMU by fmu_support/native_build.py: QF_MODEL_EXCHANGE */
 #include "qfmu.h"
@@ -29,6 +28,11 @@ typedef enum {
     QFM_EVENT = 32,      /* Model Exchange: event mode (also right after initialization) */
     QFM_CONT = 64        /* Model Exchange: continuous-time mode */
 } qf_mode;
+
+/* the modes a call may come in */
+#define QFM_ANY (QFM_INSTANTIATED | QFM_INIT | QFM_STEP | QFM_TERMINATED | QFM_ERROR | QFM_EVENT | QFM_CONT)
+#define QFM_GET (QFM_INIT | QFM_STEP | QFM_TERMINATED | QFM_ERROR | QFM_EVENT | QFM_CONT)
+#define QFM_SET (QFM_INSTANTIATED | QFM_INIT | QFM_STEP | QFM_EVENT | QFM_CONT)
 
 typedef struct qf_inst qf_inst;
 /* Forward one finished message (prefix included, '%' not yet escaped) to the host. */
@@ -51,7 +55,9 @@ struct qf_inst {
     int error_logged;            /* an error message was logged during the current call */
     qf_emit_fn emit;
     void *host;                  /* the FMI layer's host data (callbacks) */
-    unsigned char *data;         /* the model's ModelData, QF_DATA_SIZE bytes */
+    unsigned char *data;         /* the model's ModelData, QF_DATA_SIZE bytes (after a header: qf_layer.c) */
+    void *data_block;            /* the allocation that holds the header and ModelData */
+    qf_set_hook on_set;          /* the model's optional hook (qf_on_set), or NULL */
     char *string_buf;            /* scratch for messages */
     /* Model Exchange (unused by a Co-Simulation instance) */
     int me;                      /* instantiated for Model Exchange */
@@ -60,17 +66,6 @@ struct qf_inst {
     double *me_dx, *me_z;        /* derivatives and event indicators of the last qf_me_eval */
     double *me_x;                /* scratch: QF_NX states */
 };
-
-/* Snapshot of an instance (FMU state): layer fields + a copy of ModelData. */
-typedef struct {
-    uint64_t magic;              /* QF_STATE_MAGIC while valid */
-    int mode, terminated, stop_defined;
-    int event_pending;           /* Model Exchange (0 otherwise) */
-    double time, start_time, stop_time, last_successful_time;
-    unsigned char data[];        /* QF_DATA_SIZE bytes */
-} qf_state;
-
-#define QF_STATE_MAGIC 0x5146535441544531ULL  /* "QFSTATE1" */
 
 /* Generated with QF_VARS: FMI 3.0's independent variable "time" (not in ModelData). */
 extern const unsigned int QF_TIME_VR;
@@ -81,6 +76,16 @@ qf_inst *qf_inst_new(const char *instance_name, const char *resource_uri, qf_emi
 void qf_inst_free(qf_inst *inst);
 void qf_inst_reset(qf_inst *inst);  /* start values, mode instantiated, time 0 */
 const char *qf_mode_name(int mode);
+
+/* ---- the start of every FMI call on an instance (c: the host's handle, may be NULL) */
+#define QF_IFACE_ANY (-1)
+/* The instance, its error flag cleared, when the call fn may come now: in one of `modes` and, unless
+ * iface is QF_IFACE_ANY, on an instance of that interface (0 Co-Simulation, 1 Model Exchange);
+ * else NULL (logged: the wrong state or the wrong interface). */
+qf_inst *qf_begin(void *c, const char *fn, int modes, int iface);
+/* fmi2SetDebugLogging / fmi3SetDebugLogging: the categories must be the modelDescription's. */
+qf_status qf_set_debug_logging(qf_inst *inst, const char *fn, int logging_on, size_t n,
+                               const char *const categories[]);
 
 /* ---- messages */
 void qf_log(qf_inst *inst, qf_status status, const char *fmt, ...)
@@ -120,19 +125,17 @@ qf_status qf_get_string(qf_inst *inst, unsigned int vr, const char **value);
 qf_status qf_call_initialize(qf_inst *inst);
 qf_status qf_call_do_step(qf_inst *inst, double t, double h);
 
-/* ---- FMU state */
-qf_state *qf_state_get(qf_inst *inst, qf_state *reuse);
-int qf_state_valid(const qf_state *s);
-/* A valid state taken from an instance of the other interface (Model Exchange vs Co-Simulation:
- * its mode is one the instance cannot be in): logs why (fn names the call) and returns 0. */
-int qf_state_fits(qf_inst *inst, const qf_state *s, const char *fn);
-void qf_state_set(qf_inst *inst, const qf_state *s);  /* also marks the ME evaluation stale */
-void qf_state_free(qf_state *s);
-size_t qf_serialized_size(void);
-void qf_serialize(const qf_state *s, unsigned char *out);
-/* Check every part of the bytes; on success fill *dest (allocated when NULL) and return it;
- * on failure log why and return NULL. */
-qf_state *qf_deserialize(qf_inst *inst, const unsigned char *bytes, size_t size, qf_state *dest);
+/* ---- FMU state: the whole bodies of the FMI calls (fmi2GetFMUstate / fmi3GetFMUState, ...), so
+ * both layers wrap them in one line; fn names the call in messages, *state / state is the host's
+ * FMUstate handle (an opaque snapshot: layer fields + a copy of ModelData). Each returns QF_OK, or
+ * QF_ERROR with the reason logged (NULL or foreign handles, a state of the other interface, short
+ * buffers, serialized bytes of another model or build, a bad checksum). */
+qf_status qf_state_get(qf_inst *inst, const char *fn, void **state);   /* reuses a valid *state */
+qf_status qf_state_set(qf_inst *inst, const char *fn, void *state);    /* marks the ME evaluation stale */
+qf_status qf_state_free(qf_inst *inst, const char *fn, void **state);  /* *state NULL after */
+qf_status qf_state_size(qf_inst *inst, const char *fn, void *state, size_t *size);
+qf_status qf_state_serialize(qf_inst *inst, const char *fn, void *state, void *out, size_t size);
+qf_status qf_state_deserialize(qf_inst *inst, const char *fn, const void *bytes, size_t size, void **state);
 
 /* ---- Model Exchange (DESIGN section 11; the contract is the end of qfmu.h)
  *

@@ -129,8 +129,3 @@ qf_status qf_do_step(void *data, double t, double h, const qf_env *env) {
     publish(m, t + h);
     return QF_OK;
 }
-
-qf_status qf_after_set(void *data, const qf_var *var, const qf_env *env) {
-    (void)data; (void)var; (void)env;
-    return QF_OK;
-}

@@ -18,6 +18,8 @@
  * At the first sample the integral states are set so that U = u_start (bumpless start).
  * Models and gains: resources/gain_scheduled_arx_design.json (the pythonfmu flavour's resource). */
 #include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
 #include <string.h>
 #include "GainScheduledARX.h"
 #include "mat.h"
@@ -41,10 +43,22 @@ void qf_set_start_values(void *data) {
     m->threshold = 1.0;
 }
 
-/* ------------------------------------------------------------------ design resource */
+/* ------------------------------------------------------------------ design resource
+ *
+ * GainScheduledDesign.from_json in named steps: the scalars, then per region its orders, its ARX
+ * arrays, its gain and the derived matrices. Every fault is logged as a corrupt resource. */
 static void corrupt(const qf_env *env, const char *what) {
     env->log(env, QF_ERROR, "ModelError: resource '%s' of GainScheduledARX is "
              "corrupt: %s", DESIGN_FILE, what);
+}
+
+static void corruptf(const qf_env *env, const char *fmt, ...) {
+    char msg[768];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(msg, sizeof msg, fmt, ap);
+    va_end(ap);
+    corrupt(env, msg);
 }
 
 static int get_int(const qj_value *o, const char *key, int *out) {
@@ -59,128 +73,156 @@ static int all_finite(const double *a, int n) {
     return 1;
 }
 
-static qf_status read_design(ModelData *m, const qf_env *env) {
-    qj_value root;
-    char err[256], msg[768];
-    double A[GS_N_MAX * 9], B[GS_N_MAX * 12], K[4 * GS_NX_MAX];
-    qf_status st = qf_ctl_read_json(env, "GainScheduledARX", DESIGN_FILE, &root);
-    if (st != QF_OK) return st;
-    st = QF_ERROR;
-    const qj_value *kind = root.kind == QJ_OBJECT ? qj_get(&root, "kind") : NULL;
-    if (!kind || kind->kind != QJ_STRING || strcmp(kind->string, "GainScheduledDesign")) {
-        corrupt(env, "not a GainScheduledDesign (missing kind='GainScheduledDesign')");
-        goto done;
-    }
-    const qj_value *models = qj_get(&root, "models"), *gains = qj_get(&root, "K");
-    if (!models || models->kind != QJ_ARRAY || !gains || gains->kind != QJ_ARRAY) {
-        corrupt(env, "malformed design (KeyError: the design needs 'models' and 'K' lists)");
-        goto done;
-    }
-    if (models->n != GS_NREG || gains->n != GS_NREG) {
-        snprintf(msg, sizeof msg, "needs 16 region models and gains, has %zu and %zu", models->n, gains->n);
-        corrupt(env, msg);
-        goto done;
-    }
+/* Ts, Vmax (required) and ref_tau (default 0.7): finite, Ts and Vmax > 0, ref_tau >= 0 */
+static int read_scalars(ModelData *m, const qj_value *root, const qf_env *env) {
     const char *scal[3] = {"Ts", "Vmax", "ref_tau"};
     double *sdst[3] = {&m->Ts, &m->Vmax, &m->ref_tau};
     m->ref_tau = 0.7;  /* DEFAULT_REF_TAU when absent */
     for (int i = 0; i < 3; i++) {
-        const qj_value *v = qj_get(&root, scal[i]);
+        const qj_value *v = qj_get(root, scal[i]);
         if (!v && i == 2) continue;
         if (!v || v->kind != QJ_NUMBER || !isfinite(v->number)) {
-            snprintf(msg, sizeof msg, "malformed design (field '%s' must be a finite number)", scal[i]);
-            corrupt(env, msg);
-            goto done;
+            corruptf(env, "malformed design (field '%s' must be a finite number)", scal[i]);
+            return -1;
         }
         *sdst[i] = v->number;
     }
     if (!(m->Ts > 0.0) || !(m->Vmax > 0.0) || !(m->ref_tau >= 0.0)) {
         corrupt(env, "Ts and Vmax must be > 0 and ref_tau >= 0");
-        goto done;
+        return -1;
     }
-    for (int r = 0; r < GS_NREG; r++) {
-        const qj_value *md = &models->items[r];
-        int ny, nu, nk;
-        if (md->kind != QJ_OBJECT || get_int(md, "ny", &ny) || get_int(md, "nu", &nu) || get_int(md, "nk", &nk)) {
-            snprintf(msg, sizeof msg, "malformed design (region %d: an ArxModel needs integer ny, nu, nk)", r + 1);
-            corrupt(env, msg);
-            goto done;
+    return 0;
+}
+
+/* one ArxModel's orders (>= 1); its n = max(ny, nu + nk - 1) within the arrays and equal to region 1's */
+static int read_orders(ModelData *m, const qj_value *md, int r, int *ny, int *nu, int *nk, const qf_env *env) {
+    if (md->kind != QJ_OBJECT || get_int(md, "ny", ny) || get_int(md, "nu", nu) || get_int(md, "nk", nk)) {
+        corruptf(env, "malformed design (region %d: an ArxModel needs integer ny, nu, nk)", r + 1);
+        return -1;
+    }
+    if (*ny < 1 || *nu < 1 || *nk < 1) {
+        corruptf(env, "region %d: orders ny = %d, nu = %d, nk = %d must be >= 1", r + 1, *ny, *nu, *nk);
+        return -1;
+    }
+    int n = *ny > *nu + *nk - 1 ? *ny : *nu + *nk - 1;
+    if (n > GS_N_MAX) {
+        corruptf(env, "region %d: n = max(ny, nu + nk - 1) = %d lag states is larger than the "
+                 "native arrays (n <= %d)", r + 1, n, GS_N_MAX);
+        return -1;
+    }
+    if (r == 0) m->n = n;
+    else if (n != m->n) {
+        corrupt(env, "region models must share the state dimension n");
+        return -1;
+    }
+    return 0;
+}
+
+/* one ArxModel's A (ny x 3 x 3), B (nu x 3 x 4) and Y0 (3), all finite */
+static int read_arrays(const qj_value *md, int r, int ny, int nu, double *A, double *B, double *Y0,
+                       const qf_env *env) {
+    char err[256];
+    const char *names[3] = {"A", "B", "Y0"};
+    double *dst[3] = {A, B, Y0};
+    size_t cnt[3] = {(size_t)ny * 9, (size_t)nu * 12, 3};
+    for (int f = 0; f < 3; f++) {
+        const qj_value *v = qj_get(md, names[f]);
+        if (!v || qj_read_doubles(v, dst[f], cnt[f], err, sizeof err) != 0) {
+            corruptf(env, "malformed design (region %d: %s: %s)", r + 1, names[f], v ? err : "missing");
+            return -1;
         }
-        if (ny < 1 || nu < 1 || nk < 1) {
-            snprintf(msg, sizeof msg, "region %d: orders ny = %d, nu = %d, nk = %d must be >= 1", r + 1, ny, nu, nk);
-            corrupt(env, msg);
-            goto done;
+        if (!all_finite(dst[f], (int)cnt[f])) {
+            corruptf(env, "region %d: %s has non-finite values", r + 1, names[f]);
+            return -1;
         }
-        int n = ny > nu + nk - 1 ? ny : nu + nk - 1;
-        if (n > GS_N_MAX) {
-            snprintf(msg, sizeof msg, "region %d: n = max(ny, nu + nk - 1) = %d lag states is larger than the "
-                     "native arrays (n <= %d)", r + 1, n, GS_N_MAX);
-            corrupt(env, msg);
-            goto done;
-        }
-        if (r == 0) m->n = n;
-        else if (n != m->n) {
-            corrupt(env, "region models must share the state dimension n");
-            goto done;
-        }
-        const char *names[3] = {"A", "B", "Y0"};
-        double *dst[3] = {A, B, m->Y0[r]};
-        size_t cnt[3] = {(size_t)ny * 9, (size_t)nu * 12, 3};
-        for (int f = 0; f < 3; f++) {
-            const qj_value *v = qj_get(md, names[f]);
-            if (!v || qj_read_doubles(v, dst[f], cnt[f], err, sizeof err) != 0) {
-                snprintf(msg, sizeof msg, "malformed design (region %d: %s: %s)", r + 1, names[f],
-                         v ? err : "missing");
-                corrupt(env, msg);
-                goto done;
-            }
-            if (!all_finite(dst[f], (int)cnt[f])) {
-                snprintf(msg, sizeof msg, "region %d: %s has non-finite values", r + 1, names[f]);
-                corrupt(env, msg);
-                goto done;
-            }
-        }
-        int nx = 3 * (n + 1);
-        const qj_value *kv = &gains->items[r];
-        int shape_ok = kv->kind == QJ_ARRAY && kv->n == 4;
-        for (size_t i = 0; shape_ok && i < 4; i++)
-            shape_ok = kv->items[i].kind == QJ_ARRAY && qj_count_numbers(&kv->items[i]) == nx
-                       && (long)kv->items[i].n == nx;
-        if (!shape_ok || qj_read_doubles(kv, K, (size_t)(4 * nx), err, sizeof err) != 0) {
-            snprintf(msg, sizeof msg, "region %d: gain shape is not (4, %d)", r + 1, nx);
-            corrupt(env, msg);
-            goto done;
-        }
-        if (!all_finite(K, 4 * nx)) {
-            snprintf(msg, sizeof msg, "region %d: K has non-finite values", r + 1);
-            corrupt(env, msg);
-            goto done;
-        }
-        m->ny[r] = ny; m->nu[r] = nu; m->nk[r] = nk;
-        /* F_k = -A_k for k < ny, else 0; G_k = B_{k-nk+1} for nk-1 <= k < nk-1+nu, else 0 */
-        for (int k = 0; k < GS_N_MAX; k++)
-            for (int i = 0; i < 3; i++) {
-                for (int j = 0; j < 3; j++) m->F[r][k][i][j] = k < ny && k < n ? -A[k * 9 + i * 3 + j] : 0.0;
-                for (int j = 0; j < 4; j++)
-                    m->G[r][k][i][j] = (k < n && k >= nk - 1 && k < nk - 1 + nu) ? B[(k - nk + 1) * 12 + i * 4 + j] : 0.0;
-            }
-        /* I + sum A_k and sum B_i, summed from 0.0 in order */
-        double IA[3][3] = {{0.0}}, Bs[3][4] = {{0.0}};
-        for (int k = 0; k < ny; k++)
-            for (int i = 0; i < 3; i++)
-                for (int j = 0; j < 3; j++) IA[i][j] = IA[i][j] + A[k * 9 + i * 3 + j];
-        for (int k = 0; k < nu; k++)
-            for (int i = 0; i < 3; i++)
-                for (int j = 0; j < 4; j++) Bs[i][j] = Bs[i][j] + B[k * 12 + i * 4 + j];
+    }
+    return 0;
+}
+
+/* one region's gain: a (4, nx) list of finite numbers, nx = 3 (n + 1) */
+static int read_gain(const qj_value *kv, int r, int nx, double *K, const qf_env *env) {
+    char err[256];
+    int shape_ok = kv->kind == QJ_ARRAY && kv->n == 4;
+    for (size_t i = 0; shape_ok && i < 4; i++)
+        shape_ok = kv->items[i].kind == QJ_ARRAY && qj_count_numbers(&kv->items[i]) == nx
+                   && (long)kv->items[i].n == nx;
+    if (!shape_ok || qj_read_doubles(kv, K, (size_t)(4 * nx), err, sizeof err) != 0) {
+        corruptf(env, "region %d: gain shape is not (4, %d)", r + 1, nx);
+        return -1;
+    }
+    if (!all_finite(K, 4 * nx)) {
+        corruptf(env, "region %d: K has non-finite values", r + 1);
+        return -1;
+    }
+    return 0;
+}
+
+/* region r's law data: F, G (predictor form), I + sum A_k, sum B_i and K, zero-padded */
+static void store_region(ModelData *m, int r, int ny, int nu, int nk, const double *A, const double *B,
+                         const double *K) {
+    int n = m->n, nx = 3 * (n + 1);
+    m->ny[r] = ny; m->nu[r] = nu; m->nk[r] = nk;
+    /* F_k = -A_k for k < ny, else 0; G_k = B_{k-nk+1} for nk-1 <= k < nk-1+nu, else 0 */
+    for (int k = 0; k < GS_N_MAX; k++)
         for (int i = 0; i < 3; i++) {
-            for (int j = 0; j < 3; j++) m->IA[r][i][j] = (i == j ? 1.0 : 0.0) + IA[i][j];
-            for (int j = 0; j < 4; j++) m->Bsum[r][i][j] = Bs[i][j];
+            for (int j = 0; j < 3; j++) m->F[r][k][i][j] = k < ny && k < n ? -A[k * 9 + i * 3 + j] : 0.0;
+            for (int j = 0; j < 4; j++)
+                m->G[r][k][i][j] = (k < n && k >= nk - 1 && k < nk - 1 + nu) ? B[(k - nk + 1) * 12 + i * 4 + j] : 0.0;
         }
-        for (int i = 0; i < 4; i++)
-            for (int j = 0; j < GS_NX_MAX; j++) m->K[r][i][j] = j < nx ? K[i * nx + j] : 0.0;
+    /* I + sum A_k and sum B_i, summed from 0.0 in order */
+    double IA[3][3] = {{0.0}}, Bs[3][4] = {{0.0}};
+    for (int k = 0; k < ny; k++)
+        for (int i = 0; i < 3; i++)
+            for (int j = 0; j < 3; j++) IA[i][j] = IA[i][j] + A[k * 9 + i * 3 + j];
+    for (int k = 0; k < nu; k++)
+        for (int i = 0; i < 3; i++)
+            for (int j = 0; j < 4; j++) Bs[i][j] = Bs[i][j] + B[k * 12 + i * 4 + j];
+    for (int i = 0; i < 3; i++) {
+        for (int j = 0; j < 3; j++) m->IA[r][i][j] = (i == j ? 1.0 : 0.0) + IA[i][j];
+        for (int j = 0; j < 4; j++) m->Bsum[r][i][j] = Bs[i][j];
     }
-    st = QF_OK;
-done:
+    for (int i = 0; i < 4; i++)
+        for (int j = 0; j < GS_NX_MAX; j++) m->K[r][i][j] = j < nx ? K[i * nx + j] : 0.0;
+}
+
+/* region r (0-based) from its ArxModel dictionary md and its gain kv */
+static int read_region(ModelData *m, int r, const qj_value *md, const qj_value *kv, const qf_env *env) {
+    double A[GS_N_MAX * 9], B[GS_N_MAX * 12], K[4 * GS_NX_MAX];
+    int ny, nu, nk;
+    if (read_orders(m, md, r, &ny, &nu, &nk, env) || read_arrays(md, r, ny, nu, A, B, m->Y0[r], env)
+        || read_gain(kv, r, 3 * (m->n + 1), K, env))
+        return -1;
+    store_region(m, r, ny, nu, nk, A, B, K);
+    return 0;
+}
+
+/* kind = 'GainScheduledDesign' with 16 region models and 16 gains, then the scalars and the regions */
+static int read_root(ModelData *m, const qj_value *root, const qf_env *env) {
+    const qj_value *kind = root->kind == QJ_OBJECT ? qj_get(root, "kind") : NULL;
+    if (!kind || kind->kind != QJ_STRING || strcmp(kind->string, "GainScheduledDesign")) {
+        corrupt(env, "not a GainScheduledDesign (missing kind='GainScheduledDesign')");
+        return -1;
+    }
+    const qj_value *models = qj_get(root, "models"), *gains = qj_get(root, "K");
+    if (!models || models->kind != QJ_ARRAY || !gains || gains->kind != QJ_ARRAY) {
+        corrupt(env, "malformed design (KeyError: the design needs 'models' and 'K' lists)");
+        return -1;
+    }
+    if (models->n != GS_NREG || gains->n != GS_NREG) {
+        corruptf(env, "needs 16 region models and gains, has %zu and %zu", models->n, gains->n);
+        return -1;
+    }
+    if (read_scalars(m, root, env)) return -1;
+    for (int r = 0; r < GS_NREG; r++)
+        if (read_region(m, r, &models->items[r], &gains->items[r], env)) return -1;
+    return 0;
+}
+
+static qf_status read_design(ModelData *m, const qf_env *env) {
+    qj_value root;
+    qf_status st = qf_ctl_read_json(env, "GainScheduledARX", DESIGN_FILE, &root);
+    if (st != QF_OK) return st;
+    st = read_root(m, &root, env) ? QF_ERROR : QF_OK;
     qj_free(&root);
     return st;
 }
@@ -437,9 +479,4 @@ static qf_status sample_step(void *data, double t, double h, const qf_env *env) 
 qf_status qf_do_step(void *data, double t, double h, const qf_env *env) {
     const ModelData *m = (const ModelData *)data;
     return qf_ctl_multi_step(sample_step, data, m->clock.ready, m->clock.Ts, t, h, env);
-}
-
-qf_status qf_after_set(void *data, const qf_var *var, const qf_env *env) {
-    (void)data; (void)var; (void)env;
-    return QF_OK;
 }

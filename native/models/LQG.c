@@ -67,6 +67,48 @@ static int read_matrix(const qj_value *d, const char *key, int rows, int cols, d
     return 0;
 }
 
+/* LQGDesign's structure: dof, estimator, reference and their consistency (D = 0 for 'current'),
+ * Ts > 0; 0 or -1 (logged) */
+static int check_structure(ModelData *m, const qj_value *d, double D[LQG_NY][LQG_NU], const qf_env *env) {
+    const qj_value *v = qj_get(d, "dof");
+    if (!v || v->kind != QJ_NUMBER || (v->number != 1.0 && v->number != 2.0)) {
+        env->log(env, QF_ERROR, "LQGDesignError: dof must be 1 or 2");
+        return -1;
+    }
+    m->design_dof = (int)v->number;
+    v = qj_get(d, "estimator");
+    if (!v || v->kind != QJ_STRING || (strcmp(v->string, "current") && strcmp(v->string, "delayed"))) {
+        env->log(env, QF_ERROR, "LQGDesignError: estimator must be 'delayed' or 'current'");
+        return -1;
+    }
+    m->current = !strcmp(v->string, "current");
+    v = qj_get(d, "reference");
+    if (v && (v->kind != QJ_STRING || (strcmp(v->string, "integrator") && strcmp(v->string, "state")))) {
+        env->log(env, QF_ERROR, "LQGDesignError: reference must be one of "
+                 "('integrator', 'state')");
+        return -1;
+    }
+    if (v && !strcmp(v->string, "state") && m->design_dof != 2) {
+        env->log(env, QF_ERROR, "LQGDesignError: reference='state' is a 2-DOF structure "
+                 "(dof=1 feeds the error to the estimator); use reference='integrator' with dof=1");
+        return -1;
+    }
+    if (m->current)
+        for (int i = 0; i < LQG_NY * LQG_NU; i++)
+            if (D[i / LQG_NU][i % LQG_NU] != 0.0) {
+                env->log(env, QF_ERROR, "LQGDesignError: estimator='current' needs D = 0 "
+                         "(no algebraic loop)");
+                return -1;
+            }
+    if (!(m->Ts > 0.0)) {
+        char b[32];
+        env->log(env, QF_ERROR, "LQGDesignError: Ts must be positive, got %s",
+                 qf_repr_double(m->Ts, b, 32));
+        return -1;
+    }
+    return 0;
+}
+
 static qf_status read_design(ModelData *m, const qf_env *env) {
     qj_value root;
     char key[16], msg[512];
@@ -80,7 +122,7 @@ static qf_status read_design(ModelData *m, const qf_env *env) {
         return QF_ERROR;
     }
     st = QF_ERROR;
-    const qj_value *ad = qj_get(d, "Ad"), *cr = qj_get(d, "Cr"), *v;
+    const qj_value *ad = qj_get(d, "Ad"), *cr = qj_get(d, "Cr");
     if (d->kind != QJ_OBJECT || !ad || ad->kind != QJ_ARRAY || !cr || cr->kind != QJ_ARRAY) {
         corrupt(env, "a design needs the matrices Ad and Cr");
         goto done;
@@ -106,42 +148,7 @@ static qf_status read_design(ModelData *m, const qf_env *env) {
         || read_matrix(d, "y_op", 1, LQG_NY, m->y_op, LQG_NY, env)
         || read_matrix(d, "Ts", 1, 1, &m->Ts, 1, env))
         goto done;
-    v = qj_get(d, "dof");
-    if (!v || v->kind != QJ_NUMBER || (v->number != 1.0 && v->number != 2.0)) {
-        env->log(env, QF_ERROR, "LQGDesignError: dof must be 1 or 2");
-        goto done;
-    }
-    m->design_dof = (int)v->number;
-    v = qj_get(d, "estimator");
-    if (!v || v->kind != QJ_STRING || (strcmp(v->string, "current") && strcmp(v->string, "delayed"))) {
-        env->log(env, QF_ERROR, "LQGDesignError: estimator must be 'delayed' or 'current'");
-        goto done;
-    }
-    m->current = !strcmp(v->string, "current");
-    v = qj_get(d, "reference");
-    if (v && (v->kind != QJ_STRING || (strcmp(v->string, "integrator") && strcmp(v->string, "state")))) {
-        env->log(env, QF_ERROR, "LQGDesignError: reference must be one of "
-                 "('integrator', 'state')");
-        goto done;
-    }
-    if (v && !strcmp(v->string, "state") && m->design_dof != 2) {
-        env->log(env, QF_ERROR, "LQGDesignError: reference='state' is a 2-DOF structure "
-                 "(dof=1 feeds the error to the estimator); use reference='integrator' with dof=1");
-        goto done;
-    }
-    if (m->current)
-        for (int i = 0; i < LQG_NY * LQG_NU; i++)
-            if (D[i / LQG_NU][i % LQG_NU] != 0.0) {
-                env->log(env, QF_ERROR, "LQGDesignError: estimator='current' needs D = 0 "
-                         "(no algebraic loop)");
-                goto done;
-            }
-    if (!(m->Ts > 0.0)) {
-        char b[32];
-        env->log(env, QF_ERROR, "LQGDesignError: Ts must be positive, got %s",
-                 qf_repr_double(m->Ts, b, 32));
-        goto done;
-    }
+    if (check_structure(m, d, D, env)) goto done;
     st = QF_OK;
 done:
     qj_free(&root);
@@ -232,9 +239,4 @@ static qf_status sample_step(void *data, double t, double h, const qf_env *env) 
 qf_status qf_do_step(void *data, double t, double h, const qf_env *env) {
     const ModelData *m = (const ModelData *)data;
     return qf_ctl_multi_step(sample_step, data, m->clock.ready, m->clock.Ts, t, h, env);
-}
-
-qf_status qf_after_set(void *data, const qf_var *var, const qf_env *env) {
-    (void)data; (void)var; (void)env;
-    return QF_OK;
 }

@@ -93,8 +93,3 @@ qf_status qf_do_step(void *data, double t, double h, const qf_env *env) {
     const ModelData *d = (const ModelData *)data;
     return qf_ctl_multi_step(sample_step, data, d->ready, d->sampled.Ts, t, h, env);
 }
-
-qf_status qf_after_set(void *data, const qf_var *var, const qf_env *env) {
-    (void)data; (void)var; (void)env;
-    return QF_OK;
-}

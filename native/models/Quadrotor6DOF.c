@@ -312,11 +312,6 @@ qf_status qf_do_step(void *data, double t, double h, const qf_env *env) {
     return QF_OK;
 }
 
-qf_status qf_after_set(void *data, const qf_var *var, const qf_env *env) {
-    (void)data; (void)var; (void)env;
-    return QF_OK;
-}
-
 /* ---- Model Exchange (qfmu.h) */
 
 const size_t QF_NX = 12;  /* xs, STATE_NAMES order */
@@ -359,11 +354,12 @@ static int me_rhs(const ModelData *d, const double *x, double t, double *dx, cha
     }
     for (int i = 0; i < 12; i++)
         if (!isfinite(dx[i])) {
-            char ts[40], vs[40];
+            char ts[40], vs[40], us[4][32];
             qf6_fmt_g(t, 6, ts, sizeof ts);
             qf6_fmt_g(dx[i], 6, vs, sizeof vs);
-            snprintf(buf, n, "non-finite derivative at t = %s s: der(%s) = %s (inputs U1..U4 = %.17g, %.17g, "
-                     "%.17g, %.17g plus dU1..dU4)", ts, STATE_NAMES[i], vs, u[0], u[1], u[2], u[3]);
+            for (int k = 0; k < 4; k++) qf_repr_double(u[k], us[k], sizeof us[k]);
+            snprintf(buf, n, "non-finite derivative at t = %s s: der(%s) = %s (inputs U1..U4 = %s, %s, %s, %s "
+                     "plus dU1..dU4)", ts, STATE_NAMES[i], vs, us[0], us[1], us[2], us[3]);
             return -1;
         }
     return 0;

@@ -3,7 +3,8 @@
  * C twin of controller_fmu/rbfarx_lqr.py (RbfArxLQRController, with IncrementalLQRCore of
  * controller_fmu/gain_scheduled_arx.py, sysid/rbfarx.py local(), sysid/statespace.py
  * incremental_state_space, observer_state, DareSolver) inside the shell of
- * fmu_support/testbed_controller_shell.py (TestbedControllerShell): same names, same order of operations.
+ * fmu_support/testbed_controller_shell.py (TestbedControllerShell; its sample clock is the shared
+ * native/common/ctlshell.h of every testbed controller): same names, same order of operations.
  *
  * Every sample t:
  *   1. prefilter the setpoint: ref_f(t) = a ref_f(t-1) + (1 - a) ref(t), a = exp(-Ts / ref_tau);
@@ -37,7 +38,6 @@
 #include "qjson.h"
 
 #define DESIGN_FILE "rbfarx_lqr_design.json"
-#define EPS_T 1e-9
 #define DEFAULT_REF_TAU 0.7
 #define STEADY_ATOL 1e-6
 
@@ -50,12 +50,21 @@ void qf_set_start_values(void *data)
     d->pitch_ref = 22.0; d->roll_ref = 20.0; d->yaw_ref = 0.0;
     d->Vf = 0.0; d->Vr = 0.0; d->Vl = 0.0; d->Vb = 0.0;
     d->u_start_Vf = 0.0; d->u_start_Vr = 0.0; d->u_start_Vl = 0.0; d->u_start_Vb = 0.0;
-    d->initialized = 0;
+    d->clock.ready = 0;
 }
 
-/* ------------------------------------------------------------------ design resource */
+/* ------------------------------------------------------------------ design resource
+ *
+ * RbfArxLqrDesign.from_json + RbfArxModel.from_dict in named steps, run by read_design in this
+ * order; the first fault found is the message (e->msg). */
 
 typedef struct { char msg[512]; } err_t;
+
+static int fail(err_t *e, const char *msg)
+{
+    snprintf(e->msg, sizeof e->msg, "%s", msg);
+    return -1;
+}
 
 static int get_int(const qj_value *obj, const char *key, int *out, err_t *e)
 {
@@ -103,26 +112,29 @@ static int all_finite(const double *a, size_t n)
     return 1;
 }
 
-/* RbfArxLqrDesign.from_json + RbfArxModel.from_dict, into d (design part). */
-static int read_design(ModelData *d, const qj_value *root, err_t *e)
+/* kind = 'RbfArxLqrDesign' holding model = {kind: 'RbfArxModel', ...}: the model object, or NULL */
+static const qj_value *design_model(const qj_value *root, err_t *e)
 {
     const qj_value *kind = qj_get(root, "kind");
     if (root->kind != QJ_OBJECT || !kind || kind->kind != QJ_STRING || strcmp(kind->string, "RbfArxLqrDesign")) {
-        snprintf(e->msg, sizeof e->msg, "not an RbfArxLqrDesign (missing kind='RbfArxLqrDesign')");
-        return -1;
+        fail(e, "not an RbfArxLqrDesign (missing kind='RbfArxLqrDesign')");
+        return NULL;
     }
     const qj_value *m = qj_get(root, "model");
-    if (!m) { snprintf(e->msg, sizeof e->msg, "malformed design (KeyError: 'model')"); return -1; }
+    if (!m) { fail(e, "malformed design (KeyError: 'model')"); return NULL; }
     const qj_value *mk = qj_get(m, "kind");
     if (m->kind != QJ_OBJECT || !mk || mk->kind != QJ_STRING || strcmp(mk->string, "RbfArxModel")) {
-        snprintf(e->msg, sizeof e->msg, "malformed design (ValueError: not an RbfArxModel dictionary)");
-        return -1;
+        fail(e, "malformed design (ValueError: not an RbfArxModel dictionary)");
+        return NULL;
     }
-    if (get_int(m, "ny", &d->ny, e) || get_int(m, "nu", &d->nu, e) || get_int(m, "nk", &d->nk, e)
-        || get_int(m, "h", &d->h, e))
-        return -1;
+    return m;
+}
+
+/* w_index: which outputs form the model index w (1 to RBFARX_MAX_D of pitch, roll, yaw) */
+static int read_w_index(ModelData *d, const qj_value *m, err_t *e)
+{
     const qj_value *wi = qj_get(m, "w_index");
-    if (!wi || wi->kind != QJ_ARRAY) { snprintf(e->msg, sizeof e->msg, "malformed design (KeyError: 'w_index')"); return -1; }
+    if (!wi || wi->kind != QJ_ARRAY) return fail(e, "malformed design (KeyError: 'w_index')");
     if (wi->n < 1 || wi->n > RBFARX_MAX_D) {
         snprintf(e->msg, sizeof e->msg, "model index of %zu outputs: the native FMU takes 1 to %d", wi->n, RBFARX_MAX_D);
         return -1;
@@ -130,12 +142,20 @@ static int read_design(ModelData *d, const qj_value *root, err_t *e)
     d->dim_w = (int)wi->n;
     for (int i = 0; i < d->dim_w; i++) {
         const qj_value *v = &wi->items[i];
-        if (v->kind != QJ_NUMBER || v->number != floor(v->number) || v->number < 0 || v->number >= RBFARX_P) {
-            snprintf(e->msg, sizeof e->msg, "malformed design (w_index entries must be output numbers 0..2)");
-            return -1;
-        }
+        if (v->kind != QJ_NUMBER || v->number != floor(v->number) || v->number < 0 || v->number >= RBFARX_P)
+            return fail(e, "malformed design (w_index entries must be output numbers 0..2)");
         d->w_index[i] = (int)v->number;
     }
+    return 0;
+}
+
+/* orders ny, nu, nk, h and the model index; n = max(ny, nu + nk - 1) lag states, within the arrays */
+static int read_orders(ModelData *d, const qj_value *m, err_t *e)
+{
+    if (get_int(m, "ny", &d->ny, e) || get_int(m, "nu", &d->nu, e) || get_int(m, "nk", &d->nk, e)
+        || get_int(m, "h", &d->h, e))
+        return -1;
+    if (read_w_index(d, m, e)) return -1;
     if (d->ny < 1 || d->nu < 1 || d->nk < 1 || d->h < 1) {
         snprintf(e->msg, sizeof e->msg, "malformed design (need ny, nu, nk, h >= 1, got %d, %d, %d, %d)",
                  d->ny, d->nu, d->nk, d->h);
@@ -149,8 +169,14 @@ static int read_design(ModelData *d, const qj_value *root, err_t *e)
         return -1;
     }
     d->nx = RBFARX_P * (d->n + 1);
-    int h = d->h, dw = d->dim_w, hp = h + 1;
-    double buf[(RBFARX_MAX_H + 1) * RBFARX_MAX_NU * RBFARX_P * RBFARX_M];
+    return 0;
+}
+
+/* the RBF centres Z_Y, Z_U and scalings lam_Y, lam_U (h x dim_w each; lambda > 0) */
+static int read_centres(ModelData *d, const qj_value *m, err_t *e)
+{
+    int h = d->h, dw = d->dim_w;
+    double buf[RBFARX_MAX_H * RBFARX_MAX_D];
     const char *names[4] = {"Z_Y", "lam_Y", "Z_U", "lam_U"};
     double (*dst[4])[RBFARX_MAX_D] = {d->Z_Y, d->lam_Y, d->Z_U, d->lam_U};
     for (int a = 0; a < 4; a++) {
@@ -161,10 +187,17 @@ static int read_design(ModelData *d, const qj_value *root, err_t *e)
     for (int i = 0; i < h; i++)
         for (int j = 0; j < dw; j++)
             if (!(d->lam_Y[i][j] > 0.0) || !(d->lam_U[i][j] > 0.0)) {
-                if (isnan(d->lam_Y[i][j]) || isnan(d->lam_U[i][j])) continue;  /* reported as non-finite below */
-                snprintf(e->msg, sizeof e->msg, "malformed design (ValueError: scaling factors lambda must be positive)");
-                return -1;
+                if (isnan(d->lam_Y[i][j]) || isnan(d->lam_U[i][j])) continue;  /* reported as non-finite later */
+                return fail(e, "malformed design (ValueError: scaling factors lambda must be positive)");
             }
+    return 0;
+}
+
+/* the coefficient weights Cw (h+1, 3), Aw (h+1, ny, 3, 3), Bw (h+1, nu, 3, 4), row-major */
+static int read_coefficients(ModelData *d, const qj_value *m, err_t *e)
+{
+    int hp = d->h + 1;
+    double buf[(RBFARX_MAX_H + 1) * RBFARX_MAX_NU * RBFARX_P * RBFARX_M];
     if (get_array(m, "Cw", buf, (size_t)(hp * RBFARX_P), e)) return -1;
     for (int mm = 0; mm < hp; mm++)
         for (int l = 0; l < RBFARX_P; l++) d->Cw[mm][l] = buf[mm * RBFARX_P + l];
@@ -178,7 +211,12 @@ static int read_design(ModelData *d, const qj_value *root, err_t *e)
         for (int k = 0; k < d->nu; k++)
             for (int l = 0; l < RBFARX_P; l++)
                 for (int j = 0; j < RBFARX_M; j++) d->Bw[mm][k][l][j] = buf[q++];
-    /* non-finite model arrays, named as Python does */
+    return 0;
+}
+
+/* every model array finite, else the names of those that are not (as Python lists them) */
+static int check_model_finite(const ModelData *d, err_t *e)
+{
     char bad[128] = "";
     const struct { const char *name; const double *p; size_t n; } arrs[7] = {
         {"Z_Y", &d->Z_Y[0][0], sizeof d->Z_Y / sizeof(double)}, {"lam_Y", &d->lam_Y[0][0], sizeof d->lam_Y / sizeof(double)},
@@ -191,7 +229,12 @@ static int read_design(ModelData *d, const qj_value *root, err_t *e)
             strcat(bad, arrs[a].name);
         }
     if (bad[0]) { snprintf(e->msg, sizeof e->msg, "model arrays with non-finite values: %s", bad); return -1; }
-    /* weights and the shell's numbers */
+    return 0;
+}
+
+/* the LQR weights q_y, q_i, r and the shell's numbers Ts, Vmax, ref_tau, fold_dc */
+static int read_tuning(ModelData *d, const qj_value *root, err_t *e)
+{
     const char *wn[3] = {"q_y", "q_i", "r"};
     double *wd[3] = {d->q_y, d->q_i, d->r};
     size_t wl[3] = {RBFARX_P, RBFARX_P, RBFARX_M};
@@ -205,15 +248,20 @@ static int read_design(ModelData *d, const qj_value *root, err_t *e)
     if (get_num(root, "Ts", 0.0, 1, &d->Ts, e) || get_num(root, "Vmax", 0.0, 1, &d->Vmax, e)
         || get_num(root, "ref_tau", DEFAULT_REF_TAU, 0, &d->ref_tau, e))
         return -1;
-    if (!(d->Ts > 0.0)) { snprintf(e->msg, sizeof e->msg, "malformed design (Ts must be > 0)"); return -1; }
+    if (!(d->Ts > 0.0)) return fail(e, "malformed design (Ts must be > 0)");
     const qj_value *fd = qj_get(root, "fold_dc");
     d->fold_dc = 1;
     if (fd) {
         if (fd->kind == QJ_BOOL || fd->kind == QJ_NUMBER) d->fold_dc = fd->number != 0.0;
         else if (fd->kind == QJ_NULL) d->fold_dc = 0;
-        else { snprintf(e->msg, sizeof e->msg, "malformed design (fold_dc must be a boolean)"); return -1; }
+        else return fail(e, "malformed design (fold_dc must be a boolean)");
     }
-    /* weights(): Q diagonal (q_y on x1, q_i on the integral, 0 on lag states), R = diag(r) */
+    return 0;
+}
+
+/* weights(): Q diagonal (q_y on x1, q_i on the integral, 0 on lag states), R = diag(r) */
+static void build_weights(ModelData *d)
+{
     int n = d->n, nx = d->nx;
     memset(d->Q, 0, sizeof d->Q);
     memset(d->R, 0, sizeof d->R);
@@ -222,6 +270,16 @@ static int read_design(ModelData *d, const qj_value *root, err_t *e)
         d->Q[(l * (n + 1) + n) * nx + l * (n + 1) + n] = d->q_i[l];
     }
     for (int j = 0; j < RBFARX_M; j++) d->R[j * RBFARX_M + j] = d->r[j];
+}
+
+/* RbfArxLqrDesign.from_json + RbfArxModel.from_dict, into d (design part). */
+static int read_design(ModelData *d, const qj_value *root, err_t *e)
+{
+    const qj_value *m = design_model(root, e);
+    if (!m || read_orders(d, m, e) || read_centres(d, m, e) || read_coefficients(d, m, e)
+        || check_model_finite(d, e) || read_tuning(d, root, e))
+        return -1;
+    build_weights(d);
     return 0;
 }
 
@@ -392,9 +450,11 @@ static int steady(ModelData *d, const double *ref, char *msg, size_t len)
         if (!(fabs(err[l]) <= emax)) emax = fabs(err[l]);
     }
     if (rc != 0 || !(emax <= STEADY_ATOL * (rmax > 1.0 ? rmax : 1.0)) || !all_finite(Us, RBFARX_M)) {
-        snprintf(msg, len, "SteadyStateError: steady state unreachable for the setpoint (%.9g, %.9g, %.9g): "
-                 "sum of B is rank deficient, equation residual [%.3g %.3g %.3g]",
-                 ref[0], ref[1], ref[2], err[0], err[1], err[2]);
+        char b[6][32];
+        snprintf(msg, len, "SteadyStateError: steady state unreachable for the setpoint (%s, %s, %s): "
+                 "sum of B is rank deficient, equation residual [%s %s %s]", qf_repr_double(ref[0], b[0], 32),
+                 qf_repr_double(ref[1], b[1], 32), qf_repr_double(ref[2], b[2], 32),
+                 qf_repr_double(err[0], b[3], 32), qf_repr_double(err[1], b[4], 32), qf_repr_double(err[2], b[5], 32));
         return -1;
     }
     memcpy(d->steady_key, ref, sizeof d->steady_key);
@@ -517,11 +577,10 @@ static int controller_step(ModelData *d, const double *y, const double *ref_in, 
 
 /* ------------------------------------------------------------------ qfmu interface */
 
-qf_status qf_initialize(void *data, double start_time, const qf_env *env)
+/* RBFARXLQR.make_controller's read of resources/rbfarx_lqr_design.json, checked into d */
+static qf_status load_design(ModelData *d, const qf_env *env)
 {
-    ModelData *d = (ModelData *)data;
     char path[4096], err[256];
-    d->initialized = 0;
     if (!env->resource_dir) {
         env->log(env, QF_ERROR, "cannot read resource '%s' of RBFARXLQR: resource '%s': "
                  "the FMU instance has no resources folder", DESIGN_FILE, DESIGN_FILE);
@@ -545,8 +604,7 @@ qf_status qf_initialize(void *data, double start_time, const qf_env *env)
     int rc = qj_parse(text, &root, err, sizeof err);
     free(text);
     if (rc) {
-        env->log(env, QF_ERROR, "resource '%s' of RBFARXLQR is corrupt: not valid JSON (%s)",
-                 DESIGN_FILE, err);
+        env->log(env, QF_ERROR, "resource '%s' of RBFARXLQR is corrupt: not valid JSON (%s)", DESIGN_FILE, err);
         return QF_ERROR;
     }
     err_t e;
@@ -557,6 +615,20 @@ qf_status qf_initialize(void *data, double start_time, const qf_env *env)
         env->log(env, QF_ERROR, "resource '%s' of RBFARXLQR is corrupt: %s", DESIGN_FILE, e.msg);
         return QF_ERROR;
     }
+    return QF_OK;
+}
+
+static void publish(ModelData *d)
+{
+    d->Vf = d->u[0]; d->Vr = d->u[1]; d->Vl = d->u[2]; d->Vb = d->u[3];
+}
+
+qf_status qf_initialize(void *data, double start_time, const qf_env *env)
+{
+    ModelData *d = (ModelData *)data;
+    d->clock.ready = 0;
+    qf_status st = load_design(d, env);
+    if (st != QF_OK) return st;
     /* RbfArxLQRController(design, u_start): solver reset, K None, history */
     double u0[RBFARX_M] = {d->u_start_Vf, d->u_start_Vr, d->u_start_Vl, d->u_start_Vb};
     d->have_P = 0;
@@ -566,47 +638,31 @@ qf_status qf_initialize(void *data, double start_time, const qf_env *env)
     d->n_fallback = 0;
     memset(&d->dare_info, 0, sizeof d->dare_info);
     reset_history(d, u0);
-    /* TestbedControllerShell.initialize */
-    d->start_time = start_time;
-    d->n_samples = 0;
-    d->next_sample = start_time;
-    d->initialized = 1;
-    d->Vf = d->u[0]; d->Vr = d->u[1]; d->Vl = d->u[2]; d->Vb = d->u[3];
+    qf_ctl_clock_init(&d->clock, start_time, d->Ts);  /* TestbedControllerShell.initialize */
+    publish(d);
     return QF_OK;
 }
 
+/* TestbedControllerShell._sample_step (h <= Ts: qf_ctl_multi_step cut the step) */
 static qf_status sample_step(void *data, double t, double h, const qf_env *env)
 {
     ModelData *d = (ModelData *)data;
     char msg[600];
-    if (t + EPS_T >= d->next_sample) {  /* initialised and h <= Ts: qf_ctl_multi_step checked */
-        double y[RBFARX_P] = {d->pitch, d->roll, d->yaw}, ref[RBFARX_P] = {d->pitch_ref, d->roll_ref, d->yaw_ref};
-        if (controller_step(d, y, ref, msg, sizeof msg)) {
-            env->log(env, QF_ERROR, "%s", msg);
-            return QF_ERROR;
-        }
-        if (!all_finite(d->u, RBFARX_M)) {
-            char b[4][32];
-            env->log(env, QF_ERROR, "control law returned a non-finite command [%s, %s, %s, %s]", qf_repr_double(d->u[0], b[0], 32),
-                     qf_repr_double(d->u[1], b[1], 32), qf_repr_double(d->u[2], b[2], 32), qf_repr_double(d->u[3], b[3], 32));
-            return QF_ERROR;
-        }
-        /* next sample on the grid start + k Ts (never accumulated), after this step's start */
-        long k = (long)ceil((t + h - d->start_time) / d->Ts - 1e-9);
-        d->n_samples = d->n_samples + 1 > k ? d->n_samples + 1 : k;
-        d->next_sample = d->start_time + (double)d->n_samples * d->Ts;
-        d->Vf = d->u[0]; d->Vr = d->u[1]; d->Vl = d->u[2]; d->Vb = d->u[3];
+    int due;
+    qf_status st = qf_ctl_begin(&d->clock, t, h, env, &due);
+    if (st != QF_OK || !due) return st;
+    double y[RBFARX_P] = {d->pitch, d->roll, d->yaw}, ref[RBFARX_P] = {d->pitch_ref, d->roll_ref, d->yaw_ref};
+    if (controller_step(d, y, ref, msg, sizeof msg)) {
+        env->log(env, QF_ERROR, "%s", msg);
+        return QF_ERROR;
     }
+    st = qf_ctl_end(&d->clock, t, h, d->u, RBFARX_M, env);
+    if (st != QF_OK) return st;
+    publish(d);
     return QF_OK;
 }
 
 qf_status qf_do_step(void *data, double t, double h, const qf_env *env) {
     const ModelData *d = (const ModelData *)data;
-    return qf_ctl_multi_step(sample_step, data, d->initialized, d->Ts, t, h, env);
-}
-
-qf_status qf_after_set(void *data, const qf_var *var, const qf_env *env)
-{
-    (void)data; (void)var; (void)env;
-    return QF_OK;
+    return qf_ctl_multi_step(sample_step, data, d->clock.ready, d->clock.Ts, t, h, env);
 }

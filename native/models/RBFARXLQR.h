@@ -4,6 +4,7 @@
 #ifndef RBFARXLQR_H
 #define RBFARXLQR_H
 
+#include "ctlshell.h"
 #include "dare.h"   /* native/common/ (on the include path) */
 
 #define RBFARX_MAX_H 8      /* RBF centres per group */
@@ -40,10 +41,8 @@ typedef struct {
     int n, nx;                                    /* lag states per output, states */
     double Q[RBFARX_MAX_NX * RBFARX_MAX_NX], R[RBFARX_M * RBFARX_M];
 
-    /* ---- shell (TestbedControllerShell) ---- */
-    int initialized;                              /* the controller exists (Python: controller is not None) */
-    double start_time, next_sample;
-    long n_samples;
+    /* ---- shell (TestbedControllerShell): the sample clock; ready = the controller exists ---- */
+    qf_ctl_clock clock;
 
     /* ---- controller state (RbfArxLQRController / IncrementalLQRCore) ---- */
     int have_P;                                   /* solver.P is not None */

@@ -7,6 +7,22 @@
 
 const size_t QF_DATA_SIZE = sizeof(ModelData);
 
+static void outputs(ModelData *m) {
+    m->y = m->enabled ? m->k * m->u + m->offset : m->offset;
+    m->positive = m->y > 0.0;
+}
+
+/* the optional set hook (qf_on_set): feedthrough y follows u and k at once; k = 13 is refused */
+static qf_status on_set(void *data, const qf_var *var, const qf_env *env) {
+    ModelData *m = (ModelData *)data;
+    if (strcmp(var->name, "k") == 0 && m->k == 13.0) {
+        env->log(env, QF_ERROR, "k = 13 is unlucky");
+        return QF_ERROR;
+    }
+    outputs(m);
+    return QF_OK;
+}
+
 void qf_set_start_values(void *data) {
     ModelData *m = (ModelData *)data;
     m->u = 0.0;
@@ -20,11 +36,7 @@ void qf_set_start_values(void *data) {
     m->n_steps = 0;
     m->positive = 0;
     strcpy(m->echo, "");
-}
-
-static void outputs(ModelData *m) {
-    m->y = m->enabled ? m->k * m->u + m->offset : m->offset;
-    m->positive = m->y > 0.0;
+    qf_on_set(data, on_set);
 }
 
 qf_status qf_initialize(void *data, double start_time, const qf_env *env) {
@@ -57,15 +69,5 @@ qf_status qf_do_step(void *data, double t, double h, const qf_env *env) {
     m->n_steps += 1;
     outputs(m);
     if (m->nan_at >= 0.0 && t + h > m->nan_at) m->y = NAN;
-    return QF_OK;
-}
-
-qf_status qf_after_set(void *data, const qf_var *var, const qf_env *env) {
-    ModelData *m = (ModelData *)data;
-    if (strcmp(var->name, "k") == 0 && m->k == 13.0) {
-        env->log(env, QF_ERROR, "k = 13 is unlucky");
-        return QF_ERROR;
-    }
-    outputs(m);
     return QF_OK;
 }

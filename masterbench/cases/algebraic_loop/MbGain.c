@@ -19,6 +19,16 @@ static void evaluate(ModelData *d)
     d->y = d->k * d->u + d->b + d->a * sin(d->w * d->t_now);
 }
 
+/* a set of u between steps gives the new y at once (qf_on_set) */
+static qf_status on_set(void *data, const qf_var *var, const qf_env *env)
+{
+    ModelData *d = (ModelData *)data;
+    (void)env;
+    if (var->offset == offsetof(ModelData, u))
+        evaluate(d);
+    return QF_OK;
+}
+
 void qf_set_start_values(void *data)
 {
     ModelData *d = (ModelData *)data;
@@ -26,6 +36,7 @@ void qf_set_start_values(void *data)
     d->u = 0.0;
     d->y = 0.0;
     d->t_now = 0.0;
+    qf_on_set(data, on_set);
 }
 
 qf_status qf_initialize(void *data, double start_time, const qf_env *env)
@@ -43,14 +54,5 @@ qf_status qf_do_step(void *data, double t, double h, const qf_env *env)
     (void)env;
     d->t_now = t + h;
     evaluate(d);
-    return QF_OK;
-}
-
-qf_status qf_after_set(void *data, const qf_var *var, const qf_env *env)
-{
-    ModelData *d = (ModelData *)data;
-    (void)env;
-    if (var->offset == offsetof(ModelData, u))
-        evaluate(d);
     return QF_OK;
 }

@@ -124,12 +124,6 @@ qf_status qf_do_step(void *data, double t, double h, const qf_env *env)
     return QF_OK;
 }
 
-qf_status qf_after_set(void *data, const qf_var *var, const qf_env *env)
-{
-    (void)data; (void)var; (void)env;
-    return QF_OK;
-}
-
 /* ---- Model Exchange */
 
 void qf_me_get_states(const void *data, double *x)

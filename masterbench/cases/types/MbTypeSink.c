@@ -19,12 +19,21 @@ static void evaluate(ModelData *d)
     d->ok = ((d->odd_in != 0) == (d->count_in % 2 != 0) && strcmp(d->label_in, expected) == 0) ? 1.0 : 0.0;
 }
 
+/* a set between steps gives the new outputs at once (qf_on_set) */
+static qf_status on_set(void *data, const qf_var *var, const qf_env *env)
+{
+    (void)var; (void)env;
+    evaluate((ModelData *)data);
+    return QF_OK;
+}
+
 void qf_set_start_values(void *data)
 {
     ModelData *d = (ModelData *)data;
     d->count_in = 0;
     d->odd_in = 0;
     strcpy(d->label_in, "step 0");
+    qf_on_set(data, on_set);
     evaluate(d);
 }
 
@@ -38,13 +47,6 @@ qf_status qf_initialize(void *data, double start_time, const qf_env *env)
 qf_status qf_do_step(void *data, double t, double h, const qf_env *env)
 {
     (void)t; (void)h; (void)env;
-    evaluate((ModelData *)data);
-    return QF_OK;
-}
-
-qf_status qf_after_set(void *data, const qf_var *var, const qf_env *env)
-{
-    (void)var; (void)env;
     evaluate((ModelData *)data);
     return QF_OK;
 }
