@@ -67,7 +67,10 @@ class Quadrotor6DOF(Fmi2Slave):
 
     def initialize(self):
         fields = {name: getattr(self, name) for name, _, _ in _TABLE1}
-        params = QuadrotorParams(z_floor=self.z_floor, max_tilt=self.max_tilt, **fields)
+        try:
+            params = QuadrotorParams(z_floor=self.z_floor, max_tilt=self.max_tilt, **fields)
+        except ValueError as e:  # a parameter that divides is not > 0
+            raise ModelError(str(e)) from None
         noise = [self.noise_pos] * 3 + [self.noise_vel] * 3 + [self.noise_angle] * 3 + [self.noise_rate] * 3
         try:
             self.plant = QuadrotorPlant(params, hover_state(self.x0, self.y0, self.z0, self.psi0),

@@ -18,6 +18,16 @@ The shell adds what pythonfmu 0.7 lacks:
 * a `do_step` wrapper: subclasses implement ``step(t, h)``; a `ModelError` is
   logged and turned into fmi2Error; nothing ever escapes to pythonfmu (which
   would turn it into fmi2Fatal and destroy the Python instance);
+* the checks of the native FMI layer (native/layer/qf_layer.c,
+  native/fmi2/fmi2_layer.c), with the same rules and messages, so both flavours
+  accept and refuse the same calls (tests/test_flavour_checks.py compares them):
+  the FMI 2.0 state machine (a call in the wrong state is fmi2Error naming the
+  call and the state; after an fmi2Error of ``exitInitializationMode`` or
+  ``doStep`` only getters, FMU states, ``fmi2Reset`` and ``fmi2FreeInstance``
+  work), a finite start time and a stop time not before it, a finite time and a
+  positive finite step size, Strings shorter than `STRING_MAX` bytes, and every
+  Real output finite after initialization and after each step (else fmi2Error
+  naming the output, its value and the time: the instance stops there);
 * a modelDescription that `fmpy.validation.validate_fmu` accepts: units,
   UnitDefinitions, ModelStructure with Outputs and InitialUnknowns;
 * full state save (registered variables + time + ``core_state()``), JSON
@@ -50,6 +60,7 @@ __all__ = [
     "VariableSpec",
     "UNIT_DEFINITIONS",
     "samples_in_step",
+    "STRING_MAX",
     "resource_path",
     "read_resource_bytes",
     "read_resource_text",
@@ -96,6 +107,13 @@ UNIT_DEFINITIONS: dict[str, dict[str, float]] = {
 _TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
 
 
+def _xml_real(x: float) -> str:
+    """A bound for the modelDescription that reads back as the same double (the native FMUs
+    take their bounds from it): 16 digits when they round-trip, else Python's repr (pi / 2)."""
+    text = f"{x:.16g}"
+    return text if float(text) == x else repr(float(x))
+
+
 @dataclass
 class VariableSpec:
     """What the shell knows about one declared variable, beyond pythonfmu's object."""
@@ -118,6 +136,19 @@ def _finite(x: Any) -> bool:
         return math.isfinite(x)
     except TypeError:
         return False
+
+
+#: longest String value in bytes (UTF-8) plus one, as QF_STRING_MAX of the native FMUs
+#: (native/include/qfmu.h): a longer value is refused, in both flavours
+STRING_MAX = 4096
+
+# FMI 2.0 co-simulation states of an instance (the native layer's QFM_* modes) and their
+# names in messages (qf_mode_name of native/layer/qf_layer.c)
+_INSTANTIATED, _INIT, _STEP, _TERMINATED, _ERROR = "instantiated", "init", "step", "terminated", "error"
+_MODE_NAMES = {_INSTANTIATED: "instantiated", _INIT: "initialization mode", _STEP: "step complete (initialized)",
+               _TERMINATED: "terminated", _ERROR: "error (after a failed call)"}
+_SET_MODES = (_INSTANTIATED, _INIT, _STEP)
+_GET_MODES = (_INIT, _STEP, _TERMINATED, _ERROR)
 
 
 class ShellSlave(Fmi2Slave):
@@ -144,7 +175,10 @@ class ShellSlave(Fmi2Slave):
         self.stop_time: Optional[float] = None
         self._specs: dict[int, VariableSpec] = {}
         self._by_name: dict[str, VariableSpec] = {}
-        self._initialized = False
+        self._real_outputs: list[str] = []
+        self._initialized = False  # initialize() ran (or a state of an initialized instance was set)
+        self._mode = _INSTANTIATED
+        self._state_set_in_init = False  # see exit_initialization_mode
 
     # ------------------------------------------------------------------ declaration
     def _declare(self, spec: VariableSpec, start: Any) -> None:
@@ -187,6 +221,8 @@ class ShellSlave(Fmi2Slave):
         spec.value_reference = var.value_reference
         self._specs[var.value_reference] = spec
         self._by_name[spec.name] = spec
+        if spec.type == "Real" and spec.causality == "output":
+            self._real_outputs.append(spec.name)
 
     def add_input(self, name: str, unit: Optional[str], description: str, start: float,
                   lo: Optional[float] = None, hi: Optional[float] = None) -> None:
@@ -253,20 +289,71 @@ class ShellSlave(Fmi2Slave):
         self.log(f"{self._prefix()} {msg}", Fmi2Status.error)
 
     # ------------------------------------------------------------------ life cycle
+    def _in_mode(self, fn: str, modes: Sequence[str]) -> bool:
+        """True if the instance is in one of ``modes``; else log fmi2Error naming the call and the state
+        (the native layer's check at the start of every FMI call)."""
+        if self._mode in modes:
+            return True
+        self.log_error(f"{fn} called in the wrong state: the instance is {_MODE_NAMES[self._mode]}")
+        return False
+
     def setup_experiment(self, start_time: float, stop_time: Optional[float] = None,
                          tolerance: Optional[float] = None) -> None:
+        if not self._in_mode("fmi2SetupExperiment", (_INSTANTIATED,)):
+            return
+        if not _finite(start_time):
+            self.log_error(f"fmi2SetupExperiment: start time {start_time!r} is not finite")
+            return
+        if stop_time is not None and not stop_time >= start_time:
+            self.log_error(f"fmi2SetupExperiment: stop time {stop_time!r} is before the start time {start_time!r}")
+            return
         self.start_time = float(start_time)
         self.time = float(start_time)
         self.stop_time = stop_time
 
+    def enter_initialization_mode(self) -> None:
+        if self._in_mode("fmi2EnterInitializationMode", (_INSTANTIATED,)):
+            self._mode = _INIT
+
     def exit_initialization_mode(self) -> None:
-        if self._initialized:  # an FMU state set during initialization mode already built the core
+        if self._mode == _STEP and self._state_set_in_init:
+            # a state of an initialized instance was set during initialization mode: it built
+            # the core already; the instance goes on from that state (the native layer refuses
+            # this call there: the restored state is in step mode)
+            self._state_set_in_init = False
+            return
+        if not self._in_mode("fmi2ExitInitializationMode", (_INIT,)):
             return
         self._initialized = True
         try:
             self.initialize()
+        except ModelError as e:
+            self._mode = _ERROR
+            self.log_error(f"initialization failed: {e}")
+            return
         except Exception as e:  # never escape to pythonfmu
+            self._mode = _ERROR
             self._log_exception("initialization failed", e)
+            return
+        if self._outputs_finite("initialization failed"):
+            self._mode = _STEP
+        else:
+            self._mode = _ERROR
+
+    def terminate(self) -> None:
+        if self._in_mode("fmi2Terminate", (_STEP,)):
+            self._mode = _TERMINATED
+
+    def _outputs_finite(self, what: str) -> bool:
+        """True if every Real output is finite; else log fmi2Error naming the first that is not
+        (``check_outputs`` of the native layer, same message)."""
+        for name in self._real_outputs:
+            value = getattr(self, name)
+            if not _finite(value):
+                self.log_error(f"{what}: output {name} = {value!r} is not finite (a model fault); "
+                               "the instance stops here")
+                return False
+        return True
 
     def initialize(self) -> None:
         """Hook called at ``exitInitializationMode`` (parameters are final). Default: nothing."""
@@ -281,19 +368,29 @@ class ShellSlave(Fmi2Slave):
         """
 
     def do_step(self, current_time: float, step_size: float) -> bool:
-        if not (math.isfinite(current_time) and math.isfinite(step_size) and step_size >= 0.0):
-            self.log_error(f"step from t={current_time!r} with h={step_size!r} refused: "
-                           "the time and the step size must be finite, the step size not negative")
+        """fmi2DoStep: checks, `step`, then every Real output finite (False: fmi2Discard, or
+        fmi2Error through the status shim when an error was logged)."""
+        if not self._in_mode("fmi2DoStep", (_STEP,)):
             return False
+        if not (_finite(current_time) and _finite(step_size) and step_size > 0.0):
+            self.log_error(f"fmi2DoStep: rejected step from t={current_time!r} with h={step_size!r} (the "
+                           "communication point must be finite and the step size positive and finite)")
+            return False
+        what = f"step from t={current_time!r} with h={step_size!r} failed"
         try:
             ok = self.step(current_time, step_size)
         except ModelError as e:
-            self.log_error(f"step from t={current_time!r} with h={step_size!r} failed: {e}")
+            self._mode = _ERROR
+            self.log_error(f"{what}: {e}")
             return False
         except Exception as e:
-            self._log_exception(f"step from t={current_time!r} with h={step_size!r} failed", e)
+            self._mode = _ERROR
+            self._log_exception(what, e)
             return False
-        if ok is False:
+        if ok is False:  # a plain rejection (fmi2Discard): the instance may go on
+            return False
+        if not self._outputs_finite(what):
+            self._mode = _ERROR
             return False
         self.time = current_time + step_size
         return True
@@ -314,12 +411,14 @@ class ShellSlave(Fmi2Slave):
         if spec.causality not in ("input", "parameter"):
             self.log_error(f"variable {spec.name!r} is an {spec.causality}; it cannot be set")
             return None
-        if spec.causality == "parameter" and spec.variability == "fixed" and self._initialized:
+        if spec.causality == "parameter" and spec.variability == "fixed" and self._mode not in (_INSTANTIATED, _INIT):
             self.log_error(f"fixed parameter {spec.name!r} cannot be set after initialization")
             return None
         return spec
 
     def set_real(self, vrs: Sequence[int], values: Sequence[float]) -> None:
+        if not self._in_mode("fmi2SetReal", _SET_MODES):
+            return
         changed = False
         try:
             for vr, value in zip(vrs, values):
@@ -349,6 +448,8 @@ class ShellSlave(Fmi2Slave):
         """
 
     def _set_plain(self, kind: str, conv: Any, vrs: Sequence[int], values: Sequence[Any]) -> None:
+        if not self._in_mode(f"fmi2Set{kind}", _SET_MODES):
+            return
         try:
             for vr, value in zip(vrs, values):
                 spec = self._check_settable(vr, kind)
@@ -357,6 +458,10 @@ class ShellSlave(Fmi2Slave):
                 if kind == "Integer" and ((spec.lo is not None and value < spec.lo)
                                           or (spec.hi is not None and value > spec.hi)):
                     self.log_error(f"rejected {spec.name} = {value!r} (outside [{spec.lo}, {spec.hi}])")
+                    continue
+                if kind == "String" and len(str(value).encode("utf-8", "surrogatepass")) >= STRING_MAX:
+                    self.log_error(f"rejected {spec.name}: the String is longer than {STRING_MAX - 1} bytes; "
+                                   "keeping the old value")
                     continue
                 setattr(self, spec.name, conv(value))
         except Exception as e:
@@ -373,6 +478,8 @@ class ShellSlave(Fmi2Slave):
 
     # getters: pythonfmu's raise on a bad reference (-> fmi2Fatal); log instead
     def _get_plain(self, kind: str, conv: Any, default: Any, vrs: Sequence[int]) -> list:
+        if not self._in_mode(f"fmi2Get{kind}", _GET_MODES):
+            return [default] * len(vrs)
         out = []
         for vr in vrs:
             spec = self._specs.get(vr)
@@ -417,6 +524,7 @@ class ShellSlave(Fmi2Slave):
                 "time": self.time,
                 "start_time": self.start_time,
                 "initialized": self._initialized,
+                "mode": self._mode,
                 "core": self.core_state(),
             }
             # round trip: proves the state serialisable now (not at serialize time,
@@ -439,6 +547,11 @@ class ShellSlave(Fmi2Slave):
             self.time = float(state["time"])
             self.start_time = float(state["start_time"])
             self._initialized = bool(state["initialized"])
+            mode = state.get("mode", _STEP if self._initialized else _INSTANTIATED)  # states before modes
+            if mode not in _MODE_NAMES:
+                raise ValueError(f"FMU state has an invalid mode {mode!r}")
+            self._state_set_in_init = self._mode == _INIT and mode == _STEP
+            self._mode = mode
             if self._initialized and not was_initialized:
                 # a state of an initialised instance set into one that never left
                 # initialization mode: build the core from the restored parameters first
@@ -455,7 +568,11 @@ class ShellSlave(Fmi2Slave):
     # ------------------------------------------------------------------ modelDescription
     def to_xml(self, model_options: dict[str, str] = dict()) -> Element:
         options = {"canGetAndSetFMUstate": True, "canSerializeFMUstate": True, **model_options}
-        root = super().to_xml(options)
+        saved, self._mode = self._mode, _INIT  # pythonfmu reads the start values through the getters
+        try:
+            root = super().to_xml(options)
+        finally:
+            self._mode = saved
         # units, ranges on Real variables
         index_of = {}
         for i, sv in enumerate(root.find("ModelVariables")):
@@ -468,9 +585,9 @@ class ShellSlave(Fmi2Slave):
             if spec.unit is not None:
                 typed.set("unit", spec.unit)
             if spec.lo is not None:
-                typed.set("min", f"{spec.lo:.16g}" if spec.type == "Real" else str(int(spec.lo)))
+                typed.set("min", _xml_real(spec.lo) if spec.type == "Real" else str(int(spec.lo)))
             if spec.hi is not None:
-                typed.set("max", f"{spec.hi:.16g}" if spec.type == "Real" else str(int(spec.hi)))
+                typed.set("max", _xml_real(spec.hi) if spec.type == "Real" else str(int(spec.hi)))
         # UnitDefinitions directly after CoSimulation (schema order)
         units = sorted({s.unit for s in self._specs.values() if s.unit is not None})
         if units:
@@ -525,8 +642,8 @@ def samples_in_step(h: float, Ts: float, eps_t: float = 1e-9) -> int:
     """
     if h <= Ts + eps_t:
         return 1
-    n = round(h / Ts)
-    if abs(h - n * Ts) <= 1e-9 * h:
+    n = round(h / Ts) if math.isfinite(h / Ts) else None  # h = 1e308: h / Ts = inf
+    if n is not None and abs(h - n * Ts) <= 1e-9 * h:
         if n > MAX_SAMPLES_PER_STEP:
             raise ModelError(f"communication step {h} s would run {n} samples of Ts = {Ts} s, more than "
                              f"{MAX_SAMPLES_PER_STEP} in one step")
