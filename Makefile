@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 # are the same in every flavour (tests/test_native_systems.py), the run much faster.
 DEMO_FMUS := $(if $(shell command -v cc 2>/dev/null || command -v gcc 2>/dev/null),fmus/native,fmus)
 
-.PHONY: demo test bench fmus systems dist clean
+.PHONY: demo test bench fmus systems dist clean repro-check
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -45,6 +45,12 @@ systems: $(STAMP)
 dist: $(STAMP)
 	$(BIN)/python build_fmus.py
 	$(BIN)/python -m release --out dist
+
+# The same numbers under two BLAS kernels (issue 19, docs/reproducibility.md): the whole
+# identification, the native FMUs and the main job under the default kernel and under
+# OPENBLAS_CORETYPE=Prescott, compared (about 10 minutes on 2 cores)
+repro-check: $(STAMP)
+	$(BIN)/python -m experiments.repro_check --out out/repro
 
 clean:
 	rm -rf fmus out build dist

@@ -75,6 +75,10 @@ def design_physical_lqr(nominal: NominalParams | None = None, Q: Sequence[float]
     n = nominal or NominalParams()
     A, B, _ = physical_model(n)
     K, _ = lqr(A, B, np.diag(Q), np.diag(R))
+    # the CARE solution's last bits depend on the BLAS kernel (about 1e-15 relative, and noise
+    # of 1e-15 in the structural zeros): on a grid of 2**-30 the gains are the same on every
+    # machine, so are the identification experiments that this controller runs (issue 19)
+    K = np.round(K * 2.0 ** 30) / 2.0 ** 30
     E = np.linalg.eigvals(A - B @ K)
     poles = tuple((float(p.real), float(p.imag)) for p in sorted(np.asarray(E), key=lambda z: (z.real, z.imag)))
     return PhysicalLQRDesign(K=tuple(tuple(float(v) for v in row) for row in K), Q=tuple(map(float, Q)),

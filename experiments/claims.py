@@ -3,6 +3,9 @@
 Every claim has its source, our verdict (``supported``, ``not supported``,
 ``not evaluated``) and the figures the verdict rests on. A claim is
 ``not evaluated`` when the results it needs are missing from the run.
+Every comparison behind a verdict is made on the numbers at 10 significant
+digits (:func:`experiments.numbers.less`), so a tie summed in another order
+cannot flip it on another machine.
 """
 from __future__ import annotations
 
@@ -10,6 +13,7 @@ from typing import Callable
 
 import numpy as np
 
+from experiments.numbers import less
 from experiments.report import Section, Table, fmt
 
 AXES = ("pitch", "roll", "yaw")
@@ -52,7 +56,8 @@ def _c_models_better_control(res):
     if not (phys and arx and rbf):
         return None, "needs PhysicalLQR, GainScheduledARX and RBFARXLQR runs"
     po, ao, ro = (_tab(res, k, "simultaneous", "overshoot") for k in ("PhysicalLQR", "GainScheduledARX", "RBFARXLQR"))
-    ok = _mean(arx) < _mean(phys) and _mean(rbf) < _mean(phys) and _mean(ao) < _mean(po) and _mean(ro) < _mean(po)
+    ok = (less(_mean(arx), _mean(phys)) and less(_mean(rbf), _mean(phys)) and less(_mean(ao), _mean(po))
+          and less(_mean(ro), _mean(po)))
     return ok, (f"mean ss std physical {fmt(_mean(phys))}, ARX {fmt(_mean(arx))}, RBF-ARX {fmt(_mean(rbf))} deg; "
                 f"mean overshoot {fmt(_mean(po))}, {fmt(_mean(ao))}, {fmt(_mean(ro))} deg")
 
@@ -79,7 +84,7 @@ def _c_rbf_faster_than_arx(res):
         return None, "needs GainScheduledARX and RBFARXLQR runs"
     note = (f" ({na} and {nr} axis-seed cases never settled, counted as {SIMULTANEOUS_HOLD:g} s)"
             if na or nr else "")
-    return rbf < arx, (f"mean transient time over axes and seeds ARX {fmt(arx)} s, "
+    return less(rbf, arx), (f"mean transient time over axes and seeds ARX {fmt(arx)} s, "
                        f"RBF-ARX {fmt(rbf)} s{note}")
 
 
@@ -88,7 +93,7 @@ def _c_rbf_recovers_faster(res):
     if p is None or r is None:
         return None, "needs PhysicalLQR and RBFARXLQR anti-disturbance runs"
     # "much faster": we ask for at least 20 % shorter mean recovery
-    return r < 0.8 * p, (f"mean recovery physical {fmt(p)} s, RBF-ARX {fmt(r)} s (8 pulses x 3 axes x seeds; "
+    return less(r, 0.8 * p), (f"mean recovery physical {fmt(p)} s, RBF-ARX {fmt(r)} s (8 pulses x 3 axes x seeds; "
                          "'much faster' read as at least 20 % shorter)")
 
 
@@ -101,7 +106,7 @@ def _c_lqg_rejects_noise(res):
             out.append((k, _mean(v)))
     if not phys or not out:
         return None, "needs PhysicalLQR and LQG runs"
-    return all(v < _mean(phys) for _, v in out), (f"mean ss std physical {fmt(_mean(phys))} deg, "
+    return all(less(v, _mean(phys)) for _, v in out), (f"mean ss std physical {fmt(_mean(phys))} deg, "
                                                   + ", ".join(f"{k} {fmt(v)} deg" for k, v in out))
 
 

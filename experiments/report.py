@@ -3,8 +3,10 @@
 A report is a list of :class:`Section` objects, each with paragraphs,
 tables and figures (PNG files under ``report/figures/``). The HTML opens in
 a browser from disk (no server); ``tables.md`` holds the same tables in
-Markdown; ``results.json`` every number behind them, written with sorted keys
-and no timestamps so that the same run gives the same bytes.
+Markdown; ``results.json`` every number behind them, written with sorted keys,
+no timestamps and every float at 10 significant digits
+(:func:`experiments.numbers.rounded`), so that the same run gives the same
+bytes and a run on another machine the same numbers to 1e-9.
 """
 from __future__ import annotations
 
@@ -14,6 +16,8 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
+
+from experiments.numbers import rounded
 
 
 @dataclass
@@ -76,9 +80,10 @@ figure{margin:1em 0}figure img{max-width:100%;border:1px solid #eee}figcaption{f
 
 def write_report(out_dir: Path, title: str, intro: str, sections: list[Section], results: dict) -> dict[str, Path]:
     out_dir.mkdir(parents=True, exist_ok=True)
-    # results.json: sorted keys, full float precision, no time stamps
+    # results.json: sorted keys, 10 significant digits (summation order cannot move them), no time stamps
     rj = out_dir / "results.json"
-    rj.write_text(json.dumps(results, indent=1, sort_keys=True, allow_nan=False, default=_json_default) + "\n")
+    rj.write_text(json.dumps(rounded(results), indent=1, sort_keys=True, allow_nan=False,
+                             default=_json_default) + "\n")
     md = [f"# {title}", "", intro, ""]
     for s in sections:
         if not s.tables:

@@ -8,6 +8,8 @@ import json
 import math
 from pathlib import Path
 
+from experiments.numbers import rounded
+
 from .masters import Master
 from .suite import CaseResult
 
@@ -106,7 +108,7 @@ def html_page(results: list[CaseResult], masters: list[Master]) -> str:
 
 def write(results: list[CaseResult], masters: list[Master], out_dir: Path) -> dict:
     data = summary(results)
-    (out_dir / "summary.json").write_text(json.dumps(data, indent=1) + "\n")
+    (out_dir / "summary.json").write_text(json.dumps(rounded(data), indent=1) + "\n")  # 10 significant digits
     (out_dir / "summary.md").write_text(markdown(results, masters))
     (out_dir / "index.html").write_text(html_page(results, masters))
     return data

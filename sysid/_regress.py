@@ -10,6 +10,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
+from ._detlin import logdet_spd
 from .data import INPUT_NAMES, OUTPUT_NAMES, IdData
 
 
@@ -76,10 +77,14 @@ def history_buffers(u: np.ndarray, n: int, y_past: np.ndarray | None,
 
 
 def aic(Sigma: np.ndarray, N: int, n_params: int) -> float:
-    """``N log det(Sigma) + 2 n_params``; ``-inf`` when ``det(Sigma) <= 0``."""
-    sign, logdet = np.linalg.slogdet(Sigma)
-    if sign <= 0:
-        return float("-inf")
+    """``N log det(Sigma) + 2 n_params``; ``-inf`` when Sigma is not positive definite.
+
+    The log-determinant is :func:`sysid._detlin.logdet_spd` (no LAPACK): the
+    same bits whatever the BLAS kernel.
+    """
+    logdet = logdet_spd(Sigma)
+    if logdet == float("-inf"):
+        return logdet
     return float(N * logdet + 2 * n_params)
 
 

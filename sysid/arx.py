@@ -5,10 +5,13 @@ Model (eq. 16), Y = [pitch, roll, yaw] (3), U = [Vf, Vr, Vl, Vb] (4)::
     Y(t) + A1 Y(t-1) + ... + A_ny Y(t-ny)
         = Y0 + B1 U(t-nk) + ... + B_nu U(t-nk-nu+1) + e(t)
 
-Estimation is ordinary least squares on all three outputs at once
-(``numpy.linalg.lstsq``). ``Sigma`` is the maximum-likelihood residual
-covariance ``E'E / N``; ``AIC = N log det(Sigma) + 2 n_params`` with
-``n_params = 3 + 9 ny + 12 nu`` (Y0, A_k, B_k entries).
+Estimation is ordinary least squares on all three outputs at once, by a
+Householder QR in numpy's own loops (:func:`sysid._detlin.lstsq_qr`, no
+BLAS: the same bits whatever the BLAS kernel or thread count; a
+rank-deficient regressor falls back to ``numpy.linalg.lstsq``). ``Sigma`` is
+the maximum-likelihood residual covariance ``E'E / N``;
+``AIC = N log det(Sigma) + 2 n_params`` with ``n_params = 3 + 9 ny + 12 nu``
+(Y0, A_k, B_k entries).
 
 Runtime parts (prediction, steady state, state space) use numpy only.
 """
@@ -21,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from ._detlin import gram, logdet_spd, lstsq_qr, matmul
 from ._regress import (LaggedModel, SteadyStateError, aic, as_list, as_yu, first_sample, history_buffers, lag_rows,
                        lag_rows_multi, solve_steady_input)
 from .data import INPUT_NAMES, OUTPUT_NAMES, TS, IdData, IdDataError, min_samples
@@ -102,7 +106,7 @@ class ArxModel(LaggedModel):
         lag = lag_rows(y, u, self.ny, self.nu, self.nk, self.t0)
         out = np.full(y.shape, np.nan)
         X = np.hstack([np.ones((lag.Yt.shape[0], 1)), lag.Ylags, lag.Ulags])
-        out[self.t0:] = X @ self.theta()
+        out[self.t0:] = matmul(X, self.theta())
         return out
 
     def simulate(self, u: np.ndarray, y_past: np.ndarray | None = None,
@@ -219,9 +223,12 @@ def fit_arx(data: IdData | Sequence[IdData], ny: int = 3, nu: int = 1, nk: int =
     X = np.hstack([np.ones((M, 1)), lag.Ylags, lag.Ulags])
     if M <= X.shape[1]:
         raise IdDataError([f"{M} regression rows for {X.shape[1]} unknowns per output"])
-    theta, *_ = np.linalg.lstsq(X, lag.Yt, rcond=None)
-    E = lag.Yt - X @ theta
-    Sigma = E.T @ E / M
+    try:
+        theta = lstsq_qr(X, lag.Yt)
+    except np.linalg.LinAlgError:  # rank deficient: the minimum-norm solution (BLAS-dependent bits)
+        theta, *_ = np.linalg.lstsq(X, lag.Yt, rcond=None)
+    E = lag.Yt - matmul(X, theta)
+    Sigma = gram(E) / M
     Y0 = theta[0]
     A = np.stack([-theta[1 + 3 * k:1 + 3 * (k + 1)].T for k in range(ny)])
     off = 1 + 3 * ny
@@ -292,8 +299,6 @@ def order_search(data: IdData | Sequence[IdData], ny_range: Iterable[int] = rang
     rows, models = [], []
     for ny, nu, nk in grid:
         m = fit_arx(data, ny, nu, nk, t0=t0)
-        sign, logdet = np.linalg.slogdet(m.Sigma)
-        rows.append((ny, nu, nk, m.n, m.n_params, m.N, logdet if sign > 0 else -np.inf,
-                     m.aic()))
+        rows.append((ny, nu, nk, m.n, m.n_params, m.N, logdet_spd(m.Sigma), m.aic()))
         models.append(m)
     return OrderSearchResult(np.array(rows, dtype=ORDER_DTYPE), models)

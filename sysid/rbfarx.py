@@ -15,23 +15,26 @@ The centres and scalings are shared by all entries of one group (Y group:
 C and A; U group: B), the weights ``c0..c_h`` are per entry. Note the sign:
 eq. (24) has ``+A_k`` on the right, eq. (16) has ``+A_k`` on the left.
 
-Evaluation (``local``, ``predict``, ``steady_state``) needs numpy only;
-estimation (:func:`fit_rbfarx`) uses ``scipy.optimize.least_squares``.
+Evaluation (``local``, ``predict``, ``steady_state``) and estimation
+(:func:`fit_rbfarx`) need numpy only.
 
 SNPOM
 -----
 The model is linear in the weights once the centres and scalings are fixed.
-The estimator therefore runs Levenberg-Marquardt (MINPACK, ``method="lm"``)
-over the nonlinear parameters only, with the weights eliminated by linear
-least squares at every residual evaluation (variable projection). The
+The estimator therefore runs Levenberg-Marquardt over the nonlinear
+parameters only, with the weights eliminated by linear least squares at every
+residual evaluation (variable projection, Golub-Pereyra Jacobian). The
 nonlinear parameters are optimised in normalised coordinates: ``w`` mapped to
-[-1, 1] over the data range, ``lambda`` as ``log`` of the normalised scaling
-(which keeps it positive without bounds). Several seeded random starts; the
-best final cost wins.
+[-1, 1] over the data range, ``lambda`` as ``log`` of the normalised scaling,
+in a box. Several seeded random starts; the lowest final cost wins (ties: the
+lowest start index). The procedure gives the same model whatever the BLAS
+kernel, thread count or x86-64 CPU (issue 19): see :func:`fit_rbfarx` and
+docs/reproducibility.md.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -39,6 +42,8 @@ from typing import Any, Literal
 
 import numpy as np
 
+from ._detlin import cho_solve, cholesky, gram, inv_lower, matmul, tmatmul
+from ._detlin import exp as det_exp
 from ._regress import (LaggedModel, aic, as_list, as_yu, first_sample, history_buffers, lag_rows, lag_rows_multi,
                        solve_steady_input)
 from .data import INPUT_NAMES, OUTPUT_NAMES, TS, IdData, IdDataError
@@ -54,25 +59,36 @@ __all__ = [
 
 P_OUT = len(OUTPUT_NAMES)
 M_IN = len(INPUT_NAMES)
-_LOG_LAM_CLIP = 30.0
-_PENALTY = 1e3
+#: the box of the normalised nonlinear parameters: |Z| <= _Z_BOX (w mapped to [-1, 1] over the
+#: data), lam in _LAM_BOX. Beyond it a wide Gaussian far away is nearly linear in w and trades
+#: off against c0 with huge, cancelling weights (a degenerate direction).
+_Z_BOX = 2.0
+_LAM_BOX = (0.02, 200.0)
 
 
-def _ridge_lstsq(Phi: np.ndarray, Y: np.ndarray, ridge: float) -> np.ndarray:
-    """Least squares by the normal equations of the column-normalised regressor.
+def _ridge_factor(Phi: np.ndarray, ridge: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Column-normalised regressor ``Ps = Phi / s`` and the Cholesky factor of ``Ps'Ps + ridge I``.
 
     ``ridge`` is added to the diagonal of the normalised Gram matrix (whose
     diagonal is 1): it caps the condition number at about ``1/ridge`` and is
     far below the noise for well-posed problems. Normal equations on a
     (p x p) Gram matrix cost a fraction of an SVD/QR of the (M x p) regressor,
     which matters because SNPOM solves this at every residual evaluation.
+    Computed by :mod:`sysid._detlin` (no BLAS), so the bits do not depend on
+    the BLAS kernel or thread count.
     """
-    s = np.sqrt(np.einsum("ij,ij->j", Phi, Phi))
+    s = np.sqrt(np.add.reduce(Phi * Phi, axis=0))
     s[s == 0.0] = 1.0
     Ps = Phi / s
-    G = Ps.T @ Ps
+    G = gram(Ps)
     G.flat[::G.shape[0] + 1] += ridge
-    return np.linalg.solve(G, Ps.T @ Y) / s[:, None]
+    return Ps, s, cholesky(G)
+
+
+def _ridge_lstsq(Phi: np.ndarray, Y: np.ndarray, ridge: float) -> np.ndarray:
+    """Least squares by the normal equations of the column-normalised regressor (:func:`_ridge_factor`)."""
+    Ps, s, L = _ridge_factor(Phi, ridge)
+    return cho_solve(L, tmatmul(Ps, Y)) / s[:, None]
 
 
 def rbf_basis(w: np.ndarray, Z: np.ndarray, lam: np.ndarray) -> np.ndarray:
@@ -248,7 +264,7 @@ class RbfArxModel(LaggedModel):
         y, u = as_yu(y, u)
         lag = lag_rows(y, u, self.ny, self.nu, self.nk, self.t0)
         out = np.full(y.shape, np.nan)
-        out[self.t0:] = self._design_from_lag(lag) @ self.weights()
+        out[self.t0:] = matmul(self._design_from_lag(lag), self.weights())
         return out
 
     def _design_from_lag(self, lag) -> np.ndarray:
@@ -319,6 +335,24 @@ class RbfArxModel(LaggedModel):
 
 
 # ---------------------------------------------------------------------- SNPOM
+#: Quantum of the normalised nonlinear parameters (2**-40, about 9.1e-13): every
+#: point SNPOM evaluates lies on this grid (see :func:`fit_rbfarx`).
+THETA_GRID = 2.0 ** -40
+#: Starts whose final costs agree to this relative tolerance count as tied
+#: (the same minimum): the lowest start index wins.
+TIE_RTOL = 1e-9
+
+_STATUS = {0: "iteration limit reached (not converged)",
+           1: "the LM step rounded to the parameter grid is zero",
+           2: "relative step below xtol",
+           3: "gradient of the free parameters below gtol"}
+
+
+def _quantise(theta: np.ndarray) -> np.ndarray:
+    """Round to the grid :data:`THETA_GRID` (exact: a power-of-two scaling, round half to even)."""
+    return np.round(np.asarray(theta, dtype=float) / THETA_GRID) * THETA_GRID
+
+
 @dataclass
 class StartResult:
     """One SNPOM start.
@@ -327,15 +361,21 @@ class StartResult:
     ----------
     theta0, theta : ndarray
         Normalised nonlinear parameters at start and end
-        (``[Z_Y, log lam_Y, Z_U, log lam_U]`` in normalised w units).
+        (``[Z_Y, log lam_Y, Z_U, log lam_U]`` in normalised w units), both on
+        the grid :data:`THETA_GRID`.
     cost : float
         Final ``0.5 * sum(r**2)``.
     history : ndarray
-        Cost at every residual evaluation (finite-difference Jacobian
-        evaluations included), in call order.
+        Cost at every residual evaluation (accepted and rejected LM trial
+        points), in call order.
     nfev : int
+        Residual evaluations (``history.size``).
     status : int
-        ``least_squares`` status; ``message`` its text.
+        Why the start stopped (``message`` in words): 1 the LM step rounded
+        to the grid is zero, 2 relative step below ``xtol``, 3 gradient below
+        ``gtol``, 0 iteration limit (not converged).
+    nit : int
+        LM iterations (steps tried, accepted or not).
     """
 
     theta0: np.ndarray
@@ -345,6 +385,11 @@ class StartResult:
     nfev: int
     status: int
     message: str
+    nit: int = 0
+
+    @property
+    def converged(self) -> bool:
+        return self.status != 0
 
     @property
     def best_so_far(self) -> np.ndarray:
@@ -364,17 +409,36 @@ class RbfArxFit:
     def summary(self) -> str:
         lines = [f"SNPOM: {len(self.starts)} starts, {self.elapsed:.2f} s, best start {self.best}"]
         for i, s in enumerate(self.starts):
-            lines.append(f"  start {i}: cost {s.cost:.6g}, nfev {s.nfev}, status {s.status}")
+            lines.append(f"  start {i}: cost {s.cost:.10g}, {s.nit} iterations, nfev {s.nfev}, "
+                         f"status {s.status} ({s.message})")
         return "\n".join(lines)
 
 
+def best_start(costs: Sequence[float], rtol: float = TIE_RTOL) -> int:
+    """Index of the lowest cost; costs within ``rtol`` (relative) of it are tied and the lowest index wins.
+
+    A minimum reached from two starts has the same cost to far better than
+    ``rtol`` on every machine, so the choice does not depend on the last bits.
+    """
+    c = np.asarray(costs, dtype=float)
+    lo = float(np.min(c))
+    return int(np.flatnonzero(c <= lo + rtol * abs(lo))[0])
+
+
 class _Problem:
-    """Variable-projection residual for SNPOM (normalised coordinates)."""
+    """Variable-projection residual and Jacobian for SNPOM (normalised coordinates).
+
+    ``theta = [Z_Y, log lam_Y, Z_U, log lam_U]`` with w mapped to [-1, 1] over
+    the data. Every product and solve is :mod:`sysid._detlin` and the basis
+    uses its ``exp``: for one ``theta`` the residual, cost and Jacobian are the
+    same bits whatever the BLAS kernel, thread count or x86-64 CPU.
+    """
 
     def __init__(self, lag, ny, nu, h, w_index, weights, ridge):
         self.ridge = ridge
         self.Yt = lag.Yt
         self.Ylags, self.Ulags = lag.Ylags, lag.Ulags
+        self.ny, self.nu = ny, nu
         self.h, self.d = h, len(w_index)
         w = lag.Ylags[:, list(w_index)]
         lo, hi = w.min(axis=0), w.max(axis=0)
@@ -383,52 +447,120 @@ class _Problem:
         self.wn = (w - self.center) / self.scale
         self.weights = np.ones(P_OUT) if weights is None else np.asarray(weights, float)
         self.Yw = self.Yt * self.weights
+        self.baseY = np.hstack([np.ones((self.Yt.shape[0], 1)), self.Ylags])
         self.history: list[float] = []
+        self._last: tuple = (None,)
+        # the box of theta, on the grid: centres within twice the data range, scalings in [0.02, 200]
+        k = h * self.d
+        zb, lb = _quantise(np.array([_Z_BOX])), _quantise(np.log(np.array(_LAM_BOX)))
+        one = np.ones(k)
+        self.lo = np.concatenate([-zb * one, lb[0] * one, -zb * one, lb[0] * one])
+        self.hi = np.concatenate([zb * one, lb[1] * one, zb * one, lb[1] * one])
+
+    @property
+    def n_theta(self) -> int:
+        return 4 * self.h * self.d
 
     def unpack(self, theta):
         h, d = self.h, self.d
         k = h * d
         Z_Y = theta[:k].reshape(h, d)
-        lam_Y = np.exp(np.clip(theta[k:2 * k], -_LOG_LAM_CLIP, _LOG_LAM_CLIP)).reshape(h, d)
+        lam_Y = det_exp(theta[k:2 * k]).reshape(h, d)
         Z_U = theta[2 * k:3 * k].reshape(h, d)
-        lam_U = np.exp(np.clip(theta[3 * k:], -_LOG_LAM_CLIP, _LOG_LAM_CLIP)).reshape(h, d)
+        lam_U = det_exp(theta[3 * k:]).reshape(h, d)
         return Z_Y, lam_Y, Z_U, lam_U
+
+    def basis(self, Z, lam):
+        d2 = np.add.reduce((self.wn[:, None, :] - Z) ** 2 * lam, axis=-1)
+        return np.hstack([np.ones((self.wn.shape[0], 1)), det_exp(-d2)])
 
     def design(self, theta):
         Z_Y, lam_Y, Z_U, lam_U = self.unpack(theta)
-        return _design(rbf_basis(self.wn, Z_Y, lam_Y), rbf_basis(self.wn, Z_U, lam_U),
-                       self.Ylags, self.Ulags)
+        return _design(self.basis(Z_Y, lam_Y), self.basis(Z_U, lam_U), self.Ylags, self.Ulags)
 
     def linear(self, theta, Y=None):
         Phi = self.design(theta)
         return Phi, _ridge_lstsq(Phi, self.Yt if Y is None else Y, self.ridge)
 
-    def residual(self, theta):
-        # the output weights scale whole columns of Y, so the weighted problem
-        # has the same regressor and per-output least-squares weights
-        Phi, W = self.linear(theta, self.Yw)
-        r = (self.Yw - Phi @ W).ravel()
-        if not np.all(np.isfinite(r)):
-            r = np.full_like(r, 1e6)
-        r = np.concatenate([r, self.penalty(theta)])
-        self.history.append(0.5 * float(r @ r))
-        return r
+    def evaluate(self, theta):
+        """Residual ``r`` (weighted outputs) and its cost ``0.5 r'r``; the factorisation is kept
+        for :meth:`jacobian` at the same point.
 
-    def penalty(self, theta):
-        """Soft box: normalised centres in [-2, 2], normalised scalings in [0.02, 200].
-
-        Zero inside the box, so it does not bias an interior optimum; outside
-        it stops LM from drifting into the degenerate region (a wide Gaussian
-        far away is nearly linear in w and trades off against c0 with huge,
-        cancelling weights).
+        The output weights scale whole columns of Y, so the weighted problem has
+        the same regressor and per-output least-squares weights.
         """
-        k = self.h * self.d
-        Z = np.concatenate([theta[:k], theta[2 * k:3 * k]])
-        ll = np.concatenate([theta[k:2 * k], theta[3 * k:]])
-        return _PENALTY * np.concatenate([
-            np.maximum(0.0, np.abs(Z) - 2.0),
-            np.maximum(0.0, ll - np.log(200.0)),
-            np.maximum(0.0, np.log(0.02) - ll)])
+        Z_Y, lam_Y, Z_U, lam_U = self.unpack(theta)
+        gY, gU = self.basis(Z_Y, lam_Y), self.basis(Z_U, lam_U)
+        Phi = _design(gY, gU, self.Ylags, self.Ulags)
+        try:
+            Ps, s, L = _ridge_factor(Phi, self.ridge)
+            Li = inv_lower(L)
+            W = matmul(Li.T, matmul(Li, tmatmul(Ps, self.Yw))) / s[:, None]
+            E = self.Yw - matmul(Phi, W)
+            ok = bool(np.all(np.isfinite(E)))
+        except np.linalg.LinAlgError:
+            ok = False
+        if ok:
+            r = E.ravel()
+            self._last = (theta.copy(), gY, gU, Ps, s, Li, W, E)
+        else:  # a degenerate regressor: a huge cost that LM steps away from
+            r = np.full(self.Yw.size, 1e6)
+            self._last = (theta.copy(), None)
+        cost = 0.5 * float(np.add.reduce(r * r))
+        self.history.append(cost)
+        return r, cost
+
+    def jacobian(self, theta):
+        """The variable-projection Jacobian ``dr/dtheta`` (Golub and Pereyra) at the point of the
+        last :meth:`evaluate` (which must be ``theta``)::
+
+            dr/dtheta_k = -P_perp (dPhi/dtheta_k) W - (Phi^+)' (dPhi/dtheta_k)' r
+
+        with ``Phi^+ = S^-1 G^-1 Ps'`` the ridge solution of :func:`_ridge_factor`.
+        ``dPhi/dtheta_k`` is nonzero only in the columns of the basis function
+        ``m`` the parameter belongs to: there it is ``dg_m/dtheta_k`` times the
+        lagged signals that ``g_m`` multiplies.
+        """
+        last = self._last
+        if last[0] is None or not np.array_equal(last[0], theta):
+            raise ValueError("jacobian() needs evaluate() at the same theta first")
+        if last[1] is None:
+            return np.zeros((self.Yw.size, self.n_theta))
+        _, gY, gU, Ps, s, Li, W, E = last
+        M = E.shape[0]
+        Z_Y, lam_Y, Z_U, lam_U = self.unpack(theta)
+        h, d, ny, nu = self.h, self.d, self.ny, self.nu
+        hp = 1 + h
+        nA = hp * P_OUT * ny
+        nth = self.n_theta
+        X = np.empty((M, nth, P_OUT))              # (dPhi/dtheta_k) W
+        T = np.zeros((Ps.shape[1], nth, P_OUT))    # (dPhi/dtheta_k)' E
+        for group, (Z, lam, g) in enumerate(((Z_Y, lam_Y, gY), (Z_U, lam_U, gU))):
+            for m in range(1, hp):
+                if group == 0:
+                    cols = np.r_[m, hp + m * P_OUT * ny + np.arange(P_OUT * ny)]
+                    base = self.baseY
+                else:
+                    cols = hp + nA + m * M_IN * nu + np.arange(M_IN * nu)
+                    base = self.Ulags
+                q = matmul(base, W[cols])
+                diff = self.wn - Z[m - 1]
+                gm = g[:, m]
+                dZ = 2.0 * lam[m - 1] * diff * gm[:, None]          # dg_m/dZ_{m,.}
+                dl = -(lam[m - 1] * diff * diff) * gm[:, None]     # dg_m/dlog(lam_{m,.})
+                for j in range(d):
+                    for k, dg in ((group * 2 * h * d + (m - 1) * d + j, dZ[:, j]),
+                                  (group * 2 * h * d + h * d + (m - 1) * d + j, dl[:, j])):
+                        X[:, k] = dg[:, None] * q
+                        T[cols, k] = tmatmul(base, dg[:, None] * E)
+        X2 = X.reshape(M, nth * P_OUT)
+        T2 = T.reshape(-1, nth * P_OUT) / s[:, None]
+        C = matmul(Li.T, matmul(Li, tmatmul(Ps, X2) - T2))
+        PX = X2 - matmul(Ps, C)
+        return -PX.reshape(M, nth, P_OUT).transpose(0, 2, 1).reshape(M * P_OUT, nth)
+
+    def residual(self, theta):
+        return self.evaluate(np.asarray(theta, dtype=float))[0]
 
     def to_physical(self, theta):
         """Centres and scalings in the units of w."""
@@ -442,16 +574,95 @@ class _Problem:
         h, d = self.h, self.d
         idx = rng.integers(0, self.wn.shape[0], size=2 * h)
         Z_Y, Z_U = self.wn[idx[:h]], self.wn[idx[h:]]
-        ll = rng.uniform(np.log(0.5), np.log(5.0), size=(2, h, d))
+        ll = rng.uniform(math.log(0.5), math.log(5.0), size=(2, h, d))
         return np.concatenate([Z_Y.ravel(), ll[0].ravel(), Z_U.ravel(), ll[1].ravel()])
+
+
+def _levenberg_marquardt(prob: _Problem, theta0: np.ndarray, xtol: float, gtol: float,
+                         max_iter: int) -> StartResult:
+    """Levenberg-Marquardt in the box ``prob.lo <= theta <= prob.hi``, every point on the grid.
+
+    Damping as Madsen, Nielsen and Tingleff (2004), algorithm 3.16:
+    ``(J'J + mu I) step = -J'r`` over the free parameters, ``mu`` from the
+    gain ratio. A parameter on a bound whose gradient pushes outwards is held
+    there (active set); a trial point is the current point plus the step,
+    clipped to the box and rounded to :data:`THETA_GRID`; it is accepted when
+    it lowers the cost. Stops (status in :class:`StartResult`) when the
+    rounded step is zero, when ``max|step| <= xtol (max|theta| + xtol)``, when
+    the free gradient ``max|J'r| <= gtol * cost``, or after ``max_iter``
+    iterations (status 0).
+    """
+    prob.history = []
+    th0 = _quantise(np.clip(theta0, prob.lo, prob.hi))
+    theta = th0
+    r, cost = prob.evaluate(theta)
+    J = prob.jacobian(theta)
+    A, g = gram(J), tmatmul(J, r[:, None])[:, 0]
+    mu = 1e-3 * max(float(np.max(np.diag(A))), 1e-300)
+    nu = 2.0
+    status, nit = 0, 0
+    for nit in range(1, max_iter + 1):
+        held = ((theta <= prob.lo) & (g > 0.0)) | ((theta >= prob.hi) & (g < 0.0))
+        free = ~held
+        if not free.any() or float(np.max(np.abs(g[free]))) <= gtol * cost:
+            status = 3
+            break
+        Af = A[np.ix_(free, free)]
+        try:
+            Li = inv_lower(cholesky(Af + mu * np.eye(Af.shape[0])))
+        except np.linalg.LinAlgError:
+            mu, nu = mu * nu, nu * 2.0
+            continue
+        step = np.zeros_like(theta)
+        step[free] = -matmul(Li.T, matmul(Li, g[free][:, None]))[:, 0]
+        trial = _quantise(np.clip(theta + step, prob.lo, prob.hi))
+        dth = trial - theta
+        if not dth.any():
+            status = 1
+            break
+        small = float(np.max(np.abs(dth))) <= xtol * (float(np.max(np.abs(theta))) + xtol)
+        r_new, cost_new = prob.evaluate(trial)
+        if cost_new < cost:
+            # gain ratio: actual over predicted decrease of the Gauss-Newton model
+            predicted = -float(np.add.reduce(g * dth)) - 0.5 * float(np.add.reduce(dth * matmul(A, dth[:, None])[:, 0]))
+            rho = (cost - cost_new) / predicted if predicted > 0.0 else 0.0
+            theta, r, cost = trial, r_new, cost_new
+            J = prob.jacobian(theta)
+            A, g = gram(J), tmatmul(J, r[:, None])[:, 0]
+            mu *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3) if rho > 0.0 else 1.0
+            nu = 2.0
+        else:
+            mu, nu = mu * nu, nu * 2.0
+        if small:
+            status = 2
+            break
+    return StartResult(th0, theta, cost, np.array(prob.history), len(prob.history), status, _STATUS[status], nit)
 
 
 def fit_rbfarx(data: IdData | Sequence[IdData], ny: int = 3, nu: int = 1, nk: int = 2,
                h: int = 1, *, n_starts: int = 3, seed: int = 0,
                w_index: tuple[int, ...] = (0, 1), output_weights: np.ndarray | None = None,
-               max_nfev: int | None = None, ftol: float = 1e-10, xtol: float = 1e-10,
+               max_iter: int = 2000, xtol: float = 1e-10, gtol: float = 1e-14,
                theta0: Sequence[np.ndarray] | None = None, ridge: float = 1e-10) -> RbfArxFit:
     """Estimate a MIMO RBF-ARX model by SNPOM.
+
+    Variable projection: Levenberg-Marquardt over the nonlinear parameters
+    (centres and log-scalings in normalised coordinates), the linear weights
+    by ridge least squares at every evaluation, the Jacobian by Kaufman's
+    approximation. The procedure is deterministic and its result does not
+    depend on the BLAS library (issue 19):
+
+    * every product and solve is :mod:`sysid._detlin` (numpy's own loops, no
+      BLAS), so on one machine the bits are the same whatever the BLAS kernel
+      or thread count;
+    * every point evaluated is rounded to the grid :data:`THETA_GRID`
+      (2**-40): a perturbation of the last bits of a step (another CPU's
+      ``exp``) is absorbed by the rounding instead of growing along the path;
+    * each start runs to convergence (a relative step of ``xtol`` = 1e-10, or
+      a step below the grid), not to an iteration cap;
+    * several seeded starts; the lowest final cost wins, costs within
+      :data:`TIE_RTOL` are the same minimum and the lowest start index wins
+      (:func:`best_start`).
 
     Parameters
     ----------
@@ -459,18 +670,20 @@ def fit_rbfarx(data: IdData | Sequence[IdData], ny: int = 3, nu: int = 1, nk: in
     ny, nu, nk, h : int
         Orders (paper: 3, 1, 2, 1).
     n_starts : int
-        Random starts (seeded by ``seed``); the lowest final cost is kept.
+        Random starts (seeded by ``seed``).
     w_index : tuple of int
         Outputs at t-1 that form w (pitch, roll).
     output_weights : (3,), optional
         Per-output weights of the residual (default 1: all in degrees).
-    max_nfev : int, optional
-        Residual evaluations per start (default ``300 * (n_theta + 1)``).
+    max_iter : int
+        LM iterations per start at most (a start that reaches it has status 0).
+    xtol, gtol : float
+        Convergence: relative step, and gradient relative to the cost.
     theta0 : sequence of arrays, optional
         Explicit normalised starts (replace the random ones).
     ridge : float
         Relative Tikhonov term of the linear least squares (see
-        :func:`_ridge_lstsq`).
+        :func:`_ridge_factor`).
 
     Returns
     -------
@@ -485,7 +698,6 @@ def fit_rbfarx(data: IdData | Sequence[IdData], ny: int = 3, nu: int = 1, nk: in
     n_lin_out = (1 + h) * (1 + P_OUT * ny + M_IN * nu)
     for d in datas:
         d.validate(ny, nu, nk, n_min=first_sample(ny, nu, nk) + n_lin_out + 1)
-    from scipy.optimize import least_squares
 
     t_start = time.perf_counter()
     lag = lag_rows_multi(datas, ny, nu, nk)
@@ -495,24 +707,15 @@ def fit_rbfarx(data: IdData | Sequence[IdData], ny: int = 3, nu: int = 1, nk: in
     rng = np.random.default_rng(seed)
     starts0 = ([np.asarray(t, dtype=float) for t in theta0] if theta0 is not None
                else [prob.random_start(rng) for _ in range(n_starts)])
-    n_theta = starts0[0].size
-    if max_nfev is None:
-        max_nfev = 300 * (n_theta + 1)
-    results: list[StartResult] = []
-    for th0 in starts0:
-        prob.history = []
-        sol = least_squares(prob.residual, th0, method="lm", ftol=ftol, xtol=xtol,
-                            gtol=1e-12, max_nfev=max_nfev)
-        results.append(StartResult(th0, sol.x, float(sol.cost), np.array(prob.history),
-                                   int(sol.nfev), int(sol.status), str(sol.message)))
-    best = int(np.argmin([r.cost for r in results]))
+    results = [_levenberg_marquardt(prob, th0, xtol, gtol, max_iter) for th0 in starts0]
+    best = best_start([r.cost for r in results])
     theta = results[best].theta
     Phi, W = prob.linear(theta)
-    E = lag.Yt - Phi @ W
+    E = lag.Yt - matmul(Phi, W)
     Z_Y, lam_Y, Z_U, lam_U = prob.to_physical(theta)
     Cw, Aw, Bw = RbfArxModel._split_weights(W, ny, nu, h)
     model = RbfArxModel(ny, nu, nk, h, Z_Y, lam_Y, Z_U, lam_U, Cw, Aw, Bw,
-                        Sigma=E.T @ E / E.shape[0], N=E.shape[0], w_index=tuple(w_index),
+                        Sigma=gram(E) / E.shape[0], N=E.shape[0], w_index=tuple(w_index),
                         Ts=datas[0].Ts,
                         metadata={"estimator": "SNPOM", "seed": seed, "n_starts": len(starts0),
                                   "data": [d.metadata for d in datas]})

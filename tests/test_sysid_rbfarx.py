@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from sysid.arx import fit_arx
-from sysid.rbfarx import RbfArxModel, fit_rbfarx, rbf_basis
+from sysid.rbfarx import TIE_RTOL, RbfArxModel, best_start, fit_rbfarx, rbf_basis
 from experiments.identification.synthetic import example_data, example_model, max_spectral_radius
 
 
@@ -72,11 +72,16 @@ def test_snpom_residual_std_is_noise_std_and_beats_arx(case):
 def test_history_and_starts(case):
     _, _, _, fit = case
     assert len(fit.starts) == 3
-    assert fit.best == int(np.argmin([s.cost for s in fit.starts]))
+    costs = [s.cost for s in fit.starts]
+    assert fit.best == best_start(costs)
+    # the lowest cost wins; a cost within TIE_RTOL of it is the same minimum, the lowest index wins
+    assert costs[fit.best] <= min(costs) * (1 + TIE_RTOL)
+    assert all(c > min(costs) * (1 + TIE_RTOL) for c in costs[:fit.best])
     for s in fit.starts:
-        assert s.history.size >= s.nfev      # history also holds FD-Jacobian calls
+        assert s.history.size == s.nfev      # every trial point of LM, accepted or not
+        assert s.converged and s.status in (1, 2, 3), s.message
         assert s.best_so_far[-1] <= s.history[0]
-        assert s.best_so_far[-1] == pytest.approx(s.cost, rel=1e-9)
+        assert s.best_so_far[-1] == s.cost
 
 
 def test_noise_free_recovery_is_tight():
@@ -151,3 +156,44 @@ def test_lambda_must_be_positive():
     d["lam_Y"] = [[-1.0, 1.0]]
     with pytest.raises(ValueError, match="positive"):
         RbfArxModel.from_dict(d)
+
+
+@pytest.mark.parametrize("orders", [(2, 1, 1, 1), (3, 1, 2, 2)])
+def test_variable_projection_jacobian_equals_central_differences(orders):
+    """The Golub-Pereyra Jacobian of SNPOM against central differences (step 1e-6: error ~1e-10 of
+    the largest entry, plus the rounding ~1e-10 / 1e-6)."""
+    from sysid._regress import lag_rows_multi
+    from sysid.rbfarx import _Problem
+
+    ny, nu, nk, h = orders
+    true = example_model(ny, nu, nk, h, seed=0)
+    data, _ = example_data(true, 400, seed=1, noise_std=0.01)
+    prob = _Problem(lag_rows_multi([data], ny, nu, nk), ny, nu, h, (0, 1), None, 1e-10)
+    th = prob.random_start(np.random.default_rng(3))
+    prob.evaluate(th)
+    J = prob.jacobian(th)
+    eps = 1e-6
+    Jfd = np.column_stack([(prob.residual(th + eps * e) - prob.residual(th - eps * e)) / (2 * eps)
+                           for e in np.eye(th.size)])
+    assert np.max(np.abs(J - Jfd)) <= 2e-4 * np.max(np.abs(Jfd))
+
+
+def test_snpom_converges_to_its_tolerance_on_the_grid(case):
+    """Every start stops on a convergence test, not the iteration cap; its end point lies on the grid
+    and a start from it moves no more than the tolerance."""
+    from sysid.rbfarx import THETA_GRID
+
+    _, data, _, fit = case
+    for s in fit.starts:
+        assert s.status in (1, 2, 3) and s.nit < 2000
+        assert np.array_equal(np.round(s.theta / THETA_GRID) * THETA_GRID, s.theta)
+    again = fit_rbfarx(data, 2, 1, 1, 1, theta0=[fit.starts[fit.best].theta])
+    assert again.starts[0].cost <= fit.starts[fit.best].cost
+    assert np.max(np.abs(again.starts[0].theta - fit.starts[fit.best].theta)) <= 1e-6
+    assert again.starts[0].cost == pytest.approx(fit.starts[fit.best].cost, rel=1e-12)
+
+
+def test_ties_go_to_the_lowest_start_index():
+    assert best_start([2.0, 1.0, 1.0 + 1e-12, 3.0]) == 1
+    assert best_start([1.0 + 1e-12, 1.0, 1.5]) == 0     # within TIE_RTOL of the lowest: the same minimum
+    assert best_start([1.0 + 1e-6, 1.0]) == 1

@@ -29,6 +29,7 @@ from experiments.catalog import CONTROLLERS, KINDS, ControllerEntry, experiment,
 from experiments.campaign import engine
 from experiments.campaign.flights import METRICS, FlightJob
 from experiments.campaign.plants import MAX_SPREAD, check_spread, describe as describe_plants
+from experiments.numbers import rounded
 from experiments.systems import ROOT
 
 ALIASES = {"pulses": "anti_disturbance", "region_sweep": "sweep", "region-sweep": "sweep",
@@ -321,5 +322,6 @@ def replay_main(argv: list[str] | None = None) -> int:
         rows = [fly(rig, j, a.flight) for j in jobs]
     finally:
         rig.close()
-    print(json.dumps([{c: r[c] for c in COLUMNS} for r in rows], indent=1))
+    # the numbers as flights.csv holds them (10 significant digits)
+    print(json.dumps(rounded([{c: r[c] for c in COLUMNS} for r in rows]), indent=1))
     return 0

@@ -2,13 +2,15 @@
 
 ``flights.csv``: one row per (controller, flight), sorted by controller (in
 the order of ``--controllers``) then flight; columns
-:data:`experiments.campaign.flights.COLUMNS`; floats written with ``repr``
-(shortest round trip), a missing value (a transient that never settled, a
-metric of a failed flight) as an empty cell; no wall-clock or host column, so
+:data:`experiments.campaign.flights.COLUMNS`; floats at 10 significant digits
+(:func:`experiments.numbers.round_sig`, written with ``repr``), a missing
+value (a transient that never settled, a metric of a failed flight) as an
+empty cell; no wall-clock or host column, so
 a rerun gives the same bytes. ``summary.json`` (sorted keys) holds the
 campaign's settings, the declared distributions, per controller n, failed,
 success rate, and median + 95 % bootstrap interval of every metric, and the
-claims. ``campaign.json`` is what ``campaign-replay`` needs.
+claims, every float at 10 significant digits. ``campaign.json`` is what
+``campaign-replay`` needs.
 """
 from __future__ import annotations
 
@@ -26,6 +28,7 @@ from experiments.analysis import AXES
 from experiments.campaign.flights import COLUMNS
 from experiments.campaign.plants import PARAM_NAMES
 from experiments.campaign.stats import completed
+from experiments.numbers import round_sig, rounded
 
 
 def sort_rows(rows: list[dict], controllers: Sequence[str]) -> list[dict]:
@@ -39,7 +42,7 @@ def cell(v) -> str:
     if isinstance(v, bool):
         return "1" if v else "0"
     if isinstance(v, float):
-        return repr(v) if math.isfinite(v) else ""
+        return repr(round_sig(v)) if math.isfinite(v) else ""
     return str(v)
 
 
@@ -70,7 +73,7 @@ def read_csv(path: Path) -> list[dict]:
 
 
 def write_json(path: Path, obj) -> None:
-    path.write_text(json.dumps(obj, indent=1, sort_keys=True, allow_nan=False) + "\n")
+    path.write_text(json.dumps(rounded(obj), indent=1, sort_keys=True, allow_nan=False) + "\n")
 
 
 # ------------------------------------------------------------------ plots

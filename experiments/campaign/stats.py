@@ -27,6 +27,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from experiments.analysis import AXES
+from experiments.numbers import round_sig
 
 B_DEFAULT = 2000
 LEVEL = 0.95
@@ -136,7 +137,8 @@ def _outcome(row: dict, value: Callable[[dict], float | None], scale: float = 1.
     v = value(row) if completed(row) else None
     if v is None:
         return (1, 1, math.inf)
-    return (0, int(row["stop_contact"] or 0) if stops_count else 0, scale * v)
+    # compared at 10 significant digits: a tie summed in another order stays a tie on every machine
+    return (0, int(row["stop_contact"] or 0) if stops_count else 0, round_sig(scale * v))
 
 
 def _claim(key: str, text: str, rows: list[dict], better: Sequence[str], reference: str,

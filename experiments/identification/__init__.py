@@ -15,6 +15,7 @@ The design-time pipeline of Wu et al. 2013, sections 3-4, split by job
 - :mod:`.regionsteps`  validation: steps into every region and back
 - :mod:`.synthetic`    known RBF-ARX systems and seeded data (tests, benchmarks)
 - :mod:`.section`      the report section
+- :mod:`.repro`        the same identification under every BLAS kernel (issue 19)
 
 Command line: ``python -m experiments.identification [--force] [--plots DIR]``
 prints the tables and the AIC orders.

@@ -28,6 +28,8 @@ from sysid.arx import ArxModel, OrderSearchResult, order_search
 from sysid.data import IdData
 from sysid.rbfarx import RbfArxModel, fit_rbfarx
 
+from experiments.numbers import round_sig
+
 from .definitions import IdentificationConfig, default_config
 from .runners import run_experiment
 from .tables import _stats, accuracy_tables, format_arx_order_table, format_tables, physical_model_predict
@@ -36,9 +38,10 @@ ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_CACHE = ROOT / "build" / "identification"
 
 #: Source files whose code defines the identification results (part of the cache key).
-_CODE_FILES = ("sysid/arx.py", "sysid/rbfarx.py", "sysid/_regress.py", "sysid/data.py", "sysid/regions.py",
-               "experiments/identification/definitions.py", "experiments/identification/runners.py",
-               "experiments/identification/tables.py", "experiments/identification/cache.py",
+_CODE_FILES = ("sysid/arx.py", "sysid/rbfarx.py", "sysid/_regress.py", "sysid/_detlin.py", "sysid/data.py",
+               "sysid/regions.py", "experiments/identification/definitions.py",
+               "experiments/identification/runners.py", "experiments/identification/tables.py",
+               "experiments/identification/cache.py",
                "experiments/paper.py", "plant_model/params.py", "plant_model/testbed.py",
                "controller_fmu/lqr.py", "controller_fmu/physical_lqr.py", "controller_fmu/physical_model.py",
                "signals/schedule.py", "experiments/inprocess.py")
@@ -114,15 +117,26 @@ class Identification:
         return "\n".join(lines)
 
 
+#: significant digits of an AIC when orders are compared: a tie at this precision goes to the
+#: first order of the grid, so a difference in the last bits cannot swap two orders
+AIC_DIGITS = 10
+
+
+def _first_min(values) -> int:
+    """Index of the smallest value compared at :data:`AIC_DIGITS` significant digits (ties: the first)."""
+    r = [round_sig(float(v), AIC_DIGITS) for v in values]
+    return min(range(len(r)), key=lambda i: (r[i], i))
+
+
 def _select_arx_orders(searches: list[OrderSearchResult]) -> dict[str, Any]:
     total = sum(s.table["aic"] for s in searches)
     t0 = searches[0].table
-    k = int(np.argmin(total))
+    k = _first_min(total)
     rows = [{"ny": int(t0["ny"][i]), "nu": int(t0["nu"][i]), "nk": int(t0["nk"][i]),
              "n_params": int(t0["n_params"][i]), "aic_sum": float(total[i])} for i in range(len(t0))]
     per_region = []
     for s in searches:
-        j = int(np.argmin(s.table["aic"]))
+        j = _first_min(s.table["aic"])
         per_region.append([int(s.table["ny"][j]), int(s.table["nu"][j]), int(s.table["nk"][j])])
     return {"ny": rows[k]["ny"], "nu": rows[k]["nu"], "nk": rows[k]["nk"], "index": k,
             "per_region": per_region, "table": rows}
@@ -153,19 +167,26 @@ def _compute(config: IdentificationConfig, out: Path, runner: str, log) -> dict[
     (out / "arx_orders.json").write_text(json.dumps(orders, indent=1))
     (out / "arx_aic_table.txt").write_text(format_arx_order_table(orders) + "\n")
     # RBF-ARX by SNPOM: candidates by AIC (eq. 28), the best refitted with all starts
+    # (the same fit when the grid already used them: SNPOM is deterministic)
     g_ident, g_test = glob.split(config.global_.n_identify)
-    cands = []
+    cands, fits = [], []
     for ny, nu, nk, h in config.rbf_grid:
         fit = fit_rbfarx(g_ident, ny, nu, nk, h, n_starts=config.rbf_grid_starts, seed=config.rbf_seed)
+        fits.append(fit)
         cands.append({"orders": [ny, nu, nk, h], "aic_paper": fit.model.aic("paper"),
                       "aic_count": fit.model.aic("count"), "elapsed": fit.elapsed,
-                      "cost": [s.cost for s in fit.starts]})
+                      "cost": [s.cost for s in fit.starts], "best_start": fit.best,
+                      "iterations": [s.nit for s in fit.starts], "status": [s.message for s in fit.starts]})
         log(f"RBF-ARX {(ny, nu, nk, h)}: AIC {cands[-1]['aic_paper']:.1f} ({fit.elapsed:.1f} s)")
-    best = min(range(len(cands)), key=lambda i: cands[i]["aic_paper"])
+    best = min(range(len(cands)), key=lambda i: (round_sig(cands[i]["aic_paper"], AIC_DIGITS), i))
     ny, nu, nk, h = cands[best]["orders"]
     t = time.perf_counter()
-    fit = fit_rbfarx(g_ident, ny, nu, nk, h, n_starts=config.rbf_starts, seed=config.rbf_seed)
+    if config.rbf_starts == config.rbf_grid_starts:
+        fit = fits[best]
+    else:
+        fit = fit_rbfarx(g_ident, ny, nu, nk, h, n_starts=config.rbf_starts, seed=config.rbf_seed)
     timings["snpom_final_s"] = time.perf_counter() - t
+    timings["snpom_grid_s"] = sum(c["elapsed"] for c in cands)
     rbf = fit.model
     rbf.metadata = {"estimator": "SNPOM", "data": "global", "samples": [0, config.global_.n_identify],
                     "n_starts": config.rbf_starts, "seed": config.rbf_seed,

@@ -97,8 +97,10 @@ class IdentificationConfig:
     #: RBF-ARX candidate orders (ny, nu, nk, h) scored by the AIC of eq. (28)
     rbf_grid: tuple[tuple[int, int, int, int], ...] = ((2, 1, 2, 1), (3, 1, 2, 1), (3, 1, 2, 2), (3, 1, 1, 1),
                                                       (3, 2, 1, 1), (3, 2, 1, 2), (4, 3, 1, 1))
+    #: seeded SNPOM starts of the chosen candidate and of every candidate of the grid (several local
+    #: minima: the lowest cost wins, ties to the lowest start index; equal counts reuse the grid's fit)
     rbf_starts: int = 3
-    rbf_grid_starts: int = 1
+    rbf_grid_starts: int = 3
     rbf_seed: int = 0
     physical_lqr: dict = field(default_factory=dict)  # overrides of design_physical_lqr()
 

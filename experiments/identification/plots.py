@@ -37,7 +37,7 @@ def plot_global(ident: Identification, out_dir: Path | str) -> list[Path]:
     fig.suptitle("Global test data (last 600 samples): measured vs one-step-ahead prediction")
     fig.tight_layout()
     paths.append(out_dir / "global_prediction.png")
-    fig.savefig(paths[-1], dpi=110)
+    fig.savefig(paths[-1], dpi=110, metadata={"Software": None})
     plt.close(fig)
     fig, ax = plt.subplots(2, 3, figsize=(12, 6))
     for row, (label, p) in enumerate((("RBF-ARX", pred), ("physical model", phys))):
@@ -50,6 +50,6 @@ def plot_global(ident: Identification, out_dir: Path | str) -> list[Path]:
             ax[row, a].set_xlabel("residual [deg]")
     fig.tight_layout()
     paths.append(out_dir / "global_residual_histograms.png")
-    fig.savefig(paths[-1], dpi=110)
+    fig.savefig(paths[-1], dpi=110, metadata={"Software": None})
     plt.close(fig)
     return paths

@@ -44,9 +44,15 @@ def _signals(exp: LocalExperiment | GlobalExperiment):
     return SumSignal((sched, sine)), noise, start
 
 
+#: grid of the start voltages [V]: the trim solve's last bits depend on the BLAS kernel
+_U_START_GRID = 2.0 ** -30
+
+
 def _start_voltages(params, pitch: float, roll: float) -> list[float]:
+    """The trim voltages at (pitch, roll), on a grid of 2**-30 V (about 1e-9 V) so that they,
+    and the experiments that start from them, are the same bits on every machine (issue 19)."""
     V, _ = trim(params, pitch, roll)
-    return [float(v) for v in V]
+    return [float(np.round(v / _U_START_GRID) * _U_START_GRID) for v in V]
 
 
 def run_experiment(exp: LocalExperiment | GlobalExperiment, config: IdentificationConfig | None = None,

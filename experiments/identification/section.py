@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from experiments.numbers import round_sig
 from experiments.report import Section, Table
 
 from .cache import identify
@@ -67,9 +68,11 @@ def report_section(out_dir: Path) -> tuple[Section, dict]:
     for p in plot_global(ident, out_dir / "figures"):
         sec.figures.append((str(p.relative_to(out_dir)), p.stem.replace("_", " ")))
     # the claim: both identified models beat the physical model in every region and axis
-    phys = np.asarray(tabs["physical"]["std"])
-    arx = np.asarray(tabs["arx"]["std"])
-    rbf = np.asarray(tabs["rbfarx"]["std"])
+    # compared at 10 significant digits (experiments.numbers): a tie cannot flip with the summation order
+    sig = np.vectorize(round_sig, otypes=[float])
+    phys = sig(np.asarray(tabs["physical"]["std"]))
+    arx = sig(np.asarray(tabs["arx"]["std"]))
+    rbf = sig(np.asarray(tabs["rbfarx"]["std"]))
     res["identified_beat_physical"] = bool(np.all(arx < phys) and np.all(rbf < phys))
     res["identified_beat_physical_detail"] = (
         f"residual std below the physical model's in {int(np.sum(arx < phys))}/48 (ARX) and "

@@ -13,6 +13,7 @@ import numpy as np
 
 from controller_fmu.physical_model import physical_model
 from experiments.paper import PAPER_TABLE2, PAPER_TABLE3, PAPER_TABLE4
+from sysid._detlin import matmul
 from sysid.arx import ArxModel
 from sysid.data import IdData
 from sysid.rbfarx import RbfArxModel
@@ -36,7 +37,7 @@ def physical_model_predict(data: IdData, nominal=None) -> np.ndarray:
     b = np.rad2deg(B[[1, 4, 7], :])  # deg/s^2 per V
     y, u = data.y, data.u
     out = np.full(y.shape, np.nan)
-    out[2:] = 2.0 * y[1:-1] - y[:-2] + 0.5 * data.Ts ** 2 * (u[1:-1] + u[:-2]) @ b.T
+    out[2:] = 2.0 * y[1:-1] - y[:-2] + 0.5 * data.Ts ** 2 * matmul(u[1:-1] + u[:-2], np.ascontiguousarray(b.T))
     return out
 
 
