@@ -639,6 +639,7 @@ def _levenberg_marquardt(prob: _Problem, theta0: np.ndarray, xtol: float, gtol: 
     return StartResult(th0, theta, cost, np.array(prob.history), len(prob.history), status, _STATUS[status], nit)
 
 
+# long: 50 of its lines are the docstring (the determinism contract of issue 19); the body is 30
 def fit_rbfarx(data: IdData | Sequence[IdData], ny: int = 3, nu: int = 1, nk: int = 2,
                h: int = 1, *, n_starts: int = 3, seed: int = 0,
                w_index: tuple[int, ...] = (0, 1), output_weights: np.ndarray | None = None,
