@@ -32,6 +32,8 @@ ALLOWED: dict[tuple[str, str], str] = {
     ("cosim/master.py", "Simulation.__init__"): "issue 18 rewrites cosim",
     ("cosim/me.py", "MeComponent.do_step"): "issue 18 rewrites cosim",
     ("cosim/ssp.py", "_build_tree"): "issue 18 rewrites cosim",
+    ("cosim/__init__.py", "simulate"): "issue 18: one keyword per master option; the options object comes with the compiled loop",
+    ("cosim/schemes.py", "Schemes.step"): "issue 18: the fused fixed-step loop, replaced by the compiled executor",
 }
 
 
