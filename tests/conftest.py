@@ -1,4 +1,20 @@
-"""Shared fixtures: the project's FMUs built once per session, and a fresh venv."""
+"""Shared fixtures: every artefact the tests need, built once (per session; the venvs per checkout), each in one place.
+
+=====================  ==================================================================
+fixture                artefact
+=====================  ==================================================================
+fmu_dir                every FMU of build_fmus.py (pythonfmu, native/, fmi3/)
+cosim_fixture_fmus     the master's small test FMUs (tests/fmu_fixtures/cosim, fmi3)
+qfgain_fmus            the native layer's test model QfGain (FMI 2.0 and 3.0)
+masterbench_fmus       the master benchmark's FMUs and case SSPs (fmu_dir/masterbench)
+c_hosts                the C hosts of benchmarks/c_host.py, by (FMI version, target)
+cofmupy_python         cofmupy's venv (build/cofmupy-venv, from PyPI the first time)
+fresh_python           a venv with only fmpy, numpy and scipy (build/fresh-venv-py3X)
+main_job               one run of the main job (python -m experiments) on fmu_dir/native
+=====================  ==================================================================
+
+Helpers the tests share live in tests/helpers/ (``import helpers``).
+"""
 from __future__ import annotations
 
 import os
@@ -13,7 +29,9 @@ import pytest
 # FMU's copy lands in sys.modules and in-process builds lose their binaries.
 import pythonfmu.builder  # noqa: F401
 
-ROOT = Path(__file__).resolve().parent.parent
+# Modules that still import these from conftest get the helpers' objects (one definition).
+from helpers import ROOT, clean_env, system_with_fmus  # noqa: F401
+from helpers.fmi import FMI3_NUMERIC, LOG_SINKS, fmi_callbacks  # noqa: F401
 
 # The small FMUs the tests build for themselves carry x86-64 Linux binaries only (the cross
 # builds triple a native build's time); the project's FMUs (fmu_dir) carry every platform
@@ -24,7 +42,8 @@ os.environ.setdefault("QF_PLATFORMS", "host")
 @pytest.fixture(scope="session")
 def fmu_dir(tmp_path_factory) -> Path:
     """Every FMU of build_fmus.py, built into a temporary folder (validated by build_fmu),
-    with the binaries of every platform the machine's compilers make."""
+    with the binaries of every platform the machine's compilers make. Read-only for tests:
+    a test that needs a changed FMU copies it."""
     import build_fmus
 
     out = tmp_path_factory.mktemp("build") / "fmus"  # named fmus/, as in the repository
@@ -35,10 +54,6 @@ def fmu_dir(tmp_path_factory) -> Path:
         if saved is not None:
             os.environ["QF_PLATFORMS"] = saved
     return out
-
-
-#: FMI 3.0 numeric scalar types of the CFx3Types test FMU (tests/fmu_fixtures/fmi3)
-FMI3_NUMERIC = ["Float32", "Float64", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64"]
 
 
 @pytest.fixture(scope="session")
@@ -52,19 +67,88 @@ def cosim_fixture_fmus(tmp_path_factory) -> Path:
     return dest
 
 
-def clean_env() -> dict[str, str]:
-    return {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV", "PYTHONHOME")}
+@pytest.fixture(scope="session")
+def qfgain_fmus(tmp_path_factory) -> dict[int, Path]:
+    """{2: FMI 2.0, 3: FMI 3.0} of the native layer's test model (tests/native_fixtures/QfGain.c),
+    with a resource file and a description; fails (not skips) without a C compiler."""
+    from fmu_support import native_build as nb
+
+    sys.path.insert(0, str(Path(__file__).parent / "native_fixtures"))
+    from qfgain_vars import VARIABLES
+
+    return {v: nb.build_native_fmu("QfGain", VARIABLES, [Path(__file__).parent / "native_fixtures" / "QfGain.c"],
+                                   tmp_path_factory.mktemp(f"qfgain{v}"), fmi_version=v, step_size=0.1,
+                                   resources={"data/x.json": b'{"a": 1}'}, description="layer test model")
+            for v in (2, 3)}
 
 
 @pytest.fixture(scope="session")
-def fresh_python(tmp_path_factory) -> Path:
-    """Interpreter of a new venv with only fmpy, numpy and scipy (the project not installed)."""
-    venv = tmp_path_factory.mktemp("fresh") / "venv"
-    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=120)
+def masterbench_fmus(fmu_dir) -> Path:
+    """The master benchmark's FMUs and case SSPs beside the project's FMUs (its quadrotor
+    case takes them from there): ``fmu_dir/masterbench``, as ``python build_fmus.py`` makes it."""
+    from masterbench.build import build
+
+    dest = fmu_dir / "masterbench"
+    build(dest, quiet=True)
+    return dest
+
+
+@pytest.fixture(scope="session")
+def c_hosts(tmp_path_factory):
+    """``c_hosts(fmi_version, target="native")``: the C host of benchmarks/c_host.py, compiled
+    on first use. Raises RuntimeError naming the package when the target's compiler is missing."""
+    from benchmarks.c_host import build_host
+
+    built: dict[tuple[int, str], Path] = {}
+    folder = tmp_path_factory.mktemp("c_hosts")
+
+    def get(fmi_version: int = 2, target: str = "native") -> Path:
+        if (fmi_version, target) not in built:
+            built[fmi_version, target] = build_host(folder / f"fmi{fmi_version}_host_{target}", fmi_version, target)
+        return built[fmi_version, target]
+
+    return get
+
+
+@pytest.fixture(scope="session")
+def cofmupy_python() -> Path:
+    """The interpreter of cofmupy's venv (build/cofmupy-venv, made from PyPI when missing);
+    skips when it cannot be made (no network to PyPI: nothing to compare with)."""
+    from masterbench.masters.cofmupy import ensure_venv
+
+    try:
+        return ensure_venv(log=lambda *a: None)
+    except (RuntimeError, OSError) as exc:
+        pytest.skip(f"cofmupy venv unavailable: {exc}")
+
+
+#: what the fresh venv holds (and the project does not)
+FRESH_PACKAGES = ("fmpy", "numpy", "scipy")
+
+
+@pytest.fixture(scope="session")
+def fresh_python() -> Path:
+    """Interpreter of a venv with only fmpy, numpy and scipy (the project not installed).
+
+    Made from nothing (``python -m venv``, ``pip install``: half a minute) once per checkout and
+    Python in ``build/fresh-venv-py3X`` (a lock keeps parallel sessions from making it twice);
+    every session checks again that none of the project's packages imports there."""
+    import fcntl
+    import shutil
+
+    venv = ROOT / "build" / f"fresh-venv-py{sys.version_info[0]}{sys.version_info[1]}"
     py = venv / "bin" / "python"
-    pip = subprocess.run([str(py), "-m", "pip", "install", "-q", "fmpy", "numpy", "scipy"],
-                         capture_output=True, text=True, timeout=900, env=clean_env())
-    assert pip.returncode == 0, f"pip install in the fresh venv failed:\n{pip.stdout}\n{pip.stderr}"
+    stamp = venv / ".installed"
+    venv.parent.mkdir(parents=True, exist_ok=True)
+    with open(venv.parent / f"{venv.name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not (py.is_file() and stamp.is_file() and stamp.read_text() == " ".join(FRESH_PACKAGES)):
+            shutil.rmtree(venv, ignore_errors=True)
+            subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=120)
+            pip = subprocess.run([str(py), "-m", "pip", "install", "-q", *FRESH_PACKAGES],
+                                 capture_output=True, text=True, timeout=900, env=clean_env())
+            assert pip.returncode == 0, f"pip install in the fresh venv failed:\n{pip.stdout}\n{pip.stderr}"
+            stamp.write_text(" ".join(FRESH_PACKAGES))
     for mod in ("pythonfmu", "control", "plant_model", "fmu_support", "cosim"):
         r = subprocess.run([str(py), "-c", f"import {mod}"], capture_output=True, env=clean_env(),
                            cwd=venv.parent)
@@ -72,25 +156,17 @@ def fresh_python(tmp_path_factory) -> Path:
     return py
 
 
-def system_with_fmus(path: Path, fmu_dir: Path):
-    """Load a shipped system file with its FMU sources pointed at ``fmu_dir``."""
-    import cosim
-
-    system = cosim.load_system(path)
-    for c in system.components:
-        c.source = fmu_dir / c.source.name
-    return system
+#: the main job of the main_job fixture: every experiment, section and controller, one plant
+#: seed instead of three and a short campaign (the report's structure, not its statistics)
+MAIN_JOB_ARGS = ("--seeds", "3", "--campaign-flights", "3", "--workers", "1")
 
 
-# One process-wide logger routes FMU messages by instance (cosim.fmilog);
-# tests register a list per instance name here.
-LOG_SINKS: dict[str, list] = {}
+@pytest.fixture(scope="session")
+def main_job(fmu_dir, tmp_path_factory) -> Path:
+    """The report folder of one main-job run (``python -m experiments``) on the native FMUs
+    (as ``make demo`` runs it), with :data:`MAIN_JOB_ARGS`."""
+    from experiments.main import main
 
-
-def fmi_callbacks(instance_name: str):
-    """Callbacks for one instance whose (status, message) pairs go to LOG_SINKS[instance_name]."""
-    from cosim.fmilog import make_callbacks
-
-    sink = LOG_SINKS.setdefault(instance_name, [])
-    cb, _ = make_callbacks(lambda status, inst, cat, msg: sink.append((status, msg)))
-    return cb
+    out = tmp_path_factory.mktemp("main_job") / "report"
+    assert main(["--out", str(out), "--fmus", str(fmu_dir / "native"), *MAIN_JOB_ARGS]) == 0
+    return out

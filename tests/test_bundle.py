@@ -18,7 +18,7 @@ import build_fmus
 from fmu_support.build import FmuBuildError, build_fmu, bundled_modules
 from fmu_support.bundle import BundleError, bundle_script
 
-from conftest import clean_env
+from helpers import clean_env
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -1,7 +1,8 @@
 """Robustness campaigns (experiments.campaign): draws, flights, engine, statistics, command line.
 
 Kept fast: two cheap controllers, a few flights, the simultaneous scenario
-stopped at 12 s (one switch, 7 s hold).
+stopped at 12 s (one switch, 7 s hold). The main job's campaign section and its columns of the
+claims table: tests/test_main_job.py.
 """
 import io
 import json
@@ -257,26 +258,6 @@ def test_progress_lines_when_not_a_terminal():
         q.update()
     q.close()
     assert "\r[" in t.getvalue() and "100.0 %" in t.getvalue()
-
-
-def test_main_job_campaign_section_and_claims_columns(fmu_dir, tmp_path):
-    from experiments import claims as claims_mod
-    from experiments.campaign import section
-    from experiments.catalog import CONTROLLERS
-
-    ctrls = [c for c in CONTROLLERS if c.key in ("PhysicalLQR", "LQG2")]
-    sec, summ = section.run(tmp_path, fmu_dir, ctrls, flights=3, workers=1)
-    assert (tmp_path / "campaign" / "flights.csv").is_file()
-    assert [t.title.split(":")[0] for t in sec.tables][:2] == ["Flights and success rate",
-                                                               "Median [95 % bootstrap interval] over the flights "
-                                                               "that ran to their end"]
-    assert all((tmp_path / f).is_file() for f, _ in sec.figures)
-    table = claims_mod.section(claims_mod.evaluate({}), summ["claims"]).tables[0]
-    assert table.header[-2:] == ["campaign: holds on", "campaign: paired differences"]
-    [row] = [r for r in table.rows if r[0].startswith("Issue 5")]
-    assert "of 3 plants" in row[3] and "PhysicalLQR minus LQG2" in row[4]
-    [row] = [r for r in table.rows if "Table 7" in r[0]]
-    assert row[3] == "not evaluated"
 
 
 def test_settings_name_the_fmus_relative_to_the_repository(tmp_path):

@@ -17,12 +17,10 @@ import pytest
 from experiments.campaign.report import read_csv
 
 ROOT = Path(__file__).resolve().parent.parent
-DASK = Path(sys.executable).parent / "dask"
-
-pytestmark = pytest.mark.skipif(not DASK.is_file(), reason="dask's command line (dask scheduler/worker) not installed")
-pytest.importorskip("distributed")
-
-ARGS = ["--controllers", "PhysicalLQR,LQG2", "--scenario", "simultaneous", "--stop-time", "12", "--flights", "16",
+#: dask's command line (dask and distributed are dependencies of the project: no skip)
+DASK = [sys.executable, "-m", "dask"]
+FLIGHTS = 8  # per controller: the kill and the Ctrl-C come after 2-3 flights, well before the end
+ARGS = ["--controllers", "PhysicalLQR,LQG2", "--scenario", "simultaneous", "--stop-time", "12", "--flights", str(FLIGHTS),
         "--spread", "0.2", "--seed", "11", "--batch", "1", "--bootstrap", "200"]
 
 
@@ -45,7 +43,7 @@ def cluster(tmp_path):
     def start(*args, name):
         log = open(tmp_path / f"{name}.log", "w")
         logs.append(log)
-        p = subprocess.Popen([str(DASK), *args], cwd=ROOT, stdout=log, stderr=subprocess.STDOUT,
+        p = subprocess.Popen([*DASK, *args], cwd=ROOT, stdout=log, stderr=subprocess.STDOUT,
                              start_new_session=True)
         procs.append(p)
         return p
@@ -66,17 +64,26 @@ def cluster(tmp_path):
             c.wait_for_workers(2, timeout=60)
         yield addr, workers
     finally:
-        for p in procs:
-            if p.poll() is None:
-                p.terminate()
-        for p in procs:
-            try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait(timeout=10)
+        # workers first, while the scheduler still answers their goodbye (stopped after the
+        # scheduler, a worker retries the lost connection until its timeout: 20 s per worker)
+        _stop(procs[1:])
+        _stop(procs[:1])
         for log in logs:
             log.close()
+
+
+def _stop(procs, timeout=10.0):
+    """SIGTERM, then SIGKILL whatever is still running after ``timeout`` seconds in all."""
+    for p in procs:
+        if p.poll() is None:
+            p.terminate()
+    deadline = time.monotonic() + timeout
+    for p in procs:
+        try:
+            p.wait(timeout=max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait(timeout=10)
 
 
 def _campaign(fmu_dir, out, scheduler, extra=()):
@@ -97,7 +104,7 @@ def _progress_then(proc, at_least: int, action):
     done = False
     for line in proc.stderr:
         lines.append(line)
-        if not done and line.startswith("campaign: ") and "/32 flights" in line:
+        if not done and line.startswith("campaign: ") and f"/{2 * FLIGHTS} flights" in line:
             n = int(line.split()[1].split("/")[0])
             if n >= at_least:
                 action()
@@ -124,7 +131,7 @@ def test_a_worker_killed_mid_campaign_loses_nothing(fmu_dir, tmp_path, cluster):
     assert p.returncode == 0, err
     rows = read_csv(hit / "flights.csv")
     keys = [(r["controller"], r["flight"]) for r in rows]
-    assert len(keys) == len(set(keys)) == 32  # every flight exactly once
+    assert len(keys) == len(set(keys)) == 2 * FLIGHTS  # every flight exactly once
     assert (hit / "flights.csv").read_bytes() == (calm / "flights.csv").read_bytes()
 
 
@@ -141,7 +148,7 @@ def test_ctrl_c_stops_cleanly_and_says_how_many_flights_were_done(fmu_dir, tmp_p
     if not sent:
         pytest.skip("the campaign finished before Ctrl-C could be sent")
     assert p.returncode == 130, err
-    assert "interrupted (Ctrl-C) after" in err and "of 32 flights" in err
+    assert "interrupted (Ctrl-C) after" in err and f"of {2 * FLIGHTS} flights" in err
     n = int(err.split("interrupted (Ctrl-C) after ")[1].split()[0])
     partial = read_csv(out / "flights.partial.csv")
     assert len(partial) == n >= 2

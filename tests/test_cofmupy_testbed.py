@@ -12,21 +12,16 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
-import pytest
 
 import cosim
-from tests.conftest import ROOT
+from helpers import ROOT
 
 SYSTEM = ROOT / "systems" / "testbed_physicallqr_one_by_one.ssd"
 
 
-def test_cofmupy_follows_the_setpoints_with_numbers_only(fmu_dir, tmp_path):
-    from masterbench.masters.cofmupy import ensure_venv, run_config, system_config
+def test_cofmupy_follows_the_setpoints_with_numbers_only(fmu_dir, cofmupy_python, tmp_path):
+    from masterbench.masters.cofmupy import run_config, system_config
 
-    try:
-        ensure_venv()
-    except (RuntimeError, OSError) as exc:  # no PyPI: nothing to test against
-        pytest.skip(f"cofmupy venv unavailable: {exc}")
     system = cosim.load_system(SYSTEM).with_fmu_dir(fmu_dir / "fmi3")
     assert not any(isinstance(v, str) for c in system.components for v in c.parameters.values())
     h, stop = system.osp_base_step, 60.0

@@ -12,11 +12,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
-from fmpy.fmi3 import FMU3Slave
+from fmpy import extract
 
-from tests.conftest import LOG_SINKS, fmi_callbacks
+from helpers.fmi import FmuInstance
 
 #: controller -> (sample period, the inputs set before each step)
 TESTBED_IN = {"pitch": 25.0, "roll": 18.0, "yaw": 2.0, "pitch_ref": 27.0, "roll_ref": 22.0, "yaw_ref": 5.0}
@@ -32,44 +30,11 @@ def _folder(fmu_dir: Path, flavour: str) -> Path:
     return fmu_dir if flavour == "pythonfmu" else fmu_dir / flavour
 
 
-class _Inst:
-    """One controller instance, initialised at t = 0."""
-
-    def __init__(self, fmu: Path, unzipdir: str, name: str):
-        self.md = read_model_description(str(fmu))
-        self.v3 = self.md.fmiVersion.startswith("3")
-        cls = FMU3Slave if self.v3 else FMU2Slave
-        self.s = cls(guid=self.md.guid, unzipDirectory=unzipdir,
-                     modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
-        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
-        self.outputs = [v.name for v in self.md.modelVariables if v.causality == "output"]
-        self.messages = LOG_SINKS.setdefault(name, [])
-        self.messages.clear()
-        if self.v3:
-            self.s.instantiate(logMessage=lambda env, status, cat, msg: self.messages.append((status, msg.decode())))
-        else:
-            self._cb = fmi_callbacks(name)
-            self.s.instantiate(callbacks=self._cb)
-        if self.v3:
-            self.s.enterInitializationMode(startTime=0.0)
-        else:
-            self.s.setupExperiment(startTime=0.0)
-            self.s.enterInitializationMode()
-        self.s.exitInitializationMode()
-
-    def set(self, values: dict) -> None:
-        names = list(values)
-        (self.s.setFloat64 if self.v3 else self.s.setReal)([self.vr[n] for n in names], [values[n] for n in names])
-
-    def out(self) -> list[float]:
-        return list((self.s.getFloat64 if self.v3 else self.s.getReal)([self.vr[n] for n in self.outputs]))
-
-    def step(self, t: float, h: float):
-        return self.s.doStep(currentCommunicationPoint=t, communicationStepSize=h)
-
-    def free(self):
-        self.s.terminate()
-        self.s.freeInstance()
+def _controller(fmu: Path, unzipdir: str, name: str) -> FmuInstance:
+    """One controller instance, initialised at t = 0; its messages in ``.log``."""
+    inst = FmuInstance(fmu, name, unzipdir=unzipdir, logging_on=False)
+    inst.f.exitInitializationMode()
+    return inst
 
 
 @pytest.mark.parametrize("flavour", FLAVOURS)
@@ -80,22 +45,22 @@ def test_step_of_n_periods_equals_n_steps_of_one(fmu_dir, tmp_path, name, flavou
         pytest.fail(f"{fmu} was not built")
     Ts, inputs = CONTROLLERS[name]
     unz = extract(str(fmu), str(tmp_path / "u"))
-    one, many = _Inst(fmu, unz, "one"), _Inst(fmu, unz, "many")
+    one, many = _controller(fmu, unz, "one"), _controller(fmu, unz, "many")
     try:
         t = 0.0
         for k, n in enumerate((3, 1, 5, 2)):  # mixed multiples, inputs changing between steps
             u = {key: val + 0.3 * k for key, val in inputs.items()}
-            one.set(u)
+            one.put(u, u.values())
             one.step(t, n * Ts)
             for j in range(n):
-                many.set(u)
+                many.put(u, u.values())
                 many.step(t + j * Ts, Ts)
             t += n * Ts
-            assert one.out() == many.out(), f"{name} ({flavour}) after a step of {n} x Ts"
-        assert any(abs(x) > 1e-9 for x in one.out())  # the controller really commanded something
+            assert one.get(one.outputs) == many.get(many.outputs), f"{name} ({flavour}) after a step of {n} x Ts"
+        assert any(abs(x) > 1e-9 for x in one.get(one.outputs))  # the controller really commanded something
     finally:
-        one.free()
-        many.free()
+        one.close()
+        many.close()
 
 
 @pytest.mark.parametrize("case", ["not a multiple", "too many samples"])
@@ -117,10 +82,10 @@ def test_step_not_a_multiple_is_refused_alike(fmu_dir, tmp_path, name, case):
                     f"{MAX_SAMPLES_PER_STEP} in one step")
     for flavour in FLAVOURS:
         fmu = _folder(fmu_dir, flavour) / f"{name}.fmu"
-        inst = _Inst(fmu, extract(str(fmu), str(tmp_path / flavour)), f"bad_{flavour}_{name}_{len(case)}")
-        inst.set(inputs)
+        inst = _controller(fmu, extract(str(fmu), str(tmp_path / flavour)), f"bad_{flavour}_{name}_{len(case)}")
+        inst.put(inputs, inputs.values())
         with pytest.raises(FMICallException):
             inst.step(0.0, h)
-        text = " | ".join(str(m) for _, m in inst.messages)
+        text = " | ".join(str(m) for _, m in inst.log)
         assert expected in text, f"{name} ({flavour}): {text}"
-        inst.s.freeInstance()
+        inst.f.freeInstance()

@@ -5,8 +5,6 @@ timeout.  Fixture FMUs: tests/fmu_fixtures/cosim."""
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 import warnings
 from pathlib import Path
 
@@ -28,16 +26,14 @@ from cosim import (
     write_ssd,
 )
 
-FIXTURES = Path(__file__).parent / "fmu_fixtures" / "cosim"
 M1, M2, K1, K2, KC = 1.0, 2.0, 1.0, 2.0, 0.5
 X10 = 1.0
 
 
-@pytest.fixture(scope="session")
-def fmus(tmp_path_factory) -> Path:
-    dest = tmp_path_factory.mktemp("cosim_fmus")
-    subprocess.run([sys.executable, str(FIXTURES / "build_fixtures.py"), str(dest)], check=True)
-    return dest
+@pytest.fixture(scope="module")
+def fmus(cosim_fixture_fmus) -> Path:
+    """The master's test FMUs (tests/conftest.py)."""
+    return cosim_fixture_fmus
 
 
 def oscillator(fmus, h, stop=4.0, m2_multiple=1, **m2):

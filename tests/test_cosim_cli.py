@@ -11,15 +11,13 @@ import pytest
 
 from cosim import Component, Connection, System, write_ssd, write_ssp
 
-FIXTURES = Path(__file__).parent / "fmu_fixtures" / "cosim"
 ROOT = Path(__file__).resolve().parents[1]
 
 
-@pytest.fixture(scope="session")
-def fmus(tmp_path_factory) -> Path:
-    dest = tmp_path_factory.mktemp("cosim_fmus")
-    subprocess.run([sys.executable, str(FIXTURES / "build_fixtures.py"), str(dest)], check=True)
-    return dest
+@pytest.fixture(scope="module")
+def fmus(cosim_fixture_fmus) -> Path:
+    """The master's test FMUs (tests/conftest.py)."""
+    return cosim_fixture_fmus
 
 
 def cli(*args: str) -> subprocess.CompletedProcess:

@@ -25,10 +25,9 @@ H = 0.1
 
 
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory) -> Path:
-    dest = tmp_path_factory.mktemp("conform_fmus")
-    subprocess.run([sys.executable, str(FIXTURES / "build_fixtures.py"), str(dest)], check=True)
-    return dest
+def fmus(cosim_fixture_fmus) -> Path:
+    """The master's test FMUs (tests/conftest.py)."""
+    return cosim_fixture_fmus
 
 
 def cli(*args) -> subprocess.CompletedProcess:

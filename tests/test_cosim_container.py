@@ -25,15 +25,13 @@ import fmpy  # noqa: E402
 from fmpy.validation import validate_fmu  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-FIXTURES = Path(__file__).parent / "fmu_fixtures" / "cosim"
 TESTBED = ROOT / "systems" / "testbed_physical_lqr.ssd"
 
 
-@pytest.fixture(scope="session")
-def fmus(tmp_path_factory) -> Path:
-    dest = tmp_path_factory.mktemp("cosim_fmus")
-    subprocess.run([sys.executable, str(FIXTURES / "build_fixtures.py"), str(dest)], check=True)
-    return dest
+@pytest.fixture(scope="module")
+def fmus(cosim_fixture_fmus) -> Path:
+    """The master's test FMUs (tests/conftest.py)."""
+    return cosim_fixture_fmus
 
 
 def run_container(fmu: Path, stop: float, h: float) -> np.ndarray:
@@ -52,7 +50,7 @@ def assert_same(container_result, ours, what):
 
 @pytest.mark.parametrize("sequential, algorithm", [(False, "jacobi"), (True, "gauss-seidel")])
 def test_testbed_loop_as_container_equals_master(fmu_dir, tmp_path, sequential, algorithm):
-    from conftest import system_with_fmus
+    from helpers import system_with_fmus
 
     system = system_with_fmus(TESTBED, fmu_dir)
     # the shipped file sets the schedule in its numeric form; set it as the String form here

@@ -33,7 +33,7 @@ def open_fds() -> int:
 
 
 def test_many_cycles_leak_no_handles(fmu_dir):
-    from conftest import system_with_fmus
+    from helpers import system_with_fmus
 
     system = system_with_fmus(ROOT / "systems" / "testbed_physical_lqr.ssd", fmu_dir)
     warnings.simplefilter("ignore", cosim.UnconnectedInputWarning)
@@ -58,19 +58,14 @@ def test_many_cycles_leak_no_handles(fmu_dir):
     assert (r.data == first.data).all()  # every cycle the same trajectory
 
 
-def test_fmu_error_names_fmu_call_time_and_frees_every_instance(fmu_dir, tmp_path):
+def test_fmu_error_names_fmu_call_time_and_frees_every_instance(fmu_dir, cosim_fixture_fmus, tmp_path):
     """A real FMU rejecting an absurd input (fmi2Error from fmi2SetReal): the
     message names the FMU, the call and the time; rows so far are written;
     every instance is freed (the failed one without fmi2Terminate)."""
-    import subprocess
-
     import pytest
 
-    fixtures = tmp_path / "fx"
-    subprocess.run([sys.executable, str(Path(__file__).parent / "fmu_fixtures" / "cosim" / "build_fixtures.py"),
-                    str(fixtures)], check=True)
     comps = [
-        cosim.Component("src", fixtures / "CosimFxSource.fmu", {"v0": 0.0, "v1": 1e9, "t_step": 0.3}),
+        cosim.Component("src", cosim_fixture_fmus / "CosimFxSource.fmu", {"v0": 0.0, "v1": 1e9, "t_step": 0.3}),
         cosim.Component("plant", fmu_dir / "QuadrotorTestbed.fmu"),
     ]
     system = cosim.System("bad_input", comps, [cosim.Connection("src", "y", "plant", "Vf")],

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from cosim import Component, Connection, System, SystemValidationError, read_csv, read_ssp, simulate, write_ssd, write_ssp
-from conftest import FMI3_NUMERIC
+from helpers.fmi import FMI3_NUMERIC
 from cosim.fmuinfo import fmu_info
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -35,9 +35,12 @@ def fmus(cosim_fixture_fmus) -> Path:
 
 
 def counter(fmus) -> Path:
+    import importlib.util
+
+    if importlib.util.find_spec("pythonfmu3") is None:
+        pytest.skip("pythonfmu3 is not installed (dev extra)")
     path = fmus / "CosimFx3Counter.fmu"
-    if not path.is_file():
-        pytest.skip("pythonfmu3 is not installed")
+    assert path.is_file(), "pythonfmu3 is installed but the fixture build made no CosimFx3Counter.fmu"
     return path
 
 
@@ -207,11 +210,15 @@ def test_testbed_loop_mixed_fmi2_and_fmi3_equals_the_pythonfmu_loop(fmu_dir):
     """The shipped testbed loop with the native FMI 3.0 plant and controller
     (fmus/fmi3, helper "infra"'s layer) among FMI 2.0 FMUs gives the numbers
     of the all-pythonfmu loop."""
-    from conftest import system_with_fmus
+    from helpers import system_with_fmus
 
+    from fmu_support.native_build import find_c_compiler
+
+    if find_c_compiler() is None:
+        pytest.skip("no C compiler: the native FMI 3.0 flavour is not built")
     fmi3 = fmu_dir / "fmi3"
-    if not (fmi3 / "QuadrotorTestbed.fmu").is_file() or not (fmi3 / "PhysicalLQR.fmu").is_file():
-        pytest.skip("no FMI 3.0 flavour of QuadrotorTestbed/PhysicalLQR (native/models/*.c not on this branch)")
+    for name in ("QuadrotorTestbed", "PhysicalLQR"):
+        assert (fmi3 / f"{name}.fmu").is_file(), f"the build made no fmi3/{name}.fmu"
     ref = simulate(system_with_fmus(ROOT / "systems" / "testbed_physical_lqr.ssd", fmu_dir), stop_time=10.0)
     system = system_with_fmus(ROOT / "systems" / "testbed_physical_lqr.ssd", fmu_dir)
     for name in ("plant", "controller"):

@@ -46,11 +46,10 @@ SYSTEMS = sorted((ROOT / "systems").glob("*.ssd"))
 N_STEPS = 50  # of each shipped system, compared step by step
 
 
-@pytest.fixture(scope="session")
-def fmus(tmp_path_factory) -> Path:
-    dest = tmp_path_factory.mktemp("cosim_fmus")
-    subprocess.run([sys.executable, str(FIXTURES / "build_fixtures.py"), str(dest)], check=True)
-    return dest
+@pytest.fixture(scope="module")
+def fmus(cosim_fixture_fmus) -> Path:
+    """The master's test FMUs (tests/conftest.py)."""
+    return cosim_fixture_fmus
 
 
 def test_jacobi_matches_libcosim(fmus, tmp_path):
@@ -80,26 +79,49 @@ def test_jacobi_matches_libcosim(fmus, tmp_path):
 
 
 def run_libcosim(ssp: Path, n_steps: int, out: Path) -> np.ndarray:
-    return run_libcosim_many([(ssp, n_steps, out)])[0]
+    return start_libcosim_many([(ssp, n_steps, out)])()[0]
 
 
-def run_libcosim_many(jobs) -> list[np.ndarray]:
-    """Run several (ssp, n_steps, out csv) in ONE libcosim process."""
+def start_libcosim_many(jobs, processes: int = 1):
+    """Start libcosim on several (ssp, n_steps, out csv), the jobs shared among ``processes``
+    processes by step count (one start-up each); returns ``wait()`` -> the results in job order.
+    Our own runs can go on meanwhile: the machine's other cores take libcosim."""
     libpython = Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("LDLIBRARY")
     env = dict(os.environ, LD_PRELOAD=str(libpython), PYTHONPATH=sysconfig.get_paths()["purelib"])
-    args = [str(x) for ssp, n, out in jobs for x in (ssp, out, n)]
-    p = subprocess.run([LIBCOSIM_PYTHON, str(FIXTURES / "run_libcosim.py"), *args],
-                       env=env, capture_output=True, text=True, timeout=600)
-    assert p.returncode == 0, p.stderr
-    return [np.genfromtxt(out, delimiter=",", names=True, deletechars="") for _, _, out in jobs]
+    shares: list[list] = [[] for _ in range(processes)]
+    for job in sorted(jobs, key=lambda j: -j[1]):  # longest first, to the least loaded process
+        min(shares, key=lambda sh: sum(j[1] for j in sh)).append(job)
+    procs = []
+    for share in shares:
+        if share:
+            args = [str(x) for ssp, n, out in share for x in (ssp, out, n)]
+            procs.append(subprocess.Popen([LIBCOSIM_PYTHON, str(FIXTURES / "run_libcosim.py"), *args], env=env,
+                                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
+
+    def wait() -> list[np.ndarray]:
+        errors = []
+        try:
+            for p in procs:
+                _, err = p.communicate(timeout=600)
+                errors.append(err)
+        finally:
+            for p in procs:
+                if p.poll() is None:
+                    p.kill()
+                    p.wait()
+        for p, err in zip(procs, errors):
+            assert p.returncode == 0, err
+        return [np.genfromtxt(out, delimiter=",", names=True, deletechars="") for _, _, out in jobs]
+
+    return wait
 
 
 @pytest.fixture(scope="module")
 def libcosim_runs(fmu_dir, tmp_path_factory):
     """Every shipped system (FMUs from the fmu_dir fixture) written as an SSP
-    by cosim, all run in one libcosim process: {(stem, mode): (ours, theirs)}.
+    by cosim, run in two libcosim processes: {(stem, mode): (ours, theirs)}.
     Parameters inline for every system, external .ssv files for the first."""
-    from conftest import system_with_fmus
+    from helpers import system_with_fmus
 
     tmp = tmp_path_factory.mktemp("libcosim")
     jobs, ours = [], {}
@@ -120,7 +142,7 @@ def libcosim_runs(fmu_dir, tmp_path_factory):
             ssp = write_ssp(system, tmp / f"{ssd.stem}_{mode}.ssp", parameters=mode)
             jobs.append((ssp, n, tmp / f"{ssd.stem}_{mode}.csv"))
             ours[(ssd.stem, mode)] = result
-    theirs = run_libcosim_many(jobs)
+    theirs = start_libcosim_many(jobs, processes=2)()
     return {key: (ours[key], th) for key, th in zip(ours, theirs)}
 
 
@@ -151,18 +173,19 @@ def libcosim_full_testbed_runs(fmu_dir, tmp_path_factory):
     """Every shipped testbed system on the native FMUs, whole experiment: libcosim's run of
     the SSP cosim writes, and our default Gauss-Seidel run: {stem: (ours_gs, theirs)}."""
     tmp = tmp_path_factory.mktemp("libcosim_full")
-    jobs, ours = [], {}
-    for ssd in TESTBED_SYSTEMS:
-        system = cosim_load(ssd).with_fmu_dir(fmu_dir / "native")
-        assert system.osp_base_step == 0.01, f"{ssd.name}: no libcosim base step"
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", UnconnectedInputWarning)
-            ours[ssd.stem] = simulate(system)
+    systems = {ssd.stem: cosim_load(ssd).with_fmu_dir(fmu_dir / "native") for ssd in TESTBED_SYSTEMS}
+    jobs = []
+    for stem, system in systems.items():
+        assert system.osp_base_step == 0.01, f"{stem}: no libcosim base step"
         n = int(round((system.stop_time - system.start_time) / system.osp_base_step))
-        ssp = write_ssp(system, tmp / f"{ssd.stem}.ssp")
-        jobs.append((ssp, n, tmp / f"{ssd.stem}.csv"))
-    theirs = run_libcosim_many(jobs)
-    return {stem: (ours[stem], th) for stem, th in zip(ours, theirs)}
+        jobs.append((write_ssp(system, tmp / f"{stem}.ssp"), n, tmp / f"{stem}.csv"))
+    wait = start_libcosim_many(jobs, processes=2)
+    ours = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UnconnectedInputWarning)
+        for stem, system in systems.items():
+            ours[stem] = simulate(system)
+    return {stem: (ours[stem], th) for stem, th in zip(ours, wait())}
 
 
 def _tracking(res) -> tuple[float, float]:

@@ -3,8 +3,6 @@ tests/fmu_fixtures/cosim)."""
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -22,15 +20,13 @@ from cosim import (
 )
 from cosim.fmuinfo import extracted_dir
 
-FIXTURES = Path(__file__).parent / "fmu_fixtures" / "cosim"
 H = 0.1
 
 
-@pytest.fixture(scope="session")
-def fmus(tmp_path_factory) -> Path:
-    dest = tmp_path_factory.mktemp("cosim_fmus")
-    subprocess.run([sys.executable, str(FIXTURES / "build_fixtures.py"), str(dest)], check=True)
-    return dest
+@pytest.fixture(scope="module")
+def fmus(cosim_fixture_fmus) -> Path:
+    """The master's test FMUs (tests/conftest.py)."""
+    return cosim_fixture_fmus
 
 
 def step_source(t, v0, v1, t_step):

@@ -14,10 +14,10 @@ Test FMUs
   state event (reset or terminate), periodic time events, a terminating time
   event and a step event from completedIntegratorStep, and counters of all.
 * the masterbench's CS FMUs (MbRamp y = t, MbMass with a discard window).
-* the plants QuadrotorTestbed and Quadrotor6DOF of ``fmus/native`` and
-  ``fmus/fmi3`` once they offer Model Exchange: every shipped system file
-  runs with ``interface={"plant": "me"}`` and equals its Co-Simulation run
-  (tolerance derived at the end of this file).
+* the plants QuadrotorTestbed and Quadrotor6DOF of the session's build
+  (``fmus/native``, ``fmus/fmi3``; tests/conftest.py fmu_dir): every shipped system
+  file runs with ``interface={"plant": "me"}`` and equals its Co-Simulation run
+  (tolerance derived at the end of this file; the runs in a process pool).
 
 Tolerances used against the ball's closed form: the master's default CVode
 tolerance is rtol = 1e-8 with atol = 1e-8 * nominal (1 m); measured, the
@@ -308,13 +308,9 @@ def probes(tmp_path_factory) -> dict:
 
 
 @pytest.fixture(scope="module")
-def suite(tmp_path_factory) -> Path:
-    """The masterbench FMUs these tests use (MbRamp, MbGain, MbMass, MbBall FMI 2.0) and their case SSPs."""
-    from masterbench.build import build
-
-    dest = tmp_path_factory.mktemp("me_suite")
-    build(dest, ["terminate", "discard", "state-event"], quiet=True)
-    return dest
+def suite(masterbench_fmus) -> Path:
+    """The masterbench FMUs these tests use (MbRamp, MbGain, MbMass, MbBall FMI 2.0): tests/conftest.py."""
+    return masterbench_fmus
 
 
 @pytest.fixture(scope="module")
@@ -821,8 +817,9 @@ def _with_plant(system: System, **params) -> System:
 def plant_system(path: Path, fmi: int = 2, **params) -> System:
     system = cosim.load_system(path, fmu_dir=FLAVOURS[fmi])
     plant = system.component("plant")
-    if not _me_capable(system.resolve(plant)):
-        pytest.skip(f"{system.resolve(plant)} has no <ModelExchange> element yet (python build_fmus.py)")
+    if shutil.which("gcc") is None and shutil.which("cc") is None:
+        pytest.skip("no C compiler: the native (Model Exchange) plants are not built")
+    assert _me_capable(system.resolve(plant)), f"{system.resolve(plant)}: the build made no Model Exchange plant"
     return _with_plant(system, **params)
 
 
@@ -849,7 +846,7 @@ def _run(system: System, **options):
 
 
 def _compare(system: System) -> dict:
-    """The figures of the comment above for one system (and the runs)."""
+    """The figures of the comment above for one system, as plain data (they cross processes)."""
     plant = system.component("plant").source.stem
     names = [f"plant.{v}" for v in PLANT_VARIABLES[plant]]
     cs, cs_err = _run(system)
@@ -862,42 +859,96 @@ def _compare(system: System) -> dict:
     def diff(a, b, v):
         return float(np.max(np.abs(a[v][:n] - b[v][:n])))
 
-    out = {"cs": cs, "me": me, "cs_error": cs_err, "rows": {}}
+    rows = {}
     for v in names:
         scale = 1.0 + float(np.max(np.abs(cs[v][:n])))
-        out["rows"][v] = dict(d=diff(me, cs, v), e_cs=diff(cs, cs2, v), e_me=diff(me, me2, v),
-                              refined=diff(me2, cs2, v), floor=1e-9 * scale, scale=scale)
-    return out
+        rows[v] = dict(d=diff(me, cs, v), e_cs=diff(cs, cs2, v), e_me=diff(me, me2, v),
+                       refined=diff(me2, cs2, v), floor=1e-9 * scale, scale=scale)
+    term = me.termination
+    return {"rows": rows, "n_cs": len(cs), "n_me": len(me),
+            "cs_error": None if cs_err is None else (str(cs_err).splitlines()[0], cs_err.time),
+            "termination": None if term is None else (term.component, term.time, term.reason),
+            "same_times": bool(len(me) == len(cs) and np.array_equal(me.time, cs.time)),
+            "me_stats": dict(me.me_stats["plant"])}
+
+
+def _compare_job(path: str, native_dir: str, params: dict) -> dict:
+    """One :func:`_compare` in a pool process: the figures, or the traceback of what went wrong."""
+    import traceback
+
+    try:
+        return _compare(_with_plant(cosim.load_system(Path(path), fmu_dir=Path(native_dir)), **params))
+    except Exception:
+        return {"error": traceback.format_exc()}
+
+
+#: the ME = CS tests and the plant parameters of each: computed together by ``plant_comparisons``
+COMPARED = {"test_every_shipped_plant_system_runs_with_the_me_plant": {},
+            "test_testbed_me_and_cs_converge_without_quantization": {"quantization": 0.0}}
+
+
+@pytest.fixture(scope="module")
+def plant_comparisons(request, fmu_dir) -> dict:
+    """:func:`_compare` of every selected (test, system) of the ME = CS tests, {(test, stem): figures}.
+
+    Four whole runs per system (CS, CS at half the substep, ME, ME at rtol / 100) for about 80
+    systems: the slowest part of this module. The runs are independent (each has its own FMU
+    instances), so they go to a pool of fresh processes, one per core."""
+    import multiprocessing
+    import os
+    from concurrent.futures import ProcessPoolExecutor
+
+    if shutil.which("gcc") is None and shutil.which("cc") is None:
+        pytest.skip("no C compiler: the native (Model Exchange) plants are not built")
+    jobs = {(item.originalname, item.callspec.params["path"].stem):
+            (str(item.callspec.params["path"]), str(fmu_dir / "native"), COMPARED[item.originalname])
+            for item in request.session.items if item.module is request.module and item.originalname in COMPARED}
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    workers = min(4, cores, len(jobs))
+    if workers <= 1:
+        return {key: _compare_job(*job) for key, job in jobs.items()}
+    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        futures = {key: pool.submit(_compare_job, *job) for key, job in jobs.items()}
+        return {key: f.result() for key, f in futures.items()}
+
+
+def _figures(comparisons: dict, test: str, path: Path) -> dict:
+    c = comparisons[test, path.stem]
+    if "error" in c:
+        pytest.fail(f"{path.name}: the runs failed:\n{c['error']}")
+    return c
 
 
 def _check(c: dict, *, converge: bool) -> None:
-    cs, me = c["cs"], c["me"]
     if c["cs_error"] is None:
-        assert me.termination is None and len(me) == len(cs)
+        assert c["termination"] is None and c["n_me"] == c["n_cs"]
     else:  # the CS plant failed (a crash): through ME the plant asks to end at the same communication point
-        assert me.termination is not None and me.termination.component == "plant", (c["cs_error"], me.termination)
-        assert me.termination.time == pytest.approx(c["cs_error"].time, abs=1e-9)
-        assert len(me) == len(cs) and "state" in me.termination.reason
-    np.testing.assert_array_equal(me.time, cs.time)
+        error, t_error = c["cs_error"]
+        assert c["termination"] is not None and c["termination"][0] == "plant", (error, c["termination"])
+        assert c["termination"][1] == pytest.approx(t_error, abs=1e-9)
+        assert c["n_me"] == c["n_cs"] and "state" in c["termination"][2]
+    assert c["same_times"], "the ME run's communication points differ from the CS run's"
     for v, row in c["rows"].items():
         assert row["d"] <= 2 * (row["e_cs"] + row["e_me"]) + row["floor"], (v, row)
-    st = me.me_stats["plant"]
+    st = c["me_stats"]
     # (a termination inside a step counts that step, whose row is not kept)
-    assert st["macro_steps"] in (len(me) - 1, len(me)) and st["input_events"] > 0
+    assert st["macro_steps"] in (c["n_me"] - 1, c["n_me"]) and st["input_events"] > 0
     worst = max(c["rows"].values(), key=lambda row: row["d"] / row["scale"])
     if converge and worst["d"] > 100 * worst["floor"]:
         assert worst["refined"] <= worst["d"] / (1.5 if st["state_events"] else 8), worst
 
 
 @pytest.mark.parametrize("path", PLANT_SYSTEMS, ids=lambda p: p.stem)
-def test_every_shipped_plant_system_runs_with_the_me_plant(path):
+def test_every_shipped_plant_system_runs_with_the_me_plant(path, plant_comparisons):
     system = plant_system(path)
-    _check(_compare(system), converge=system.component("plant").source.stem == "Quadrotor6DOF")
+    c = _figures(plant_comparisons, "test_every_shipped_plant_system_runs_with_the_me_plant", path)
+    _check(c, converge=system.component("plant").source.stem == "Quadrotor6DOF")
 
 
 @pytest.mark.parametrize("path", TESTBED_SYSTEMS, ids=lambda p: p.stem)
-def test_testbed_me_and_cs_converge_without_quantization(path):
-    c = _compare(plant_system(path, quantization=0.0))
+def test_testbed_me_and_cs_converge_without_quantization(path, plant_comparisons):
+    plant_system(path)
+    c = _figures(plant_comparisons, "test_testbed_me_and_cs_converge_without_quantization", path)
     _check(c, converge=True)
     assert max(row["d"] for row in c["rows"].values()) <= 1e-2  # deg
 

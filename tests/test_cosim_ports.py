@@ -23,7 +23,7 @@ import cosim.schemes as schemes
 from cosim import Component, Connection, Simulation, System, simulate
 from cosim.ports import _Instance
 
-from conftest import FMI3_NUMERIC
+from helpers.fmi import FMI3_NUMERIC
 
 HERE = Path(__file__).parent / "fmu_fixtures"
 H = 0.1

@@ -12,15 +12,13 @@ import pytest
 
 from cosim import Component, Connection, System, match_names, read_csv, simulate, write_ssd
 
-FIXTURES = Path(__file__).parent / "fmu_fixtures" / "cosim"
 ROOT = Path(__file__).resolve().parents[1]
 
 
-@pytest.fixture(scope="session")
-def fmus(tmp_path_factory) -> Path:
-    dest = tmp_path_factory.mktemp("cosim_fmus")
-    subprocess.run([sys.executable, str(FIXTURES / "build_fixtures.py"), str(dest)], check=True)
-    return dest
+@pytest.fixture(scope="module")
+def fmus(cosim_fixture_fmus) -> Path:
+    """The master's test FMUs (tests/conftest.py)."""
+    return cosim_fixture_fmus
 
 
 def cli(*args) -> subprocess.CompletedProcess:
@@ -89,7 +87,7 @@ def test_cli_algorithm_options(fmus, tmp_path):
 
 def test_unknown_variable_selection_is_refused_before_the_run(fmu_dir, tmp_path):
     import cosim
-    from conftest import ROOT, system_with_fmus
+    from helpers import ROOT, system_with_fmus
 
     system = system_with_fmus(ROOT / "systems" / "testbed_physical_lqr.ssd", fmu_dir)
     out = tmp_path / "r.csv"

@@ -1,8 +1,6 @@
 """System model, SSP files and validation."""
 from __future__ import annotations
 
-import subprocess
-import sys
 import zipfile
 from pathlib import Path
 
@@ -24,14 +22,12 @@ from cosim import (
 )
 from cosim.fmuinfo import fmu_info
 
-FIXTURES = Path(__file__).parent / "fmu_fixtures" / "cosim"
 
 
-@pytest.fixture(scope="session")
-def fmus(tmp_path_factory) -> Path:
-    dest = tmp_path_factory.mktemp("cosim_fmus")
-    subprocess.run([sys.executable, str(FIXTURES / "build_fixtures.py"), str(dest)], check=True)
-    return dest
+@pytest.fixture(scope="module")
+def fmus(cosim_fixture_fmus) -> Path:
+    """The master's test FMUs (tests/conftest.py)."""
+    return cosim_fixture_fmus
 
 
 def test_output_dependencies_are_read(fmus):

@@ -79,17 +79,9 @@ def _check_binaries(fmus: Path, system, fmi_version: int, target: str) -> None:
 
 
 @pytest.fixture(scope="module")
-def hosts(tmp_path_factory):
-    """Hosts built on demand, by (FMI version, target)."""
-    built: dict[tuple[int, str], Path] = {}
-    folder = tmp_path_factory.mktemp("cross_hosts")
-
-    def get(fmi_version: int, target: str) -> Path:
-        if (fmi_version, target) not in built:
-            built[fmi_version, target] = build_host(folder / f"fmi{fmi_version}_host_{target}", fmi_version, target)
-        return built[fmi_version, target]
-
-    yield get
+def hosts(c_hosts):
+    """The C hosts by (FMI version, target) (tests/conftest.py c_hosts); Wine stopped after the module."""
+    yield c_hosts
     stop_wine()
 
 

@@ -24,7 +24,7 @@ from fmpy.fmi2 import (
 )
 from fmpy.validation import validate_fmu
 
-from conftest import LOG_SINKS, fmi_callbacks
+from helpers.fmi import LOG_SINKS, fmi_callbacks
 
 from fmu_support.build import FmuBuildError, build_fmu
 from fmu_support.shell import DeclarationError, ShellSlave
@@ -201,8 +201,17 @@ def test_model_error_in_step_gives_fmi2error_with_message(probe):
     assert status == FMI2_ERROR
     assert "t=0.2" in msg and "probe failure requested" in msg
     assert "100% on purpose" in msg  # a '%' survives both printf layers
-    probe.fmu.setBoolean([probe.vr["fail"]], [False])
-    probe.fmu.doStep(2 * H, H)  # the Python instance survived
+    # the Python instance survived (pythonfmu alone: fmi2Fatal, instance destroyed); as the native
+    # layer, it is now in FMI's error state: getters work, steps are refused until fmi2Reset
+    assert math.isfinite(probe.get("y")[0])
+    with pytest.raises(FMICallException):
+        probe.fmu.doStep(2 * H, H)
+    assert "fmi2DoStep called in the wrong state: the instance is error" in probe.messages[-1][1]
+    probe.fmu.reset()
+    probe.fmu.setupExperiment(startTime=0.0)
+    probe.fmu.enterInitializationMode()
+    probe.fmu.exitInitializationMode()
+    probe.fmu.doStep(0.0, H)
 
 
 def test_plain_discard_stays_discard(probe):

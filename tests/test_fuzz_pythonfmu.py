@@ -66,7 +66,7 @@ def _instance(fmu: Path, messages: list):
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
-    from conftest import fmi_callbacks, LOG_SINKS
+    from helpers.fmi import fmi_callbacks, LOG_SINKS
 
     md = read_model_description(str(fmu))
     slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu)), modelIdentifier=md.coSimulation.modelIdentifier,

@@ -92,7 +92,6 @@ def test_experiments_are_reproducible():
 
 
 def test_experiment_as_cosimulation_matches_in_process(fmu_dir):
-    pytest.importorskip("cosim")
     exp = LocalExperiment(region=3, n_samples=40, noise_seed=2, plant_seed=2, settle=0.5)
     a = run_experiment(exp)
     b = run_experiment(exp, runner="cosim", fmu_dir=fmu_dir)

@@ -48,7 +48,8 @@ def test_scalar_kalman_closed_forms(Qn, Rn):
 
 def test_matrix_gains_match_python_control():
     """Cross-check dlqr/dlqe on a random 4-state system with python-control (1e-8 relative)."""
-    control = pytest.importorskip("control")
+    import control  # a dependency of the project (pyproject.toml), not optional
+
     rng = np.random.default_rng(3)
     A = rng.normal(size=(4, 4)) * 0.4
     B = rng.normal(size=(4, 2))

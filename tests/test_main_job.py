@@ -1,13 +1,31 @@
-"""The main job (python -m experiments): reproducibility and a user's own controller."""
+"""The main job (python -m experiments): the report it promises, reproducibility, a user's own controller.
+
+The report checks read one run of the whole job (tests/conftest.py ``main_job``: every
+controller, experiment and section on the native FMUs, one plant seed, a short campaign):
+every section and table the README and docs/experiments.md promise is there with a row per
+controller, the tables show what results.json holds, every claim has a verdict, the campaign
+wrote its files, and every figure the pages show exists.
+"""
 import json
 import math
 from pathlib import Path
 
 import pytest
 
+from experiments.catalog import CONTROLLERS, KINDS, experiment
+from experiments.claims import CLAIMS
 from experiments.main import main
+from experiments.report import fmt
 
 USER_FIXTURE = Path(__file__).parent / "fmu_fixtures" / "user_controller" / "UserPID.py"
+AXES = ("pitch", "roll", "yaw")
+
+#: the report's sections, in order (## headings of tables.md)
+SECTIONS = ["Testbed control: the paper's Tables 5-7", "One-by-one steps (the paper's Figs. 7, 18)",
+            "Anti-disturbance (the paper's Figs. 22, 23)", "Control effort", "Sweep over the 16 working regions",
+            "Identification: modelling accuracy (the paper's Tables 2-4)",
+            "6-DOF quadrotor: Islam et al.'s LQR / 1-DOF LQG / 2-DOF LQG tracking study",
+            "Robustness campaign: every controller over sampled plants", "Claims of the two papers, checked"]
 
 
 def _run(out, fmu_dir, *extra):
@@ -16,6 +34,125 @@ def _run(out, fmu_dir, *extra):
     return json.loads((out / "results.json").read_text())
 
 
+def _md_tables(md: str) -> dict[str, tuple[list[str], list[list[str]]]]:
+    """tables.md's tables: {title: (header, rows)}, the cells stripped."""
+    tables, lines = {}, md.splitlines()
+    for i, line in enumerate(lines):
+        if line.startswith("**") and line.endswith("**") and i + 2 < len(lines) and lines[i + 2].startswith("| "):
+            rows = []
+            for row in lines[i + 2:]:
+                if not row.startswith("|"):
+                    break
+                rows.append([c.strip() for c in row.strip()[1:-1].split(" | ")])
+            tables[line.strip("*")] = (rows[0], rows[2:])  # rows[1]: the |---| rule
+    return tables
+
+
+def _table(tables: dict, name: str) -> tuple[list[str], list[list[str]]]:
+    """The table titled ``name``, or the one table titled ``name: ...``."""
+    if name in tables:
+        return tables[name]
+    [hit] = [t for title, t in tables.items() if title.startswith(name + ":")]
+    return hit
+
+
+@pytest.fixture(scope="module")
+def report(main_job):
+    """(results.json, tables.md text, its tables) of the session's main-job run."""
+    md = (main_job / "tables.md").read_text()
+    return json.loads((main_job / "results.json").read_text()), md, _md_tables(md)
+
+
+# ---------------------------------------------------------------------------------- what the report promises
+def test_every_section_and_table_is_there_with_a_row_per_controller(report):
+    res, md, tables = report
+    assert [line[3:] for line in md.splitlines() if line.startswith("## ")] == SECTIONS
+    labels = [c.label for c in CONTROLLERS]
+    for n in range(2, 8):
+        assert [t for t in tables if t.startswith(f"Table {n}:")], f"Table {n} missing from tables.md"
+    for n in (5, 6, 7):
+        assert [r[0] for r in _table(tables, f"Table {n}")[1]] == labels, f"Table {n}"
+    assert [r[0] for r in _table(tables, "Control effort [V]")[1]] == labels
+    assert {r[0] for r in _table(tables, "Disturbance rejection")[1]} == set(labels)
+    assert {r[0] for r in _table(tables, "Every transition")[1]} == set(labels)
+    header, rows = _table(tables, "Steady-state error by region [deg]")
+    assert header[2:] == labels and {int(r[0]) for r in rows} == set(range(1, 17))  # every working region
+    assert set(res) == {"testbed", "failed_runs", "identification", "quad6_study", "campaign", "claims"}
+    assert res["failed_runs"] == []
+    assert set(res["testbed"]) == {c.key for c in CONTROLLERS}
+    for key, kinds in res["testbed"].items():
+        assert set(kinds) == set(KINDS), key
+
+
+def test_tables_5_to_7_show_what_results_json_holds(report):
+    res, _, tables = report
+    for n, name in ((5, "ss_std"), (6, "overshoot"), (7, "transient_time")):
+        rows = {r[0]: r for r in _table(tables, f"Table {n}")[1]}
+        for c in CONTROLLERS:
+            tab = res["testbed"][c.key]["simultaneous"]["tables"]
+            for i, axis in enumerate(AXES):
+                assert rows[c.label][1 + 2 * i] == fmt(tab[axis][name]), (n, c.key, axis)
+            if name == "ss_std":
+                assert all(0.02 < tab[a][name] < 2.0 for a in AXES), (c.key, tab)
+
+
+def test_every_claim_has_a_verdict(report):
+    res, _, tables = report
+    claims = res["claims"]
+    assert [c["key"] for c in claims] == [key for key, _, _ in CLAIMS]
+    for c in claims:
+        assert c["verdict"] in ("supported", "not supported"), c  # none "not evaluated": every input ran
+        assert c["detail"]
+    header, rows = _table(tables, "Claims")
+    assert header[-2:] == ["campaign: holds on", "campaign: paired differences"]
+    assert [(r[0], r[1]) for r in rows] == [(c["claim"], c["verdict"]) for c in claims]
+    # where the campaign can test a claim (a scenario with steps: all but the pulses claim) the
+    # table says on how many of its plants it holds, and the paired differences
+    campaign = {c["key"]: c for c in res["campaign"]["claims"]}
+    assert {k for k, c in campaign.items() if c["status"] == "evaluated"} == {"wu-control", "wu-faster", "lqg-noise"}
+    assert "scenario" in campaign["wu-disturbance"]["detail"]
+    for c, row in zip(claims, rows):
+        if c["key"] not in campaign:
+            assert row[3:] == ["-", "-"], row
+        elif campaign[c["key"]]["status"] == "evaluated":
+            assert f"of {campaign[c['key']]['n_plants']} plants" in row[3] and " minus " in row[4], row
+        else:
+            assert row[3] == "not evaluated" and row[4] == campaign[c["key"]]["detail"], row
+
+
+def test_campaign_section_and_files(report, main_job):
+    from experiments.campaign.report import read_csv
+
+    res, _, tables = report
+    camp = main_job / "campaign"
+    for name in ("flights.csv", "summary.json", "campaign.json", "index.html"):
+        assert (camp / name).is_file(), name
+    n = res["campaign"]["settings"]["flights"]
+    rows = read_csv(camp / "flights.csv")
+    keys = [c.key for c in CONTROLLERS]
+    assert sorted((r["controller"], r["flight"]) for r in rows) == sorted((k, f) for k in keys for f in range(n))
+    assert set(res["campaign"]["controllers"]) == set(keys)
+    assert [r[:2] for r in _table(tables, "Flights and success rate")[1]] == [[k, str(n)] for k in keys]
+    metrics = _table(tables, "Median [95 % bootstrap interval] over the flights that ran to their end")
+    assert metrics[0] == ["metric", *keys] and len(metrics[1]) >= 10
+
+
+def test_every_figure_shown_exists(main_job):
+    import re
+
+    html = (main_job / "index.html").read_text()
+    shown = re.findall(r"<img src='([^']+)'", html)
+    assert len(shown) >= len(CONTROLLERS) * len(KINDS)
+    for src in shown:
+        assert (main_job / src).stat().st_size > 1000, src
+    for c in CONTROLLERS:  # every run has its figure
+        for kind in KINDS:
+            assert f"figures/{experiment(c, kind).name}.png" in shown, (c.key, kind)
+    for a in AXES:
+        assert f"figures/compare_simultaneous_{a}.png" in shown
+
+
+# ---------------------------------------------------------------------------------- reproducible, user controllers
 def test_same_command_twice_gives_bit_identical_results_json(fmu_dir, tmp_path):
     a = tmp_path / "a"
     b = tmp_path / "b"
@@ -23,22 +160,6 @@ def test_same_command_twice_gives_bit_identical_results_json(fmu_dir, tmp_path):
     _run(b, fmu_dir, "--controllers", "PhysicalLQR")
     assert (a / "results.json").read_bytes() == (b / "results.json").read_bytes()
     assert (a / "tables.md").read_bytes() == (b / "tables.md").read_bytes()
-
-
-def test_results_json_holds_the_table_numbers(fmu_dir, tmp_path):
-    res = _run(tmp_path / "r", fmu_dir, "--controllers", "PhysicalLQR")
-    tab = res["testbed"]["PhysicalLQR"]["simultaneous"]["tables"]
-    md = (tmp_path / "r" / "tables.md").read_text()
-    table5 = md[md.index("**Table 5"):md.index("**Table 6")]
-    row = next(line for line in table5.splitlines() if line.startswith("| physical-model LQR |"))
-    cells = [c.strip() for c in row.strip("|").split("|")]
-    for i, axis in enumerate(("pitch", "roll", "yaw")):
-        v = tab[axis]["ss_std"]
-        assert 0.05 < v < 2.0
-        assert cells[1 + 2 * i] == f"{v:.3f}"  # Table 5 shows what results.json holds
-    html = (tmp_path / "r" / "index.html").read_text()
-    fig = "figures/testbed_physicallqr_simultaneous.png"
-    assert fig in html and (tmp_path / "r" / fig).is_file()
 
 
 def test_user_controller_recipe(fmu_dir, tmp_path):
@@ -49,7 +170,7 @@ def test_user_controller_recipe(fmu_dir, tmp_path):
     res = _run(tmp_path / "rep", fmu_dir, "--controllers", "PhysicalLQR", "--controller", f"UserPID={fmu}")
     mine = res["testbed"]["UserPID"]["simultaneous"]
     assert not mine["stop_contact"]
-    for axis in ("pitch", "roll", "yaw"):
+    for axis in AXES:
         assert mine["tables"][axis]["ss_std"] is not None and math.isfinite(mine["tables"][axis]["ss_std"])
     md = (tmp_path / "rep" / "tables.md").read_text()
     assert "UserPID (user)" in md and "physical-model LQR" in md

@@ -29,7 +29,6 @@ import numpy as np
 import pytest
 
 from masterbench import report
-from masterbench.build import build as build_suite
 from masterbench.case import Run, observed_order
 from masterbench.cases import NAMES, load
 from masterbench.masters import all_masters, load as load_master
@@ -45,29 +44,42 @@ LIBCOSIM_CASES = ["two-mass", "two-mass-stiff", "multi-rate", "algebraic-loop", 
 
 
 @pytest.fixture(scope="module")
-def suite_fmus(fmu_dir):
-    """The suite's FMUs and SSPs beside the project's FMUs (quadrotor case)."""
-    dest = fmu_dir / "masterbench"
-    build_suite(dest, quiet=True)
-    return dest
+def suite_fmus(masterbench_fmus):
+    """The suite's FMUs and SSPs beside the project's FMUs (quadrotor case): tests/conftest.py."""
+    return masterbench_fmus
 
 
 @pytest.fixture(scope="module")
-def cosim_rows(suite_fmus, tmp_path_factory):
-    out = tmp_path_factory.mktemp("masterbench_cosim")
-    results = run_suite([load(n) for n in NAMES], COSIM, out, suite_fmus, log=lambda *a: None)
+def suite_runs(suite_fmus, tmp_path_factory):
+    """Every case on our masters and the fast ones on libcosim, as run_suite runs them; the
+    cells are independent worker processes, so three run_suite calls go in parallel (half the
+    cases each for ours, libcosim beside them): {"cosim": (results, out), "libcosim": results}."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    cosim_out = tmp_path_factory.mktemp("masterbench_cosim")
+    lib_out = tmp_path_factory.mktemp("masterbench_libcosim")
+    quiet = lambda *a: None  # noqa: E731
+    with ThreadPoolExecutor(3) as pool:
+        halves = [pool.submit(run_suite, [load(n) for n in NAMES[i::2]], COSIM, cosim_out, suite_fmus, quiet)
+                  for i in (0, 1)]
+        lib = (pool.submit(run_suite, [load(n) for n in LIBCOSIM_CASES], [load_master("libcosim")], lib_out,
+                           suite_fmus, quiet) if HAVE_LIBCOSIM else None)
+        by_name = {r.case.name: r for h in halves for r in h.result()}
+        return {"cosim": ([by_name[n] for n in NAMES], cosim_out), "libcosim": lib.result() if lib else None}
+
+
+@pytest.fixture(scope="module")
+def cosim_rows(suite_runs):
+    results, out = suite_runs["cosim"]
     data = report.write(results, COSIM, out)
     return {c["name"]: c["masters"] for c in data["cases"]}, out
 
 
 @pytest.fixture(scope="module")
-def libcosim_rows(suite_fmus, tmp_path_factory):
-    if not HAVE_LIBCOSIM:
+def libcosim_rows(suite_runs):
+    if suite_runs["libcosim"] is None:
         pytest.skip("libcosimpy not installed")
-    out = tmp_path_factory.mktemp("masterbench_libcosim")
-    masters = [load_master("libcosim")]
-    results = run_suite([load(n) for n in LIBCOSIM_CASES], masters, out, suite_fmus, log=lambda *a: None)
-    return {r.case.name: {m: s.to_json() for m, s in r.scores.items()} for r in results}
+    return {r.case.name: {m: s.to_json() for m, s in r.scores.items()} for r in suite_runs["libcosim"]}
 
 
 def test_summary_json_has_the_issue_schema(cosim_rows):
@@ -200,14 +212,8 @@ def test_scoring_helpers():
     assert bad.status == "fail" and "boom" in bad.note
 
 
-def test_cofmupy_in_its_own_venv(suite_fmus, tmp_path):
-    """cofmupy from PyPI in build/cofmupy-venv (made here if missing); skipped when it cannot be made."""
-    from masterbench.masters.cofmupy import ensure_venv
-
-    try:
-        ensure_venv(log=lambda *a: None)
-    except Exception as exc:  # no network to PyPI, ...
-        pytest.skip(f"cofmupy venv unavailable: {exc}")
+def test_cofmupy_in_its_own_venv(suite_fmus, cofmupy_python, tmp_path):
+    """cofmupy from PyPI in build/cofmupy-venv (tests/conftest.py cofmupy_python: skipped when it cannot be made)."""
     masters = [load_master("cofmupy")]
     results = run_suite([load("two-mass")], masters, tmp_path, suite_fmus, log=lambda *a: None)
     cell = results[0].scores["cofmupy"]

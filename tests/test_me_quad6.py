@@ -1,8 +1,8 @@
 """Model Exchange of the native Quadrotor6DOF (FMI 2.0 and 3.0) == its Co-Simulation.
 
-The ME-capable FMU is built the way build_fmus.py builds it (the pythonfmu twin's variables
-+ fmu_support.me_variables + ``build_native_fmu(model_exchange=True)``), once per FMI
-version, into a temporary folder. Its ME interface is integrated by fmpy (CVode, BDF,
+The ME-capable FMU is the session's build of build_fmus.py (tests/conftest.py fmu_dir: the
+pythonfmu twin's variables + fmu_support.me_variables + ``build_native_fmu(model_exchange=True)``),
+in both FMI versions. Its ME interface is integrated by fmpy (CVode, BDF,
 ``relative_tolerance`` RTOL, absolute tolerance RTOL * nominal = RTOL: every nominal is 1)
 and compared with its CS interface (RK4, ``substeps`` = 2 per communication step of 0.01 s)
 at the communication points.
@@ -36,6 +36,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from helpers.me_tolerance import cvode_error, rk4_error, step_signal as held
+
 ROOT = Path(__file__).resolve().parent.parent
 SYSTEM = ROOT / "systems" / "quad6_circle_clean_lqr.ssd"
 NAME = "Quadrotor6DOF"
@@ -53,23 +55,9 @@ pytestmark = [
 
 # ---------------------------------------------------------------------------------- fixtures
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory, fmu_dir) -> dict[int, Path]:
-    """{2: FMI 2.0 FMU, 3: FMI 3.0 FMU}, both CS + ME, built as build_fmus.py builds them
-    (from the pythonfmu twin of the session's build, tests/conftest.py fmu_dir)."""
-    from fmpy import read_model_description
-
-    from fmu_support.me_variables import me_variables
-    from fmu_support.native_build import build_native_fmu, model_sources, variables_from_model_description
-
-    twin = fmu_dir / f"{NAME}.fmu"
-    variables = variables_from_model_description(twin)
-    me = me_variables(NAME, variables)
-    assert me is not None
-    out = tmp_path_factory.mktemp("me_quad6")
-    description = read_model_description(str(twin)).description or ""
-    return {v: build_native_fmu(NAME, variables + me, model_sources(NAME), out / f"fmi{v}", fmi_version=v,
-                                step_size=H, description=description, model_exchange=True)
-            for v in (2, 3)}
+def fmus(fmu_dir) -> dict[int, Path]:
+    """{2: FMI 2.0 FMU, 3: FMI 3.0 FMU}, both CS + ME (the session's build, tests/conftest.py fmu_dir)."""
+    return {2: fmu_dir / "native" / f"{NAME}.fmu", 3: fmu_dir / "fmi3" / f"{NAME}.fmu"}
 
 
 @pytest.fixture(scope="module")
@@ -93,19 +81,8 @@ def recorded(fmu_dir):
 
 
 def step_signal(U: np.ndarray, h: float = H) -> np.ndarray:
-    """fmpy input: U[k] held on [k h, (k + 1) h) (two rows at every switching time)."""
-    n = len(U)
-    rows = [(0.0, *U[0])]
-    for k in range(1, n):
-        rows.append((k * h, *U[k - 1]))
-        rows.append((k * h, *U[k]))
-    rows.append((n * h, *U[n - 1]))
-    names = ["time", "U1", "U2", "U3", "U4"]
-    sig = np.zeros(len(rows), dtype=[(c, float) for c in names + ["dU1", "dU2", "dU3", "dU4"]])
-    arr = np.array(rows)
-    for j, c in enumerate(names):
-        sig[c] = arr[:, j]
-    return sig
+    """fmpy input: U[k] held on [k h, (k + 1) h); dU1..dU4 stay 0."""
+    return held(U, h, ("U1", "U2", "U3", "U4"), ("dU1", "dU2", "dU3", "dU4"))
 
 
 def run(fmu: Path, kind: str, stop: float, *, start=None, signal=None, rtol=RTOL, interval=H, **kw):
@@ -127,16 +104,12 @@ def meas(res) -> np.ndarray:
     return np.stack([res[s + "_meas"] for s in STATES], axis=1)
 
 
-def running_max(a: np.ndarray) -> np.ndarray:
-    return np.maximum.accumulate(np.abs(a), axis=0)
-
-
 def tolerance(fmu: Path, stop: float, start: dict, signal, cs2: np.ndarray, me: np.ndarray) -> np.ndarray:
     """SAFETY * (e_rk4 + e_cvode) per row and state (see the module docstring)."""
     cs4 = states(run(fmu, "CoSimulation", stop, start={**start, "substeps": 4}, signal=signal))
     me_tight = states(run(fmu, "ModelExchange", stop, start=start, signal=signal, rtol=RTOL / 100))
-    e_rk4 = running_max((cs2 - cs4) * 16.0 / 15.0)
-    e_cvode = running_max(me - me_tight) + RTOL * (1.0 + np.abs(me))
+    e_rk4 = rk4_error(cs2, cs4)
+    e_cvode = cvode_error(me, me_tight, RTOL)
     print(f"\n  e_rk4 max {e_rk4.max():.3g}, e_cvode max {e_cvode.max():.3g}")
     return SAFETY * (e_rk4 + e_cvode)
 

@@ -1,7 +1,7 @@
 """Model Exchange of the native QuadrotorTestbed (FMI 2.0 and 3.0) == its Co-Simulation; the rigid stops.
 
-The plant FMU (CS + ME in one FMU, both FMI versions) is built as build_fmus.py builds it, into a
-temporary folder. Its ME interface is integrated by fmpy (CVode, BDF, ``relative_tolerance`` RTOL,
+The plant FMU (CS + ME in one FMU, both FMI versions) is the session's build of build_fmus.py
+(tests/conftest.py fmu_dir). Its ME interface is integrated by fmpy (CVode, BDF, ``relative_tolerance`` RTOL,
 absolute tolerance RTOL * nominal = RTOL: every nominal is 1) and compared with its CS interface (RK4,
 ``max_substep`` 0.0125 s, communication step H = noise_period = 0.1 s) at the communication points.
 
@@ -35,6 +35,7 @@ import numpy as np
 import pytest
 
 from fmu_support import native_build as nb
+from helpers.me_tolerance import cvode_error, rk4_error, step_signal as held
 
 ROOT = Path(__file__).resolve().parent.parent
 NAME = "QuadrotorTestbed"
@@ -58,19 +59,9 @@ pytestmark = pytest.mark.skipif(nb.find_c_compiler() is None,
 
 # ---------------------------------------------------------------------------------- fixtures
 @pytest.fixture(scope="module")
-def built(tmp_path_factory) -> Path:
-    """The plant and the rest of testbed_physical_lqr.ssd, every flavour, built by build_fmus.build."""
-    import build_fmus
-
-    out = tmp_path_factory.mktemp("me_testbed") / "fmus"
-    build_fmus.build(out, only=[NAME, "PhysicalLQR", "Setpoints", "Disturbance"], quiet=True)
-    return out
-
-
-@pytest.fixture(scope="module")
-def fmus(built) -> dict[int, Path]:
-    """{2: FMI 2.0 FMU, 3: FMI 3.0 FMU}, both CS + ME."""
-    return {2: built / "native" / f"{NAME}.fmu", 3: built / "fmi3" / f"{NAME}.fmu"}
+def fmus(fmu_dir) -> dict[int, Path]:
+    """{2: FMI 2.0 FMU, 3: FMI 3.0 FMU}, both CS + ME (the session's build, tests/conftest.py fmu_dir)."""
+    return {2: fmu_dir / "native" / f"{NAME}.fmu", 3: fmu_dir / "fmi3" / f"{NAME}.fmu"}
 
 
 @pytest.fixture(scope="module")
@@ -84,13 +75,13 @@ def trim_v() -> list[float]:
 
 
 @pytest.fixture(scope="module")
-def recorded(built):
+def recorded(fmu_dir):
     """PhysicalLQR's commands U[k] (held on [t_k, t_k + H)) of the closed-loop CS run of
     systems/testbed_physical_lqr.ssd (the step schedule 22/20/0 -> 30/25/10 at 5 s -> 22/20/0 at 30 s) on
     the native FMUs, the first REPLAY_T seconds, and the run. The plant steps first on row k's commands."""
     import cosim
 
-    res = cosim.simulate(SYSTEM, fmu_dir=built / "native")
+    res = cosim.simulate(SYSTEM, fmu_dir=fmu_dir / "native")
     assert res.order.index("plant") < res.order.index("controller")
     n = int(round(REPLAY_T / res.step))
     assert res.step == H
@@ -101,19 +92,8 @@ def recorded(built):
 
 
 def step_signal(U: np.ndarray, h: float = H) -> np.ndarray:
-    """fmpy input: U[k] held on [k h, (k + 1) h) (two rows at every switching time)."""
-    n = len(U)
-    rows = [(0.0, *U[0])]
-    for k in range(1, n):
-        rows.append((k * h, *U[k - 1]))
-        rows.append((k * h, *U[k]))
-    rows.append((n * h, *U[n - 1]))
-    sig = np.zeros(len(rows), dtype=[("time", float)] + [(v, float) for v in V_NAMES]
-                   + [("d" + v, float) for v in V_NAMES])  # the disturbance inputs stay 0
-    arr = np.array(rows)
-    for j, c in enumerate(("time",) + V_NAMES):
-        sig[c] = arr[:, j]
-    return sig
+    """fmpy input: U[k] held on [t_k, t_k + h); the disturbance inputs stay 0."""
+    return held(U, h, V_NAMES, tuple("d" + v for v in V_NAMES))
 
 
 def run(fmu: Path, kind: str, stop: float, *, start=None, signal=None, rtol=RTOL, **kw):
@@ -131,10 +111,6 @@ def cols(res, names) -> np.ndarray:
     return np.stack([res[n] for n in names], axis=1)
 
 
-def running_max(a: np.ndarray) -> np.ndarray:
-    return np.maximum.accumulate(np.abs(a), axis=0)
-
-
 def tolerance(fmu: Path, stop: float, start: dict, signal, cs: np.ndarray, me: np.ndarray) -> np.ndarray:
     """SAFETY * (e_rk4 + e_cvode) per row and state (see the module docstring)."""
     start = dict(start or {})
@@ -142,8 +118,8 @@ def tolerance(fmu: Path, stop: float, start: dict, signal, cs: np.ndarray, me: n
     assert pj is None, "the Richardson run sets params_json itself"
     cs2 = cols(run(fmu, "CoSimulation", stop, start={**start, "params_json": HALF_SUBSTEP}, signal=signal), STATES)
     me_tight = cols(run(fmu, "ModelExchange", stop, start=start, signal=signal, rtol=RTOL / 10), STATES)
-    e_rk4 = running_max((cs - cs2) * 16.0 / 15.0)
-    e_cvode = running_max((me - me_tight) * 10.0 / 9.0) + RTOL * (1.0 + np.abs(me))
+    e_rk4 = rk4_error(cs, cs2)
+    e_cvode = cvode_error(me, me_tight, RTOL, 10.0 / 9.0)
     print(f"\n  e_rk4 max {e_rk4.max():.3g}, e_cvode max {e_cvode.max():.3g} (angles: rk4 "
           f"{e_rk4[:, :3].max():.3g} rad, cvode {e_cvode[:, :3].max():.3g} rad)")
     return SAFETY * (e_rk4 + e_cvode)

@@ -167,6 +167,7 @@ class PythonController:
 
     def initialize(self, t0: float) -> None:
         self.s.setup_experiment(t0)
+        self.s.enter_initialization_mode()
         self.s.exit_initialization_mode()
 
     def step(self, t: float, h: float) -> bool:

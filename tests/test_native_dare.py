@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import ctypes
 import shutil
-import subprocess
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,29 +20,10 @@ import scipy.linalg
 from controller_fmu.gain_scheduled_arx import weights
 from experiments.identification import identify
 from controller_fmu.lqr import _newton_from
+from helpers.native_lib import NATIVE, build_native_lib
 from sysid.statespace import incremental_state_space
 
-ROOT = Path(__file__).resolve().parent.parent
-NATIVE = ROOT / "native"
-CFLAGS = ["-std=c99", "-O2", "-fPIC", "-Wall", "-Wextra", "-Werror"]
-
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
-
-
-def build_native_lib(out: Path, sources: list[Path], extra: str = "", name: str = "libtest.so") -> ctypes.CDLL:
-    """Compile ``sources`` (+ C text ``extra``) with the native flags into a shared library."""
-    out.mkdir(parents=True, exist_ok=True)
-    srcs = [str(s) for s in sources]
-    if extra:
-        (out / "extra.c").write_text(extra)
-        srcs.append(str(out / "extra.c"))
-    lib = out / name
-    cmd = ["gcc", *CFLAGS, "-shared", "-I", str(NATIVE / "common"), "-I", str(NATIVE / "include"),
-           "-I", str(NATIVE / "models"),
-           "-o", str(lib), *srcs, "-lm"]
-    r = subprocess.run(cmd, capture_output=True, text=True)
-    assert r.returncode == 0, f"{' '.join(cmd)}\n{r.stdout}\n{r.stderr}"
-    return ctypes.CDLL(str(lib))
 
 
 class DareOpts(ctypes.Structure):

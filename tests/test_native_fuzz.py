@@ -1,5 +1,5 @@
-"""Fuzz every native FMU (fmus/native/*.fmu, fmus/fmi3/*.fmu, and the layer's test model),
-each in its own process (tests/native_fuzz_worker.py): seeded random sequences of
+"""Fuzz every native FMU (the session's fmus/native/*.fmu, fmus/fmi3/*.fmu, and the layer's test model),
+each in its own process (tests/helpers/native_fuzz_worker.py): seeded random sequences of
 set/get/doStep/state/serialize calls with NaN, inf, huge values, odd step sizes,
 out-of-order calls and corrupted state bytes.
 
@@ -28,23 +28,14 @@ from fmu_support import native_build as nb
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
-FIX = HERE / "native_fixtures"
 SEQUENCES = int(os.environ.get("FUZZ_SEQUENCES", "40"))
 CALLS = int(os.environ.get("FUZZ_CALLS", "60"))
 SEED = int(os.environ.get("FUZZ_SEED", "0"))
 
-BUILT = sorted([*(ROOT / "fmus" / "native").glob("*.fmu"), *(ROOT / "fmus" / "fmi3").glob("*.fmu")])
+#: the native models: build_fmus.py makes fmus/native/<Name>.fmu and fmus/fmi3/<Name>.fmu of each
+MODELS = sorted(p.stem for p in (ROOT / "native" / "models").glob("*.c"))
 
-
-@pytest.fixture(scope="module")
-def fixture_fmus(tmp_path_factory):
-    if nb.find_c_compiler() is None:
-        pytest.skip("no C compiler")
-    sys.path.insert(0, str(FIX))
-    from qfgain_vars import VARIABLES
-
-    return {v: nb.build_native_fmu("QfGain", VARIABLES, [FIX / "QfGain.c"], tmp_path_factory.mktemp(f"fz{v}"),
-                                   fmi_version=v, step_size=0.1) for v in (2, 3)}
+pytestmark = pytest.mark.skipif(nb.find_c_compiler() is None, reason="no C compiler: no native FMU to fuzz")
 
 
 ASAN = os.environ.get("FUZZ_ASAN") == "1"
@@ -75,7 +66,7 @@ def fuzz(fmu: Path, seed: int, tmp: Path | None = None) -> dict:
         import tempfile
 
         target, env = _sanitized(fmu, Path(tmp or tempfile.mkdtemp(prefix="asan_")) / fmu.stem)
-    res = subprocess.run([sys.executable, str(HERE / "native_fuzz_worker.py"), str(target), str(seed),
+    res = subprocess.run([sys.executable, str(HERE / "helpers" / "native_fuzz_worker.py"), str(target), str(seed),
                           str(SEQUENCES), str(CALLS)], capture_output=True, text=True, timeout=1200, cwd=str(ROOT),
                          env=env)
     assert res.returncode == 0, (f"{fmu}: the fuzz process died with status {res.returncode} "
@@ -89,24 +80,17 @@ def fuzz(fmu: Path, seed: int, tmp: Path | None = None) -> dict:
 
 
 @pytest.mark.parametrize("version", [2, 3], ids=["fmi2", "fmi3"])
-def test_fuzz_layer_test_model(fixture_fmus, version, tmp_path):
-    report = fuzz(fixture_fmus[version], SEED + version, tmp_path)
+def test_fuzz_layer_test_model(qfgain_fmus, version, tmp_path):
+    report = fuzz(qfgain_fmus[version], SEED + version, tmp_path)
     assert report["statuses"][3] > 0 and report["statuses"][0] > 0  # errors were provoked, steps were made
 
 
-@pytest.mark.skipif(not BUILT, reason="no native FMUs built in fmus/ (python build_fmus.py)")
-@pytest.mark.parametrize("fmu", BUILT, ids=[f"{p.parent.name}/{p.stem}" for p in BUILT])
-def test_fuzz_built_native_fmu(fmu, tmp_path):
+@pytest.mark.parametrize("flavour", ["native", "fmi3"])
+@pytest.mark.parametrize("name", MODELS)
+def test_fuzz_built_native_fmu(fmu_dir, name, flavour, tmp_path):
+    """Every native FMU of the session's build (tests/conftest.py fmu_dir): one per native/models/*.c."""
+    fmu = fmu_dir / flavour / f"{name}.fmu"
+    assert fmu.is_file(), f"native/models/{name}.c exists but the build made no {flavour}/{name}.fmu"
     report = fuzz(fmu, SEED + sum(map(ord, fmu.stem)), tmp_path)
     # the plants are Model Exchange FMUs too: every other sequence drives an ME instance
     assert report["model_exchange"] == (fmu.stem in ("QuadrotorTestbed", "Quadrotor6DOF")), report
-
-
-@pytest.mark.skipif(bool(BUILT), reason="fmus/native and fmus/fmi3 exist: fuzzed one by one above")
-def test_fuzz_session_built_native_fmus(fmu_dir, tmp_path):
-    """Without a built fmus/ folder: fuzz the native FMUs the test session built (conftest fmu_dir)."""
-    found = sorted([*(fmu_dir / "native").glob("*.fmu"), *(fmu_dir / "fmi3").glob("*.fmu")])
-    if not found:
-        pytest.skip("no native models yet (native/models/*.c)")
-    for fmu in found:
-        fuzz(fmu, SEED + sum(map(ord, fmu.stem)), tmp_path / fmu.parent.name)

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 import cosim
-from benchmarks.c_host import build_host, find_cc, write_plan
+from benchmarks.c_host import find_cc, write_plan
 
 ROOT = Path(__file__).resolve().parents[1]
 SYSTEMS = ROOT / "systems"
@@ -44,8 +44,9 @@ def native_dir(fmu_dir) -> Path:
 
 
 @pytest.fixture(scope="module")
-def c_host(tmp_path_factory) -> Path:
-    return build_host(tmp_path_factory.mktemp("c_host") / "fmi2_host")
+def c_host(c_hosts) -> Path:
+    """The FMI 2.0 C host for this machine (tests/conftest.py c_hosts)."""
+    return c_hosts(2)
 
 
 @pytest.mark.parametrize("name", TESTBED_LOOPS)

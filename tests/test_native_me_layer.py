@@ -493,8 +493,6 @@ qf_status qf_initialize(void *data, double t0, const qf_env *env) {
     ModelData *d = data; (void)t0; (void)env; d->x = 1.0; d->der_x = -d->k; d->z = 2.0; return QF_OK; }
 qf_status qf_do_step(void *data, double t, double h, const qf_env *env) {
     ModelData *d = data; (void)t; (void)env; d->x *= exp(-d->k * h); return QF_OK; }
-qf_status qf_after_set(void *data, const qf_var *var, const qf_env *env) {
-    (void)data; (void)var; (void)env; return QF_OK; }
 void qf_me_get_states(const void *data, double *x) { x[0] = ((const ModelData *)data)->x; }
 void qf_me_set_states(void *data, const double *x) { ((ModelData *)data)->x = x[0]; }
 void qf_me_nominals(const void *data, double *n) { (void)data; n[0] = 1.0; }

@@ -24,6 +24,8 @@ import pytest
 
 from controller_fmu import quad6 as q6
 from controller_fmu.lqg import LQGDesign
+from experiments import quad6_inprocess as q6run
+from helpers.fmi import FmuInstance
 from plant_model import quadrotor6dof as qp
 from signals.trajectory import Trajectory
 
@@ -78,13 +80,10 @@ size_t shim_offset(int i) { return OFFSETS[i]; }
 
 # ---------------------------------------------------------------------------------- harness
 @pytest.fixture(scope="module")
-def py_fmus(tmp_path_factory) -> Path:
-    """The four FMUs in every flavour (the pythonfmu modelDescription gives the variables)."""
-    import build_fmus
-
-    out = tmp_path_factory.mktemp("q6py") / "fmus"
-    build_fmus.build(out, only=list(MODELS), quiet=True)  # every flavour: fmus/, fmus/native/, fmus/fmi3/
-    return out
+def py_fmus(fmu_dir) -> Path:
+    """The four FMUs in every flavour: the session's build (tests/conftest.py fmu_dir; the pythonfmu
+    modelDescription gives the variables)."""
+    return fmu_dir
 
 
 @pytest.fixture(scope="module")
@@ -520,7 +519,7 @@ def test_controller_errors_have_python_messages(native, resources, tmp_path):
 
 # ---------------------------------------------------------------------------------- closed loops
 def _native_closed_loop(native, traj, case, label, duration, seed=0):
-    """The loop of controller_fmu.quad6.simulate (Gauss-Seidel, plant first) on the C models."""
+    """The loop of experiments.quad6_inprocess.simulate (Gauss-Seidel, plant first) on the C models."""
     kind, opts = _LABELS[label]
     tr_params = {"kind": traj}
     tr = native("Trajectory")
@@ -529,7 +528,7 @@ def _native_closed_loop(native, traj, case, label, duration, seed=0):
     ctrl = native(kind)
     for k, v in opts.items():
         ctrl[k] = v
-    c = q6.islam_cases()[case]
+    c = q6run.islam_cases()[case]
     r0 = Trajectory(**tr_params).reference(0.0)
     plant["x0"], plant["y0"], plant["z0"], plant["psi0"] = r0
     plant["seed"] = seed
@@ -588,11 +587,11 @@ def _python_closed_loop(traj, case, label, duration, seed=0):
 
     kind, reading = {lab: (k, r) for lab, k, r in st.CONTROLLERS}[label]
     P = qp.QuadrotorParams()
-    c = q6.islam_cases()[case]
+    c = q6run.islam_cases()[case]
     tr = Trajectory(traj)
     r0 = tr.reference(0.0)
     plant = qp.QuadrotorPlant(P, qp.hover_state(*r0), noise_std=np.asarray(c.noise_std), seed=seed)
-    sampled = q6.SampledController(q6.make_controller(kind, reading=reading or q6.MAIN_READING), st.STEP,
+    sampled = q6.SampledController(q6run.make_controller(kind, reading=reading or q6.MAIN_READING), st.STEP,
                                    P.u_hover)
     h = st.STEP
     X, U, crashed = [plant.x.copy()], [], None
@@ -614,7 +613,7 @@ def _python_closed_loop(traj, case, label, duration, seed=0):
 def test_shipped_closed_loops_native_equal_core(native, traj, case, label):
     """Every configuration of systems/quad6_*.ssd, 10 s (the whole 40 s for the main
     2-DOF LQG with noise): the loop of the C models equals the same loop of the Python
-    cores bit for bit, and controller_fmu.quad6.simulate (references at ``(k + 1) h``,
+    cores bit for bit, and experiments.quad6_inprocess.simulate (references at ``(k + 1) h``,
     not ``k h + h``) to 1e-9."""
     from experiments import quad6_study as st
 
@@ -676,57 +675,13 @@ def test_shipped_systems_native_fmus_equal_pythonfmu(py_fmus):
     assert crashes == 4
 
 
-class _Fmu:
-    """One FMU instance through fmpy, FMI 2.0 or 3.0, with by-name get/set."""
-
-    def __init__(self, path: Path, instance: str, params: dict):
-        from fmpy import extract, read_model_description
-        from fmpy.fmi2 import FMU2Slave
-        from fmpy.fmi3 import FMU3Slave
-
-        md = read_model_description(str(path))
-        self.fmi3 = md.fmiVersion.startswith("3")
-        self.vr = {v.name: v.valueReference for v in md.modelVariables}
-        self.type = {v.name: v.type for v in md.modelVariables}
-        cls = FMU3Slave if self.fmi3 else FMU2Slave
-        token = md.instantiationToken if self.fmi3 else md.guid
-        self.f = cls(guid=token, unzipDirectory=extract(str(path)), modelIdentifier=md.coSimulation.modelIdentifier,
-                     instanceName=instance)
-        self.f.instantiate()
-        if self.fmi3:
-            self.f.enterInitializationMode(startTime=0.0)
-        else:
-            self.f.setupExperiment(startTime=0.0)
-            self.f.enterInitializationMode()
-        for k, v in params.items():
-            self.set(k, v)
-        self.f.exitInitializationMode()
-
-    def set(self, name, value):
-        t, vr = self.type[name], [self.vr[name]]
-        if t in ("Real", "Float64"):
-            (self.f.setFloat64 if self.fmi3 else self.f.setReal)(vr, [float(value)])
-        elif t in ("Integer", "Int32"):
-            (self.f.setInt32 if self.fmi3 else self.f.setInteger)(vr, [int(value)])
-        elif t == "Boolean":
-            self.f.setBoolean(vr, [bool(value)])
-        else:
-            self.f.setString(vr, [str(value)])
-
-    def get(self, names):
-        vrs = [self.vr[n] for n in names]
-        return list(self.f.getFloat64(vrs) if self.fmi3 else self.f.getReal(vrs))
-
-    def put(self, names, values):
-        vrs = [self.vr[n] for n in names]
-        (self.f.setFloat64 if self.fmi3 else self.f.setReal)(vrs, [float(v) for v in values])
-
-    def step(self, t, h):
-        self.f.doStep(t, h)
-
-    def close(self):
-        self.f.terminate()
-        self.f.freeInstance()
+def _Fmu(path: Path, instance: str, params: dict) -> FmuInstance:
+    """One FMU instance through fmpy (FMI 2.0 or 3.0), ``params`` set, out of initialization mode."""
+    inst = FmuInstance(path, instance, logging_on=False)
+    for k, v in params.items():
+        inst.set(k, v)
+    inst.f.exitInitializationMode()
+    return inst
 
 
 def _fmu_loop(folder: Path, traj, case, label, k0, n, comps=None):

@@ -18,7 +18,7 @@ import pytest
 
 from controller_fmu.rbfarx_lqr import RbfArxLqrDesign, RbfArxLQRController
 from experiments.identification import identify
-from test_native_dare import NATIVE, build_native_lib
+from helpers.native_lib import NATIVE, build_native_lib
 
 pytestmark = pytest.mark.skipif(__import__("shutil").which("gcc") is None, reason="needs gcc")
 
@@ -188,7 +188,7 @@ def run_both(lib, res, design, y, ref, u_start, h: float, t0: float = 0.0):
 def test_native_equals_the_python_core_on_random_sequences(native, design_text):
     lib, res = native
     design = RbfArxLqrDesign.from_json(design_text)
-    from test_gain_scheduled_arx import U_HOME
+    from helpers.controller_fmus import U_HOME
 
     worst, worst_K, fallbacks = 0.0, 0.0, []
     for seed in range(6):
@@ -333,7 +333,7 @@ def run_fmu(path: Path, y: np.ndarray, ref: np.ndarray, u_start, h: float = 0.1,
 
 
 def test_native_fmus_equal_the_pythonfmu_fmu(rbfarx_fmus):
-    from test_gain_scheduled_arx import U_HOME
+    from helpers.controller_fmus import U_HOME
 
     u0 = tuple(float(v) for v in U_HOME)
     worst = {}
@@ -368,7 +368,7 @@ SYSTEMS = sorted(p.name for p in (Path(__file__).resolve().parent.parent / "syst
 @pytest.mark.parametrize("name", SYSTEMS)
 def test_shipped_rbfarx_systems_natively_equal_the_pythonfmu_run(loop_fmus, name):
     import cosim
-    from conftest import ROOT
+    from helpers import ROOT
 
     base = cosim.simulate(ROOT / "systems" / name, fmu_dir=loop_fmus)
     res = cosim.simulate(ROOT / "systems" / name, fmu_dir=loop_fmus / "native")  # the master is FMI 2.0

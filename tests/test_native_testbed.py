@@ -1,7 +1,7 @@
 """Native (C) QuadrotorTestbed, Setpoints and Disturbance against their Python cores.
 
 Each C model (native/models/<Model>.c with native/common/*.c) is compiled into a test
-library and driven through ctypes (tests/native_model.py), side by side with the
+library and driven through ctypes (tests/helpers/native_model.py), side by side with the
 pythonfmu shell of the same FMU instantiated in-process, on seeded random inputs and
 parameter sets (noise and turbulence on, params_json overrides, stops hit, saturation):
 the outputs must agree to 1e-9 (they are in fact bit-identical; the largest difference
@@ -19,7 +19,7 @@ import random
 import numpy as np
 import pytest
 
-from native_model import NativeModel, build_native_model, python_shell, shell_log
+from helpers.native_model import NativeModel, build_native_model, python_shell, shell_log
 
 PLANT_FIELDS = [(n, "Real") for n in ("Vf", "Vr", "Vl", "Vb", "dVf", "dVr", "dVl", "dVb", "pitch", "roll", "yaw",
                                        "pitch_true", "roll_true", "yaw_true", "stop_contact")] + \
@@ -57,6 +57,7 @@ class Pair:
             self.c.set(k, v)
             setattr(self.py, k, v)
         self.rc = self.c.initialize(t0)
+        self.py.enter_initialization_mode()
         self.py.exit_initialization_mode()
         self.py_failed = any(m.status >= 3 for m in self.py.log_queue)
 
@@ -178,9 +179,11 @@ def test_native_plant_state_copy_replays_the_same_future(libs):
 
 
 def _core_message(pylog: str) -> str:
-    """The ModelError text of a Python shell's error log (after 'ModelError: ', before the traceback)."""
-    assert "ModelError: " in pylog, pylog
-    return pylog.split("ModelError: ", 1)[1].split("\nTraceback", 1)[0].strip()
+    """The ModelError text of a Python shell's error log: after 'initialization failed: ' (and an
+    exception name 'ModelError: ', if the shell prints one), before any traceback."""
+    assert "ModelError: " in pylog or "initialization failed: " in pylog, pylog
+    text = pylog.split("ModelError: ", 1)[1] if "ModelError: " in pylog else pylog.split("initialization failed: ", 1)[1]
+    return text.split("\nTraceback", 1)[0].strip()
 
 
 BAD_PARAMS = [
@@ -222,7 +225,9 @@ def test_bad_params_json_gives_the_python_message(libs, text):
     rc, ok = pair.step(0.0, 0.1)
     assert rc == 3 and not ok
     assert "plant not initialised (initialization failed earlier)" in pair.c.log()
-    assert "plant not initialised (initialization failed earlier)" in shell_log(pair.py)
+    # the shell refuses it itself (its FMI state machine, as the native layer would) or its core does
+    assert ("plant not initialised (initialization failed earlier)" in shell_log(pair.py)
+            or "fmi2DoStep called in the wrong state" in shell_log(pair.py))
 
 
 def test_bad_fmu_parameters_give_the_python_message(libs):
@@ -428,7 +433,7 @@ def test_python_repr_and_ascii_helpers(libs, tmp_path):
     import ctypes
 
     from fmu_support.native_build import compile_native_library
-    from native_model import NATIVE
+    from helpers.native_model import NATIVE
 
     acc = tmp_path / "acc.c"
     acc.write_text('#include "schedule.h"\n#define E __attribute__((visibility("default")))\n'
@@ -594,7 +599,7 @@ def test_native_plant_fmu_state_replays_the_same_future(built, flavour):
 def test_native_fmu_reports_a_bad_params_json_with_the_python_text(built):
     from fmpy.fmi1 import FMICallException
 
-    from conftest import LOG_SINKS, fmi_callbacks
+    from helpers.fmi import LOG_SINKS, fmi_callbacks
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
@@ -614,12 +619,26 @@ def test_native_fmu_reports_a_bad_params_json_with_the_python_text(built):
     f.freeInstance()
 
 
+def test_native_plant_fmu_ships_its_generated_parameter_code(built):
+    """sources/QuadrotorTestbed_params.h (the parameter code generated from plant_model/params.py)
+    is in both native flavours, as the generator writes it."""
+    import zipfile
+
+    from fmu_support.native_codegen import model_generated_sources
+
+    want = model_generated_sources("QuadrotorTestbed")["QuadrotorTestbed_params.h"]
+    for flavour in ("native", "fmi3"):
+        with zipfile.ZipFile(built / flavour / "QuadrotorTestbed.fmu") as z:
+            assert z.read("sources/QuadrotorTestbed_params.h").decode() == want, flavour
+            assert "QuadrotorTestbed_params.h" not in z.read("modelDescription.xml").decode()  # a header, no SourceFile
+
+
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
 def test_shipped_loop_with_native_plant_and_signals_equals_the_pythonfmu_loop(built, algorithm):
     """systems/testbed_physical_lqr.ssd with plant, setpoints and disturbance native (PhysicalLQR
     stays pythonfmu until its C model lands): the same results as the all-pythonfmu run."""
     import cosim
-    from conftest import ROOT
+    from helpers import ROOT
 
     def run(native):
         system = cosim.load_system(ROOT / "systems" / "testbed_physical_lqr.ssd")

@@ -20,9 +20,11 @@ pytestmark = pytest.mark.skipif(nb.find_c_compiler() is None, reason="no C compi
 
 
 def _natives(fmu_dir: Path, flavour: str) -> list[Path]:
+    """The session's native FMUs of ``flavour``: one per native/models/*.c (a missing one fails)."""
+    models = sorted(p.stem for p in (Path(__file__).resolve().parents[1] / "native" / "models").glob("*.c"))
+    assert models, "no native/models/*.c"
     found = sorted((fmu_dir / flavour).glob("*.fmu"))
-    if not found:
-        pytest.skip(f"no {flavour} FMUs built (no native/models/*.c yet)")
+    assert [f.stem for f in found] == models, f"{flavour}: built {[f.stem for f in found]}, models {models}"
     return found
 
 

@@ -23,12 +23,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import FMU2Slave
-from fmpy.fmi3 import FMU3Slave
 
-from conftest import LOG_SINKS, ROOT, fmi_callbacks
+from helpers import ROOT
+from helpers.fmi import FmuInstance
 from signals import numeric as nm
 from signals.schedule import PulseSchedule, SetpointSchedule
 
@@ -39,78 +37,14 @@ SSV = "{http://ssp-standard.org/SSP1/SystemStructureParameterValues}"
 SSD = "{http://ssp-standard.org/SSP1/SystemStructureDescription}"
 
 
-@pytest.fixture(scope="module")
-def built(tmp_path_factory) -> Path:
-    """The four FMUs in every flavour (a temporary fmus/ folder)."""
-    import build_fmus
-
-    out = tmp_path_factory.mktemp("numcfg") / "fmus"
-    build_fmus.build(out, only=list(SIGNALS), quiet=True)
-    return out
-
-
-def _folder(built: Path, flavour: str) -> Path:
-    return built if flavour == "pythonfmu" else built / flavour
-
-
-_COUNT = iter(range(10 ** 6))
-
-
-class Inst:
-    """One instance through fmpy (FMI 2.0 or 3.0) in initialization mode; by-name set/get."""
-
-    def __init__(self, path: Path, start_time: float = 0.0):
-        md = read_model_description(str(path))
-        self.fmi3 = md.fmiVersion.startswith("3")
-        self.name = f"{md.modelName.lower()}{next(_COUNT)}"
-        self.vr = {v.name: v.valueReference for v in md.modelVariables}
-        self.type = {v.name: v.type for v in md.modelVariables}
-        self.outputs = [v.name for v in md.modelVariables if v.causality == "output"]
-        self.log = LOG_SINKS.setdefault(self.name, [])
-        cls = FMU3Slave if self.fmi3 else FMU2Slave
-        self.f = cls(guid=md.instantiationToken if self.fmi3 else md.guid, unzipDirectory=extract(str(path)),
-                     modelIdentifier=md.coSimulation.modelIdentifier, instanceName=self.name)
-        if self.fmi3:
-            self.f.instantiate(loggingOn=True,
-                               logMessage=lambda env, status, cat, msg: self.log.append((status, msg.decode())))
-            self.f.enterInitializationMode(startTime=start_time)
-        else:
-            self._cb = fmi_callbacks(self.name)
-            self.f.instantiate(callbacks=self._cb, loggingOn=True)
-            self.f.setupExperiment(startTime=start_time)
-            self.f.enterInitializationMode()
-
-    def set(self, name, value):
-        t, vr = self.type[name], [self.vr[name]]
-        if t in ("Real", "Float64"):
-            (self.f.setFloat64 if self.fmi3 else self.f.setReal)(vr, [float(value)])
-        elif t in ("Integer", "Int32"):
-            (self.f.setInt32 if self.fmi3 else self.f.setInteger)(vr, [int(value)])
-        elif t == "Boolean":
-            self.f.setBoolean(vr, [bool(value)])
-        else:
-            self.f.setString(vr, [str(value)])
-
-    def get_int(self, name):
-        return (self.f.getInt32 if self.fmi3 else self.f.getInteger)([self.vr[name]])[0]
-
-    def get(self, names):
-        return list((self.f.getFloat64 if self.fmi3 else self.f.getReal)([self.vr[n] for n in names]))
-
-    def errors(self):
-        return [m for s, m in self.log if int(s) >= 3]
-
-    def close(self):
-        try:
-            self.f.terminate()
-        except FMICallException:
-            pass
-        self.f.freeInstance()
+def _folder(fmu_dir: Path, flavour: str) -> Path:
+    """The folder of one flavour in the session's build (tests/conftest.py fmu_dir)."""
+    return fmu_dir if flavour == "pythonfmu" else fmu_dir / flavour
 
 
 def run(path: Path, params: dict, n: int, h: float, inputs=None) -> list[list[float]]:
     """Outputs after initialization and after each of n steps of h (inputs(k) -> dict set before step k)."""
-    inst = Inst(path)
+    inst = FmuInstance(path)
     try:
         for k, v in params.items():
             inst.set(k, v)
@@ -185,11 +119,11 @@ CASES = _cases()
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c[0] for c in CASES])
-def test_numeric_form_equals_string_form_in_every_flavour(built, case):
+def test_numeric_form_equals_string_form_in_every_flavour(fmu_dir, case):
     _, fmu, by_string, by_number, n, h, inputs = case
     ref = None
     for flavour in FLAVOURS:
-        path = _folder(built, flavour) / f"{fmu}.fmu"
+        path = _folder(fmu_dir, flavour) / f"{fmu}.fmu"
         a = run(path, by_string, n, h, inputs)
         b = run(path, by_number, n, h, inputs)
         assert a == b, f"{flavour}: numeric and String configuration differ"
@@ -250,11 +184,11 @@ BAD = [
 
 
 @pytest.mark.parametrize("case", BAD, ids=[c[0] for c in BAD])
-def test_bad_numeric_values_are_refused_alike(built, case):
+def test_bad_numeric_values_are_refused_alike(fmu_dir, case):
     _, fmu, params, where, message = case
     seen = {}
     for flavour in FLAVOURS:
-        inst = Inst(_folder(built, flavour) / f"{fmu}.fmu")
+        inst = FmuInstance(_folder(fmu_dir, flavour) / f"{fmu}.fmu")
         try:
             failed = None
             for k, v in params.items():
@@ -352,15 +286,6 @@ def test_shipped_systems_carry_the_experiments_values():
 
 
 # ----------------------------------------------------------------------------- a numbers-only host
-@pytest.fixture(scope="module")
-def loop_built(built) -> Path:
-    """The testbed plant and PhysicalLQR beside the signal FMUs."""
-    import build_fmus
-
-    build_fmus.build(built, only=["QuadrotorTestbed", "PhysicalLQR"], quiet=True)
-    return built
-
-
 def _numbers_only_run(ssd: Path, folder: Path) -> dict[str, np.ndarray]:
     """A host that knows no String: it applies the Real/Integer/Boolean parameters of the
     file, drops every String (as OMSimulator does), and steps the components Gauss-Seidel
@@ -376,7 +301,7 @@ def _numbers_only_run(ssd: Path, folder: Path) -> dict[str, np.ndarray]:
     t0, t1 = float(de.get("startTime")), float(de.get("stopTime"))
     insts, order = {}, []
     for cname, (fmu, params) in _ssd_parameters(ssd).items():
-        inst = Inst(folder / f"{fmu}.fmu", start_time=t0)
+        inst = FmuInstance(folder / f"{fmu}.fmu", start_time=t0)
         for pname, (ptype, value) in params.items():
             if ptype == "Real":
                 inst.set(pname, float(value))
@@ -413,7 +338,7 @@ def _numbers_only_run(ssd: Path, folder: Path) -> dict[str, np.ndarray]:
 
 
 @pytest.mark.skipif(not HAVE_CC, reason="no C compiler: the native flavour is not built")
-def test_testbed_loop_runs_in_a_host_that_sets_only_numbers(loop_built, tmp_path):
+def test_testbed_loop_runs_in_a_host_that_sets_only_numbers(fmu_dir, tmp_path):
     """systems/testbed_physicallqr_one_by_one.ssd with the native FMUs (plain C, as OMSimulator
     would load them): the setpoints are the experiment's schedule at every step, and the
     loop follows them (RMS pitch error 1.0 deg, as under cosim). The same file written with
@@ -428,7 +353,7 @@ def test_testbed_loop_runs_in_a_host_that_sets_only_numbers(loop_built, tmp_path
                 for i, a in enumerate(("pitch", "roll", "yaw"))}
 
     ssd = ROOT / "systems" / "testbed_physicallqr_one_by_one.ssd"
-    rec = _numbers_only_run(ssd, loop_built / "native")
+    rec = _numbers_only_run(ssd, fmu_dir / "native")
     sched = SetpointSchedule.parse(KINDS["one_by_one"]["schedule"])
     t = 0.1 * np.arange(len(rec["setpoints.pitch_ref"]))
     want = np.array([sched.value(x) for x in t])
@@ -439,9 +364,9 @@ def test_testbed_loop_runs_in_a_host_that_sets_only_numbers(loop_built, tmp_path
     assert err["pitch"] < 2.0 and err["roll"] < 2.0 and err["yaw"] < 3.0
     # the old form: the String schedule, which this host drops
     (e,) = [e for e in shipped() if e.name == ssd.stem]
-    system = e.system(fmu_dir=loop_built / "native", base_dir=None)
+    system = e.system(fmu_dir=fmu_dir / "native", base_dir=None)
     assert isinstance(system.component("setpoints").parameters["schedule"], str)
-    old = _numbers_only_run(cosim.write_ssd(system, tmp_path / ssd.name), loop_built / "native")
+    old = _numbers_only_run(cosim.write_ssd(system, tmp_path / ssd.name), fmu_dir / "native")
     lost = rms(old, want)
     print(f"  the same loop configured by the String schedule: RMS error {lost} deg")
     assert lost["pitch"] > 5.0
@@ -449,21 +374,18 @@ def test_testbed_loop_runs_in_a_host_that_sets_only_numbers(loop_built, tmp_path
 
 @pytest.mark.skipif(not HAVE_CC, reason="no C compiler: the native flavour is not built")
 @pytest.mark.parametrize("stem", ["testbed_physicallqr_anti_disturbance", "quad6_helix_disturbance_lqg2dof_matlab"])
-def test_numbers_only_host_gives_the_shipped_trajectories(loop_built, stem):
+def test_numbers_only_host_gives_the_shipped_trajectories(fmu_dir, stem):
     """A shipped loop (numeric pulses; numeric kind_code and reading_code) in the numbers-only
     host equals our master's run of the same file, every recorded output, bit for bit."""
     import warnings
 
-    import build_fmus
     import cosim
 
-    if stem.startswith("quad6"):
-        build_fmus.build(loop_built, only=["Quadrotor6DOF"], quiet=True)
     ssd = ROOT / "systems" / f"{stem}.ssd"
-    rec = _numbers_only_run(ssd, loop_built / "native")
+    rec = _numbers_only_run(ssd, fmu_dir / "native")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        ref = cosim.simulate(str(ssd), fmu_dir=loop_built / "native")
+        ref = cosim.simulate(str(ssd), fmu_dir=fmu_dir / "native")
     assert len(ref) == len(rec["plant." + ("pitch" if stem.startswith("testbed") else "x")])
     common = [n for n in ref.names if n in rec]
     assert len(common) >= 10

@@ -298,11 +298,11 @@ def test_thrust_law_parameters_that_would_divide_by_zero_are_named(change, match
 
 def test_fmu_names_a_bad_params_json_and_refuses_to_step_uninitialised(fmu_dir):
     from fmpy.fmi1 import FMICallException
-    from test_testbed_fmus import _open, _texts
+    from helpers.fmi import open_fmu2, texts as _texts
 
     for value, match in (("{oops", "parameter params_json is not valid JSON"),
                          ('{"V_bias": 0.0}', "V_bias must be positive")):
-        fmu, vr, msgs = _open(fmu_dir, "QuadrotorTestbed")
+        fmu, vr, msgs = open_fmu2(fmu_dir / "QuadrotorTestbed.fmu")
         try:
             fmu.setString([vr["params_json"]], [value])
             with pytest.raises(FMICallException) as exc:
@@ -311,7 +311,9 @@ def test_fmu_names_a_bad_params_json_and_refuses_to_step_uninitialised(fmu_dir):
             assert any(match in m for m in _texts(msgs)), _texts(msgs)
             with pytest.raises(FMICallException):
                 fmu.doStep(0.0, 0.1)
-            assert any("plant not initialised" in m for m in _texts(msgs)), _texts(msgs)
+            # refused by the shell's FMI state machine (as by the native layer) or by the plant itself
+            assert any("plant not initialised" in m or "fmi2DoStep called in the wrong state" in m
+                       for m in _texts(msgs)), _texts(msgs)
         finally:
             fmu.freeInstance()
 

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import clean_env
+from helpers import clean_env
 from cosim.pythonfmu_host import local_function
 
 HERE = Path(__file__).resolve().parent

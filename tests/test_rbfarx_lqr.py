@@ -14,7 +14,7 @@ from plant_model.params import TestbedParams
 from plant_model.testbed import trim
 from experiments.identification import format_region_steps, identify, run_region_steps
 from controller_fmu.lqr import dlqr
-from test_gain_scheduled_arx import (U_HOME, assert_bad_resource_fails, assert_fmu_equals_core,
+from helpers.controller_fmus import (U_HOME, assert_bad_resource_fails, assert_fmu_equals_core,
                                      assert_fmu_state_replays)
 
 
@@ -115,12 +115,12 @@ def test_controller_fmus_run_in_a_fresh_venv_with_only_fmpy_numpy_scipy(fmu_dir,
     import shutil
     import subprocess
 
-    from conftest import clean_env
     from controller_fmu.gain_scheduled_arx import GainScheduledARXController, design_gain_scheduled
     from experiments.inprocess import run_loop
     from plant_model.testbed import TestbedPlant
     from signals.schedule import PulseSchedule, SetpointSchedule
-    from test_gain_scheduled_arx import SCHEDULE
+    from helpers import clean_env
+    from helpers.controller_fmus import SCHEDULE
 
     fixture = __import__("pathlib").Path(__file__).parent / "fmu_fixtures" / "run_testbed_loop.py"
     shutil.copy(fixture, tmp_path)

@@ -41,12 +41,9 @@ for m in ("cosim", "plant_model", "fmu_support", "release"):
 
 
 @pytest.fixture(scope="module")
-def bundle(fmu_dir, tmp_path_factory) -> Path:
-    """The zip built from the session's FMUs, unpacked in an empty folder; the unpacked top folder."""
-    if not list((fmu_dir / "masterbench").glob("*.ssp")):  # build_fmus.py's main() builds them; build() not
-        from masterbench.build import build as build_masterbench
-
-        build_masterbench(fmu_dir / "masterbench", quiet=True)
+def bundle(fmu_dir, masterbench_fmus, tmp_path_factory) -> Path:
+    """The zip built from the session's FMUs (masterbench's beside them, as build_fmus.py's main()
+    makes them), unpacked in an empty folder; the unpacked top folder."""
     out = build_bundle(tmp_path_factory.mktemp("dist"), fmu_dir, ROOT / "systems")
     assert out.name == f"quadrotor-fmus-{version()}.zip"
     dest = tmp_path_factory.mktemp("user")

@@ -14,10 +14,11 @@ from fmpy.fmi2 import FMU2Slave
 from fmpy.validation import validate_fmu
 
 import cosim
-from conftest import LOG_SINKS, ROOT, clean_env, fmi_callbacks, system_with_fmus
 from controller_fmu.physical_lqr import PhysicalLQRController, design_physical_lqr
 from experiments.inprocess import run_loop
 from experiments.systems import PHYSICAL_LQR_STEPS
+from helpers import ROOT, clean_env, system_with_fmus
+from helpers.fmi import open_fmu2, texts
 from plant_model.params import TestbedParams
 from plant_model.testbed import TestbedPlant
 from signals.schedule import PulseSchedule, SetpointSchedule
@@ -182,29 +183,9 @@ def test_get_set_and_serialized_fmu_state_replay_the_identical_trajectory(fmu_di
         loop.close()
 
 
-_OPENED = iter(range(10 ** 6))
-
-
-def _open(fmu_dir, name):
-    """Instantiate an FMU (in initialization mode); returns it, its value references and its log."""
-    path = str(fmu_dir / f"{name}.fmu")
-    md = read_model_description(path)
-    inst = f"{name.lower()}{next(_OPENED)}"
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(path),
-                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName=inst)
-    fmu.instantiate(callbacks=fmi_callbacks(inst), loggingOn=True)
-    fmu.setupExperiment(startTime=0.0)
-    fmu.enterInitializationMode()
-    return fmu, {v.name: v.valueReference for v in md.modelVariables}, LOG_SINKS[inst]
-
-
-def _texts(log):
-    return [m for _, m in log]
-
-
 @pytest.mark.parametrize("value", [math.nan, math.inf, 5000.0, -1e6])
 def test_plant_rejects_non_finite_and_absurd_voltage_with_fmi2error(fmu_dir, value):
-    fmu, vr, msgs = _open(fmu_dir, "QuadrotorTestbed")
+    fmu, vr, msgs = open_fmu2(fmu_dir / "QuadrotorTestbed.fmu")
     try:
         fmu.exitInitializationMode()
         for k in range(3):
@@ -212,7 +193,7 @@ def test_plant_rejects_non_finite_and_absurd_voltage_with_fmi2error(fmu_dir, val
         with pytest.raises(FMICallException) as exc:
             fmu.setReal([vr["dVr"]], [value])
         assert exc.value.status == 3  # fmi2Error
-        text = "\n".join(_texts(msgs))
+        text = "\n".join(texts(msgs))
         assert "dVr" in text and "t=0.3" in text and "QuadrotorTestbed" in text
         assert fmu.getReal([vr["dVr"]]) == [0.0]  # the bad value was not applied
     finally:
@@ -222,7 +203,7 @@ def test_plant_rejects_non_finite_and_absurd_voltage_with_fmi2error(fmu_dir, val
 def test_voltage_beyond_vmax_is_saturated_not_an_error(fmu_dir):
     res = []
     for v in (24.0, 30.0, 900.0):
-        fmu, vr, _ = _open(fmu_dir, "QuadrotorTestbed")
+        fmu, vr, _ = open_fmu2(fmu_dir / "QuadrotorTestbed.fmu")
         fmu.exitInitializationMode()
         fmu.setReal([vr["Vf"]], [v])
         for k in range(5):
@@ -234,26 +215,26 @@ def test_voltage_beyond_vmax_is_saturated_not_an_error(fmu_dir):
 
 
 def test_controller_rejects_nan_angle_and_keeps_working(fmu_dir):
-    fmu, vr, msgs = _open(fmu_dir, "PhysicalLQR")
+    fmu, vr, msgs = open_fmu2(fmu_dir / "PhysicalLQR.fmu")
     try:
         fmu.exitInitializationMode()
         fmu.doStep(0.0, 0.1)
         with pytest.raises(FMICallException) as exc:
             fmu.setReal([vr["roll"]], [math.nan])
         assert exc.value.status == 3
-        assert any("roll" in m and "t=0.1" in m for m in _texts(msgs))
+        assert any("roll" in m and "t=0.1" in m for m in texts(msgs))
     finally:
         fmu.freeInstance()
 
 
 def test_setpoints_with_a_malformed_schedule_fail_initialization(fmu_dir):
-    fmu, vr, msgs = _open(fmu_dir, "Setpoints")
+    fmu, vr, msgs = open_fmu2(fmu_dir / "Setpoints.fmu")
     try:
         fmu.setString([vr["schedule"]], ["0 22 20; 5 30 25 10"])
         with pytest.raises(FMICallException) as exc:
             fmu.exitInitializationMode()
         assert exc.value.status == 3
-        assert any("schedule" in m and "expected 4 numbers" in m for m in _texts(msgs))
+        assert any("schedule" in m and "expected 4 numbers" in m for m in texts(msgs))
     finally:
         fmu.freeInstance()
 

@@ -27,11 +27,18 @@ def main(ssp: str, out: str, n_steps: int) -> None:
         for v in ex.slave_variables(info.index):
             if v.causality == CosimVariableCausality.OUTPUT.value and v.type == CosimVariableType.REAL.value:
                 columns.append((info.name.decode(), v.name.decode(), info.index, v.reference))
+    # one observer call per slave and step (not per variable): the long runs read tens of
+    # thousands of steps; the columns keep their order
+    by_slave: dict[int, list[int]] = {}
+    for _, _, idx, ref in columns:
+        by_slave.setdefault(idx, []).append(ref)
     rows = []
     for _ in range(n_steps):
         ex.step(1)
-        rows.append([ex.status().current_time * 1e-9]
-                    + [obs.last_real_values(idx, [ref])[0] for _, _, idx, ref in columns])
+        row = [ex.status().current_time * 1e-9]
+        for idx, refs in by_slave.items():
+            row += obs.last_real_values(idx, refs)
+        rows.append(row)
     header = ",".join(["time"] + [f"{c}.{v}" for c, v, _, _ in columns])
     np.savetxt(out, np.array(rows), delimiter=",", header=header, comments="")
 

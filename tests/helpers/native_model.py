@@ -12,7 +12,7 @@ import importlib.util
 from pathlib import Path
 from typing import Any, Sequence
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 NATIVE = ROOT / "native"
 
 _ACCESSOR = r"""
@@ -96,13 +96,15 @@ class NativeModel:
 def build_native_model(model: str, fields: Sequence[tuple[str, str]], out_dir: Path) -> ctypes.CDLL:
     """Compile native/models/<model>.c + native/common/*.c + the accessor into out_dir/<model>_test.so."""
     from fmu_support.native_build import compile_native_library
+    from fmu_support.native_codegen import write_model_generated_sources
 
+    write_model_generated_sources(model, out_dir)  # the generated headers the model includes (e.g. its params)
     acc = out_dir / f"{model}_accessor.c"
     acc.write_text(_ACCESSOR % {"model": model,
                                 "offsets": ", ".join(f"offsetof(ModelData, {n})" for n, _ in fields)})
     so = out_dir / f"{model}_test.so"
     compile_native_library([NATIVE / "models" / f"{model}.c", acc, *sorted((NATIVE / "common").glob("*.c"))],
-                           so, [NATIVE / "include", NATIVE / "common", NATIVE / "models"])
+                           so, [NATIVE / "include", NATIVE / "common", NATIVE / "models", out_dir])
     lib = ctypes.CDLL(str(so))
     lib.t_log.restype = ctypes.c_char_p
     lib.t_size.restype = ctypes.c_size_t

@@ -3,7 +3,7 @@
 Unlike fmpy's FMU2Slave it never raises on a status: every call returns the FMI status
 as an int, and every message the FMU logs is kept in ``host.messages`` as
 ``(status, category, text)``. Used by tests/test_native_layer.py and by the fuzz
-workers of tests/test_native_fuzz.py (each in its own process).
+workers of tests/test_native_fuzz.py (tests/helpers/native_fuzz_worker.py, each in its own process).
 """
 from __future__ import annotations
 

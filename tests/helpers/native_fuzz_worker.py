@@ -1,6 +1,6 @@
 """Fuzz one native FMU in this process (run by tests/test_native_fuzz.py, one process per FMU).
 
-    python tests/native_fuzz_worker.py FMU SEED SEQUENCES CALLS
+    python tests/helpers/native_fuzz_worker.py FMU SEED SEQUENCES CALLS
 
 Seeded random sequences of FMI calls: set/get of every variable with odd values (NaN,
 inf, huge, negative zero, out-of-range, long and garbage strings, bad value references),
@@ -28,9 +28,9 @@ import sys
 import tempfile
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests/: run as a script, not imported
 
-from native_host import ERROR, FATAL, OK, WARNING, Host  # noqa: E402
+from helpers.native_host import ERROR, FATAL, OK, WARNING, Host  # noqa: E402
 
 ODD_REALS = [math.nan, math.inf, -math.inf, 1e308, -1e308, 5e-324, -0.0, 0.0, 1e20, -1e20, 1e6, -1e6, 1.0, -1.0,
              0.5, 100.0, -100.0, 3.0, 1e-300]
