@@ -781,11 +781,13 @@ def test_masterbench_state_event_case(suite, tmp_path):
 # quantization = 0 (noise and turbulence on, on the same grid: ME draws them at time events every
 # noise_period = 0.1 s, CS at every communication point).
 #
-# Measured (noise on): 6-DOF |ME - CS| 1e-7 .. 1.1e-5 m or rad, e_cs 3e-11 .. 1.2e-5 (the *_matlab_qxu_neg
-# controllers drive the plant hardest), e_me 1e-7 .. 7e-6, the refined pair 16 .. 130 times closer; testbed
-# without quantization |ME - CS| 2e-6 .. 1e-5 deg without stop contacts (refined 15 .. 20 times closer; but
-# 4.6e-3 deg for lqg1_one_by_one, whose hard-driven loop gives RK4 an error of 4.8e-3 deg, refined 15 times
-# closer), 2e-3 .. 6e-3 deg with them (1.9 .. 6.6 times); at most 1e-2 deg is asserted.  A system whose CS plant fails (a crash: tilt beyond max_tilt)
+# The runs cover each system's first HORIZON seconds (below; the bound needs no length, and every event
+# kind of the whole runs falls inside).  Measured (noise on; close to the whole runs' ranges): 6-DOF
+# |ME - CS| 1e-7 .. 1e-5 m or rad (1e-3 just before the two crashes), e_cs 5e-12 .. 1.1e-5 (the
+# *_matlab_qxu_neg controllers drive the plant hardest), e_me 1e-7 .. 7e-6, the refined pair 14 .. 130 times
+# closer; testbed without quantization |ME - CS| 6e-7 .. 9e-6 deg without stop contacts (refined 15 .. 20
+# times closer; but 4.6e-3 deg for lqg1_one_by_one, whose hard-driven loop gives RK4 an error of 4.8e-3 deg,
+# refined 23 times closer), 5e-4 .. 6e-3 deg with them (2 .. 11 times); at most 1e-2 deg is asserted.  A system whose CS plant fails (a crash: tilt beyond max_tilt)
 # must end at the same communication point through ME, where the crash is a state event and the plant asks
 # to terminate; the rows before it obey the same bound.
 
@@ -872,12 +874,21 @@ def _compare(system: System) -> dict:
             "me_stats": dict(me.me_stats["plant"])}
 
 
+#: horizon of the ME = CS runs [s] (the rows bound holds at every row, it needs no length): the 6-DOF
+#: systems' first 10 s (take-off, the noise's time events, the disturbance, the two crashes at 0.18 s and
+#: 0.95 s) and at most the testbed's simultaneous experiment, 45 s (every testbed stop contact comes at
+#: 5-6 s, with the first step or pulse; the sweeps visit 4 of their 16 regions)
+HORIZON = {"Quadrotor6DOF": 10.0, "QuadrotorTestbed": 45.0}
+
+
 def _compare_job(path: str, native_dir: str, params: dict) -> dict:
     """One :func:`_compare` in a pool process: the figures, or the traceback of what went wrong."""
     import traceback
 
     try:
-        return _compare(_with_plant(cosim.load_system(Path(path), fmu_dir=Path(native_dir)), **params))
+        system = _with_plant(cosim.load_system(Path(path), fmu_dir=Path(native_dir)), **params)
+        stop = min(system.stop_time, system.start_time + HORIZON[system.component("plant").source.stem])
+        return _compare(replace(system, stop_time=stop))
     except Exception:
         return {"error": traceback.format_exc()}
 
