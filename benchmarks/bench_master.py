@@ -6,6 +6,8 @@ file; the cost of the master's options; 1,000 instantiate/run/free cycles
 Experiment: ``systems/testbed_physical_lqr.ssd`` (plant + PhysicalLQR +
 setpoints + disturbance), 60 s = 600 macro steps of 0.1 s, best of
 ``repeat``.  Target (issue 3): the master within 1.3x of the minimal loop.
+The cosim rows run the compiled hot loop (:mod:`cosim.executor`, the default
+where it applies); "Python plan" is the same loop with ``executor="python"``.
 
 ``python -m benchmarks.bench_master [--fmus DIR] [--cycles N]``
 """
@@ -118,6 +120,8 @@ def main(fmu_dir: Path = ROOT / "fmus", repeat: int = 5, n_cycles: int = 1000) -
     rows: list[tuple[str, float | None]] = [
         ("minimal fmpy loop (Gauss-Seidel)", min(run_minimal(fmu_dir) for _ in range(repeat))),
         ("cosim gauss-seidel", min(run_master(fmu_dir, "gauss-seidel") for _ in range(repeat))),
+        ("cosim gauss-seidel, Python plan", min(run_master(fmu_dir, "gauss-seidel", executor="python")
+                                                for _ in range(repeat))),
         ("cosim jacobi", min(run_master(fmu_dir, "jacobi") for _ in range(repeat))),
         ("libcosim (same SSP, Jacobi)", min((run_libcosim(fmu_dir) for _ in range(min(repeat, 3))),
                                            key=lambda v: float("inf") if v is None else v)),

@@ -24,6 +24,8 @@ fmi3Reset between runs; :mod:`cosim.component`).  System files: :func:`load_syst
 :func:`write_ssd`, :func:`write_ssp`.  One container FMU of a loop:
 :func:`export_container` (:mod:`cosim.container`).  Command line:
 ``python -m cosim run|validate|plot|container|ssp`` (:mod:`cosim.cli`).
+The plain fixed-step loop runs in compiled C where it can
+(:mod:`cosim.executor`, ``executor=``; same rows bit for bit as the Python plan).
 
 Where things are: the system model (:mod:`~cosim.system`), its files
 (:mod:`~cosim.ssp`) and checks (:mod:`~cosim.validation`, :mod:`~cosim.graph`,
@@ -158,7 +160,8 @@ def simulate(
         ``interface`` (e.g. ``{"plant": "me"}``: run that component through
         Model Exchange), ``me_options`` (:class:`MeOptions`), ``pool``
         (:class:`Pool`: take the instances from it and give them back, to be
-        reused by the next run after fmi2Reset).
+        reused by the next run after fmi2Reset), ``executor`` ("auto", "c",
+        "python": the compiled hot loop or the Python plan, :mod:`cosim.executor`).
 
     Returns
     -------

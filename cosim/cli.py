@@ -11,6 +11,9 @@
 ``--fmu-dir DIR`` (run, validate, container, ssp): take every component's FMU
 from DIR by file name, e.g. ``--fmu-dir fmus/native`` for the C flavour.
 
+``--executor c|python|auto`` (run): the compiled hot loop or the Python plan
+(:mod:`cosim.executor`; default ``$COSIM_EXECUTOR``, else auto).
+
 ``--interface NAME=me`` (run, validate, ssp; repeatable, or ``a=me,b=cs``):
 run component NAME through Model Exchange (the master integrates it with
 CVode; ``--me-rtol``, ``--me-atol``, ``--me-max-step``) instead of the
@@ -29,6 +32,7 @@ import sys
 from collections.abc import Sequence
 
 from .errors import AlgebraicLoopError, FmuCallError, SystemValidationError
+from .executor import MODES
 from .master import ALGORITHMS, DISCARD_MODES, LOOP_MODES
 
 EXIT_FAILURE = 2
@@ -65,6 +69,9 @@ def _parser() -> argparse.ArgumentParser:
                      help="Model Exchange components: absolute tolerance (default rtol * nominal of each state)")
     run.add_argument("--me-max-step", type=float, default=None,
                      help="Model Exchange components: largest internal CVode step [s] (default: none)")
+    run.add_argument("--executor", choices=MODES, default=None,
+                     help="who runs the plain fixed-step loop: c (compiled, same rows bit for bit), python, or auto "
+                          "(c where it applies and a C compiler exists; default: $COSIM_EXECUTOR, else auto)")
     run.add_argument("--variables", nargs="+", default=None, help="CSV columns (names or suffixes, e.g. pitch)")
     run.add_argument("--every", type=int, default=1, help="write every N-th row (downsampling)")
     val = sub.add_parser("validate", help="check a system file and list every problem")
@@ -189,6 +196,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             step_control=control,
             call_timeout=args.timeout,
             me_options=me_options,
+            executor=args.executor,
         )
     except SystemValidationError as err:
         print(f"error: {err}", file=sys.stderr)

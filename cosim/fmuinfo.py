@@ -16,19 +16,33 @@ import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 from fmpy import extract, read_model_description
 from fmpy.model_description import ModelDescription
 
-__all__ = ["VariableInfo", "FmuInfo", "fmu_info", "extracted_dir", "BASE_TYPES"]
+__all__ = ["VariableInfo", "FmuInfo", "fmu_info", "extracted_dir", "BASE_TYPES", "element_names"]
 
 #: FMI 2.0 and 3.0 type -> the kind of value it carries ("Real", "Integer",
-#: "Boolean", "String"; SSP 1.0 connector types).  Connections join the same kind.
+#: "Boolean", "String", "Binary"; SSP 1.0 connector types).  Connections join the same kind.
 BASE_TYPES = {
     "Real": "Real", "Float64": "Real", "Float32": "Real",
     "Integer": "Integer", "Enumeration": "Integer",
     **{f"{u}Int{n}": "Integer" for u in ("", "U") for n in (8, 16, 32, 64)},
-    "Boolean": "Boolean", "String": "String",
+    "Boolean": "Boolean", "String": "String", "Binary": "Binary",
 }
+
+
+def element_names(name: str, shape: tuple[int, ...]) -> list[str]:
+    """The recorded names of the elements of an array variable, row-major (FMI 3.0
+    serializes arrays so), 1-based as FMI 2.0 flattened arrays and Modelica name them:
+    ``x[1]``, ``x[2]``, ...; 2-D ``m[1,1]``, ``m[1,2]``, ...; a scalar (shape ``()``) is ``name``.
+
+    FMPy records an FMI 3.0 array as one field of that shape (its CSV writes the
+    elements space-separated in one column), which a one-float-per-column table cannot hold.
+    """
+    if not shape:
+        return [name]
+    return [f"{name}[{','.join(str(i + 1) for i in index)}]" for index in np.ndindex(*shape)]
 
 
 @dataclass(frozen=True)
@@ -36,11 +50,17 @@ class VariableInfo:
     """One variable: name, value reference, FMI type and causality.
 
     ``type`` is the FMI type as written in the model description ("Real",
-    "Integer", "Enumeration", ... in FMI 2.0; "Float64", "Int8", ... in FMI
-    3.0); ``base`` its kind (:data:`BASE_TYPES`; the type itself for
-    Binary and Clock).  ``unsupported`` says why the master cannot connect
-    or record it (an FMI 3.0 array, clock, clocked or Binary variable), else
+    "Integer", "Enumeration", ... in FMI 2.0; "Float64", "Int8", "Binary",
+    ... in FMI 3.0); ``base`` its kind (:data:`BASE_TYPES`; the type itself
+    for Clock).  ``unsupported`` says why the master cannot connect or
+    record it (an FMI 3.0 clock or clocked variable, an unknown type), else
     None.  ``items`` are the (name, value) pairs of an Enumeration type.
+
+    FMI 3.0 arrays: ``shape`` holds the size of every dimension (``()``: a
+    scalar), each from the ``<Dimension start=...>`` or, for a dimension
+    given by a (structural) parameter, from that variable's start value;
+    ``dimension_variables`` names that variable per dimension (None: a
+    fixed size).  The values travel row-major, ``size`` of them.
     """
 
     name: str
@@ -54,6 +74,27 @@ class VariableInfo:
     unsupported: str | None = None
     declared_type: str | None = None
     items: tuple[tuple[str, int], ...] = ()
+    shape: tuple[int, ...] = ()
+    dimension_variables: tuple[str | None, ...] = ()
+
+    @property
+    def size(self) -> int:
+        """Number of values (1 for a scalar)."""
+        return int(np.prod(self.shape)) if self.shape else 1
+
+    @property
+    def element_names(self) -> list[str]:
+        """The names of its values as recorded (:func:`element_names`)."""
+        return element_names(self.name, self.shape)
+
+    @property
+    def shape_text(self) -> str:
+        """The shape for messages: ``"scalar"``, ``"array [3]"``, ``"array [2, 3]"``, and
+        the parameters that give sizes: ``"array [4] (n = 4)"``."""
+        if not self.shape:
+            return "scalar"
+        params = [f"{v} = {n}" for v, n in zip(self.dimension_variables, self.shape) if v is not None]
+        return f"array [{', '.join(map(str, self.shape))}]" + (f" ({', '.join(params)})" if params else "")
 
 
 @dataclass(frozen=True)
@@ -137,15 +178,31 @@ def _key(path: Path) -> tuple[str, int, int]:
 
 
 def _unsupported(v) -> str | None:
-    if v.dimensions:
-        return f"an array ({len(v.dimensions)} dimension{'s' if len(v.dimensions) > 1 else ''})"
     if v.type == "Clock":
         return "a Clock (clocks need event mode, which the master does not use)"
     if v.clocks:
         return "clocked (clocked variables need event mode, which the master does not use)"
     if v.type not in BASE_TYPES:
         return f"of type {v.type}"
+    if v.dimensions and any(n < 0 for n in _shape(v)[0]):
+        return "an array with a dimension of unknown size"
     return None
+
+
+def _shape(v) -> tuple[tuple[int, ...], tuple[str | None, ...]]:
+    """Sizes of the dimensions of an FMI 3.0 variable and the variables they come from.
+
+    fmpy has resolved ``v.shape`` (a dimension given by a variable: its start value);
+    without it (an older fmpy) the ``Dimension`` elements are read here; a size that
+    cannot be found is -1.
+    """
+    if not v.dimensions:
+        return (), ()
+    names = tuple(d.variable.name if getattr(d, "variable", None) is not None else None for d in v.dimensions)
+    shape = getattr(v, "shape", None)
+    if shape is None or len(shape) != len(v.dimensions):
+        shape = tuple(int(d.start) if d.start is not None else -1 for d in v.dimensions)
+    return tuple(int(n) for n in shape), names
 
 
 def _items(v) -> tuple[tuple[str, int], ...]:
@@ -155,23 +212,27 @@ def _items(v) -> tuple[tuple[str, int], ...]:
     return tuple((it.name, int(it.value)) for it in dt.items)
 
 
+def _variable(v) -> VariableInfo:
+    shape, dimension_variables = _shape(v)
+    return VariableInfo(
+        name=v.name,
+        value_reference=v.valueReference,
+        type=v.type,
+        causality=v.causality,
+        variability=v.variability,
+        unit=v.unit if v.unit is not None else (v.declaredType.unit if v.declaredType is not None else None),
+        start=v.start,
+        base=BASE_TYPES.get(v.type, v.type),
+        unsupported=_unsupported(v),
+        declared_type=v.declaredType.name if v.declaredType is not None else None,
+        items=_items(v),
+        shape=shape,
+        dimension_variables=dimension_variables,
+    )
+
+
 def _summarise(path: Path, md: ModelDescription) -> FmuInfo:
-    variables = {
-        v.name: VariableInfo(
-            name=v.name,
-            value_reference=v.valueReference,
-            type=v.type,
-            causality=v.causality,
-            variability=v.variability,
-            unit=v.unit if v.unit is not None else (v.declaredType.unit if v.declaredType is not None else None),
-            start=v.start,
-            base=BASE_TYPES.get(v.type, v.type),
-            unsupported=_unsupported(v),
-            declared_type=v.declaredType.name if v.declaredType is not None else None,
-            items=_items(v),
-        )
-        for v in md.modelVariables
-    }
+    variables = {v.name: _variable(v) for v in md.modelVariables}
     inputs = tuple(v.name for v in md.modelVariables if v.causality == "input")
     outputs = tuple(v.name for v in md.modelVariables if v.causality == "output")
     parameters = tuple(v.name for v in md.modelVariables if v.causality == "parameter")

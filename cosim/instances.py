@@ -17,10 +17,15 @@ from .component import CallFailed
 from .ports import _Instance
 
 
-def _fmi2_arguments(func: Callable) -> Callable:
-    """An FMI 3.0 get/set function ``(c, vr, nvr, values, nValues)`` with the
-    FMI 2.0 argument list ``(c, vr, n, values)`` (scalars: nValues = n)."""
-    return lambda c, vr, n, v: func(c, vr, n, v, n)
+def _fmi2_arguments(func: Callable, port) -> Callable:
+    """An FMI 3.0 get/set function ``(c, vr, nvr, values, nValues)`` of ``port`` with the
+    FMI 2.0 argument list ``(c, vr, n, values)``: ``nvr`` is the port's number of value
+    references, ``n`` its number of values (more when it holds an array); Binary
+    ``(c, vr, nvr, sizes, values, nValues)`` with the port's ``sizes`` array."""
+    nvr, sizes = port.nvr, port.sizes
+    if sizes is not None:
+        return lambda c, vr, n, v: func(c, vr, nvr, sizes, v, n)
+    return lambda c, vr, n, v: func(c, vr, nvr, v, n)
 
 
 class Lifecycle:
@@ -53,9 +58,9 @@ class Lifecycle:
             inst.do_step = m.do_step
             inst.get_state, inst.set_state, inst.free_state = m.get_state, m.set_state, m.free_state
             for port in inst.out_ports:
-                port.func = _fmi2_arguments(function(port.get_call)) if fmi3 else function(port.get_call)
+                port.func = _fmi2_arguments(function(port.get_call), port) if fmi3 else function(port.get_call)
             for port in inst.in_ports:
-                port.func = m.input_setter(port, _fmi2_arguments(function(port.set_call)) if fmi3
+                port.func = m.input_setter(port, _fmi2_arguments(function(port.set_call), port) if fmi3
                                            else function(port.set_call))
             return
         if fmi3:
@@ -64,9 +69,9 @@ class Lifecycle:
             inst.do_step = function("fmi2DoStep")
         inst.get_state, inst.set_state, inst.free_state = comp.get_state, comp.set_state, comp.free_state
         for port in inst.out_ports:
-            port.func = _fmi2_arguments(function(port.get_call)) if fmi3 else function(port.get_call)
+            port.func = _fmi2_arguments(function(port.get_call), port) if fmi3 else function(port.get_call)
         for port in inst.in_ports:
-            port.func = _fmi2_arguments(function(port.set_call)) if fmi3 else function(port.set_call)
+            port.func = _fmi2_arguments(function(port.set_call), port) if fmi3 else function(port.set_call)
 
     def _enter_initialization(self, inst: _Instance, t0: float) -> None:
         """fmi2SetupExperiment + fmi2EnterInitializationMode (FMI 3.0: fmi3EnterInitializationMode)."""

@@ -2,7 +2,8 @@
 and FMI 3.0 co-simulation FMUs, each instance a
 :class:`~cosim.component.FmuComponent` over fmpy's :class:`~fmpy.fmi2.FMU2Slave`
 and :class:`~fmpy.fmi3.FMU3Slave` (FMI 3.0: no event mode, no early return;
-scalar variables only; an FMI 3.0 instance's functions are adapted to the
+scalars, arrays (one column per element) and Binary variables; clocks are
+refused only when connected; an FMI 3.0 instance's functions are adapted to the
 FMI 2.0 argument lists, so the stepping loop is the same for both).
 
 Model Exchange (``interface={"plant": "me"}``, a component's
@@ -215,6 +216,13 @@ class Simulation(PortIO, Schemes, Rollback, Loops, Lifecycle, Failures):
         another simulation) to reuse after fmi2Reset / fmi3Reset instead of
         loading and instantiating again.  None (default): the simulation's
         own instances, freed when it closes.
+    executor : {"auto", "c", "python"}, optional
+        Who runs the plain fixed-step loop (:mod:`cosim.executor`): "c" the
+        compiled executor (same rows bit for bit; ValueError for a simulation
+        it cannot run, :class:`~cosim.executor.ExecutorUnavailable` on a
+        machine without a C compiler), "python" the Python plan, "auto" C
+        where it applies and builds, else Python.  None (default):
+        ``$COSIM_EXECUTOR``, else "auto".
 
     Re-running
     ----------
@@ -258,6 +266,7 @@ class Simulation(PortIO, Schemes, Rollback, Loops, Lifecycle, Failures):
         interface: dict[str, str] | None = None,
         me_options: MeOptions | None = None,
         pool: Pool | None = None,
+        executor: str | None = None,
     ):
         _check_options(algorithm, algebraic_loops, on_discard, call_timeout)
         if pool is not None and not isinstance(pool, Pool):
@@ -346,6 +355,7 @@ class Simulation(PortIO, Schemes, Rollback, Loops, Lifecycle, Failures):
         self._saved_buf: list = []
         self._loop_idx = {tuple(g): self._loop_slots(g) for g in self.loops}
         self._last_in_loop = {g[-1] if algorithm == "jacobi" else max(g, key=order.index): g for g in self.loops}
+        self._choose_executor(executor)  # the compiled hot loop or the Python plan (cosim.executor)
 
     def _check_combination(self) -> None:
         """Refuse option combinations the master does not support."""
@@ -433,6 +443,7 @@ class Simulation(PortIO, Schemes, Rollback, Loops, Lifecycle, Failures):
                 self._terminated(_Terminated(inst, t0, inst.me.pending_termination))
         if self._watchdog is not None:
             self._watchdog.active = False
+        self._prepare_executor()  # the compiled hot loop's plan (cosim.executor), with the setup
         self._setup_wall = _time.perf_counter() - wall0
         self._wall += self._setup_wall
 
@@ -583,10 +594,7 @@ class Simulation(PortIO, Schemes, Rollback, Loops, Lifecycle, Failures):
 
     def get(self, name: str) -> float | str:
         """Latest recorded value of output ``"component.variable"``."""
-        i = self.names.index(name)
-        if i in self._string_slots:
-            return self._strings[int(self._buf[i])].decode("utf-8", "replace")
-        return float(self._buf[i])
+        return self._value_at(self.names.index(name))  # String: str, Binary: bytes (cosim.ports)
 
     def set_input(self, component: str, variable: str, value: float) -> None:
         """Set an input by hand (meant for unconnected inputs in manual stepping)."""
@@ -609,13 +617,7 @@ class Simulation(PortIO, Schemes, Rollback, Loops, Lifecycle, Failures):
         n = self._n_rows
         dtype = np.dtype([(name, np.float64) for name in self.names])
         data = np.ascontiguousarray(self._rows[:n]).copy().view(dtype).reshape(n)
-        if self._string_slots:  # String columns: ids -> str (object fields)
-            strings = [v.decode("utf-8", "replace") for v in self._strings]
-            text = {self.names[i] for i in self._string_slots}
-            typed = np.empty(n, dtype=[(name, object if name in text else np.float64) for name in self.names])
-            for name in self.names:
-                typed[name] = [strings[int(i)] for i in data[name]] if name in text else data[name]
-            data = typed
+        data = self._typed_rows(data)  # String / Binary columns: ids -> str / bytes (cosim.ports)
         return Result(
             data=data,
             algorithm=self.algorithm,

@@ -151,8 +151,11 @@ class Result:
         internal steps, right-hand-side evaluations, resets, events by kind,
         wall-clock seconds inside its steps.
 
-    String outputs are ``object`` fields holding ``str``; every other field
-    is float64 (Integer and Boolean values exactly, Int64/UInt64 up to 2**53).
+    String outputs are ``object`` fields holding ``str``, FMI 3.0 Binary
+    outputs ``object`` fields holding ``bytes``; every other field is float64
+    (Integer and Boolean values exactly, Int64/UInt64 up to 2**53).  An FMI
+    3.0 array output is one field per element, ``name[1]``, ``name[2]``, ...
+    (2-D ``name[1,2]``, row-major; :func:`cosim.fmuinfo.element_names`).
     """
 
     data: np.ndarray
@@ -227,11 +230,27 @@ def _fmt_number(x: float) -> str:
     return "%.17g" % x
 
 
+def _header(names: Sequence[str]) -> str:
+    """The CSV header line: names with a comma or a quote quoted (RFC 4180), others bare."""
+    return ",".join('"' + n.replace('"', '""') + '"' if ("," in n or '"' in n) else n for n in names)
+
+
+def _fmt_text(v) -> str:
+    """A String value quoted (RFC 4180), a Binary value (bytes) as quoted hex."""
+    if isinstance(v, (bytes, bytearray)):
+        return '"' + v.hex() + '"'
+    return '"' + str(v).replace('"', '""') + '"'
+
+
 def write_csv(data: np.ndarray, path: str | Path) -> Path:
     """Write a structured array as CSV with full float precision.
 
     String fields are written in double quotes (a quote inside doubled, as
-    RFC 4180); numbers never are, so :func:`read_csv` tells them apart.
+    RFC 4180); numbers never are, so :func:`read_csv` tells them apart.  A
+    column name with a comma or a quote (a 2-D array element ``m[1,2]``) is
+    quoted the same way in the header line; other names are written bare.
+    Binary values (``bytes``) are written as quoted lower-case hex, two
+    digits per byte (``"0102ff"``; :func:`read_csv` gives that text back).
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -239,14 +258,13 @@ def write_csv(data: np.ndarray, path: str | Path) -> Path:
     if any(_is_text(data, n) for n in names):
         text = [_is_text(data, n) for n in names]
         with open(path, "w", newline="") as f:
-            f.write(",".join(names) + "\n")
+            f.write(_header(names) + "\n")
             for row in data:
-                f.write(",".join('"' + str(v).replace('"', '""') + '"' if t else _fmt_number(float(v))
-                                 for v, t in zip(row, text)) + "\n")
+                f.write(",".join(_fmt_text(v) if t else _fmt_number(float(v)) for v, t in zip(row, text)) + "\n")
         return path
     table = np.column_stack([np.asarray(data[n], dtype=float) for n in names]) if len(data) else np.empty((0, len(names)))
     # %.17g round-trips every float64 exactly
-    np.savetxt(path, table, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
+    np.savetxt(path, table, delimiter=",", header=_header(names), comments="", fmt="%.17g")
     return path
 
 
@@ -293,7 +311,7 @@ def read_csv(path: str | Path) -> np.ndarray:
     """Read a CSV written by :func:`write_csv` as a structured array."""
     path = Path(path)
     with open(path, newline="") as f:
-        header = f.readline().strip().split(",")
+        header = next(csv.reader([f.readline().strip()]))
         first = f.readline()
     if '"' in first:  # String columns: quoted
         with open(path, newline="") as f:

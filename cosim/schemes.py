@@ -47,12 +47,17 @@ every operation: the FMI function's name and C address and the instance
 handle, from the component (:class:`cosim.component.FmuComponent`, the one
 place that holds them), and the port's value references and value arrays
 (the REAL outputs' arrays lie over the shared buffer, the REAL inputs are
-gathered from the buffer slots ``idx``).  An executor in C can run the macro
-steps from it (one plan per step, the row recorded after each) and hand back
-to this loop at any status above fmi2Warning, a NaN, or an FMI 3.0
-terminateSimulation request.  A DO of a Model Exchange component is the
-master's CVode integration and its input sets may be events (``function``
-0: Python only).
+gathered from the buffer slots ``idx``).  The compiled executor
+(:mod:`cosim.executor`, ``cosim/executor.c``) runs the macro steps from it
+(one plan per step, the row recorded after each) and hands back to
+:meth:`Schemes._step_compiled` at any status above fmi2Warning, a NaN, an
+FMI 3.0 terminateSimulation request or a full rows array, which does there
+what the Python loop does (the same calls of ``_fail``, ``_step_failed``,
+``_check_nan``); :meth:`Schemes.step` takes that path when
+``Simulation(executor=...)`` allows it and the plan has DO, PUT_REAL and
+GET_REAL operations only (other types, and Model Exchange, stay on the
+Python loop).  A DO of a Model Exchange component is the master's CVode
+integration and its input sets may be events (``function`` 0: Python only).
 
 The generic path
 ----------------
@@ -76,6 +81,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .executor import (EXEC_DONE, EXEC_FULL, EXEC_NAN, EXEC_TERM, OP_DO, OP_GET_REAL, OP_PUT_REAL, CompiledPlan,
+                       ExecutorUnavailable, available, executor_mode, library)
 from .failures import _Terminated
 from .ports import REAL, _Instance
 from .watchdog import CallTimeout
@@ -217,6 +224,9 @@ class Schemes:
         plan = self._plan_cache
         if plan is None:
             plan = self._plan_cache = self._plan()
+        compiled = self._compiled_plan(plan)
+        if compiled is not None:  # the same loop in C (cosim.executor)
+            return self._step_compiled(n, *compiled)
         fused = self._fused_plan(plan)
         ordered = self._ordered
         fail = self._fail
@@ -274,6 +284,116 @@ class Schemes:
                 self._n_rows += 1
                 if self._term_request is not None:  # an FMU asked to end after a completed step (FMI 3.0 CS, ME)
                     raise _Terminated(self._term_request[0], self.time, self._term_request[3])
+        except _Terminated as end:
+            self._terminated(end)
+        self._wall += _time.perf_counter() - wall0
+        return self.time
+
+    # ------------------------------------------------------------------ the compiled executor
+
+    def _choose_executor(self, executor: str | None) -> None:
+        """Set ``self.executor`` (``Simulation(executor=...)``, see :mod:`cosim.executor`);
+        ``"c"`` refuses here a simulation or a machine it cannot run on."""
+        self.executor = executor_mode(executor)
+        self._compiled_cache: tuple | None = None  # (plan, (CompiledPlan, ops) or None)
+        if self.executor == "python":
+            return
+        why = self._executor_refusal()
+        if self.executor == "auto":
+            if why is None:
+                available()  # load (or build) the library now, with the setup, not in the first step
+            return
+        if why is not None:
+            raise ValueError(f"{self.system.label}: executor='c' cannot run this simulation: {why} "
+                             "(executor='auto' runs it on the Python plan)")
+        try:
+            library()
+        except ExecutorUnavailable as exc:
+            raise ExecutorUnavailable(f"{self.system.label}: executor='c': the compiled executor is not available "
+                                      f"here: {exc}") from None
+
+    def _executor_refusal(self) -> str | None:
+        """Why the compiled executor cannot run this simulation's plan (None: it can)."""
+        if not self._plain:
+            return ("it needs the generic path (multi-rate, loop iteration, step rejection, step control or a "
+                    "call timeout)")
+        me = [i.name for i in self._instances if i.interface == "me"]
+        if me:
+            return f"{', '.join(me)} run{'s' if len(me) == 1 else ''} through Model Exchange (integrated in Python)"
+        # (C passes nValues = nValueReferences: scalar Real ports only, no arrays)
+        other = [f"{i.name} {p.type} {'input' if p in i.in_ports else 'output'}s" for i in self._instances
+                 for p in i.in_ports + i.out_ports if p.kind != REAL or len(p.vr) != p.n]
+        if other:
+            return f"it runs Real (Float64) connections only, not {', '.join(other)}"
+        return None
+
+    def _prepare_executor(self) -> None:
+        """At the end of :meth:`initialize`: pack the plan for C now (setup, not the first step)."""
+        if self.executor != "python" and self._executor_refusal() is None:
+            if self._plan_cache is None:
+                self._plan_cache = self._plan()
+            self._compiled_plan(self._plan_cache)
+
+    def _compiled_plan(self, plan: list[tuple]) -> tuple | None:
+        """(CompiledPlan, executor ops) of ``plan`` when the compiled executor runs it, else None."""
+        cached = self._compiled_cache
+        if cached is not None and cached[0] is plan:
+            return cached[1]
+        compiled = None
+        if self.executor != "python" and self._executor_refusal() is None and (self.executor == "c" or available()):
+            kinds = {DO: OP_DO, GET_REAL: OP_GET_REAL, PUT_REAL: OP_PUT_REAL}
+            ops = self.executor_plan()
+            packed = [(kinds[o.kind], o.call.startswith("fmi3"), o.function, o.handle, o.vr, o.n, o.vals, o.idx)
+                      for o in ops]
+            compiled = (CompiledPlan(packed, self._buf, self.start_time, self.step_size),
+                        [(self._by_name[o.component], o.kind, o.call) for o in ops])
+        self._compiled_cache = (plan, compiled)
+        return compiled
+
+    def _step_compiled(self, n: int, compiled: CompiledPlan, ops: list[tuple]) -> float:
+        """:meth:`step` through the compiled executor: the C loop runs the steps; here what
+        the Python loop does where C hands back (a failed call, a termination request, a
+        NaN, a full rows array), with the same calls and messages."""
+        wall0 = _time.perf_counter()
+        h, t0 = self.step_size, self.start_time
+        k_end = self._k + n
+        op, stop = 0, False
+        run = compiled.run
+        try:
+            while True:
+                ev = compiled.execute(self._rows, self._n_rows, self._k, k_end, op, stop)
+                self._k, self._n_rows, op = run.k, run.n_rows, run.op
+                if ev == EXEC_DONE:
+                    if self._term_request is not None:  # an FMU asked to end after a completed step
+                        raise _Terminated(self._term_request[0], self.time, self._term_request[3])
+                    break
+                if ev == EXEC_FULL:
+                    self._rows = np.concatenate([self._rows, np.empty_like(self._rows)])
+                    continue
+                t = t0 + self._k * h
+                if ev == EXEC_NAN:  # the rest of the step as the Python loop does it
+                    for inst in self._ordered:
+                        self._check_nan(inst, t, "fmi2DoStep")
+                    self._k += 1
+                    self._record(t0 + self._k * h)
+                    if self._term_request is not None:
+                        raise _Terminated(self._term_request[0], self.time, self._term_request[3])
+                    if self._k == k_end:
+                        break
+                    op = 0
+                    continue
+                inst, kind, call = ops[op]
+                st = run.status
+                if ev == EXEC_TERM:  # as cosim.instances._fmi3_do_step notes it
+                    if self._term_request is None:
+                        self._term_request = (inst, t, st, "fmi3DoStep set terminateSimulation")
+                    stop = True
+                    if st <= 1:
+                        op += 1  # the rest of the step, then back here
+                        continue
+                if kind == DO:  # EXEC_STATUS (or a termination request with it)
+                    self._step_failed(inst, st, t)
+                self._fail(inst, call, st, t)
         except _Terminated as end:
             self._terminated(end)
         self._wall += _time.perf_counter() - wall0

@@ -4,13 +4,15 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from .errors import SystemValidationError
 from .fmuinfo import BASE_TYPES, FmuInfo, fmu_info
 from .system import System
 
-__all__ = ["validate_system", "check_system", "unconnected_inputs", "SUPPORTED_TYPES"]
+__all__ = ["validate_system", "check_system", "unconnected_inputs", "unhandled_variables", "SUPPORTED_TYPES"]
 
-#: FMI types the master can connect and record (FMI 2.0 and 3.0 scalars).
+#: FMI types the master can connect and record (FMI 2.0 and 3.0, scalars and FMI 3.0 arrays).
 SUPPORTED_TYPES = tuple(BASE_TYPES)
 _SETTABLE = ("parameter", "input")
 
@@ -40,7 +42,9 @@ def _load_infos(system: System, problems: list[str]) -> dict[str, FmuInfo]:
 
 def _check_fmu(where: str, path, info: FmuInfo, problems: list[str], interface: str = "cs") -> bool:
     """FMI 2.0 or 3.0, the interface asked for (co-simulation by default, or
-    model exchange), scalar inputs and outputs; False when the FMU cannot be used at all."""
+    model exchange); False when the FMU cannot be used at all.  Variables the
+    master cannot pass (clocks, clocked variables) are refused only when
+    connected or bound (:func:`_connection_end`, :func:`_check_parameter`)."""
     md = info.model_description
     if md.fmiVersion not in ("2.0",) and not md.fmiVersion.startswith("3."):
         problems.append(
@@ -61,17 +65,23 @@ def _check_fmu(where: str, path, info: FmuInfo, problems: list[str], interface: 
             f"{where}: FMU {path.name} does not support co-simulation (no <CoSimulation> element).{hint}"
         )
         return False
-    # every input and output is set or recorded: each must be a scalar the master handles
-    for vname in (*info.inputs, *info.outputs):
-        var = info.variables[vname]
-        if var.unsupported is not None:
-            problems.append(f"{where}: {var.causality} '{vname}' of FMU {path.name} is {var.unsupported}; "
-                            "the master handles scalar Float, Int, Boolean, String and Enumeration variables")
     return True
 
 
 def _check_value(var, value: object) -> bool:
+    """``value`` fits ``var``: its type, or for an FMI 3.0 array a sequence of ``var.size`` such values."""
+    if var.shape:
+        return (isinstance(value, (list, tuple, np.ndarray)) and len(value) == var.size
+                and all(_check_scalar(var, v) for v in value))
+    return _check_scalar(var, value)
+
+
+def _check_scalar(var, value: object) -> bool:
     vtype = var.base
+    if vtype == "Binary":
+        return isinstance(value, (bytes, bytearray))
+    if isinstance(value, np.generic):
+        value = value.item()
     if var.type == "Enumeration" and isinstance(value, str):
         return value in dict(var.items)
     if vtype == "Real":
@@ -133,8 +143,9 @@ def _check_parameter(label: str, component: str, info: FmuInfo, pname: str, valu
     elif var.unsupported is not None:
         problems.append(f"{where}: variable is {var.unsupported}, which the master cannot set")
     elif not _check_value(var, value):
+        kind = f"{var.type} {var.shape_text} ({var.size} values, row-major)" if var.shape else f"type {var.type}"
         problems.append(
-            f"{where}: value {value!r} ({type(value).__name__}) does not fit type {var.type}"
+            f"{where}: value {value!r} ({type(value).__name__}) does not fit {kind}"
         )
 
 
@@ -162,8 +173,8 @@ def _connection_end(where: str, element: str, connector: str, causality: str, at
         )
         ok = False
     if var.type not in SUPPORTED_TYPES or var.unsupported is not None:
-        problems.append(f"{where}: {element}.{connector} is {var.unsupported or 'of type ' + var.type}, "
-                        "which cannot be connected")
+        problems.append(f"{where}: {attr} {element}.{connector} (FMU {info.path.name}) is "
+                        f"{var.unsupported or 'of type ' + var.type}, which cannot be connected")
         ok = False
     return var, ok
 
@@ -184,8 +195,13 @@ def _check_connection(label: str, conn, names: set[str], infos: dict[str, FmuInf
             vars_.append(var)
     if ok and len(vars_) == 2:
         a, b = vars_
+        src, dst = f"{conn.start_element}.{conn.start_connector}", f"{conn.end_element}.{conn.end_connector}"
         if a.base != b.base:  # same kind connects: Real/Float32/Float64, Integer/IntN/UIntN/Enumeration
             problems.append(f"{where}: type mismatch, {a.type} output to {b.type} input")
+        elif a.shape != b.shape:  # arrays connect element by element
+            problems.append(f"{where}: size mismatch, output {src} is {a.shape_text} ({a.size} values) but "
+                            f"input {dst} is {b.shape_text} ({b.size} values); arrays connect element by "
+                            "element and need the same dimensions")
 
 
 def _check_single_source(system: System, problems: list[str]) -> None:
@@ -246,8 +262,40 @@ def validate_system(
     return problems
 
 
+def unhandled_variables(system: System) -> list[str]:
+    """At most one warning naming every input and output the master leaves alone
+    (:attr:`~cosim.fmuinfo.VariableInfo.unsupported`: clocks, clocked variables):
+    they are not set and not recorded, and the run goes on; connecting one is an
+    error (:func:`validate_system`).  FMUs that cannot be read are skipped."""
+    found: list[str] = []
+    clocks = False
+    for c in system.components:
+        try:
+            info = fmu_info(system.resolve(c))
+        except (OSError, ValueError):
+            continue
+        for name in (*info.inputs, *info.outputs):
+            var = info.variables[name]
+            why = var.unsupported
+            if why is None:
+                continue
+            what = f"{c.name}.{name} ({var.causality} {var.type}"
+            if var.type == "Clock" or why.startswith("clocked"):
+                clocks = True
+                found.append(what + (", clocked)" if var.type != "Clock" else ")"))
+            else:
+                found.append(f"{what}: {why})")
+    if not found:
+        return []
+    return [f"{system.label}: {len(found)} variable{'s' if len(found) > 1 else ''} the master cannot pass "
+            f"{'are' if len(found) > 1 else 'is'} not connected, not set and not recorded: {', '.join(found)}"
+            + ("; clocks and clocked variables need event mode, which the master does not use" if clocks else "")]
+
+
 def unconnected_inputs(system: System) -> list[str]:
-    """Warnings: every input no connection feeds, with the start value it keeps.
+    """Warnings: every input no connection feeds, with the start value it keeps,
+    then :func:`unhandled_variables` (at most one warning for the variables
+    the master leaves alone).
 
     FMUs that cannot be read are skipped (:func:`validate_system` reports them).
     """
@@ -259,7 +307,7 @@ def unconnected_inputs(system: System) -> list[str]:
         except (OSError, ValueError):
             continue
         for name in info.inputs:
-            if (c.name, name) in fed:
+            if (c.name, name) in fed or info.variables[name].unsupported is not None:
                 continue
             var = info.variables[name]
             value = c.parameters.get(name, var.start)
@@ -268,7 +316,7 @@ def unconnected_inputs(system: System) -> list[str]:
             src = "bound in the system file" if name in c.parameters else "start value of the FMU"
             out.append(f"{system.label}: component '{c.name}', input '{name}' is not connected: "
                        f"it keeps {value} ({src})")
-    return out
+    return out + unhandled_variables(system)
 
 
 def check_system(system: System, **overrides: float | None) -> None:

@@ -6,7 +6,9 @@ fixture                artefact
 fmu_dir                every FMU of build_fmus.py (pythonfmu, native/, fmi3/)
 cosim_fixture_fmus     the master's small test FMUs (tests/fmu_fixtures/cosim, fmi3)
 qfgain_fmus            the native layer's test model QfGain (FMI 2.0 and 3.0)
+fmi3_types_fmus        the C FMI 3.0 FMU with every kind of variable (tests/fmu_fixtures/fmi3_types)
 masterbench_fmus       the master benchmark's FMUs and case SSPs (fmu_dir/masterbench)
+ball_fmus              the bouncing ball MbBall, FMI 2.0 (masterbench_fmus) and FMI 3.0
 c_hosts                the C hosts of benchmarks/c_host.py, by (FMI version, target)
 cofmupy_python         cofmupy's venv (build/cofmupy-venv, from PyPI the first time)
 fresh_python           a venv with only fmpy, numpy and scipy (build/fresh-venv-py3X)
@@ -83,6 +85,21 @@ def qfgain_fmus(tmp_path_factory) -> dict[int, Path]:
 
 
 @pytest.fixture(scope="session")
+def fmi3_types_fmus(tmp_path_factory) -> dict[str, Path]:
+    """{"all": Fmi3Types.fmu, "float64": Fmi3Float64Arrays.fmu}: the C FMI 3.0 FMU with arrays
+    (1-D, 2-D, sized by a structural parameter), a Binary and clocks, and the same code behind
+    its Float64 variables only; skips when there is no C compiler."""
+    sys.path.insert(0, str(Path(__file__).parent / "fmu_fixtures" / "fmi3_types"))
+    import build_fmi3_types as b
+
+    if b.compiler() is None:
+        pytest.skip("no C compiler (cc or gcc): the FMI 3.0 test FMU cannot be built")
+    dest = tmp_path_factory.mktemp("fmi3_types")
+    return {"all": b.build(dest),
+            "float64": b.build(dest, "Fmi3Float64Arrays", {"time", "x_in", "x_out", "u_vec", "y_vec", "u_mat", "y_mat"})}
+
+
+@pytest.fixture(scope="session")
 def masterbench_fmus(fmu_dir) -> Path:
     """The master benchmark's FMUs and case SSPs beside the project's FMUs (its quadrotor
     case takes them from there): ``fmu_dir/masterbench``, as ``python build_fmus.py`` makes it."""
@@ -91,6 +108,16 @@ def masterbench_fmus(fmu_dir) -> Path:
     dest = fmu_dir / "masterbench"
     build(dest, quiet=True)
     return dest
+
+
+@pytest.fixture(scope="session")
+def ball_fmus(masterbench_fmus, tmp_path_factory) -> dict[int, Path]:
+    """{2: FMI 2.0, 3: FMI 3.0} of the bouncing ball MbBall (Model Exchange and Co-Simulation):
+    FMI 2.0 the masterbench's own build, FMI 3.0 the same declaration built here
+    (``masterbench.cases.state_event.ball.build_ball``)."""
+    from masterbench.cases.state_event.ball import build_ball
+
+    return {2: masterbench_fmus / "MbBall.fmu", 3: build_ball(tmp_path_factory.mktemp("ball_fmi3"), 3)}
 
 
 @pytest.fixture(scope="session")

@@ -1,6 +1,6 @@
 """FMI 3.0 co-simulation import (fmpy's FMU3Slave): FMI 3.0 FMUs alone,
 chained and mixed with FMI 2.0 FMUs; every scalar type; SSP in and out;
-terminateSimulation; arrays and clocks refused by name.
+terminateSimulation; clocks refused by name when connected.
 
 Test FMUs (tests/fmu_fixtures/fmi3): CFx3Types, a C FMU compiled here
 against fmpy's FMI 3.0 headers (every scalar type: y_T = u_T + 1), and
@@ -18,7 +18,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim import Component, Connection, System, SystemValidationError, read_csv, read_ssp, simulate, write_ssd, write_ssp
+from cosim import (Component, Connection, System, read_csv, read_ssp, simulate,
+                   unconnected_inputs, validate_system, write_ssd, write_ssp)
 from helpers.fmi import FMI3_NUMERIC
 from cosim.fmuinfo import fmu_info
 
@@ -187,7 +188,8 @@ def fake_fmi3(path: Path, variables: str) -> Path:
     return path
 
 
-def test_arrays_clocks_and_clocked_variables_are_refused_by_name(tmp_path):
+def test_clocks_and_clocked_variables_are_refused_by_name_only_when_connected(tmp_path):
+    # arrays and Binary connect (tests/test_cosim_fmi3_types.py); clocks are left alone unless connected
     fmu = fake_fmi3(tmp_path / "Fake.fmu", """
     <Float64 name="vec" valueReference="1" causality="output"><Dimension start="3"/></Float64>
     <Clock name="tick" valueReference="2" causality="input" intervalVariability="constant" intervalDecimal="0.1"/>
@@ -195,15 +197,18 @@ def test_arrays_clocks_and_clocked_variables_are_refused_by_name(tmp_path):
     <Binary name="blob" valueReference="4" causality="input"/>
     <Float64 name="ok" valueReference="5" causality="output"/>""")
     info = fmu_info(fmu)
-    assert info.variables["ok"].unsupported is None
-    with pytest.raises(SystemValidationError) as exc:
-        simulate(System("fake", [Component("f", fmu)], [], stop_time=1.0, step_size=H))
-    text = str(exc.value)
-    assert "output 'vec' of FMU Fake.fmu is an array (1 dimension)" in text
-    assert "input 'tick' of FMU Fake.fmu is a Clock" in text
-    assert "output 'sampled' of FMU Fake.fmu is clocked" in text
-    assert "input 'blob' of FMU Fake.fmu is of type Binary" in text
-    assert "'ok'" not in text
+    assert info.variables["ok"].unsupported is None and info.variables["blob"].unsupported is None
+    assert info.variables["vec"].unsupported is None and info.variables["vec"].shape == (3,)
+    alone = System("fake", [Component("f", fmu)], [], stop_time=1.0, step_size=H)
+    assert validate_system(alone) == []
+    note = unconnected_inputs(alone)[-1]  # one warning naming what the master leaves alone
+    assert "f.tick (input Clock), f.sampled (output Float64, clocked)" in note and "'vec'" not in note
+    both = System("fake", [Component("f", fmu), Component("g", fmu)], [Connection("f", "sampled", "g", "tick")],
+                  stop_time=1.0, step_size=H)
+    text = "\n".join(validate_system(both))
+    assert "startElement f.sampled (FMU Fake.fmu) is clocked" in text
+    assert "endElement g.tick (FMU Fake.fmu) is a Clock" in text
+    assert "'ok'" not in text and "vec" not in text
 
 
 def test_testbed_loop_mixed_fmi2_and_fmi3_equals_the_pythonfmu_loop(fmu_dir):

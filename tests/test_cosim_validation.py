@@ -75,7 +75,6 @@ def test_every_problem_of_a_system_file_at_once(fmus, tmp_path):
         r"all\.ssd: step size 0\.3 does not divide the interval \[0, 1\] \(3\.33333 steps\)",
         r"all\.ssd: component 'corrupt': .*Corrupt\.fmu is not an FMU \(not a zip file\)",
         r"all\.ssd: component 'badxml': cannot read the model description of .*BadXml\.fmu",
-        r"all\.ssd: component 'three': output 'y' of FMU Three\.fmu is an array \(1 dimension\); the master handles scalar",
         r"all\.ssd: component 'missing': FMU file .*Missing\.fmu not found",
         r"all\.ssd: connection cnt\.count -> lag\.u: type mismatch, Integer output to Real input",
         r"all\.ssd: input lag\.u is fed by 2 sources: cnt\.count, src\.y",
@@ -85,6 +84,7 @@ def test_every_problem_of_a_system_file_at_once(fmus, tmp_path):
     for pattern in expected:
         assert any(re.search(pattern, p) for p in problems), (pattern, text)
     assert len(problems) == len(expected), text
+    assert "three" not in text  # an FMI 3.0 array output is recorded, not a problem
     warnings = unconnected_inputs(system)
     assert any("component 'cnt', input 'inc' is not connected: it keeps 1 (start value of the FMU)" in w
                for w in warnings), warnings
