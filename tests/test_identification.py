@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 import math
-import time
 from dataclasses import replace
 
 import numpy as np
@@ -151,10 +150,16 @@ def test_global_plots(ident, tmp_path):
 
 
 # ---------------------------------------------------------------------- cache
-def test_cache_is_reused_and_keyed_by_the_inputs(ident):
-    t0 = time.perf_counter()
+def test_cache_is_reused_and_keyed_by_the_inputs(ident, monkeypatch):
+    import experiments.identification.cache as cache
+
+    def refit(*_a, **_k):  # a cache hit never re-runs an experiment or SNPOM
+        raise AssertionError("the cached identification was recomputed")
+
+    monkeypatch.setattr(cache, "run_experiment", refit)
+    monkeypatch.setattr(cache, "fit_rbfarx", refit)
     again = identify()
-    assert time.perf_counter() - t0 < 2.0 and again.path == ident.path
+    assert again.path == ident.path
     cfg = default_config()
     assert cache_key(cfg) == ident.path.name
     assert cache_key(replace(cfg, rbf_seed=1)) != cache_key(cfg)

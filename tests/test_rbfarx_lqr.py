@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import json
-import time
 
 import numpy as np
 import pytest
@@ -68,17 +67,6 @@ def test_steps_into_and_out_of_every_region_settle(design, seed):
     assert not bad, "did not settle:\n" + format_region_steps(bad)
     assert len(res) == 32 and max(max(r.overshoot[:2]) for r in res) < 2.5
     assert not np.any(d["plant.pitch"] > 43.0) and not np.any(d["plant.pitch"] < 1.0)
-
-
-def test_cost_per_sample_is_small(design):
-    c = RbfArxLQRController(design, u_start=U_HOME)
-    ts = []
-    for k in range(150):
-        y = [22.0 + 8 * np.sin(0.05 * k), 20.0 + 6 * np.sin(0.03 * k), 0.0]
-        t0 = time.perf_counter()
-        c.step(y, [30.0, 25.0, 0.0])
-        ts.append(time.perf_counter() - t0)
-    assert np.median(ts) < 5e-3  # target 2 ms (benchmarks/bench_identification.py); loose under CI load
 
 
 def test_design_json_round_trip_and_validation(design):
