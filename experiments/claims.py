@@ -177,9 +177,19 @@ def _campaign_cells(c: dict | None) -> list[str]:
     return [frac, diffs]
 
 
-def section(claims: list[dict], campaign: list[dict] | None = None) -> Section:
+_WORDS = ("no", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine", "ten")
+
+
+def _count(n: int, noun: str = "seed", words: bool = False) -> str:
+    """``"3 seeds"`` (``words``: ``"three seeds"``), ``"1 seed"``."""
+    count = _WORDS[n] if words and 0 <= n < len(_WORDS) else str(n)
+    return f"{count} {noun}{'' if n == 1 else 's'}"
+
+
+def section(claims: list[dict], campaign: list[dict] | None = None, n_seeds: int = 3) -> Section:
     """The claims table; with ``campaign`` (the campaign's claims, by key) two more columns: the
-    fraction of sampled plants where the claim holds and the paired differences, 95 % intervals."""
+    fraction of sampled plants where the claim holds and the paired differences, 95 % intervals.
+    ``n_seeds``: how many plant seeds the verdicts stand on (the main job's ``--seeds``)."""
     if campaign is None:
         return Section("Claims of the two papers, checked", paragraphs=[
             "Each claim with our verdict and the numbers behind it."],
@@ -187,11 +197,11 @@ def section(claims: list[dict], campaign: list[dict] | None = None) -> Section:
                           [[c["claim"], c["verdict"], c["detail"]] for c in claims])])
     by_key = {c["key"]: c for c in campaign}
     return Section("Claims of the two papers, checked", paragraphs=[
-        "Each claim with our verdict on the three plant seeds of the nominal plant and the numbers behind "
-        "it; beside it, where the robustness campaign can test it, the fraction of the campaign's sampled "
-        "plants where it holds and the paired differences (mean over plants, positive in the claim's "
-        "direction), each with a 95 % bootstrap interval."],
-        tables=[Table("Claims", ["claim", "verdict (3 seeds)", "our numbers (3 seeds)",
+        f"Each claim with our verdict on the {_count(n_seeds, 'plant seed', words=True)} of the nominal plant "
+        "and the numbers behind it; beside it, where the robustness campaign can test it, the fraction of "
+        "the campaign's sampled plants where it holds and the paired differences (mean over plants, "
+        "positive in the claim's direction), each with a 95 % bootstrap interval."],
+        tables=[Table("Claims", ["claim", f"verdict ({_count(n_seeds)})", f"our numbers ({_count(n_seeds)})",
                                  "campaign: holds on", "campaign: paired differences"],
                       [[c["claim"], c["verdict"], c["detail"], *_campaign_cells(by_key.get(c["key"]))]
                        for c in claims])])

@@ -367,7 +367,7 @@ def main(argv: list[str] | None = None) -> int:
     if with_campaign:
         campaign_claims = _campaign(a, ctrls, progress, sections, all_results)
     cl = claims_mod.evaluate(all_results)
-    sections.append(claims_mod.section(cl, campaign_claims))
+    sections.append(claims_mod.section(cl, campaign_claims, len(a.seeds)))
     all_results["claims"] = cl
     paths = write_report(a.out, "Quadrotor attitude control: the papers' experiments on FMUs",
                          "Every number below was computed by <code>make demo</code> from co-simulations of "

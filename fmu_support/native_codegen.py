@@ -565,22 +565,26 @@ class _ParamsCode:
             out[f"name{i}"], out[f"value{i}"] = name, ("repr", f"p->{name}")
         return out
 
+    def _each(self, r, names, fails: str, how: str = "repr", struct: str = "p") -> list[str]:
+        """The rule's check of each field in ``names``: the condition ``fails`` (``{f}`` stands for
+        ``p-><field>``); the message shows ``<struct>-><field>`` as ``how`` (``repr`` of the number
+        in ``p``, ``ascii`` of the text in ``t``)."""
+        return [x for name in names
+                for x in self._problem(r, {"name": name, "value": (how, f"{struct}->{name}")},
+                                       fails.format(f=f"p->{name}"))]
+
     def _rule_finite(self, r) -> list[str]:
         # Python checks the fields that hold a float: in C the double ones
-        return [x for name in r.fields if self.type[name] == "float"
-                for x in self._problem(r, {"name": name, "value": ("repr", f"p->{name}")}, f"!isfinite(p->{name})")]
+        return self._each(r, [name for name in r.fields if self.type[name] == "float"], "!isfinite({f})")
 
     def _rule_positive(self, r) -> list[str]:
-        return [x for name in self._typed(r, "float")
-                for x in self._problem(r, {"name": name, "value": ("repr", f"p->{name}")}, f"p->{name} <= 0")]
+        return self._each(r, self._typed(r, "float"), "{f} <= 0")
 
     def _rule_non_negative(self, r) -> list[str]:
-        return [x for name in self._typed(r, "float")
-                for x in self._problem(r, {"name": name, "value": ("repr", f"p->{name}")}, f"p->{name} < 0")]
+        return self._each(r, self._typed(r, "float"), "{f} < 0")
 
     def _rule_choice(self, r) -> list[str]:
-        return [x for name in self._typed(r, "str")
-                for x in self._problem(r, {"name": name, "value": ("ascii", f"t->{name}")}, f"p->{name} < 0")]
+        return self._each(r, self._typed(r, "str"), "{f} < 0", how="ascii", struct="t")
 
     def _rule_ordered(self, r) -> list[str]:
         return [x for name in self._typed(r, "tuple[float, float]")

@@ -218,21 +218,28 @@ def _fmi2_interfaces(root: ET.Element, model_identifier: str, source_names: Sequ
                 ET.SubElement(sf, "File", {"name": n})
 
 
+def _value_attributes(v: NativeVar, ref_of: Mapping[str, int], model_exchange: bool,
+                      start: bool = True) -> dict[str, str]:
+    """A variable's value attributes, in this order: start (when ``start``), unit, bounds and,
+    in Model Exchange, the derivative's reference ``ref_of[state]`` (FMI 2.0 index, FMI 3.0 vr)."""
+    attrib = {}
+    text = _fmt_start(v) if start else None
+    if text is not None:
+        attrib["start"] = text
+    if v.unit:
+        attrib["unit"] = v.unit
+    attrib.update(_bounds(v))
+    if model_exchange and v.derivative_of is not None:
+        attrib["derivative"] = str(ref_of[v.derivative_of])
+    return attrib
+
+
 def _fmi2_variables(root: ET.Element, variables: Sequence[NativeVar], index: Mapping[str, int],
                     model_exchange: bool) -> None:
     mv = ET.SubElement(root, "ModelVariables")
     for v in variables:
         sv = ET.SubElement(mv, "ScalarVariable", _variable_attributes(v))
-        ta = {}
-        start = _fmt_start(v)
-        if start is not None:
-            ta["start"] = start
-        if v.unit:
-            ta["unit"] = v.unit
-        ta.update(_bounds(v))
-        if model_exchange and v.derivative_of is not None:
-            ta["derivative"] = str(index[v.derivative_of])
-        ET.SubElement(sv, v.type, ta)
+        ET.SubElement(sv, v.type, _value_attributes(v, index, model_exchange))
 
 
 def _fmi2_structure(root: ET.Element, variables: Sequence[NativeVar], index: Mapping[str, int],
@@ -318,16 +325,8 @@ def _fmi3_variables(root: ET.Element, variables: Sequence[NativeVar], vr_of: Map
                                   "description": "simulation time", "causality": "independent",
                                   "variability": "continuous", "unit": "s"})
     for v in variables:
-        attrib = _variable_attributes(v)
-        if v.type != "String":
-            start = _fmt_start(v)
-            if start is not None:
-                attrib["start"] = start
-        if v.unit:
-            attrib["unit"] = v.unit
-        attrib.update(_bounds(v))
-        if model_exchange and v.derivative_of is not None:
-            attrib["derivative"] = str(vr_of[v.derivative_of])
+        attrib = {**_variable_attributes(v),
+                  **_value_attributes(v, vr_of, model_exchange, start=v.type != "String")}  # String: <Start>
         el = ET.SubElement(mv, _FMI3_TYPE[v.type], attrib)
         if v.type == "String" and v.start is not None:
             ET.SubElement(el, "Start", {"value": str(v.start)})

@@ -26,3 +26,15 @@ def test_a_transition_that_never_settles_counts_against_its_controller():
 
 def test_missing_results_are_not_evaluated():
     assert all(c["verdict"] == "not evaluated" for c in evaluate({"testbed": {}}))
+
+
+def test_the_claims_table_names_the_real_number_of_seeds():
+    from experiments.claims import section
+
+    claims = evaluate({"testbed": {}})
+    for n, header, words in ((3, "verdict (3 seeds)", "on the three plant seeds of"),
+                             (1, "verdict (1 seed)", "on the one plant seed of"),
+                             (12, "verdict (12 seeds)", "on the 12 plant seeds of")):
+        s = section(claims, [], n)
+        assert s.tables[0].header[1] == header and words in s.paragraphs[0]
+        assert s.tables[0].header[2] == "our numbers" + header[len("verdict"):]

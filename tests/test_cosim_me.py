@@ -314,11 +314,9 @@ def suite(masterbench_fmus) -> Path:
 
 
 @pytest.fixture(scope="module")
-def balls(suite, tmp_path_factory) -> dict:
-    from masterbench.cases.state_event.ball import build_ball
-
-    d3 = tmp_path_factory.mktemp("me_ball3")
-    return {2: suite / "MbBall.fmu", 3: build_ball(d3, 3)}
+def balls(ball_fmus) -> dict:
+    """{2: FMI 2.0, 3: FMI 3.0} MbBall.fmu (tests/conftest.py)."""
+    return ball_fmus
 
 
 def probe_system(probe: Path, stop: float = 3.0, h: float = 0.1, **params) -> System:

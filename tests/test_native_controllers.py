@@ -404,14 +404,9 @@ FLAVOUR_DIRS = {"pythonfmu": ".", "native": "native", "fmi3": "fmi3"}
 
 
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory) -> Path:
-    """The three controllers in all three flavours (build_fmus.py), in a temporary fmus/."""
-    sys.path.insert(0, str(ROOT))
-    import build_fmus
-
-    out = tmp_path_factory.mktemp("build") / "fmus"
-    build_fmus.build(out, only=list(FIELDS), quiet=True)
-    return out
+def fmus(fmu_dir) -> Path:
+    """Every FMU of build_fmus.py in all three flavours (tests/conftest.py); read-only."""
+    return fmu_dir
 
 
 class FmuRunner:
@@ -570,31 +565,20 @@ SYSTEMS = {"PhysicalLQR": ["testbed_physical_lqr", "testbed_physicallqr_anti_dis
                    for s in ("anti_disturbance", "one_by_one", "simultaneous", "sweep")],
            "GainScheduledARX": [f"testbed_gainscheduledarx_{s}" for s in
                                 ("anti_disturbance", "one_by_one", "simultaneous", "sweep")]}
-LOOP_FMUS = ("QuadrotorTestbed", "Setpoints", "Disturbance")
 
 
 @pytest.fixture(scope="module")
-def loop_dirs(fmus, tmp_path_factory) -> dict[str, Path]:
-    """FMU folders for cosim.simulate(fmu_dir=...): all pythonfmu; native controllers with the
-    rest of the loop in the native flavour where it exists (else pythonfmu)."""
-    import build_fmus
-
-    build_fmus.build(fmus, only=list(LOOP_FMUS), quiet=True)
-    out = {"pythonfmu": fmus}
-    for flavour in ("native",):  # the master runs FMI 2.0 only (fmi3: the open-loop test above)
-        d = tmp_path_factory.mktemp(f"loop_{flavour}")
-        for name in LOOP_FMUS + tuple(FIELDS):
-            src = fmus / flavour / f"{name}.fmu"
-            shutil.copy(src if src.exists() else fmus / f"{name}.fmu", d / f"{name}.fmu")
-        out[flavour] = d
-    return out
+def loop_dirs(fmus) -> dict[str, Path]:
+    """FMU folders for cosim.simulate(fmu_dir=...): all pythonfmu; all native (FMI 2.0: the
+    master runs FMI 2.0 only, fmi3 has the open-loop test above)."""
+    return {"pythonfmu": fmus, "native": fmus / "native"}
 
 
 @pytest.mark.parametrize("system", [s for v in SYSTEMS.values() for s in v])
 def test_closed_loops_native_controllers_equal_pythonfmu(loop_dirs, system):
     """Every shipped testbed system of the three controllers, noise and turbulence on: the
-    controller's native FMU (FMI 2.0) in the loop gives the trajectories of the
-    pythonfmu one to 1e-9 (the rest of the loop: native where built, else pythonfmu)."""
+    native loop (FMI 2.0: controller, plant and signals) gives the trajectories of the
+    pythonfmu one to 1e-9."""
     import cosim
 
     path = ROOT / "systems" / f"{system}.ssd"
@@ -604,10 +588,7 @@ def test_closed_loops_native_controllers_equal_pythonfmu(loop_dirs, system):
         r = runs[flavour]
         assert r.data.dtype.names == ref.data.dtype.names and len(r.data) == len(ref.data)
         diff = max(float(np.max(np.abs(r.data[n] - ref.data[n]))) for n in ref.data.dtype.names)
-        plant_native = (loop_dirs[flavour] / "QuadrotorTestbed.fmu").read_bytes() != \
-            (loop_dirs["pythonfmu"] / "QuadrotorTestbed.fmu").read_bytes()
-        print(f"\n{system} ({len(ref.data)} rows, plant {'native' if plant_native else 'pythonfmu'}): "
-              f"max |{flavour} - pythonfmu| = {diff:.3g}")
+        print(f"\n{system} ({len(ref.data)} rows): max |{flavour} - pythonfmu| = {diff:.3g}")
         assert diff <= BOUND
 
 

@@ -25,15 +25,9 @@ pytestmark = pytest.mark.skipif(nb.find_c_compiler() is None, reason="no C compi
 
 
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory):
-    from qfgain_vars import VARIABLES
-
-    out = {}
-    for v in (2, 3):
-        d = tmp_path_factory.mktemp(f"qfgain{v}")
-        out[v] = nb.build_native_fmu("QfGain", VARIABLES, [FIX / "QfGain.c"], d, fmi_version=v, step_size=0.1,
-                                     resources={"data/x.json": b'{"a": 1}'}, description="layer test model")
-    return out
+def fmus(qfgain_fmus):
+    """{2: FMI 2.0, 3: FMI 3.0} QfGain.fmu, built once per session (tests/conftest.py); read-only."""
+    return qfgain_fmus
 
 
 @pytest.fixture(params=[2, 3], ids=["fmi2", "fmi3"])

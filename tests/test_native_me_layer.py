@@ -18,14 +18,13 @@ import ctypes as C
 import math
 import re
 import zipfile
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from fmu_support import native_build as nb
 from fmu_support.native_build import NativeBuildError, NativeVar
-from masterbench.cases.state_event.ball import BALL_VARIABLES, HERE, build_ball, height, impact_times
+from masterbench.cases.state_event.ball import BALL_VARIABLES, HERE, height, impact_times
 
 pytestmark = pytest.mark.skipif(nb.find_c_compiler() is None, reason="no C compiler")
 
@@ -35,8 +34,9 @@ CS_TOL = 1e-12    # CS, exact parabola
 
 
 @pytest.fixture(scope="module")
-def ball(tmp_path_factory):
-    return {v: build_ball(tmp_path_factory.mktemp(f"ball{v}"), v) for v in (2, 3)}
+def ball(ball_fmus):
+    """{2: FMI 2.0, 3: FMI 3.0} MbBall.fmu (tests/conftest.py: the masterbench's build, once); read-only."""
+    return ball_fmus
 
 
 # ---------------------------------------------------------------- build products
@@ -79,15 +79,8 @@ def test_output_dependencies_keep_inputs_only_for_the_cs_master(ball):
         assert info.output_dependencies == {"h": frozenset(), "v": frozenset(), "bounces": frozenset()}
 
 
-def test_a_cs_only_build_has_no_model_exchange(tmp_path):
-    sys_path = Path(__file__).resolve().parent / "native_fixtures"
-    import sys
-
-    sys.path.insert(0, str(sys_path))
-    from qfgain_vars import VARIABLES
-
-    for v in (2, 3):
-        p = nb.build_native_fmu("QfGain", VARIABLES, [sys_path / "QfGain.c"], tmp_path / str(v), fmi_version=v)
+def test_a_cs_only_build_has_no_model_exchange(qfgain_fmus):
+    for v, p in qfgain_fmus.items():  # the native layer's test model, built without model_exchange
         z = zipfile.ZipFile(p)
         assert "#define QF_MODEL_EXCHANGE 0" in z.read("sources/qf_config.h").decode()
         md = z.read("modelDescription.xml").decode()

@@ -1,11 +1,12 @@
 """The native RBFARXLQR model (native/models/RBFARXLQR.c) equals the Python core to 1e-9.
 
-Until the FMI layers exist on this branch, the model is compiled with native/common/*.c and a
-small test shim (a qf_env whose log collects messages, field offsets of ModelData) into a shared
-library and driven through ctypes: qf_set_start_values, qf_initialize, qf_do_step, exactly as the
-FMI 2.0 layer calls them. The Python side is controller_fmu.rbfarx_lqr.RbfArxLQRController behind
+The model alone: compiled with native/common/*.c and the accessor of tests/helpers/native_model.py
+(a qf_env whose log collects messages and whose resource folder holds the design, field offsets
+of ModelData) into a shared library and driven through ctypes: qf_set_start_values, qf_initialize,
+qf_do_step, as the FMI layers call them. The Python side is controller_fmu.rbfarx_lqr.RbfArxLQRController behind
 the sampling logic of fmu_support.testbed_controller_shell.TestbedControllerShell.step, reading the same design
-resource (the JSON text build_fmus.py puts into RBFARXLQR.fmu).
+resource (the JSON text build_fmus.py puts into RBFARXLQR.fmu). Then the FMUs of every flavour
+(tests/conftest.py fmu_dir) against the pythonfmu one, open loop and in the shipped systems.
 """
 from __future__ import annotations
 
@@ -18,99 +19,29 @@ import pytest
 
 from controller_fmu.rbfarx_lqr import RbfArxLqrDesign, RbfArxLQRController
 from experiments.identification import identify
-from helpers.native_lib import NATIVE, build_native_lib
+from helpers.native_model import NativeModel, build_native_model
 
 pytestmark = pytest.mark.skipif(__import__("shutil").which("gcc") is None, reason="needs gcc")
 
 DESIGN_FILE = "rbfarx_lqr_design.json"
 VARIABLES = ("pitch", "roll", "yaw", "pitch_ref", "roll_ref", "yaw_ref", "Vf", "Vr", "Vl", "Vb",
              "u_start_Vf", "u_start_Vr", "u_start_Vl", "u_start_Vb")
-INTERNAL = ("n_calls", "n_fallback", "nx", "n", "P", "K", "s", "have_P", "dare_info")
-
-SHIM = r"""
-#include <stdarg.h>
-#include <stdio.h>
-#include <stddef.h>
-#include <string.h>
-#include "qfmu.h"
-#include "RBFARXLQR.h"
-
-static char log_buf[1 << 16];
-static void t_log(const qf_env *env, qf_status status, const char *fmt, ...)
-{
-    (void)env;
-    size_t l = strlen(log_buf);
-    if (l + 600 > sizeof log_buf) { l = 0; log_buf[0] = 0; }
-    l += snprintf(log_buf + l, sizeof log_buf - l, "%d|", (int)status);
-    va_list ap;
-    va_start(ap, fmt);
-    l += vsnprintf(log_buf + l, sizeof log_buf - l, fmt, ap);
-    va_end(ap);
-    snprintf(log_buf + l, sizeof log_buf - l, "\n");
-}
-static qf_env env = {"test", NULL, 0.0, t_log, NULL};
-void t_set_resource_dir(const char *dir) { env.resource_dir = dir; }
-const char *t_log_text(void) { return log_buf; }
-void t_log_clear(void) { log_buf[0] = 0; }
-qf_status t_initialize(void *d, double t0) { env.time = t0; return qf_initialize(d, t0, &env); }
-qf_status t_do_step(void *d, double t, double h) { env.time = t; return qf_do_step(d, t, h, &env); }
-size_t t_size(void) { return sizeof(ModelData); }
-#define OFF(name) if (!strcmp(n, #name)) return (long)offsetof(ModelData, name);
-long t_offset(const char *n)
-{
-    OFF(pitch) OFF(roll) OFF(yaw) OFF(pitch_ref) OFF(roll_ref) OFF(yaw_ref) OFF(Vf) OFF(Vr) OFF(Vl) OFF(Vb)
-    OFF(u_start_Vf) OFF(u_start_Vr) OFF(u_start_Vl) OFF(u_start_Vb)
-    OFF(n_calls) OFF(n_fallback) OFF(nx) OFF(n) OFF(P) OFF(K) OFF(s) OFF(have_P) OFF(dare_info)
-    return -1;
-}
-"""
+#: the ModelData fields the tests read besides the variables (DareSolver counters, K)
+INTERNAL = (("n_calls", "Long"), ("n_fallback", "Long"), ("nx", "Integer"), ("K", "Real"))
+FIELDS = [*((name, "Real") for name in VARIABLES), *INTERNAL]
 
 
-class NativeRbfArx:
-    """One ModelData instance of the compiled model, driven like the FMI layer does."""
+def native_model(lib: ctypes.CDLL, resource_dir: Path, u_start=(0.0, 0.0, 0.0, 0.0)) -> NativeModel:
+    """One ModelData instance of the compiled model (start values, then ``u_start``), driven
+    like the FMI layer does, reading its design from ``resource_dir``."""
+    nat = NativeModel(lib, FIELDS, resource_dir)
+    for name, v in zip(("u_start_Vf", "u_start_Vr", "u_start_Vl", "u_start_Vb"), u_start):
+        nat.set(name, v)
+    return nat
 
-    def __init__(self, lib: ctypes.CDLL, resource_dir: Path, u_start=(0.0, 0.0, 0.0, 0.0)) -> None:
-        self.lib = lib
-        self._dir = ctypes.c_char_p(str(resource_dir).encode())
-        lib.t_set_resource_dir(self._dir)
-        self.buf = ctypes.create_string_buffer(lib.t_size())
-        self.addr = ctypes.addressof(self.buf)
-        lib.qf_set_start_values(self.buf)
-        for name, v in zip(("u_start_Vf", "u_start_Vr", "u_start_Vl", "u_start_Vb"), u_start):
-            self[name] = v
 
-    def _off(self, name: str) -> int:
-        off = self.lib.t_offset(name.encode())
-        assert off >= 0, name
-        return off
-
-    def __getitem__(self, name: str) -> float:
-        return ctypes.c_double.from_address(self.addr + self._off(name)).value
-
-    def __setitem__(self, name: str, value: float) -> None:
-        ctypes.c_double.from_address(self.addr + self._off(name)).value = float(value)
-
-    def long(self, name: str) -> int:
-        return ctypes.c_long.from_address(self.addr + self._off(name)).value
-
-    def int(self, name: str) -> int:
-        return ctypes.c_int.from_address(self.addr + self._off(name)).value
-
-    def doubles(self, name: str, count: int) -> np.ndarray:
-        return np.array((ctypes.c_double * count).from_address(self.addr + self._off(name)))
-
-    def initialize(self, t0: float = 0.0) -> int:
-        self.lib.t_log_clear()
-        return self.lib.t_initialize(self.buf, ctypes.c_double(t0))
-
-    def do_step(self, t: float, h: float) -> int:
-        return self.lib.t_do_step(self.buf, ctypes.c_double(t), ctypes.c_double(h))
-
-    def log(self) -> str:
-        return self.lib.t_log_text().decode()
-
-    def outputs(self) -> list[float]:
-        return [self[n] for n in ("Vf", "Vr", "Vl", "Vb")]
+def outputs(nat: NativeModel) -> list[float]:
+    return [nat.get(n) for n in ("Vf", "Vr", "Vl", "Vb")]
 
 
 class PythonShell:
@@ -139,11 +70,7 @@ def design_text() -> str:
 @pytest.fixture(scope="module")
 def native(tmp_path_factory, design_text):
     out = tmp_path_factory.mktemp("rbfarx")
-    sources = sorted((NATIVE / "common").glob("*.c")) + [NATIVE / "models" / "RBFARXLQR.c"]
-    lib = build_native_lib(out, sources, SHIM)
-    lib.t_offset.restype = ctypes.c_long
-    lib.t_size.restype = ctypes.c_size_t
-    lib.t_log_text.restype = ctypes.c_char_p
+    lib = build_native_model("RBFARXLQR", FIELDS, out)
     res = out / "resources"
     res.mkdir()
     (res / DESIGN_FILE).write_text(design_text)
@@ -171,16 +98,16 @@ def random_sequences(seed: int, n: int):
 
 
 def run_both(lib, res, design, y, ref, u_start, h: float, t0: float = 0.0):
-    nat = NativeRbfArx(lib, res, u_start)
+    nat = native_model(lib, res, u_start)
     assert nat.initialize(t0) == 0, nat.log()
     py = PythonShell(design, u_start, t0)
-    uc, up = [nat.outputs()], [list(py.u)]
+    uc, up = [outputs(nat)], [list(py.u)]
     for k in range(y.shape[0]):
         t = t0 + k * h
         for name, v in zip(VARIABLES[:6], (*y[k], *ref[k])):
-            nat[name] = v
-        assert nat.do_step(t, h) == 0, nat.log()
-        uc.append(nat.outputs())
+            nat.set(name, v)
+        assert nat.step(t, h) == 0, nat.log()
+        uc.append(outputs(nat))
         up.append(list(py.do_step(t, h, list(y[k]), list(ref[k]))))
     return np.array(uc), np.array(up), nat, py
 
@@ -199,11 +126,11 @@ def test_native_equals_the_python_core_on_random_sequences(native, design_text):
                                    ref if h == 0.1 else np.repeat(ref, 2, 0), u_start, h)
         assert np.all(np.isfinite(uc))
         worst = max(worst, float(np.abs(uc - up).max()))
-        nx = nat.int("nx")
-        K = nat.doubles("K", 4 * nx).reshape(4, nx)
+        nx = nat.get("nx")
+        K = np.array(nat.doubles("K", 4 * nx)).reshape(4, nx)
         worst_K = max(worst_K, float(np.abs(K - py.core.K).max() / np.abs(py.core.K).max()))
-        assert nat.long("n_calls") == py.core.solver.n_calls
-        fallbacks.append((nat.long("n_fallback"), py.core.solver.n_fallback))
+        assert nat.get("n_calls") == py.core.solver.n_calls
+        fallbacks.append((nat.get("n_fallback"), py.core.solver.n_fallback))
     print(f"\nnative vs Python core: max |dU| {worst:.2e} V, max relative dK {worst_K:.2e}; "
           f"cold starts (C, Python) per run {fallbacks}")
     assert worst <= 1e-9
@@ -229,18 +156,18 @@ def test_resource_errors_are_reported(native, tmp_path, design_text):
         res.mkdir()
         if text is not None:
             (res / DESIGN_FILE).write_bytes(text.encode())
-        nat = NativeRbfArx(lib, res)
+        nat = native_model(lib, res)
         assert nat.initialize() == 3, name
         log = nat.log()
         assert DESIGN_FILE in log and match in log, (name, log)
-        assert nat.do_step(0.0, 0.1) == 3 and "not initialised" in nat.log()
+        assert nat.step(0.0, 0.1) == 3 and "not initialised" in nat.log()
 
 
 def test_step_longer_than_ts_is_an_error(native):
     lib, res = native
-    nat = NativeRbfArx(lib, res)
+    nat = native_model(lib, res)
     assert nat.initialize() == 0
-    assert nat.do_step(0.0, 0.25) == 3
+    assert nat.step(0.0, 0.25) == 3
     assert "communication step 0.25 s is not a whole multiple of the sample period Ts = 0.1 s (h / Ts = 2.5)" in nat.log()
 
 
@@ -248,38 +175,35 @@ def test_state_is_one_memcpy(native, design_text):
     """A copy of ModelData replays the same future (what fmi2Get/SetFMUstate do)."""
     lib, res = native
     y, ref = random_sequences(11, 80)
-    nat = NativeRbfArx(lib, res)
+    nat = native_model(lib, res)
     assert nat.initialize() == 0
     for k in range(40):
         for name, v in zip(VARIABLES[:6], (*y[k], *ref[k])):
-            nat[name] = v
-        assert nat.do_step(0.1 * k, 0.1) == 0
-    saved = ctypes.create_string_buffer(bytes(nat.buf), len(nat.buf))
+            nat.set(name, v)
+        assert nat.step(0.1 * k, 0.1) == 0
+    saved = nat.save()
     first = []
     for k in range(40, 80):
         for name, v in zip(VARIABLES[:6], (*y[k], *ref[k])):
-            nat[name] = v
-        nat.do_step(0.1 * k, 0.1)
-        first.append(nat.outputs())
-    ctypes.memmove(nat.buf, saved, len(saved))
+            nat.set(name, v)
+        nat.step(0.1 * k, 0.1)
+        first.append(outputs(nat))
+    nat.restore(saved)
     again = []
     for k in range(40, 80):
         for name, v in zip(VARIABLES[:6], (*y[k], *ref[k])):
-            nat[name] = v
-        nat.do_step(0.1 * k, 0.1)
-        again.append(nat.outputs())
+            nat.set(name, v)
+        nat.step(0.1 * k, 0.1)
+        again.append(outputs(nat))
     assert first == again
 
 
 # ---------------------------------------------------------------------- the FMUs (fmpy)
 @pytest.fixture(scope="module")
-def rbfarx_fmus(tmp_path_factory) -> Path:
-    """RBFARXLQR in the three flavours: fmus/, fmus/native/ (FMI 2.0), fmus/fmi3/."""
-    import build_fmus
-
-    out = tmp_path_factory.mktemp("rbfarx_fmus") / "fmus"
-    build_fmus.build(out, only=["RBFARXLQR"], quiet=True)
-    return out
+def rbfarx_fmus(fmu_dir) -> Path:
+    """Every FMU of build_fmus.py (tests/conftest.py): RBFARXLQR in fmus/, fmus/native/ (FMI 2.0),
+    fmus/fmi3/; read-only."""
+    return fmu_dir
 
 
 def run_fmu(path: Path, y: np.ndarray, ref: np.ndarray, u_start, h: float = 0.1, save_at: int | None = None):
@@ -352,14 +276,9 @@ def test_native_fmus_equal_the_pythonfmu_fmu(rbfarx_fmus):
 
 # ---------------------------------------------------------------------- closed loops (shipped systems)
 @pytest.fixture(scope="module")
-def loop_fmus(tmp_path_factory) -> Path:
-    """The FMUs of the testbed RBF-ARX systems, pythonfmu and native FMI 2.0."""
-    import build_fmus
-
-    out = tmp_path_factory.mktemp("rbfarx_loop") / "fmus"
-    build_fmus.build(out, only=["QuadrotorTestbed", "Setpoints", "Disturbance", "RBFARXLQR"], quiet=True,
-                     flavours=("pythonfmu", "native"))
-    return out
+def loop_fmus(fmu_dir) -> Path:
+    """The FMUs of the testbed RBF-ARX systems, pythonfmu (fmu_dir) and native FMI 2.0 (fmu_dir/native)."""
+    return fmu_dir
 
 
 SYSTEMS = sorted(p.name for p in (Path(__file__).resolve().parent.parent / "systems").glob("testbed_rbfarx*.ssd"))

@@ -469,13 +469,9 @@ def test_report_the_largest_difference():
 
 # ---------------------------------------------------------------------- through the FMUs (fmpy)
 @pytest.fixture(scope="module")
-def built(tmp_path_factory):
-    """The three FMUs in all flavours (and PhysicalLQR, pythonfmu) in a fresh fmus/ folder."""
-    import build_fmus
-
-    out = tmp_path_factory.mktemp("native_build") / "fmus"
-    build_fmus.build(out, only=["QuadrotorTestbed", "Setpoints", "Disturbance", "PhysicalLQR"], quiet=True)
-    return out
+def built(fmu_dir):
+    """Every FMU of build_fmus.py in all flavours (tests/conftest.py); read-only."""
+    return fmu_dir
 
 
 def _open_fmu(path, name):

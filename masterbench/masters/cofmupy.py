@@ -15,16 +15,14 @@ cases): ``iterative=True`` (its loop iteration: at most 10 sweeps, tolerance 1e-
 from __future__ import annotations
 
 import json
-import os
-import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 
 from ..case import Case, Context, Run
 from . import Master
+from ._venv import PinnedVenv, run_runner
 
 ROOT = Path(__file__).resolve().parents[2]
 VENV = ROOT / "build" / "cofmupy-venv"
@@ -33,31 +31,19 @@ RUNNER = Path(__file__).resolve().parent / "_cofmupy_runner.py"
 
 
 def venv_python(venv: Path = VENV) -> Path:
-    return venv / "bin" / "python"
+    return PinnedVenv(venv, REQUIREMENT).python
 
 
 def ensure_venv(venv: Path = VENV, log=print) -> Path:
-    """The cofmupy venv's Python, creating the venv (``pip install cofmupy``) if missing.
+    """The cofmupy venv's Python, creating the venv (``pip install cofmupy``) if missing or pinned
+    to another version (:class:`._venv.PinnedVenv`).
 
     Raises
     ------
     RuntimeError
         If the venv cannot be made (no network to PyPI, ...), with pip's last lines.
     """
-    py = venv_python(venv)
-    stamp = venv / ".installed"
-    if py.is_file() and stamp.is_file():
-        return py
-    log(f"creating {venv} with {REQUIREMENT} (first use; about 1.5 min) ...")
-    venv.parent.mkdir(parents=True, exist_ok=True)
-    base = getattr(sys, "_base_executable", sys.executable)
-    for cmd in ([base, "-m", "venv", "--clear", str(venv)], [str(py), "-m", "pip", "install", "-q", REQUIREMENT]):
-        p = subprocess.run(cmd, capture_output=True, text=True, timeout=1800)
-        if p.returncode != 0:
-            tail = " | ".join((p.stdout + p.stderr).strip().splitlines()[-3:])
-            raise RuntimeError(f"{' '.join(cmd[:4])} failed (exit {p.returncode}): {tail}")
-    stamp.write_text(REQUIREMENT + "\n")
-    return py
+    return PinnedVenv(venv, REQUIREMENT, "first use; about 1.5 min").ensure(log)
 
 
 def system_config(system, iterative: bool = False) -> dict:
@@ -81,12 +67,8 @@ def run_config(config: dict, h: float, n_steps: int, outputs: list[str], workdir
     cfg.write_text(json.dumps(config, indent=1))
     job.write_text(json.dumps({"config": str(cfg), "h": h, "n_steps": n_steps, "outputs": outputs,
                                "out": str(out)}))
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "LD_PRELOAD")}
-    # a copy beside the job: run from this folder, ``import cofmupy`` would find this adapter
-    runner = workdir / RUNNER.name
-    shutil.copyfile(RUNNER, runner)
-    p = subprocess.run([str(py), "-I", str(runner), str(job)], capture_output=True, text=True, env=env,
-                       cwd=str(workdir))
+    # run from workdir on a copy: from here, ``import cofmupy`` would find this adapter
+    p = run_runner(py, RUNNER, job, workdir)
     if not out.is_file():
         tail = " | ".join(p.stderr.strip().splitlines()[-3:])
         how = f"signal {-p.returncode}" if p.returncode < 0 else f"exit code {p.returncode}"

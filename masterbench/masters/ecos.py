@@ -36,11 +36,8 @@ rollback, no loop iteration, no call timeout, no Model Exchange.
 from __future__ import annotations
 
 import json
-import os
 import re
-import shutil
 import subprocess
-import sys
 import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
@@ -49,6 +46,7 @@ import numpy as np
 
 from ..case import Case, Context, Run
 from . import Master
+from ._venv import PinnedVenv, clean_env, run_runner
 
 ROOT = Path(__file__).resolve().parents[2]
 VENV = ROOT / "build" / "ecos-venv"
@@ -62,41 +60,25 @@ _TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration", "Binary")
 
 
 def venv_python(venv: Path = VENV) -> Path:
-    return venv / "bin" / "python"
+    return PinnedVenv(venv, REQUIREMENT).python
 
 
 def ensure_venv(venv: Path = VENV, log=print) -> Path:
-    """The Ecos venv's Python, creating the venv (``pip install ecospy``) if missing.
+    """The Ecos venv's Python, creating the venv (``pip install ecospy``) if missing or pinned to
+    another version (:class:`._venv.PinnedVenv`).
 
     Raises
     ------
     RuntimeError
         If the venv cannot be made (no network to PyPI, ...), with pip's last lines.
     """
-    py = venv_python(venv)
-    stamp = venv / ".installed"
-    if py.is_file() and stamp.is_file() and stamp.read_text().strip() == REQUIREMENT:
-        return py
-    log(f"creating {venv} with {REQUIREMENT} (first use; about 30 s) ...")
-    venv.parent.mkdir(parents=True, exist_ok=True)
-    base = getattr(sys, "_base_executable", sys.executable)
-    for cmd in ([base, "-m", "venv", "--clear", str(venv)], [str(py), "-m", "pip", "install", "-q", REQUIREMENT]):
-        p = subprocess.run(cmd, capture_output=True, text=True, timeout=1800)
-        if p.returncode != 0:
-            tail = " | ".join((p.stdout + p.stderr).strip().splitlines()[-3:])
-            raise RuntimeError(f"{' '.join(cmd[:4])} failed (exit {p.returncode}): {tail}")
-    stamp.write_text(REQUIREMENT + "\n")
-    return py
-
-
-def _clean_env() -> dict[str, str]:
-    return {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "LD_PRELOAD")}
+    return PinnedVenv(venv, REQUIREMENT, "first use; about 30 s").ensure(log)
 
 
 def check_import(py: Path) -> str | None:
     """None when ``import ecospy`` works in the venv, else why not (the missing ``libtbb12`` named)."""
     p = subprocess.run([str(py), "-I", "-c", "import ecospy; print(ecospy.EcosLib.version())"],
-                       capture_output=True, text=True, env=_clean_env(), timeout=120)
+                       capture_output=True, text=True, env=clean_env(), timeout=120)
     if p.returncode == 0:
         return None
     tail = " ".join(p.stderr.strip().splitlines()[-1:])
@@ -132,11 +114,8 @@ def run_job(ssp: Path, h: float, n_steps: int, start_time: float, outputs: list[
     job.write_text(json.dumps({"ssp": str(Path(ssp).resolve()), "h": h, "n_steps": n_steps, "start_time": start_time,
                                "parameter_set": parameter_set, "outputs": [list(o) for o in outputs],
                                "out": str(out)}))
-    # a copy beside the job: run from this folder, ``import ecospy`` must not find this adapter's package
-    runner = workdir / RUNNER.name
-    shutil.copyfile(RUNNER, runner)
-    p = subprocess.run([str(py), "-I", str(runner), str(job)], capture_output=True, text=True, env=_clean_env(),
-                       cwd=str(workdir))
+    # run from workdir on a copy: from here, ``import ecospy`` must not find this adapter's package
+    p = run_runner(py, RUNNER, job, workdir)
     (workdir / "ecos_stderr.txt").write_text(p.stdout + p.stderr)
     if not out.is_file():
         tail = " | ".join((p.stdout + p.stderr).strip().splitlines()[-3:])

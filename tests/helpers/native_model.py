@@ -3,7 +3,8 @@ small accessor into a shared library, driven through ctypes without any FMI laye
 pythonfmu shell of the same model instantiated in-process (its Python core), for comparison.
 
 The accessor gives the model a qf_env whose log appends every message (one per line) to a
-buffer, and exposes ``offsetof(ModelData, <name>)`` for the fields the test names.
+buffer and whose resource folder the test sets, and exposes ``offsetof(ModelData, <name>)`` for
+the fields the test names.
 """
 from __future__ import annotations
 
@@ -36,6 +37,7 @@ static void tlog(const qf_env *env, qf_status st, const char *fmt, ...) {
     LOG[LOGN] = '\0';
 }
 static qf_env ENV = {"test", NULL, 0.0, tlog, NULL};
+EXPORT void t_set_resource_dir(const char *dir) { ENV.resource_dir = dir; }
 EXPORT const char *t_log(void) { return LOG; }
 EXPORT void t_log_clear(void) { LOGN = 0; LOG[0] = '\0'; }
 EXPORT size_t t_size(void) { return QF_DATA_SIZE; }
@@ -47,22 +49,33 @@ EXPORT size_t t_offset(int i) { return OFFSETS[i]; }
 """
 
 
-class NativeModel:
-    """One instance of a native model: fields by name, initialize, step, log."""
+#: field kind -> its C type (``String``: a char array of QF_STRING_MAX)
+_CTYPES = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Boolean": ctypes.c_int, "Long": ctypes.c_long}
 
-    def __init__(self, lib: ctypes.CDLL, fields: Sequence[tuple[str, str]]) -> None:
+
+class NativeModel:
+    """One instance of a native model: fields by name, initialize, step, log.
+
+    ``fields``: ``(name, kind)`` with kind ``Real``, ``Integer``, ``Boolean``, ``String`` (the
+    FMI types) or ``Long`` (a C ``long`` internal); a double array is a ``Real`` field read with
+    :meth:`doubles`. ``resource_dir``: the qf_env's resource folder (one per library: the
+    accessor's env is shared by its instances).
+    """
+
+    def __init__(self, lib: ctypes.CDLL, fields: Sequence[tuple[str, str]], resource_dir: Path | None = None) -> None:
         self.lib = lib
         self.types = dict(fields)
         self.offsets = {name: lib.t_offset(i) for i, (name, _) in enumerate(fields)}
+        if resource_dir is not None:
+            self._resource_dir = ctypes.c_char_p(str(resource_dir).encode())  # kept alive with the instance
+            lib.t_set_resource_dir(self._resource_dir)
         self.buf = ctypes.create_string_buffer(lib.t_size())
         lib.t_start(self.buf)
 
     def set(self, name: str, value: Any) -> None:
         off, kind = self.offsets[name], self.types[name]
-        if kind == "Real":
-            ctypes.c_double.from_buffer(self.buf, off).value = float(value)
-        elif kind in ("Integer", "Boolean"):
-            ctypes.c_int.from_buffer(self.buf, off).value = int(value)
+        if kind in _CTYPES:
+            _CTYPES[kind].from_buffer(self.buf, off).value = float(value) if kind == "Real" else int(value)
         else:
             raw = value.encode("utf-8")
             assert len(raw) < 4096, "String longer than QF_STRING_MAX"
@@ -70,11 +83,14 @@ class NativeModel:
 
     def get(self, name: str) -> Any:
         off, kind = self.offsets[name], self.types[name]
-        if kind == "Real":
-            return ctypes.c_double.from_buffer(self.buf, off).value
-        if kind in ("Integer", "Boolean"):
-            return ctypes.c_int.from_buffer(self.buf, off).value
+        if kind in _CTYPES:
+            return _CTYPES[kind].from_buffer(self.buf, off).value
         return ctypes.string_at(ctypes.addressof(self.buf) + off).decode("utf-8")
+
+    def doubles(self, name: str, count: int) -> list[float]:
+        """The first ``count`` elements of the double array field ``name``."""
+        assert self.types[name] == "Real", name
+        return list((ctypes.c_double * count).from_buffer(self.buf, self.offsets[name]))
 
     def initialize(self, t0: float = 0.0) -> int:
         self.lib.t_log_clear()
@@ -109,6 +125,7 @@ def build_native_model(model: str, fields: Sequence[tuple[str, str]], out_dir: P
     lib.t_log.restype = ctypes.c_char_p
     lib.t_size.restype = ctypes.c_size_t
     lib.t_offset.restype = ctypes.c_size_t
+    lib.t_set_resource_dir.argtypes = [ctypes.c_char_p]
     lib.t_init.argtypes = [ctypes.c_void_p, ctypes.c_double]
     lib.t_step.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double]
     return lib
