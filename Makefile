@@ -31,10 +31,13 @@ demo:
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
+# every benchmark, the master benchmark, then the four speed goals of issue 18 side by side
+# (goal / measured / met: benchmarks/goals.py, on the master benchmark just run)
 bench: $(STAMP)
 	$(BIN)/python build_fmus.py
 	$(BIN)/python -m benchmarks
 	$(BIN)/python -m masterbench --out out/masterbench
+	$(BIN)/python -m benchmarks.goals --masterbench out/masterbench
 
 systems: $(STAMP)
 	$(BIN)/python build_fmus.py

@@ -62,6 +62,7 @@ from fmpy.fmi3 import FMU3Model, FMU3Slave
 from .fmilog import make_callbacks, release
 from .fmuinfo import FmuInfo, extracted_dir
 from .pythonfmu_host import dedupe_sys_path, guard_exit
+from .paths import resolved as _resolve
 
 __all__ = ["FmuComponent", "Pool", "CallFailed", "library_dir"]
 
@@ -76,6 +77,76 @@ _POISONED: set[str] = set()
 _REPLACED: dict[tuple, Path] = {}
 _FRESH_ROOT: list[Path] = []
 _lock = threading.Lock()
+
+
+def _function_table(fmu) -> list[tuple]:
+    """fmpy's ``_FMU._loadFunctions`` without the ctypes side: for every FMI method of
+    ``fmu``'s class, (method name, C symbol, argument names, argument types, result
+    type), derived from the method's annotations exactly as fmpy 0.3 does."""
+    import inspect
+    import types
+    import typing
+
+    prefix = "fmi2" if type(fmu).__name__.startswith("FMU2") else "fmi3"  # (no FMI 1.0 here)
+    table = []
+    for name, _ in inspect.getmembers(fmu):
+        if not name.startswith(prefix):
+            continue
+        sig = inspect.signature(getattr(fmu, name))
+        argnames = [p.name for p in sig.parameters.values()]
+        argtypes = [typing.get_args(p.annotation)[0] if isinstance(p.annotation, types.UnionType) else p.annotation
+                    for p in sig.parameters.values()]
+        restype = sig.return_annotation
+        restype = ctypes.c_char_p if restype is bytes else (ctypes.c_int if restype is int else restype)
+        table.append((name, name, argnames, argtypes, restype))
+    return table
+
+
+_TABLES: dict[type, list[tuple]] = {}
+#: (fmpy class, library handle) -> the bound functions: libraries are never unloaded (see
+#: cosim.instances), so a handle always names the same loaded copy of a library
+_BOUND: dict[tuple, dict] = {}
+
+
+class _CachedTable:
+    """Mixin over an fmpy FMU class: the function table (fmpy derives it from
+    ~35 ``inspect.signature`` calls, about 1 ms per instance) is computed once
+    per class, and the ctypes functions (argument and result types set) once per
+    loaded library: later instances of the same library share them."""
+
+    def _loadFunctions(self) -> None:
+        key = (type(self), self.dll._handle)
+        with _lock:
+            bound = _BOUND.get(key)
+            if bound is None:
+                table = _TABLES.get(type(self))
+                if table is None:
+                    table = _TABLES[type(self)] = _function_table(self)
+                bound = {}
+                for name, c_name, argnames, argtypes, restype in table:
+                    c_fun = getattr(self.dll, c_name)
+                    c_fun.argnames = argnames
+                    c_fun.argtypes = argtypes
+                    c_fun.restype = restype
+                    bound[name] = c_fun
+                _BOUND[key] = bound
+        self._functions.update(bound)
+
+
+class FMU2SlaveCached(_CachedTable, FMU2Slave):
+    """:class:`fmpy.fmi2.FMU2Slave` with the function table cached per class."""
+
+
+class FMU2ModelCached(_CachedTable, FMU2Model):
+    """:class:`fmpy.fmi2.FMU2Model` with the function table cached per class."""
+
+
+class FMU3SlaveCached(_CachedTable, FMU3Slave):
+    """:class:`fmpy.fmi3.FMU3Slave` with the function table cached per class."""
+
+
+class FMU3ModelCached(_CachedTable, FMU3Model):
+    """:class:`fmpy.fmi3.FMU3Model` with the function table cached per class."""
 
 
 class CallFailed(Exception):
@@ -100,7 +171,7 @@ def library_dir(path: str | Path) -> Path:
     """Folder the library of the FMU file ``path`` is loaded from: the
     process's extraction (:func:`cosim.fmuinfo.extracted_dir`), or, once a
     library copy returned Fatal, a new extraction (a new copy of the library)."""
-    path = Path(path).resolve()
+    path = _resolve(Path(path))
     key = _file_key(path)
     with _lock:
         d = _REPLACED.get(key)
@@ -226,9 +297,9 @@ class FmuComponent:
         fmi3 = self.fmi == "fmi3"
         me = self.interface == "me"
         if me:
-            cls, element = (FMU3Model if fmi3 else FMU2Model), md.modelExchange
+            cls, element = (FMU3ModelCached if fmi3 else FMU2ModelCached), md.modelExchange
         else:
-            cls, element = (FMU3Slave if fmi3 else FMU2Slave), md.coSimulation
+            cls, element = (FMU3SlaveCached if fmi3 else FMU2SlaveCached), md.coSimulation
         try:
             self.library = library_dir(self.path)
             fmu = cls(guid=md.guid, unzipDirectory=str(self.library), modelIdentifier=element.modelIdentifier,

@@ -2,6 +2,9 @@
  *
  * Runs the plain fixed-step plan of cosim/schemes.py (Schemes.executor_plan): per
  * macro step every operation in plan order, then the NaN test of the buffer,
+ * (multi-rate: an operation of a component with step multiple m > 1 runs as in
+ * Schemes._attempt: its puts and its doStep, by m * h, when k % m == 0, its gets
+ * when (k + 1) % m == 0),
  * k += 1, the time of the new communication point in buf[0] and the buffer copied
  * into the rows.  The float expressions are those of the Python loop
  * (t = t0 + k * h with k converted to double; compiled with -ffp-contract=off so
@@ -49,6 +52,7 @@ typedef struct {
     size_t n;               /* number of values */
     double *values;         /* GET: the buffer slots; PUT: the input array the set call reads */
     const intptr_t *idx;    /* PUT: the buffer slots gathered into values */
+    int64_t multiple;       /* the component's step multiple m (1: every macro step) */
 } cosim_op;
 
 typedef struct {
@@ -106,10 +110,18 @@ EXPORT int cosim_execute(const cosim_op *ops, int32_t n_ops, cosim_run *run) {
     const int no_set_prior = run->no_set_prior;
     int32_t first = run->op;
     while (run->k < run->k_end) {
-        const double t = t0 + (double)run->k * h;
+        const int64_t k = run->k;
+        const double t = t0 + (double)k * h;
         for (int32_t i = first; i < n_ops; i++) {
+            const cosim_op *o = &ops[i];
+            const int64_t m = o->multiple;
+            double hi = h;
+            if (m != 1) { /* multi-rate, as Schemes._attempt: put and step at k % m == 0, get at (k + 1) % m == 0 */
+                if (o->kind == OP_GET_REAL ? (k + 1) % m != 0 : k % m != 0) continue;
+                hi = (double)m * h;
+            }
             bool term = false;
-            int st = call_op(&ops[i], buf, t, h, no_set_prior, &term);
+            int st = call_op(o, buf, t, hi, no_set_prior, &term);
             if (term) {
                 run->op = i;
                 run->status = st;

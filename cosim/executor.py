@@ -20,8 +20,9 @@ resumes.  The same calls in the same order and the same float expressions
 (compiled with ``-ffp-contract=off``) give the same rows bit for bit (tested
 on every shipped system: ``tests/test_cosim_executor.py``).
 
-Which simulations: those that run the plain loop (no multi-rate, loop
-iteration, step rejection, step control or call timeout), Co-Simulation
+Which simulations: those that run the plain loop or its multi-rate form
+(components with step multiples; no loop iteration, step rejection, step
+control or call timeout), Co-Simulation
 components only (a Model Exchange DO is the master's CVode integration), Real
 (FMI 3.0 Float64) connections only.  Any other simulation stays on the Python
 plan, which remains the reference.
@@ -95,7 +96,7 @@ class ExecutorUnavailable(RuntimeError):
 class _Op(ctypes.Structure):
     _fields_ = [("kind", ctypes.c_int32), ("fmi3", ctypes.c_int32), ("function", ctypes.c_void_p),
                 ("instance", ctypes.c_void_p), ("vr", ctypes.c_void_p), ("n", ctypes.c_size_t),
-                ("values", ctypes.c_void_p), ("idx", ctypes.c_void_p)]
+                ("values", ctypes.c_void_p), ("idx", ctypes.c_void_p), ("multiple", ctypes.c_int64)]
 
 
 class _Run(ctypes.Structure):
@@ -248,11 +249,14 @@ class CompiledPlan:
     Parameters
     ----------
     ops : list of tuple
-        Per operation ``(kind, fmi3, function, handle, vr, n, values, idx)``:
+        Per operation ``(kind, fmi3, function, handle, vr, n, values, idx[, multiple])``:
         ``kind`` one of ``OP_DO``, ``OP_GET_REAL``, ``OP_PUT_REAL``; ``function``
         and ``handle`` C addresses (int); ``vr`` the ctypes array of value
         references, ``values`` the ctypes value array (GET: over the buffer),
-        ``idx`` the buffer slots a PUT gathers (``np.intp``), None elsewhere.
+        ``idx`` the buffer slots a PUT gathers (``np.intp``), None elsewhere;
+        ``multiple`` the component's step multiple (default 1; multi-rate:
+        puts and doStep by ``multiple * h`` when ``k % multiple == 0``, gets
+        when ``(k + 1) % multiple == 0``, as :meth:`cosim.schemes.Schemes._attempt`).
     buf : numpy.ndarray
         The shared buffer (float64, contiguous; it stays the same array for the run).
     t0, h : float
@@ -265,9 +269,13 @@ class CompiledPlan:
             raise ValueError("the shared buffer must be a contiguous float64 array")
         self._keep = [buf]  # everything the C side points to stays alive with the plan
         arr = (_Op * max(len(ops), 1))()
-        for i, (kind, fmi3, function, handle, vr, n, values, idx) in enumerate(ops):
+        for i, op in enumerate(ops):
+            kind, fmi3, function, handle, vr, n, values, idx = op[:8]
             o = arr[i]
             o.kind, o.fmi3, o.function, o.instance, o.n = kind, int(bool(fmi3)), function, handle, n
+            o.multiple = op[8] if len(op) > 8 else 1
+            if o.multiple < 1:
+                raise ValueError(f"operation {i}: step multiple {o.multiple} (must be >= 1)")
             if vr is not None:
                 o.vr, o.values = ctypes.addressof(vr), ctypes.addressof(values)
                 self._keep += [vr, values]

@@ -20,6 +20,8 @@ import numpy as np
 from fmpy import extract, read_model_description
 from fmpy.model_description import ModelDescription
 
+from .paths import resolved as _resolve
+
 __all__ = ["VariableInfo", "FmuInfo", "fmu_info", "extracted_dir", "BASE_TYPES", "element_names"]
 
 #: FMI 2.0 and 3.0 type -> the kind of value it carries ("Real", "Integer",
@@ -257,7 +259,7 @@ def fmu_info(path: str | Path) -> FmuInfo:
     ValueError
         If the file is not a readable FMU.
     """
-    path = Path(path).resolve()
+    path = _resolve(Path(path))  # (Path.resolve, remembered while it names the same file)
     key = _key(path)
     with _lock:
         info = _info_cache.get(key)
@@ -286,7 +288,7 @@ def _cleanup() -> None:
 def extracted_dir(path: str | Path) -> Path:
     """Directory where the FMU file is extracted; one extraction per file and process."""
     global _tmp_root
-    path = Path(path).resolve()
+    path = _resolve(Path(path))
     key = _key(path)
     with _lock:
         d = _extract_cache.get(key)

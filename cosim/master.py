@@ -307,10 +307,10 @@ class Simulation(PortIO, Schemes, Rollback, Loops, Lifecycle, Failures):
         self._failed: set[str] = set()  # components whose call failed in this run (freed at close)
         self._overrides: dict[str, dict] = {}  # rerun's parameter and start values per component
 
+        paths = [system.resolve(c) for c in system.components]
         self._instances = [
-            _Instance(c.name, system.resolve(c), fmu_info(system.resolve(c)), multiple=int(c.step_multiple),
-                      interface=c.interface)
-            for c in system.components
+            _Instance(c.name, path, fmu_info(path), multiple=int(c.step_multiple), interface=c.interface)
+            for c, path in zip(system.components, paths)
         ]
         for inst in self._instances:
             inst.fmi = f"fmi{inst.info.fmi_major}"
@@ -332,6 +332,9 @@ class Simulation(PortIO, Schemes, Rollback, Loops, Lifecycle, Failures):
         #: the plain fixed-step loop applies (fastest path)
         self._plain = not (self._multirate or self.loops or on_discard == "retry"
                            or step_control is not None or call_timeout is not None)
+        #: the fixed plan, single- or multi-rate (the compiled executor runs both)
+        self._fixed_plan = not (self.loops or on_discard == "retry" or step_control is not None
+                                or call_timeout is not None)
         #: fmi2DoStep's noSetFMUStatePriorToCurrentPoint: step doubling restores
         #: every FMU to t after the second half step from t + H/2, so it must
         #: promise nothing (discard retries only restore to a step's own start)

@@ -56,7 +56,10 @@ what the Python loop does (the same calls of ``_fail``, ``_step_failed``,
 ``_check_nan``); :meth:`Schemes.step` takes that path when
 ``Simulation(executor=...)`` allows it and the plan has DO, PUT_REAL and
 GET_REAL operations only (other types, and Model Exchange, stay on the
-Python loop).  A DO of a Model Exchange component is the master's CVode
+Python loop).  A multi-rate plan (step multiples, no loop iteration, step
+rejection, step control or call timeout) runs in C as well, each operation
+with its component's multiple under the rule of :meth:`Schemes._attempt`;
+without C it takes the generic path.  A DO of a Model Exchange component is the master's CVode
 integration and its input sets may be events (``function`` 0: Python only).
 
 The generic path
@@ -117,14 +120,15 @@ class Schemes:
         ------
         RuntimeError
             Before initialization or after close, or when the simulation does not
-            run the plain loop (multi-rate, loop iteration, step rejection, step
-            control or a call timeout need the generic path).
+            run the fixed plan (loop iteration, step rejection, step control or a
+            call timeout need the generic path; multi-rate runs the fixed plan,
+            each operation with its component's step multiple).
         """
         if not self._initialized or self._closed:
             raise RuntimeError("executor_plan() needs an initialized simulation that is not closed")
-        if not self._plain:
-            raise RuntimeError(f"{self.system.label}: this simulation needs the generic path (multi-rate, loop "
-                               "iteration, step rejection, step control or a call timeout): no executor plan")
+        if not self._fixed_plan:
+            raise RuntimeError(f"{self.system.label}: this simulation needs the generic path (loop iteration, "
+                               "step rejection, step control or a call timeout): no executor plan")
         plan = self._plan_cache
         if plan is None:
             plan = self._plan_cache = self._plan()
@@ -214,6 +218,13 @@ class Schemes:
         if self.termination is not None:
             raise RuntimeError(f"the simulation has ended: {self.termination.message}")
         if not self._plain:
+            compiled = None
+            if self._fixed_plan:
+                if self._plan_cache is None:
+                    self._plan_cache = self._plan()
+                compiled = self._compiled_plan(self._plan_cache)
+            if compiled is not None:  # multi-rate in C (cosim.executor)
+                return self._step_compiled(n, *compiled)
             return self._step_generic(n)
         wall0 = _time.perf_counter()
         h = self.step_size
@@ -314,9 +325,8 @@ class Schemes:
 
     def _executor_refusal(self) -> str | None:
         """Why the compiled executor cannot run this simulation's plan (None: it can)."""
-        if not self._plain:
-            return ("it needs the generic path (multi-rate, loop iteration, step rejection, step control or a "
-                    "call timeout)")
+        if not self._fixed_plan:
+            return "it needs the generic path (loop iteration, step rejection, step control or a call timeout)"
         me = [i.name for i in self._instances if i.interface == "me"]
         if me:
             return f"{', '.join(me)} run{'s' if len(me) == 1 else ''} through Model Exchange (integrated in Python)"
@@ -343,8 +353,8 @@ class Schemes:
         if self.executor != "python" and self._executor_refusal() is None and (self.executor == "c" or available()):
             kinds = {DO: OP_DO, GET_REAL: OP_GET_REAL, PUT_REAL: OP_PUT_REAL}
             ops = self.executor_plan()
-            packed = [(kinds[o.kind], o.call.startswith("fmi3"), o.function, o.handle, o.vr, o.n, o.vals, o.idx)
-                      for o in ops]
+            packed = [(kinds[o.kind], o.call.startswith("fmi3"), o.function, o.handle, o.vr, o.n, o.vals, o.idx,
+                       self._by_name[o.component].multiple) for o in ops]
             compiled = (CompiledPlan(packed, self._buf, self.start_time, self.step_size),
                         [(self._by_name[o.component], o.kind, o.call) for o in ops])
         self._compiled_cache = (plan, compiled)

@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Union
 
 from .errors import SystemValidationError
+from .paths import resolved as _resolve
 
 __all__ = [
     "ParameterValue",
@@ -162,7 +163,7 @@ class System:
         src = component.source
         if not src.is_absolute():
             src = (self.base_dir or Path.cwd()) / src
-        return src.resolve()
+        return _resolve(src)
 
     def resolved(self) -> "System":
         """A copy with absolute component sources (for comparing systems

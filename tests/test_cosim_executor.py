@@ -144,7 +144,50 @@ def test_every_plain_master_benchmark_case_gives_the_same_rows(masterbench_fmus)
     assert {"two-mass", "two-mass-stiff", "algebraic-loop", "terminate", "discard", "feedthrough-chain",
             "quadrotor-physical-lqr"} <= ran
     assert "Model Exchange" in refused["state-event"] and "Integer" in refused["types"]
-    assert "generic path" in refused["multi-rate"]
+    assert "multi-rate" in ran and "multi-rate" not in refused  # step multiples run in C too
+
+
+@pytest.mark.parametrize("flavour", ["native", "fmi3"])
+def test_every_shipped_system_multi_rate_under_jacobi_gives_the_same_rows(fmu_dir, flavour):
+    """Jacobi at the libcosim base step with the systems' step hints: multi-rate plans
+    (a component with step multiple m puts and steps when k % m == 0, gets when
+    (k + 1) % m == 0) run in C, the same rows as the Python plan."""
+    folder = _flavour(fmu_dir, flavour)
+    multi = 0
+    with cosim.Pool() as pool:
+        for ssd in SYSTEMS:
+            system = cosim.load_system(ssd, fmu_dir=folder)
+            plan = system.libcosim_plan()
+            if all(c.step_multiple == 1 for c in plan.components):
+                continue
+            multi += 1
+            result, err = same_rows(system, stop_time=2.0, algorithm="jacobi", pool=pool)
+            crashed = err is not None and "_qxu_neg" in ssd.name and "quadrotor crash" in err
+            assert crashed or err is None, (ssd.name, err)
+    assert multi >= 1
+
+
+@pytest.mark.parametrize("multiples", [(2, 1), (1, 3), (3, 2)])
+def test_multi_rate_manual_steps_and_a_failure_give_the_same_rows(cosim_fixture_fmus, multiples):
+    """Steps of 1, 2, 5 that stop between the communication points of a slow component
+    (C resumes at any k); a NaN at a known step of a component with a step multiple."""
+    from dataclasses import replace as _replace
+
+    for mode in (None, 2):
+        system = _failing(cosim_fixture_fmus, 0 if mode is None else mode, fail_time=0.5 if mode else 99.0)
+        comps = [_replace(c, step_multiple=m) for c, m in zip(system.components, multiples)]
+        system = _replace(system, components=comps, stop_time=1.8)  # a multiple of 0.2, 0.3 and 0.6
+        if mode is not None:
+            same_rows(system)
+            continue
+        out = {}
+        for executor in ("python", "c"):
+            with Simulation(system, executor=executor) as sim:
+                for n in (1, 2, 5, 1, 1, 3):
+                    sim.step(n)
+                assert sim.steps_taken == 13
+                out[executor] = _bits(sim.result)
+        assert np.array_equal(out["python"], out["c"])
 
 
 def _failing(fmus: Path, mode: int, fail_time: float = 0.5) -> System:
@@ -195,8 +238,8 @@ def test_choice_of_executor(fmu_dir, monkeypatch):
     monkeypatch.delenv("COSIM_EXECUTOR")
     assert Simulation(system).executor == "auto"
     with pytest.raises(ValueError, match="needs the generic path"):
-        Simulation(system, executor="c", algorithm="jacobi")  # libcosim's step hints: multi-rate
-    sim = Simulation(system, algorithm="jacobi", stop_time=1.0)  # auto: the Python plan, no error
+        Simulation(system, executor="c", call_timeout=10.0)  # the watchdog: the generic path
+    sim = Simulation(system, call_timeout=10.0, stop_time=1.0)  # auto: the Python plan, no error
     sim.run()
     assert sim._compiled_cache is None  # the generic path never packs a plan for C
 

@@ -49,16 +49,15 @@ def model_description() -> str:
         "</fmiModelDescription>", ""])
 
 
-def _stubs(header_dir: Path, source: str) -> str:
-    """Every FMI 3.0 function the source does not define, as a stub (no prototypes: never called)."""
+def _stubs(header_dir: Path, source: str, accessor: str = "ACCESSORS") -> str:
+    """Every FMI 3.0 function the source does not define, as a stub (no prototypes: never called);
+    ``accessor(Type, ...)`` lines of the source define fmi3GetType and fmi3SetType."""
     names = re.findall(r"typedef\s+[\w\s\*]+?\bfmi3(\w+)TYPE\s*\(", (header_dir / "fmi3FunctionTypes.h").read_text())
     defined = set(re.findall(r"^[\w][\w\s\*]*?\b(fmi3\w+)\s*\(", source, flags=re.M))
-    defined |= {f"fmi3{kind}{name}" for name in re.findall(r"^ACCESSORS\((\w+),", source, flags=re.M)
+    defined |= {f"fmi3{kind}{name}" for name in re.findall(rf"^{accessor}\((\w+),", source, flags=re.M)
                 for kind in ("Get", "Set")}
     out = ["/* generated: FMI 3.0 functions the test FMU does not implement */"]
-    for n in names:
-        if f"fmi3{n}" not in defined:
-            out.append(f"int fmi3{n}(void) {{ return 3; /* fmi3Error */ }}")
+    out += [f"int fmi3{n}(void) {{ return 3; /* fmi3Error */ }}" for n in names if f"fmi3{n}" not in defined]
     return "\n".join(out) + "\n"
 
 

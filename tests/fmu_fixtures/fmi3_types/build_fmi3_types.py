@@ -9,7 +9,6 @@ as stubs returning fmi3Error (fmpy looks up every FMI 3.0 symbol), as for
 """
 from __future__ import annotations
 
-import re
 import shutil
 import subprocess
 import sys
@@ -27,14 +26,11 @@ def compiler() -> str | None:
 
 
 def _stubs(header_dir: Path, source: str) -> str:
-    """Every FMI 3.0 function the source does not define, as a stub (no prototypes: never called)."""
-    names = re.findall(r"typedef\s+[\w\s\*]+?\bfmi3(\w+)TYPE\s*\(", (header_dir / "fmi3FunctionTypes.h").read_text())
-    defined = set(re.findall(r"^[\w][\w\s\*]*?\b(fmi3\w+)\s*\(", source, flags=re.M))
-    defined |= {f"fmi3{kind}{name}" for name in re.findall(r"^ACCESS\((\w+),", source, flags=re.M)
-                for kind in ("Get", "Set")}
-    out = ["/* generated: FMI 3.0 functions the test FMU does not implement */"]
-    out += [f"int fmi3{n}(void) {{ return 3; /* fmi3Error */ }}" for n in names if f"fmi3{n}" not in defined]
-    return "\n".join(out) + "\n"
+    """Every FMI 3.0 function the source does not define, as a stub (the fixtures' shared writer)."""
+    sys.path.insert(0, str(HERE.parent / "fmi3"))
+    from build_fmi3_fixtures import _stubs as stubs
+
+    return stubs(header_dir, source, accessor="ACCESS")
 
 
 def model_description(name: str = NAME, keep: set[str] | None = None) -> str:
