@@ -65,7 +65,6 @@ import ctypes
 import hashlib
 import os
 import platform
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -127,16 +126,16 @@ def executor_mode(value: str | None) -> str:
 
 
 def _compiler() -> str | None:
-    for cand in (os.environ.get("CC"), "gcc", "cc", "clang"):
-        if cand and shutil.which(cand):
-            return shutil.which(cand)
-    return None
+    """The host C compiler the native FMUs are built with (imported here, not at start-up)."""
+    from fmu_support.native_compile import find_c_compiler
+
+    return find_c_compiler()
 
 
 def _headers() -> Path:
     import fmpy
 
-    return Path(fmpy.__file__).resolve().parent / "c-code"
+    return Path(fmpy.__file__).resolve().parent / "c-code"  # as fmu_support.native_compile.fmi_headers_dir
 
 
 def _cache_dirs() -> list[Path]:
